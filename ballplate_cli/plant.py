@@ -1,0 +1,211 @@
+"""Numeric plant models: coupled nonlinear (1.1)/(1.4), decoupled nonlinear (1.15)-(1.16), linear (1.19).
+
+Every right-hand side takes the state ``s`` in the order (1.2)
+``[x, x_dot, beta, beta_dot, y, y_dot, gamma, gamma_dot]``, the input ``u = [T_beta, T_gamma]``
+(1.3) in N m, and the parameter vector ``p = PlantParameters.vector()``, and writes ``ds/dt``
+into ``out``. They are numba-compiled (``cache=True``: the compile cost is paid once per machine
+and kept in ``__pycache__``); the coupled model's code is generated from the symbolic derivation
+(:mod:`ballplate_cli.codegen`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ._generated import plant_code as gen
+from .params import PlantParameters
+
+PLANT_MODELS = ("coupled", "decoupled", "linear")
+MODEL_CODES = {"coupled": 0, "decoupled": 1, "linear": 2}
+AXLE_CODES = {"beta_outer": 0, "gamma_outer": 1}
+
+_mf_beta = njit(cache=True)(gen.coupled_mass_forcing_beta_outer)
+_mf_gamma = njit(cache=True)(gen.coupled_mass_forcing_gamma_outer)
+_energy_beta = njit(cache=True)(gen.coupled_energy_beta_outer)
+_energy_gamma = njit(cache=True)(gen.coupled_energy_gamma_outer)
+_glob_beta = njit(cache=True)(gen.ball_global_beta_outer)
+_glob_gamma = njit(cache=True)(gen.ball_global_gamma_outer)
+sliding_terms_axis1 = njit(cache=True)(gen.sliding_terms_axis1)
+sliding_terms_axis2 = njit(cache=True)(gen.sliding_terms_axis2)
+
+
+@njit(cache=True)
+def solve4(M, F, out):
+    """Solve the 4x4 system M a = F by Gaussian elimination with partial pivoting (M is copied)."""
+    A = M.copy()
+    b = F.copy()
+    n = 4
+    for k in range(n):
+        piv = k
+        big = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > big:
+                big = abs(A[i, k])
+                piv = i
+        if piv != k:
+            for j in range(n):
+                tmp = A[k, j]
+                A[k, j] = A[piv, j]
+                A[piv, j] = tmp
+            tmp = b[k]
+            b[k] = b[piv]
+            b[piv] = tmp
+        for i in range(k + 1, n):
+            f = A[i, k] / A[k, k]
+            for j in range(k, n):
+                A[i, j] -= f * A[k, j]
+            b[i] -= f * b[k]
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for j in range(i + 1, n):
+            acc -= A[i, j] * out[j]
+        out[i] = acc / A[i, i]
+
+
+@njit(cache=True)
+def coupled_rhs(s, u, p, axle, out):
+    """Coupled nonlinear model (1.1): M(q) q_dd = F(q, q_dot, u), q = [x, beta, y, gamma]."""
+    M = np.empty((4, 4))
+    F = np.empty(4)
+    acc = np.empty(4)
+    if axle == 0:
+        _mf_beta(s, u, p, M, F)
+    else:
+        _mf_gamma(s, u, p, M, F)
+    solve4(M, F, acc)
+    out[0] = s[1]
+    out[1] = acc[0]
+    out[2] = s[3]
+    out[3] = acc[1]
+    out[4] = s[5]
+    out[5] = acc[2]
+    out[6] = s[7]
+    out[7] = acc[3]
+
+
+@njit(cache=True)
+def decoupled_axis1(x, xd, b, bd, T, p, out):
+    """System 1 accelerations [x_dd, beta_dd] = M1^{-1} b1 (1.15), exactly as the thesis writes them."""
+    r_b, m_b, z_b, z_p, m_p, I_p, g = p[0], p[1], p[2], p[3], p[4], p[5], p[7]
+    m11 = 7.0 / 5.0
+    m12 = z_b + 2.0 * r_b / 5.0
+    m21 = m_b * z_b + 2.0 * m_b * r_b / 5.0
+    m22 = m_b * x * x + m_b * z_b * z_b + m_p * z_p * z_p + 2.0 * m_b * r_b * r_b / 5.0 + I_p
+    b1 = bd * bd * x + g * np.sin(b)
+    b2 = (T + g * m_b * x * np.cos(b) + g * m_b * z_b * np.sin(b) + g * m_p * z_p * np.sin(b)
+          - 2.0 * bd * m_b * x * xd)
+    det = m11 * m22 - m12 * m21
+    out[0] = (m22 * b1 - m12 * b2) / det
+    out[1] = (-m21 * b1 + m11 * b2) / det
+
+
+@njit(cache=True)
+def decoupled_axis2(y, yd, c, cd, T, p, out):
+    """System 2 accelerations [y_dd, gamma_dd] = M2^{-1} b2 (1.16), exactly as the thesis writes them."""
+    r_b, m_b, z_b, z_p, m_p, I_p, g = p[0], p[1], p[2], p[3], p[4], p[5], p[7]
+    m11 = 7.0 / 5.0
+    m12 = -z_b - 2.0 * r_b / 5.0
+    m21 = -m_b * z_b - 2.0 * m_b * r_b / 5.0
+    m22 = m_b * y * y + m_b * z_b * z_b + m_p * z_p * z_p + 2.0 * m_b * r_b * r_b / 5.0 + I_p
+    b1 = cd * cd * y - g * np.sin(c)
+    b2 = (T + g * m_b * z_b * np.sin(c) + g * m_p * z_p * np.sin(c) - g * m_b * y * np.cos(c)
+          - 2.0 * cd * m_b * y * yd)
+    det = m11 * m22 - m12 * m21
+    out[0] = (m22 * b1 - m12 * b2) / det
+    out[1] = (-m21 * b1 + m11 * b2) / det
+
+
+@njit(cache=True)
+def decoupled_rhs(s, u, p, out):
+    """Decoupled nonlinear model (1.5)-(1.6): two independent teeter-totters."""
+    a = np.empty(2)
+    decoupled_axis1(s[0], s[1], s[2], s[3], u[0], p, a)
+    out[0] = s[1]
+    out[1] = a[0]
+    out[2] = s[3]
+    out[3] = a[1]
+    decoupled_axis2(s[4], s[5], s[6], s[7], u[1], p, a)
+    out[4] = s[5]
+    out[5] = a[0]
+    out[6] = s[7]
+    out[7] = a[1]
+
+
+@njit(cache=True)
+def linear_rhs(s, u, A, B, out):
+    """Linear model (1.19): ds/dt = A s + B u."""
+    for i in range(8):
+        acc = B[i, 0] * u[0] + B[i, 1] * u[1]
+        for j in range(8):
+            acc += A[i, j] * s[j]
+        out[i] = acc
+
+
+@njit(cache=True)
+def plant_rhs(model, s, u, p, axle, A, B, out):
+    """Dispatch on the model code (0 coupled, 1 decoupled, 2 linear)."""
+    if model == 0:
+        coupled_rhs(s, u, p, axle, out)
+    elif model == 1:
+        decoupled_rhs(s, u, p, out)
+    else:
+        linear_rhs(s, u, A, B, out)
+
+
+@njit(cache=True)
+def ball_global(s, p, axle, out):
+    """Ball centre's base-frame [X, Y, X_dot, Y_dot] from the coupled model's geometry."""
+    if axle == 0:
+        _glob_beta(s, p, out)
+    else:
+        _glob_gamma(s, p, out)
+
+
+@njit(cache=True)
+def coupled_energy(s, p, axle):
+    """Total mechanical energy [J] of the coupled model (kinetic + gravitational)."""
+    if axle == 0:
+        return _energy_beta(s, p)
+    return _energy_gamma(s, p)
+
+
+# ------------------------------------------------------------------------------------------
+# Python-level API
+# ------------------------------------------------------------------------------------------
+
+def linear_matrices(params: PlantParameters | None = None, axle_order: str = "beta_outer"):
+    """A (8x8) and B (8x2) of (1.20): the exact Jacobian of the coupled model at the origin.
+
+    Computed by generated code from the symbolic Jacobian (:func:`derivation.linearize_coupled`),
+    evaluated at ``params``.
+    """
+    params = params or PlantParameters()
+    A = np.zeros((8, 8))
+    B = np.zeros((8, 2))
+    fn = gen.linear_AB_beta_outer if axle_order == "beta_outer" else gen.linear_AB_gamma_outer
+    fn(params.vector(), A, B)
+    return A, B
+
+
+def axis_matrices(params: PlantParameters | None = None, axle_order: str = "beta_outer"):
+    """Per-axis (A1, B1, A2, B2) of (1.21)-(1.24); B1, B2 are length-4 vectors."""
+    A, B = linear_matrices(params, axle_order)
+    return A[:4, :4].copy(), B[:4, 0].copy(), A[4:, 4:].copy(), B[4:, 1].copy()
+
+
+def rhs(model: str, state, u, params: PlantParameters | None = None, axle_order: str = "beta_outer") -> np.ndarray:
+    """Evaluate ds/dt of one plant model at one state (convenience wrapper, not for inner loops)."""
+    if model not in MODEL_CODES:
+        raise ValueError(f"unknown plant model {model!r}; allowed: {', '.join(PLANT_MODELS)}")
+    params = params or PlantParameters()
+    A, B = linear_matrices(params, axle_order)
+    out = np.empty(8)
+    plant_rhs(MODEL_CODES[model], np.asarray(state, dtype=np.float64), np.asarray(u, dtype=np.float64),
+              params.vector(), AXLE_CODES[axle_order], A, B, out)
+    return out
+
+
+def energy(state, params: PlantParameters | None = None, axle_order: str = "beta_outer") -> float:
+    params = params or PlantParameters()
+    return float(coupled_energy(np.asarray(state, dtype=np.float64), params.vector(), AXLE_CODES[axle_order]))

@@ -1,0 +1,129 @@
+"""A scenario: everything one simulation needs, resolved to plain data (config -> scenario).
+
+:func:`make_scenario` builds one from keyword arguments (for scripting and tests);
+:func:`scenario_from_config` from a validated :class:`ballplate_cli.config.SimulationConfig`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .controllers import CONTROLLER_KINDS, DEFAULT_TAU, KIND_CODES, Gains, design_gains
+from .params import PlantParameters
+from .plant import AXLE_CODES, MODEL_CODES, PLANT_MODELS, axis_matrices, linear_matrices
+from .setpoints import AxisFilters, Setpoint, build_setpoint, regulation_setpoint, rose_curve, step_setpoint
+
+DEFAULT_X0 = (0.075, 0.0, 0.0, 0.0, 0.075, 0.0, 0.0, 0.0)
+
+
+@dataclass
+class Scenario:
+    """One closed-loop simulation, fully resolved.
+
+    ``smc`` holds the sliding-mode parameters (lam [1/s], k_bl, bl_size [m/s], measurement
+    'global'|'plate'); ``period`` is the setpoint period T_r [s] (None for step/regulation).
+    """
+
+    params: PlantParameters
+    model: str
+    axle_order: str
+    kind: str
+    gains: Gains
+    setpoint: Setpoint
+    x0: np.ndarray
+    duration: float
+    dt: float
+    method: str = "rk4"
+    plate_edge: bool = True
+    smc: dict = field(default_factory=lambda: {"lam": 2.0, "k_bl": 100.0, "bl_size": 0.001, "measurement": "global"})
+    period: float | None = None
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.A, self.B = linear_matrices(self.params, self.axle_order)
+
+    @property
+    def model_code(self) -> int:
+        return MODEL_CODES[self.model]
+
+    @property
+    def axle_code(self) -> int:
+        return AXLE_CODES[self.axle_order]
+
+    @property
+    def kind_code(self) -> int:
+        return KIND_CODES[self.kind]
+
+    def smc_vector(self) -> np.ndarray:
+        s = self.smc
+        return np.array([s["lam"], s["k_bl"], s["k_bl"] * s["bl_size"],
+                         1.0 if s["measurement"] == "global" else 0.0])
+
+
+def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint: str = "rose",
+                  n: int = 2, d: int = 1, r: float = 0.15, period: float = 6.0,
+                  step_x: float = 0.0, step_y: float = 0.0, tau: float | None = None,
+                  smoothing: str = "componentwise", x0=DEFAULT_X0, duration: float | None = None,
+                  dt: float = 1e-3, method: str = "rk4", params: PlantParameters | None = None,
+                  axle_order: str = "beta_outer", plate_edge: bool = True, Q=None, R=None, K1=None, K2=None,
+                  lam: float = 2.0, k_bl: float = 100.0, bl_size: float = 0.001,
+                  measurement: str = "global", meta: dict | None = None) -> Scenario:
+    """Build a scenario from plain values (defaults: the thesis's quadrifolium at T_r = 6 s)."""
+    if kind not in CONTROLLER_KINDS:
+        raise ValueError(f"unknown controller kind {kind!r}; allowed: {', '.join(CONTROLLER_KINDS)}")
+    if model not in PLANT_MODELS:
+        raise ValueError(f"unknown plant model {model!r}; allowed: {', '.join(PLANT_MODELS)}")
+    params = params or PlantParameters()
+    tau = DEFAULT_TAU[kind] if tau is None else float(tau)
+    x0 = np.asarray(x0, dtype=float)
+    if setpoint == "rose":
+        desired = rose_curve(n, d, r, period)
+        T = float(period)
+    elif setpoint == "step":
+        desired = step_setpoint(step_x, step_y)
+        T = None
+    elif setpoint == "regulation":
+        desired = regulation_setpoint()
+        T = None
+    else:
+        raise ValueError(f"unknown setpoint kind {setpoint!r}; allowed: rose, step, regulation")
+    A1, B1, A2, B2 = axis_matrices(params, axle_order)
+    filters = (AxisFilters.from_axis(A1, B1), AxisFilters.from_axis(A2, B2))
+    sp = build_setpoint(desired, filters, smoothing, tau, x0)
+    if duration is None:
+        duration = 4 * T if T is not None else 20.0
+    gains = design_gains(kind, params, Q=Q, R=R, K1=K1, K2=K2, axle_order=axle_order)
+    smc = {"lam": float(lam), "k_bl": float(k_bl), "bl_size": float(bl_size), "measurement": measurement}
+    info = {
+        "controller": kind, "plant": model, "axle_order": axle_order, "smoothing": smoothing, "tau": tau,
+        "measurement": measurement if kind == "sliding_mode" else None,
+        "setpoint": {"kind": setpoint, "n": n, "d": d, "r": r, "period": T, "x": step_x, "y": step_y},
+        "torque_max": params.torque_max, "half_width": params.half_width, "dt": dt, "method": method,
+        "gains": {"K1": gains.K1.tolist(), "K2": gains.K2.tolist(), "source": gains.source},
+        "bl_size": bl_size if kind == "sliding_mode" else None,
+        "duration": float(duration), "x0": x0.tolist(), "params": params.as_dict(),
+    }
+    info.update(meta or {})
+    return Scenario(params=params, model=model, axle_order=axle_order, kind=kind, gains=gains, setpoint=sp,
+                    x0=x0, duration=float(duration), dt=float(dt), method=method, plate_edge=plate_edge,
+                    smc=smc, period=T, meta=info)
+
+
+def scenario_from_config(cfg) -> Scenario:
+    """Scenario from a validated ``SimulationConfig`` (see :mod:`ballplate_cli.config`)."""
+    c = cfg.controller
+    sp = cfg.setpoint
+    g = c.gains
+    sl = c.sliding
+    return make_scenario(
+        kind=c.kind, model=cfg.plant.model, setpoint=sp.kind, n=sp.n, d=sp.d, r=sp.r, period=sp.period,
+        step_x=sp.x, step_y=sp.y, tau=cfg.tau_value, smoothing=c.smoothing, x0=cfg.initial_state_vector(),
+        duration=cfg.duration_value, dt=cfg.integrator.dt, method=cfg.integrator.method,
+        params=cfg.plant_parameters(), axle_order=cfg.plant.axle_order, plate_edge=cfg.plant.plate_edge,
+        Q=g.Q if g is not None else None, R=g.R if g is not None else None,
+        K1=g.K1 if g is not None else None, K2=g.K2 if g is not None else None,
+        lam=sl.lam, k_bl=sl.k_bl, bl_size=sl.bl_size, measurement=sl.measurement,
+        meta={"name": cfg.name, "config": cfg.resolved()},
+    )

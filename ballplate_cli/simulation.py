@@ -1,0 +1,287 @@
+"""Closed-loop simulation: a controller against one plant model, compiled end to end.
+
+The whole loop - setpoint lookup, control law, saturation, plant right-hand side and the
+fixed-step integrator - runs in one numba-compiled kernel (:func:`run_kernel`); there is no
+Python callback per step. The setpoint vector is evaluated beforehand on the half-step grid
+(exactly, from its exponential-sum form), so an RK4 stage at t + dt/2 reads it directly.
+
+:func:`simulate_reference` integrates the same closed loop with ``scipy.integrate.solve_ivp``
+at tight tolerances; the tests use it as the reference the compiled kernel must agree with.
+
+Failure is classified, not raised: ``diverged`` (non-finite state, a plate angle beyond 90
+degrees, or rates beyond 1e3), ``off_plate`` (|x| or |y| beyond the plate half-width, when
+``plate_edge`` is on) and ``solver_failed`` (the reference integrator gave up).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numba import njit
+
+from .plant import ball_global, decoupled_axis1, decoupled_axis2, plant_rhs, sliding_terms_axis1, sliding_terms_axis2
+from .scenario import Scenario
+from .trajectory import Trajectory
+
+METHODS = {"euler": 0, "rk2": 1, "rk4": 2}
+STATUS_NAMES = ("stable", "diverged", "off_plate", "solver_failed")
+N_EXT = 10  # 8 plant states + 2 error integrators
+
+
+@njit(cache=True)
+def _sliding_axis(i, z, tab, p, axle, smc, glob):
+    """SISO sliding-mode law (3.20)-(3.32) for axis i; returns (T_hat, T_tilde, s)."""
+    lam = smc[0]
+    k_bl = smc[1]
+    bl_sat = smc[2]
+    measure_global = smc[3] > 0.5
+    pi_ = 4 * i
+    pos, vel, ang, rate = z[pi_], z[pi_ + 1], z[pi_ + 2], z[pi_ + 3]
+    terms = np.empty(5)
+    if i == 0:
+        sliding_terms_axis1(pos, vel, ang, rate, lam, p, terms)
+    else:
+        sliding_terms_axis2(pos, vel, ang, rate, lam, p, terms)
+    if measure_global:
+        y_out = glob[i]
+        y_rate = glob[2 + i]
+    else:
+        y_out = terms[3]
+        y_rate = terms[4]
+    ys, ys_d, ys_dd = tab[i, 0], tab[i, 1], tab[i, 2]
+    s = (ys_d - y_rate) + lam * (ys - y_out)
+    f = np.empty(2)
+    g1 = np.empty(2)
+    if i == 0:
+        decoupled_axis1(pos, vel, ang, rate, 0.0, p, f)
+        decoupled_axis1(pos, vel, ang, rate, 1.0, p, g1)
+    else:
+        decoupled_axis2(pos, vel, ang, rate, 0.0, p, f)
+        decoupled_axis2(pos, vel, ang, rate, 1.0, p, g1)
+    g0 = g1[0] - f[0]
+    gb = g1[1] - f[1]
+    Pg = terms[0] * g0 + terms[1] * gb
+    Pf = terms[0] * f[0] + terms[1] * f[1]
+    t_hat = -(ys_dd + lam * ys_d + terms[2] + Pf) / Pg
+    ks = k_bl * s
+    if ks > bl_sat:
+        ks = bl_sat
+    elif ks < -bl_sat:
+        ks = -bl_sat
+    t_tilde = -ks / Pg
+    return t_hat, t_tilde, s
+
+
+@njit(cache=True)
+def control(kind, z, tab, p, axle, K, smc, tmax, u, cmd, ff, fb, sv):
+    """Evaluate the control law at extended state z (10) with setpoint components tab (2, 6)."""
+    glob = np.empty(4)
+    if kind == 1:
+        ball_global(z, p, axle, glob)
+    for i in range(2):
+        pi_ = 4 * i
+        e_p = tab[i, 0] - z[pi_]
+        e_v = tab[i, 1] - z[pi_ + 1]
+        if kind == 0:  # integral (3.10)
+            t = -(K[i, 0] * z[8 + i] + K[i, 1] * e_p + K[i, 2] * e_v + K[i, 3] * z[pi_ + 2] + K[i, 4] * z[pi_ + 3])
+            ff[i] = 0.0
+            fb[i] = t
+            sv[i] = 0.0
+        elif kind == 1:  # sliding mode (3.30)
+            t_hat, t_tilde, s = _sliding_axis(i, z, tab, p, axle, smc, glob)
+            t = t_hat + t_tilde
+            ff[i] = t_hat
+            fb[i] = t_tilde
+            sv[i] = s
+        else:  # feedforward (3.51) / feedforward_off (3.59)
+            e_a = tab[i, 3] - z[pi_ + 2]
+            e_r = tab[i, 4] - z[pi_ + 3]
+            kv = K[i, 0] * z[8 + i] + K[i, 1] * e_p + K[i, 2] * e_v + K[i, 3] * e_a + K[i, 4] * e_r
+            t_hat = tab[i, 5] if kind == 2 else 0.0
+            t = t_hat + kv
+            ff[i] = t_hat
+            fb[i] = -kv
+            sv[i] = 0.0
+        cmd[i] = t
+        if t > tmax:
+            t = tmax
+        elif t < -tmax:
+            t = -tmax
+        u[i] = t
+
+
+@njit(cache=True)
+def _deriv(model, z, u, tab, p, axle, A, B, dz):
+    plant_rhs(model, z[:8], u, p, axle, A, B, dz[:8])
+    dz[8] = tab[0, 0] - z[0]
+    dz[9] = tab[1, 0] - z[4]
+
+
+@njit(cache=True)
+def _closed_loop(model, kind, z, tab, p, axle, A, B, K, smc, tmax, dz):
+    u = np.empty(2)
+    cmd = np.empty(2)
+    ff = np.empty(2)
+    fb = np.empty(2)
+    sv = np.empty(2)
+    control(kind, z, tab, p, axle, K, smc, tmax, u, cmd, ff, fb, sv)
+    _deriv(model, z, u, tab, p, axle, A, B, dz)
+
+
+@njit(cache=True)
+def _check(z, hw, edge):
+    for k in range(N_EXT):
+        if not math.isfinite(z[k]):
+            return 1
+    if abs(z[2]) > 0.5 * math.pi or abs(z[6]) > 0.5 * math.pi:
+        return 1
+    if abs(z[3]) > 1e3 or abs(z[7]) > 1e3 or abs(z[1]) > 1e3 or abs(z[5]) > 1e3:
+        return 1
+    if edge and (abs(z[0]) > hw or abs(z[4]) > hw):
+        return 2
+    return 0
+
+
+@njit(cache=True)
+def run_kernel(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, tab, z0, dt, nsteps, method):
+    """Integrate the closed loop with a fixed step; tab is the setpoint on the half-step grid.
+
+    Returns (Z, U, CMD, FF, FB, S, status_code, n_recorded).
+    """
+    Z = np.empty((nsteps + 1, N_EXT))
+    U = np.empty((nsteps + 1, 2))
+    CMD = np.empty((nsteps + 1, 2))
+    FF = np.empty((nsteps + 1, 2))
+    FB = np.empty((nsteps + 1, 2))
+    S = np.empty((nsteps + 1, 2))
+    z = z0.copy()
+    k1 = np.empty(N_EXT)
+    k2 = np.empty(N_EXT)
+    k3 = np.empty(N_EXT)
+    k4 = np.empty(N_EXT)
+    zt = np.empty(N_EXT)
+    u = np.empty(2)
+    status = 0
+    n = 0
+    for n in range(nsteps):
+        control(kind, z, tab[2 * n], p, axle, K, smc, tmax, u, CMD[n], FF[n], FB[n], S[n])
+        U[n, 0] = u[0]
+        U[n, 1] = u[1]
+        Z[n] = z
+        _deriv(model, z, u, tab[2 * n], p, axle, A, B, k1)
+        if method == 0:
+            for k in range(N_EXT):
+                z[k] += dt * k1[k]
+        elif method == 1:
+            for k in range(N_EXT):
+                zt[k] = z[k] + 0.5 * dt * k1[k]
+            _closed_loop(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k2)
+            for k in range(N_EXT):
+                z[k] += dt * k2[k]
+        else:
+            for k in range(N_EXT):
+                zt[k] = z[k] + 0.5 * dt * k1[k]
+            _closed_loop(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k2)
+            for k in range(N_EXT):
+                zt[k] = z[k] + 0.5 * dt * k2[k]
+            _closed_loop(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k3)
+            for k in range(N_EXT):
+                zt[k] = z[k] + dt * k3[k]
+            _closed_loop(model, kind, zt, tab[2 * n + 2], p, axle, A, B, K, smc, tmax, k4)
+            for k in range(N_EXT):
+                z[k] += dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
+        status = _check(z, hw, edge)
+        if status != 0:
+            n += 1
+            break
+    else:
+        n = nsteps
+    Z[n] = z
+    control(kind, z, tab[2 * n], p, axle, K, smc, tmax, u, CMD[n], FF[n], FB[n], S[n])
+    U[n, 0] = u[0]
+    U[n, 1] = u[1]
+    m = n + 1
+    return Z[:m], U[:m], CMD[:m], FF[:m], FB[:m], S[:m], status, m
+
+
+def _setpoint_state(tab: np.ndarray) -> np.ndarray:
+    """(M, 2, 6) setpoint components -> (M, 8) state-order setpoint vector."""
+    out = np.empty((tab.shape[0], 8))
+    for i in range(2):
+        out[:, 4 * i + 0] = tab[:, i, 0]
+        out[:, 4 * i + 1] = tab[:, i, 1]
+        out[:, 4 * i + 2] = tab[:, i, 3]
+        out[:, 4 * i + 3] = tab[:, i, 4]
+    return out
+
+
+def simulate(scn: Scenario) -> Trajectory:
+    """Run one closed-loop simulation with the compiled fixed-step kernel."""
+    t0 = time.perf_counter()
+    nsteps = int(round(scn.duration / scn.dt))
+    dt = scn.duration / nsteps
+    t_half = np.arange(2 * nsteps + 1) * (dt / 2)
+    tab = scn.setpoint.table(t_half)
+    z0 = np.zeros(N_EXT)
+    z0[:8] = scn.x0
+    Z, U, CMD, FF, FB, S, status, m = run_kernel(
+        scn.model_code, scn.axle_code, scn.params.vector(), scn.A, scn.B, scn.kind_code,
+        scn.gains.matrix(), scn.smc_vector(), scn.params.torque_max, scn.params.half_width,
+        scn.plate_edge, tab, z0, dt, nsteps, METHODS[scn.method])
+    t = np.arange(m) * dt
+    tab_full = tab[0:2 * m:2]
+    traj = Trajectory(
+        t=t, state=Z[:, :8].copy(), integral=Z[:, 8:].copy(), torque=U, torque_cmd=CMD,
+        torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab_full),
+        desired=scn.setpoint.desired_xy(t), sliding=S,
+        status=STATUS_NAMES[status], failure_time=float(t[-1]) if status else None,
+        meta=dict(scn.meta),
+    )
+    traj.meta["wall_time"] = time.perf_counter() - t0
+    return traj
+
+
+def simulate_reference(scn: Scenario, rtol: float = 1e-10, atol: float = 1e-12, method: str = "DOP853",
+                       t_eval: np.ndarray | None = None) -> Trajectory:
+    """The same closed loop through ``scipy.integrate.solve_ivp`` (slow; for verification).
+
+    The control law and plant are the same compiled functions; the setpoint is evaluated exactly
+    at every time the integrator asks for. Torque saturation and the sliding-mode boundary layer
+    make the right-hand side only piecewise smooth, so tight tolerances cost many steps.
+    """
+    from scipy.integrate import solve_ivp
+
+    kind, p, axle, K, smc, tmax = (scn.kind_code, scn.params.vector(), scn.axle_code,
+                                   scn.gains.matrix(), scn.smc_vector(), scn.params.torque_max)
+    model, A, B = scn.model_code, scn.A, scn.B
+
+    def fun(t, z):
+        tab = scn.setpoint.table(np.array([t]))[0]
+        dz = np.empty(N_EXT)
+        _closed_loop(model, kind, z, tab, p, axle, A, B, K, smc, tmax, dz)
+        return dz
+
+    if t_eval is None:
+        t_eval = np.arange(int(round(scn.duration / scn.dt)) + 1) * scn.dt
+        t_eval = t_eval[t_eval <= scn.duration]
+    z0 = np.zeros(N_EXT)
+    z0[:8] = scn.x0
+    t0 = time.perf_counter()
+    sol = solve_ivp(fun, (0.0, float(t_eval[-1])), z0, method=method, rtol=rtol, atol=atol, t_eval=t_eval)
+    Z = sol.y.T
+    t = sol.t
+    tab = scn.setpoint.table(t)
+    n = len(t)
+    U, CMD, FF, FB, S = (np.empty((n, 2)) for _ in range(5))
+    for j in range(n):
+        control(kind, Z[j], tab[j], p, axle, K, smc, tmax, U[j], CMD[j], FF[j], FB[j], S[j])
+    status = "stable" if sol.success else "solver_failed"
+    traj = Trajectory(t=t, state=Z[:, :8].copy(), integral=Z[:, 8:].copy(), torque=U, torque_cmd=CMD,
+                      torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab),
+                      desired=scn.setpoint.desired_xy(t), sliding=S, status=status,
+                      failure_time=None if sol.success else float(t[-1]), meta=dict(scn.meta))
+    traj.meta["wall_time"] = time.perf_counter() - t0
+    traj.meta["nfev"] = int(sol.nfev)
+    return traj

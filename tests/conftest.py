@@ -1,0 +1,86 @@
+"""Shared fixtures for the plant tests.
+
+The sympy derivations are ``lru_cache``d inside :mod:`ballplate_cli.derivation`; the lambdified
+reference functions built here are session-scoped so every test module reuses them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from ballplate_cli import codegen
+from ballplate_cli import derivation as d
+from ballplate_cli.params import PlantParameters
+
+AXLE_ORDERS = d.AXLE_ORDERS
+STATE_SYMS = sp.symbols(codegen.STATE_NAMES)
+U_SYMS = (d.T_beta, d.T_gamma)
+
+# Sampling ranges of the random-state tests: plate-frame positions within the plate (|x|, |y|
+# up to 0.25 m), angles up to 0.5 rad, rates up to a few rad/s (m/s), torques up to 1.33 N m.
+POS_MAX, VEL_MAX, ANG_MAX, RATE_MAX, TORQUE_MAX = 0.25, 1.0, 0.5, 3.0, 1.33
+
+
+def random_state(rng: np.random.Generator) -> np.ndarray:
+    lim = np.array([POS_MAX, VEL_MAX, ANG_MAX, RATE_MAX] * 2)
+    return rng.uniform(-lim, lim)
+
+
+def random_input(rng: np.random.Generator) -> np.ndarray:
+    return rng.uniform(-TORQUE_MAX, TORQUE_MAX, size=2)
+
+
+def plain(expr, q, qd):
+    """Dynamic symbols -> the plain state symbols named as codegen names them (rates first)."""
+    x, xd, b, bd, y, yd, c, cd = STATE_SYMS
+    rep = {qd[0]: xd, qd[1]: bd, qd[2]: yd, qd[3]: cd}
+    rep_q = {q[0]: x, q[1]: b, q[2]: y, q[3]: c}
+    return expr.subs(rep).subs(rep_q)
+
+
+class SymbolicCoupled:
+    """Numeric evaluation of a sympy M(q) qdd = F model by lambdify + numpy.linalg.solve."""
+
+    def __init__(self, M, F, q, qd):
+        M = plain(M, q, qd)
+        F = plain(F, q, qd)
+        left = (M.free_symbols | F.free_symbols) - set(STATE_SYMS) - set(U_SYMS) - set(d.PARAM_SYMBOLS)
+        assert not left, f"unexpected symbols left after substitution: {left}"
+        args = [STATE_SYMS, U_SYMS, d.PARAM_SYMBOLS]
+        self._M = sp.lambdify(args, M, modules="numpy", cse=True)
+        self._F = sp.lambdify(args, F, modules="numpy", cse=True)
+
+    def accelerations(self, s, u, pvec):
+        """[x_dd, beta_dd, y_dd, gamma_dd]."""
+        M = np.asarray(self._M(s, u, pvec), dtype=float)
+        F = np.asarray(self._F(s, u, pvec), dtype=float).reshape(4)
+        return np.linalg.solve(M, F)
+
+
+@pytest.fixture(scope="session")
+def params() -> PlantParameters:
+    return PlantParameters()
+
+
+@pytest.fixture(scope="session")
+def kane_models():
+    """{axle_order: CoupledModel} by Kane's method."""
+    return {o: d.derive_coupled_kane(o) for o in AXLE_ORDERS}
+
+
+@pytest.fixture(scope="session")
+def kane_numeric(kane_models):
+    """{axle_order: SymbolicCoupled} of the Kane model."""
+    return {o: SymbolicCoupled(m.M, m.F, m.q, m.qd) for o, m in kane_models.items()}
+
+
+@pytest.fixture(scope="session")
+def newton_euler_numeric(kane_models):
+    """{axle_order: SymbolicCoupled} of the independent Newton-Euler model."""
+    out = {}
+    for o, m in kane_models.items():
+        M, F = d.derive_coupled_newton_euler(o)
+        out[o] = SymbolicCoupled(M, F, m.q, m.qd)
+    return out

@@ -247,7 +247,8 @@ class Setpoint:
         # All components share a few complex frequencies: evaluate exp(s t) once per distinct s.
         comps = [self.axes[i][j] for i in range(2) for j in range(len(COMPONENTS))]
         s_all = np.concatenate([c.s for c in comps]) if comps else np.zeros(0, complex)
-        s_unique, inverse = np.unique(np.round(s_all, 12), return_inverse=True)
+        _, first, inverse = np.unique(np.round(s_all, 12), return_index=True, return_inverse=True)
+        s_unique = s_all[first]
         coef = np.zeros((s_unique.size, len(comps)), dtype=complex)
         k = 0
         for col, c in enumerate(comps):

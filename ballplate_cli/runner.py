@@ -1,0 +1,97 @@
+"""One run end to end: config dict -> scenario -> simulation -> trajectory -> metrics.
+
+:func:`trajectory_metrics` is the Chapter 4 measurement: the steady state is the last
+``n_periods - discard_periods`` setpoint periods (four simulated, the first two discarded), the
+response is resampled at ``sample_rate`` (30 Hz) by cubic Hermite interpolation of the stored
+positions and velocities, and compared with the reference (the un-smoothed desired curve, by
+default, or the smoothed setpoint) evaluated exactly at the same instants. For step and
+regulation setpoints, which have no period, the window is the last half of the run.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from . import metrics as M
+from .scenario import Scenario, scenario_from_config
+from .simulation import simulate
+from .trajectory import Trajectory
+
+METRIC_KEYS = ("status", "failure_time", "lsed_normalized", "lsed", "max_error", "peak_torque",
+               "saturated_fraction", "n_samples", "wall_time")
+
+
+def steady_state_window(scn: Scenario, discard_periods: float) -> tuple[float, float, float]:
+    """(period, start, end) of the steady-state window [s]."""
+    if scn.period is not None:
+        T = scn.period
+        n_periods = scn.duration / T
+    else:
+        T = scn.duration / 4.0
+        n_periods = 4.0
+        discard_periods = 2.0
+    return T, discard_periods * T, n_periods * T
+
+
+def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.0,
+                       discard_periods: float = 2, reference: str = "desired") -> dict:
+    """Steady-state tracking metrics of one run (see module docstring).
+
+    Returns a dict with ``status``, ``failure_time`` [s], ``lsed_normalized`` (2.4) [m],
+    ``lsed`` (1.25) [m], ``max_error`` [m] (all NaN unless the run is stable), and over the whole
+    run ``peak_torque`` [N m] and ``saturated_fraction``.
+    """
+    T, start, end = steady_state_window(scn, discard_periods)
+    out = {
+        "status": traj.status,
+        "failure_time": traj.failure_time,
+        "peak_torque": M.peak_torque(traj.torque),
+        "saturated_fraction": M.saturated_fraction(traj.torque, scn.params.torque_max),
+    }
+    if traj.status == "stable":
+        ts = M.steady_state_times(T, n_periods=end / T, discard_periods=start / T, sample_rate=sample_rate)
+        ts = ts[ts <= traj.t[-1] + 1e-12]
+        ts = np.minimum(ts, traj.t[-1])
+        resp = M.hermite_resample(traj.t, traj.state[:, [0, 4]], traj.state[:, [1, 5]], ts)
+        if reference == "desired":
+            ref = scn.setpoint.desired_xy(ts)
+        elif reference == "smoothed":
+            ref = scn.setpoint.table(ts)[:, :, 0]
+        else:
+            raise ValueError(f"unknown metrics reference {reference!r}; allowed: desired, smoothed")
+        out.update(lsed_normalized=M.lsed_normalized(resp, ref), lsed=M.lsed(resp, ref),
+                   max_error=M.max_error(resp, ref), n_samples=int(ts.size))
+    else:
+        out.update(lsed_normalized=math.nan, lsed=math.nan, max_error=math.nan, n_samples=0)
+    return out
+
+
+def run_scenario(scn: Scenario, sample_rate: float = 30.0, discard_periods: float = 2,
+                 reference: str = "desired") -> tuple[Trajectory, dict]:
+    t0 = time.perf_counter()
+    traj = simulate(scn)
+    metrics = trajectory_metrics(traj, scn, sample_rate, discard_periods, reference)
+    metrics["wall_time"] = time.perf_counter() - t0
+    return traj, metrics
+
+
+def run_config(cfg_dict: dict) -> dict:
+    """Sweep worker: validate a config dict, simulate, return the flat metrics dict.
+
+    Module-level and picklable, so joblib and Dask workers can import it.
+    """
+    from .config import config_from_dict
+
+    cfg = config_from_dict(cfg_dict, source="<sweep>")
+    scn = scenario_from_config(cfg)
+    _, metrics = run_scenario(scn, cfg.metrics.sample_rate, cfg.metrics.discard_periods, cfg.metrics.reference)
+    return {k: _plain(metrics.get(k)) for k in METRIC_KEYS}
+
+
+def _plain(v):
+    if isinstance(v, np.generic):
+        return v.item()
+    return v

@@ -66,6 +66,7 @@ class Trajectory:
         os.close(fd)
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, meta_json=np.array(json.dumps(meta, default=_json_default)), **arrays)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
         return path
 

@@ -13,7 +13,6 @@ import time
 from pathlib import Path
 
 import sympy as sp
-from sympy.physics import mechanics as me
 
 from . import derivation as d
 
@@ -26,12 +25,10 @@ PARAM_NAMES = ("r_b", "m_b", "z_b", "z_p", "m_p", "I_p", "I_pzz", "g")
 
 def _plain(model: d.CoupledModel):
     """Substitute plain symbols for the dynamic symbols, return (mapping, plain symbols)."""
-    t = me.dynamicsymbols._t
     x, xd, b, bd, y, yd, c, cd = sp.symbols(STATE_NAMES)
     q, qd = model.q, model.qd
     rep = {qd[0]: xd, qd[1]: bd, qd[2]: yd, qd[3]: cd}
     rep_q = {q[0]: x, q[1]: b, q[2]: y, q[3]: c}
-    del t
     return rep, rep_q
 
 
@@ -68,7 +65,6 @@ def generate_source() -> str:
         "from math import sin, cos, sqrt  # noqa: F401",
         "",
     ]
-    T_b, T_c = d.T_beta, d.T_gamma
     for order in d.AXLE_ORDERS:
         model = d.derive_coupled_kane(order)
         rep, rep_q = _plain(model)
@@ -91,8 +87,6 @@ def generate_source() -> str:
         outs = [(f"A[{i}, {j}]", A[i, j]) for i in range(8) for j in range(8) if A[i, j] != 0]
         outs += [(f"B[{i}, {j}]", B[i, j]) for i in range(8) for j in range(2) if B[i, j] != 0]
         parts.append(_emit(f"linear_AB_{order}", "p, A, B", PARAM_HEADER, outs))
-        del T_b, T_c
-        T_b, T_c = d.T_beta, d.T_gamma
     for axis in (1, 2):
         (p_, pd, a, ad, lam), yo, yod, P, h = d.sliding_output_terms(axis)
         header = ["p_ = pos", "p_dot = pos_dot", "a = ang", "a_dot = ang_dot"] + PARAM_HEADER

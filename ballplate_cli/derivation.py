@@ -186,7 +186,7 @@ def derive_coupled_newton_euler(axle_order: str = "beta_outer") -> tuple[sp.Matr
     """
     fr = _frames(axle_order)
     t = me.dynamicsymbols._t
-    q, qd = fr["q"], fr["qd"]
+    qd = fr["qd"]
     qdd = [sp.diff(v, t) for v in qd]
     N, P, O, G, Pcg = fr["N"], fr["P"], fr["O"], fr["G"], fr["Pcg"]
     Ib = sp.Rational(2, 5) * m_b * r_b**2

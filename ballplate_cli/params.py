@@ -68,6 +68,8 @@ class PlantParameters:
             v = getattr(self, f.name)
             if v is None:
                 continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"plant parameter {f.name} must be a number, got {v!r}")
             if not np.isfinite(v) or v <= 0:
                 raise ValueError(f"plant parameter {f.name} must be a positive finite number, got {v!r}")
 

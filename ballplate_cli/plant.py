@@ -174,12 +174,18 @@ def coupled_energy(s, p, axle):
 # Python-level API
 # ------------------------------------------------------------------------------------------
 
+def _check_axle(axle_order: str) -> None:
+    if axle_order not in AXLE_CODES:
+        raise ValueError(f"axle_order must be one of {', '.join(AXLE_CODES)}, got {axle_order!r}")
+
+
 def linear_matrices(params: PlantParameters | None = None, axle_order: str = "beta_outer"):
     """A (8x8) and B (8x2) of (1.20): the exact Jacobian of the coupled model at the origin.
 
     Computed by generated code from the symbolic Jacobian (:func:`derivation.linearize_coupled`),
     evaluated at ``params``.
     """
+    _check_axle(axle_order)
     params = params or PlantParameters()
     A = np.zeros((8, 8))
     B = np.zeros((8, 2))
@@ -207,5 +213,6 @@ def rhs(model: str, state, u, params: PlantParameters | None = None, axle_order:
 
 
 def energy(state, params: PlantParameters | None = None, axle_order: str = "beta_outer") -> float:
+    _check_axle(axle_order)
     params = params or PlantParameters()
     return float(coupled_energy(np.asarray(state, dtype=np.float64), params.vector(), AXLE_CODES[axle_order]))

@@ -13,7 +13,14 @@ import numpy as np
 from .controllers import CONTROLLER_KINDS, DEFAULT_TAU, KIND_CODES, Gains, design_gains
 from .params import PlantParameters
 from .plant import AXLE_CODES, MODEL_CODES, PLANT_MODELS, axis_matrices, linear_matrices
-from .setpoints import AxisFilters, Setpoint, build_setpoint, regulation_setpoint, rose_curve, step_setpoint
+from .setpoints import (
+    AxisFilters,
+    Setpoint,
+    build_setpoint,
+    regulation_setpoint,
+    rose_curve,
+    step_setpoint,
+)
 
 DEFAULT_X0 = (0.075, 0.0, 0.0, 0.0, 0.075, 0.0, 0.0, 0.0)
 

@@ -21,7 +21,14 @@ import time
 import numpy as np
 from numba import njit
 
-from .plant import ball_global, decoupled_axis1, decoupled_axis2, plant_rhs, sliding_terms_axis1, sliding_terms_axis2
+from .plant import (
+    ball_global,
+    decoupled_axis1,
+    decoupled_axis2,
+    plant_rhs,
+    sliding_terms_axis1,
+    sliding_terms_axis2,
+)
 from .scenario import Scenario
 from .trajectory import Trajectory
 

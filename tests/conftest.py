@@ -84,3 +84,9 @@ def newton_euler_numeric(kane_models):
         M, F = d.derive_coupled_newton_euler(o)
         out[o] = SymbolicCoupled(M, F, m.q, m.qd)
     return out
+
+
+@pytest.fixture(scope="session")
+def linear_coupled_sym():
+    """{axle_order: (A, B)} symbolic Jacobians of the coupled model (not cached by the library)."""
+    return {o: d.linearize_coupled(o) for o in AXLE_ORDERS}

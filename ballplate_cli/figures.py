@@ -83,6 +83,7 @@ def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
     try:
         with os.fdopen(fd, "wb") as fh:
             fig.savefig(fh, format="png", dpi=_DPI)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; results are meant to be world-readable
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -163,6 +164,23 @@ def _controller_text(meta: dict) -> str:
     return controller_label(str(c))
 
 
+def _controller_kind(meta: dict) -> str:
+    c = meta.get("controller", "")
+    return str(c.get("kind", "") if isinstance(c, dict) else c)
+
+
+def _robust_ylim(ax, values: np.ndarray) -> None:
+    """Keep a short spike (e.g. at the failure instant) from flattening the rest of a panel."""
+    v = np.abs(values[np.isfinite(values)])
+    if v.size < 10:
+        return
+    q = float(np.percentile(v, 99.0))
+    if q > 0 and v.max() > 4.0 * q:
+        ax.set_ylim(-1.3 * q, 1.3 * q)
+        ax.text(0.01, 0.03, f"clipped: peak |value| {v.max():.3g}", transform=ax.transAxes,
+                fontsize=7, color="0.3", ha="left", va="bottom")
+
+
 def _plant_text(meta: dict) -> str:
     p = meta.get("plant", "?")
     if isinstance(p, dict):
@@ -188,9 +206,10 @@ def _mark_failure(ax, traj: Any, note: bool = False) -> None:
     ax.axvline(float(ft), color=_UNSTABLE_COLOR, lw=1.2, ls=":", zorder=5)
     if note:
         ax.text(
-            float(ft), 0.97, f" {status} at {float(ft):.3g} s", color=_UNSTABLE_COLOR,
+            float(ft), 0.03, f" {status} at {float(ft):.3g} s", color=_UNSTABLE_COLOR,
             transform=blended_transform_factory(ax.transData, ax.transAxes),
-            ha="left", va="top", fontsize=8,
+            ha="left", va="bottom", fontsize=8,
+            bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 1.0},
         )
 
 
@@ -216,6 +235,11 @@ def time_series_figure(traj: Any) -> Figure:
     tfb = np.asarray(traj.torque_fb, dtype=float)
     meta = _meta(traj)
     tmax = meta.get("torque_max")
+
+    if _controller_kind(meta) == "sliding_mode":
+        ff_name, fb_name = "nullifying", "switching"
+    else:
+        ff_name, fb_name = "feed-forward", "feedback"
 
     fig = _new_figure((12.0, 11.0))
     axes = fig.subplots(5, 2, sharex=True, squeeze=False)
@@ -247,9 +271,10 @@ def time_series_figure(traj: Any) -> Figure:
         ax.set_ylabel(f"$T_{{{ts}}}$ [N m]")
 
         ax = axes[3, col]
-        ax.plot(t, tff[:, it], color="tab:red", lw=1.0, ls="--", label=rf"$\hat T_{{{ts}}}$ (feed-forward)")
-        ax.plot(t, tfb[:, it], color="tab:green", lw=1.1, label=rf"$\tilde T_{{{ts}}}$ (feedback)")
-        ax.set_ylabel(rf"$\hat T, \tilde T$ [N m]")
+        ax.plot(t, tff[:, it], color="tab:red", lw=1.0, ls="--", label=rf"$\hat T_{{{ts}}}$ ({ff_name})")
+        ax.plot(t, tfb[:, it], color="tab:green", lw=1.1, label=rf"$\tilde T_{{{ts}}}$ ({fb_name})")
+        ax.set_ylabel(r"$\hat T, \tilde T$ [N m]")
+        _robust_ylim(ax, np.concatenate([tff[:, it], tfb[:, it]]))
 
         ax = axes[4, col]
         ax.plot(t, sp[:, ip] - st[:, ip], color="tab:blue", lw=1.2, label=f"$e_{pn} = {pn}_s - {pn}$")
@@ -277,7 +302,7 @@ def ball_path_figure(traj: Any) -> Figure:
     ax = fig.add_subplot(1, 1, 1)
     ax.plot([-hw, hw, hw, -hw, -hw], [-hw, -hw, hw, hw, -hw], color="0.3", lw=1.5, label="plate edge")
     if des.ndim == 2 and des.shape[1] >= 2:
-        ax.plot(des[:, 0], des[:, 1], color="tab:red", lw=1.0, ls="--", label="desired path")
+        ax.plot(des[:, 0], des[:, 1], color="tab:red", lw=1.0, ls="--", label="desired path", zorder=3)
     ax.plot(st[:, 0], st[:, 4], color="tab:blue", lw=1.1, label="ball path (response)")
     ax.plot(st[0, 0], st[0, 4], "o", ms=8, mfc="none", mec="k", mew=1.5, label="start")
     status = getattr(traj, "status", "stable")
@@ -397,7 +422,10 @@ def lsed_study_figure(df: pd.DataFrame, curve_label: str, *, figure_label: str |
     ax.grid(True, which="major", alpha=0.4)
     ax.grid(True, which="minor", alpha=0.15)
     if kinds:
-        ax.legend(loc="lower left", fontsize=8, framealpha=0.85)
+        handles, labels = ax.get_legend_handles_labels()
+        order = sorted(range(len(labels)), key=lambda j: labels[j] == "unstable")
+        ax.legend([handles[j] for j in order], [labels[j] for j in order], loc="lower left",
+                  fontsize=8, framealpha=0.85)
     else:
         ax.text(0.5, 0.5, "no runs", transform=ax.transAxes, ha="center", va="center")
     return fig

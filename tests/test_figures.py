@@ -1,0 +1,205 @@
+"""Figures: single-run panels, LSED study figure, rose setpoint panel, atomic PNG saving."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import matplotlib
+import numpy as np
+import pandas as pd
+import pytest
+
+from ballplate_cli import figures as F
+
+
+def fake_traj(status="stable", failure_time=None, kind="feedforward", n=2, d=1, T=6.0, N=1200):
+    """A stand-in Trajectory: a rose with a lagging response, made-up torques."""
+    t = np.linspace(0.0, 4 * T, N)
+    k = n / d
+    w = F._rose_closing_angle(n, d) / T
+    r = 0.15
+    xd = r / 2 * (np.cos((k + 1) * w * t) + np.cos((k - 1) * w * t))
+    yd = r / 2 * (np.sin((k + 1) * w * t) - np.sin((k - 1) * w * t))
+    sm = 1 - np.exp(-t)
+    xs, ys = xd * sm + 0.075 * (1 - sm), yd * sm + 0.075 * (1 - sm)
+    state = np.zeros((N, 8))
+    state[:, 0] = np.roll(xs, 5) * 1.05
+    state[:, 4] = np.roll(ys, 5) * 1.05
+    state[:, 2] = 0.05 * np.sin(2 * w * t)
+    state[:, 6] = 0.05 * np.cos(2 * w * t)
+    sp = np.zeros((N, 8))
+    sp[:, 0], sp[:, 4] = xs, ys
+    sp[:, 2] = 0.045 * np.sin(2 * w * t)
+    sp[:, 6] = 0.045 * np.cos(2 * w * t)
+    tff = np.column_stack([0.8 * np.sin(3 * w * t), 0.8 * np.cos(3 * w * t)])
+    tfb = 0.05 * np.column_stack([np.sin(9 * t), np.cos(9 * t)])
+    torque = np.clip(tff - tfb, -1.33, 1.33)
+    sliding = 5e-4 * np.column_stack([np.sin(20 * t), np.cos(20 * t)])
+    meta = {"controller": kind, "plant": "coupled", "name": "fake",
+            "setpoint": {"kind": "rose", "n": n, "d": d, "r": r, "period": T},
+            "torque_max": 1.33, "half_width": 0.25, "smoothing": "componentwise",
+            "measurement": "global" if kind == "sliding_mode" else None,
+            "bl_size": 0.001 if kind == "sliding_mode" else None}
+    return SimpleNamespace(t=t, state=state, torque=torque, torque_ff=tff, torque_fb=tfb,
+                           setpoint=sp, desired=np.column_stack([xd, yd]), sliding=sliding,
+                           status=status, failure_time=failure_time, meta=meta)
+
+
+def lsed_df():
+    rows = []
+    for kind, edge, c in [("integral", 5.5, 2e-2), ("sliding_mode", 5.25, 1e-2),
+                          ("feedforward", 3.75, 5e-4)]:
+        for T in np.arange(3.0, 10.01, 0.25):
+            ok = T >= edge
+            lsed = c * (10 / T) ** 2 if ok else (0.5 if (kind == "integral" and T == 5.25) else np.nan)
+            rows.append({"controller.kind": kind, "setpoint.n": 2, "setpoint.d": 1,
+                         "setpoint.period": T, "status": "stable" if ok else "off_plate",
+                         "lsed_normalized": lsed})
+    return pd.DataFrame(rows)
+
+
+def test_agg_backend():
+    assert matplotlib.get_backend().lower() == "agg"
+
+
+def test_rose_closing_angle():
+    assert F._rose_closing_angle(2, 1) == pytest.approx(2 * math.pi)
+    assert F._rose_closing_angle(1, 2) == pytest.approx(4 * math.pi)
+    assert F._rose_closing_angle(3, 1) == pytest.approx(math.pi)
+    assert F._rose_closing_angle(1, 1) == pytest.approx(math.pi)
+    assert F._rose_closing_angle(1, 3) == pytest.approx(3 * math.pi)
+    assert F._rose_closing_angle(2, 3) == pytest.approx(6 * math.pi)
+    assert F._rose_closing_angle(3, 5) == pytest.approx(5 * math.pi)
+    assert F._rose_closing_angle(4, 2) == pytest.approx(2 * math.pi)  # reduced to 2/1
+    with pytest.raises(ValueError):
+        F._rose_closing_angle(0, 1)
+
+
+@pytest.mark.parametrize("n, d", [(2, 1), (1, 2), (3, 1), (1, 1), (1, 3), (2, 3), (3, 5)])
+def test_rose_points_close_and_stay_within_r(n, d):
+    x, y = F.rose_points(n, d, 0.15)
+    assert x[0] == pytest.approx(0.15) and y[0] == pytest.approx(0.0, abs=1e-12)
+    assert x[-1] == pytest.approx(x[0], abs=1e-9) and y[-1] == pytest.approx(y[0], abs=1e-9)
+    assert np.hypot(x, y).max() <= 0.15 + 1e-12
+
+
+def test_rose_circle_is_a_circle():
+    x, y = F.rose_points(1, 1, 0.15)
+    # r cos(theta) in polar form: circle of diameter r centred at (r/2, 0)
+    assert np.allclose(np.hypot(x - 0.075, y), 0.075)
+
+
+def test_time_series_figure(tmp_path):
+    fig = F.time_series_figure(fake_traj())
+    axes = fig.axes
+    assert len(axes) == 10
+    labels = [a.get_ylabel() for a in axes]
+    assert any("[m]" in lab for lab in labels) and any("[rad]" in lab for lab in labels)
+    assert any("[N m]" in lab for lab in labels)
+    torque_ax = axes[4]  # row 3, x column
+    ys = sorted(line.get_ydata()[0] for line in torque_ax.get_lines() if line.get_linestyle() == "--")
+    assert ys == pytest.approx([-1.33, 1.33])
+    assert "FSFB with feed forward" in fig._suptitle.get_text()
+    assert "status: stable" in fig._suptitle.get_text()
+    p = F.save_figure(fig, tmp_path / "ts.png")
+    assert p.stat().st_size > 20_000
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_time_series_marks_failure(tmp_path):
+    fig = F.time_series_figure(fake_traj(status="diverged", failure_time=10.0))
+    ax = fig.axes[0]
+    assert any(np.allclose(line.get_xdata(), 10.0) for line in ax.get_lines())
+    assert any("diverged" in t.get_text() for t in ax.texts)
+    assert "diverged" in fig._suptitle.get_text()
+    assert F.save_figure(fig, tmp_path / "ts_fail.png").stat().st_size > 20_000
+
+
+def test_ball_path_figure(tmp_path):
+    fig = F.ball_path_figure(fake_traj())
+    ax = fig.axes[0]
+    assert ax.get_aspect() == 1.0
+    labels = [line.get_label() for line in ax.get_lines()]
+    assert {"plate edge", "desired path", "ball path (response)", "start"} <= set(labels)
+    edge = next(line for line in ax.get_lines() if line.get_label() == "plate edge")
+    assert np.abs(edge.get_xdata()).max() == pytest.approx(0.25)
+    assert ax.get_xlabel() == "x [m]" and ax.get_ylabel() == "y [m]"
+    assert F.save_figure(fig, tmp_path / "path.png").stat().st_size > 15_000
+
+
+def test_sliding_figure(tmp_path):
+    fig = F.sliding_figure(fake_traj(kind="sliding_mode"))
+    assert len(fig.axes) == 2
+    ys = sorted(line.get_ydata()[0] for line in fig.axes[0].get_lines() if line.get_linestyle() == "--")
+    assert ys == pytest.approx([-0.001, 0.001])
+    assert F.save_figure(fig, tmp_path / "s.png").stat().st_size > 10_000
+
+
+def test_lsed_study_figure(tmp_path):
+    fig = F.lsed_study_figure(lsed_df(), "Quadrifolium rose curve, n = 2, d = 1",
+                              figure_label="Fig 4.1")
+    ax = fig.axes[0]
+    assert ax.get_yscale() == "log"
+    assert "Quadrifolium" in ax.get_title() and "Fig 4.1" in ax.get_title()
+    assert "[m]" in ax.get_ylabel() and "[s]" in ax.get_xlabel()
+    lines = ax.get_lines()
+    unstable = [ln for ln in lines if ln.get_marker() == "x"]
+    assert unstable and all(ln.get_color() == "red" for ln in unstable)
+    n_unstable = sum(len(ln.get_xdata()) for ln in unstable)
+    assert n_unstable == 10 + 9 + 3  # every run whose status is not stable
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert legend.count("unstable") == 1
+    assert {"FSFB with integral action", "SISO sliding mode", "FSFB with feed forward"} <= set(legend)
+    # the finite unstable LSED (integral at 5.25 s) sits at its value
+    pts = [(x, y) for ln in unstable for x, y in zip(ln.get_xdata(), ln.get_ydata())]
+    assert (5.25, 0.5) in pts
+    # stable runs are connected, the line breaks (NaN) at unstable periods
+    ff = next(ln for ln in lines if ln.get_label() == "FSFB with feed forward")
+    assert ff.get_linestyle() == "-" and np.isnan(ff.get_ydata()[0])
+    assert np.isfinite(ff.get_ydata()[3])
+    assert F.save_figure(fig, tmp_path / "lsed.png").stat().st_size > 20_000
+
+
+def test_lsed_study_figure_filters_and_empty(tmp_path):
+    df = lsed_df()
+    other = df.assign(**{"setpoint.n": 3})
+    fig = F.lsed_study_figure(pd.concat([df, other]), "x", n=3, d=1)
+    assert sum(len(ln.get_xdata()) for ln in fig.axes[0].get_lines() if ln.get_marker() == "x") == 22
+    fig = F.lsed_study_figure(df.iloc[0:0], "nothing")
+    assert fig.axes[0].get_yscale() == "log"
+    assert F.save_figure(fig, tmp_path / "empty.png").stat().st_size > 1_000
+
+
+def test_setpoint_curve_figure(tmp_path):
+    fig = F.setpoint_curve_figure(2, 3, 0.15)
+    ax = fig.axes[0]
+    assert ax.get_aspect() == 1.0
+    assert "n = 2" in ax.get_title() and "d = 3" in ax.get_title() and "6" in ax.get_title()
+    path = next(ln for ln in ax.get_lines() if ln.get_label() == "desired path")
+    assert np.hypot(path.get_xdata(), path.get_ydata()).max() == pytest.approx(0.15, rel=1e-3)
+    assert F.save_figure(fig, tmp_path / "sp.png").stat().st_size > 10_000
+
+
+def test_save_figure_overwrites_atomically(tmp_path):
+    target = tmp_path / "sub" / "f.png"
+    F.save_figure(F.setpoint_curve_figure(1, 1, 0.15), target)
+    first = target.read_bytes()
+    F.save_figure(F.setpoint_curve_figure(3, 1, 0.15), target)
+    assert target.read_bytes() != first and target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in target.parent.iterdir()) == ["f.png"]
+
+
+def test_saved_png_is_world_readable(tmp_path):
+    p = F.save_figure(F.setpoint_curve_figure(1, 2, 0.15), tmp_path / "r.png")
+    assert p.stat().st_mode & 0o444 == 0o444
+
+
+def test_time_series_spike_does_not_flatten_torque_panel():
+    tr = fake_traj(kind="sliding_mode", status="off_plate", failure_time=20.0)
+    tr.torque_ff[-1, 0] = 2000.0
+    fig = F.time_series_figure(tr)
+    ax = fig.axes[6]  # row 4 (T-hat, T-tilde), x column
+    assert ax.get_ylim()[1] < 10.0
+    assert any("clipped" in t.get_text() for t in ax.texts)
+    assert any("nullifying" in t.get_text() for t in ax.get_legend().get_texts())

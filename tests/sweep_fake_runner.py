@@ -1,0 +1,63 @@
+"""Fake ``run_fn`` for the sweep tests: deterministic, picklable by reference, controllable.
+
+Behaviour is driven by the config and, for things that must not change the run id, by
+environment variables:
+
+``SWEEP_FAKE_SLEEP``
+    Seconds to sleep per run (default 0).
+``SWEEP_FAKE_CALLS``
+    If set, a file to which the run id of every call is appended (one line per call), to count
+    which runs were executed. The config field ``fake.calls`` does the same and takes
+    precedence; use it with loky in-process tests, whose reused worker processes do not see
+    later changes of the parent's environment.
+
+Config fields used: ``setpoint.period`` (float), ``controller.kind`` (str), ``controller.gain``
+(float, optional), ``fake.fail_on`` (a period value whose run reports ``status="failed"``),
+``fake.raise_on`` (a period value whose run raises ``ValueError``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+from ballplate_cli.sweep import run_id
+
+KIND_OFFSET = {"integral": 0.0, "sliding_mode": 0.5}
+
+
+def expected_lsed(period: float, kind: str, gain: float = 1.0) -> float:
+    """The value ``fake_run`` reports as ``lsed_normalized``."""
+    return 0.001 * period * gain + KIND_OFFSET.get(kind, 1.0) * 0.01
+
+
+def fake_run(cfg: dict) -> dict:
+    """Deterministic stand-in for a simulation run."""
+    calls = cfg.get("fake", {}).get("calls") or os.environ.get("SWEEP_FAKE_CALLS")
+    if calls:
+        with open(calls, "a", encoding="utf-8") as fh:
+            fh.write(run_id(cfg) + "\n")
+    delay = float(os.environ.get("SWEEP_FAKE_SLEEP", "0") or 0)
+    if delay:
+        time.sleep(delay)
+    period = float(cfg["setpoint"]["period"])
+    kind = cfg.get("controller", {}).get("kind", "integral")
+    gain = float(cfg.get("controller", {}).get("gain", 1.0))
+    fake = cfg.get("fake", {})
+    if fake.get("raise_on") is not None and period == fake["raise_on"]:
+        raise ValueError(f"boom at period {period}")
+    failed = fake.get("fail_on") is not None and period == fake["fail_on"]
+    return {
+        "status": "failed" if failed else "ok",
+        "failure_time": 2.5 * period if failed else math.nan,
+        "lsed_normalized": expected_lsed(period, kind, gain),
+        "max_error": 2 * expected_lsed(period, kind, gain),
+        "peak_torque": min(1.33, 0.1 * period),
+        "wall_time": 0.0,
+    }
+
+
+def not_a_dict(cfg: dict):
+    """A broken ``run_fn`` that returns a list instead of a dict."""
+    return [cfg["setpoint"]["period"]]

@@ -524,7 +524,7 @@ class IntegratorConfig(_Section):
     """
 
     method: Method = "rk4"
-    dt: Annotated[float, Field(gt=0, le=0.05, strict=True, allow_inf_nan=False)] = 0.001
+    dt: Annotated[float, Field(gt=0, le=0.05, strict=True, allow_inf_nan=False)] = 0.002
 
 
 class MetricsConfig(_Section):

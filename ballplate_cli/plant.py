@@ -31,10 +31,8 @@ sliding_terms_axis2 = njit(cache=True)(gen.sliding_terms_axis2)
 
 
 @njit(cache=True)
-def solve4(M, F, out):
-    """Solve the 4x4 system M a = F by Gaussian elimination with partial pivoting (M is copied)."""
-    A = M.copy()
-    b = F.copy()
+def solve4_inplace(A, b, out):
+    """Solve the 4x4 system A a = b by Gaussian elimination with partial pivoting (A, b destroyed)."""
     n = 4
     for k in range(n):
         piv = k
@@ -64,16 +62,29 @@ def solve4(M, F, out):
 
 
 @njit(cache=True)
-def coupled_rhs(s, u, p, axle, out):
-    """Coupled nonlinear model (1.1): M(q) q_dd = F(q, q_dot, u), q = [x, beta, y, gamma]."""
-    M = np.empty((4, 4))
-    F = np.empty(4)
-    acc = np.empty(4)
+def solve4(M, F, out):
+    """Solve the 4x4 system M a = F (inputs left unchanged)."""
+    solve4_inplace(M.copy(), F.copy(), out)
+
+
+#: Scratch floats the ``*_ws`` functions need (coupled model: M 16, F 4, accelerations 4).
+WS_SIZE = 24
+
+
+@njit(cache=True)
+def coupled_rhs_ws(s, u, p, axle, out, ws):
+    """Coupled nonlinear model (1.1): M(q) q_dd = F(q, q_dot, u), q = [x, beta, y, gamma].
+
+    ``ws`` is a scratch array of at least ``WS_SIZE`` floats, so the inner loop allocates nothing.
+    """
+    M = ws[0:16].reshape((4, 4))
+    F = ws[16:20]
+    acc = ws[20:24]
     if axle == 0:
         _mf_beta(s, u, p, M, F)
     else:
         _mf_gamma(s, u, p, M, F)
-    solve4(M, F, acc)
+    solve4_inplace(M, F, acc)
     out[0] = s[1]
     out[1] = acc[0]
     out[2] = s[3]
@@ -82,6 +93,12 @@ def coupled_rhs(s, u, p, axle, out):
     out[5] = acc[2]
     out[6] = s[7]
     out[7] = acc[3]
+
+
+@njit(cache=True)
+def coupled_rhs(s, u, p, axle, out):
+    """Coupled nonlinear model (1.1) (allocating convenience form of :func:`coupled_rhs_ws`)."""
+    coupled_rhs_ws(s, u, p, axle, out, np.empty(WS_SIZE))
 
 
 @njit(cache=True)
@@ -117,9 +134,9 @@ def decoupled_axis2(y, yd, c, cd, T, p, out):
 
 
 @njit(cache=True)
-def decoupled_rhs(s, u, p, out):
+def decoupled_rhs_ws(s, u, p, out, ws):
     """Decoupled nonlinear model (1.5)-(1.6): two independent teeter-totters."""
-    a = np.empty(2)
+    a = ws[0:2]
     decoupled_axis1(s[0], s[1], s[2], s[3], u[0], p, a)
     out[0] = s[1]
     out[1] = a[0]
@@ -133,6 +150,12 @@ def decoupled_rhs(s, u, p, out):
 
 
 @njit(cache=True)
+def decoupled_rhs(s, u, p, out):
+    """Decoupled nonlinear model (allocating convenience form of :func:`decoupled_rhs_ws`)."""
+    decoupled_rhs_ws(s, u, p, out, np.empty(2))
+
+
+@njit(cache=True)
 def linear_rhs(s, u, A, B, out):
     """Linear model (1.19): ds/dt = A s + B u."""
     for i in range(8):
@@ -143,14 +166,20 @@ def linear_rhs(s, u, A, B, out):
 
 
 @njit(cache=True)
-def plant_rhs(model, s, u, p, axle, A, B, out):
-    """Dispatch on the model code (0 coupled, 1 decoupled, 2 linear)."""
+def plant_rhs_ws(model, s, u, p, axle, A, B, out, ws):
+    """Dispatch on the model code (0 coupled, 1 decoupled, 2 linear), with scratch ``ws``."""
     if model == 0:
-        coupled_rhs(s, u, p, axle, out)
+        coupled_rhs_ws(s, u, p, axle, out, ws)
     elif model == 1:
-        decoupled_rhs(s, u, p, out)
+        decoupled_rhs_ws(s, u, p, out, ws)
     else:
         linear_rhs(s, u, A, B, out)
+
+
+@njit(cache=True)
+def plant_rhs(model, s, u, p, axle, A, B, out):
+    """Dispatch on the model code (0 coupled, 1 decoupled, 2 linear)."""
+    plant_rhs_ws(model, s, u, p, axle, A, B, out, np.empty(WS_SIZE))
 
 
 @njit(cache=True)

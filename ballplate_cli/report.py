@@ -179,7 +179,7 @@ def config_facts(study: Study, df: pd.DataFrame | None = None) -> list[tuple[str
         rows.append(("sliding-mode boundary layer BL_size [m/s]",
                      *value("controller.sliding.bl_size", "0.001")))
     rows.append(("integrator", *value("integrator.method", "rk4")))
-    rows.append(("integrator step dt [s]", *value("integrator.dt", "0.001")))
+    rows.append(("integrator step dt [s]", *value("integrator.dt", "0.002")))
     x0 = _get(base, "initial_state")
     x0_src = "study file" if x0 is not None else "default"
     if x0 is None and any_res is not None:

@@ -73,7 +73,7 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                   n: int = 2, d: int = 1, r: float = 0.15, period: float = 6.0,
                   step_x: float = 0.0, step_y: float = 0.0, tau: float | None = None,
                   smoothing: str = "componentwise", x0=DEFAULT_X0, duration: float | None = None,
-                  dt: float = 1e-3, method: str = "rk4", params: PlantParameters | None = None,
+                  dt: float = 2e-3, method: str = "rk4", params: PlantParameters | None = None,
                   axle_order: str = "beta_outer", plate_edge: bool = True, Q=None, R=None, K1=None, K2=None,
                   lam: float = 2.0, k_bl: float = 100.0, bl_size: float = 0.001,
                   measurement: str = "global", meta: dict | None = None) -> Scenario:

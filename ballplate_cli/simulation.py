@@ -22,10 +22,11 @@ import numpy as np
 from numba import njit
 
 from .plant import (
+    WS_SIZE,
     ball_global,
     decoupled_axis1,
     decoupled_axis2,
-    plant_rhs,
+    plant_rhs_ws,
     sliding_terms_axis1,
     sliding_terms_axis2,
 )
@@ -38,7 +39,7 @@ N_EXT = 10  # 8 plant states + 2 error integrators
 
 
 @njit(cache=True)
-def _sliding_axis(i, z, tab, p, axle, smc, glob):
+def _sliding_axis(i, z, tab, p, axle, smc, glob, ws):
     """SISO sliding-mode law (3.20)-(3.32) for axis i; returns (T_hat, T_tilde, s)."""
     lam = smc[0]
     k_bl = smc[1]
@@ -46,7 +47,7 @@ def _sliding_axis(i, z, tab, p, axle, smc, glob):
     measure_global = smc[3] > 0.5
     pi_ = 4 * i
     pos, vel, ang, rate = z[pi_], z[pi_ + 1], z[pi_ + 2], z[pi_ + 3]
-    terms = np.empty(5)
+    terms = ws[0:5]
     if i == 0:
         sliding_terms_axis1(pos, vel, ang, rate, lam, p, terms)
     else:
@@ -59,8 +60,8 @@ def _sliding_axis(i, z, tab, p, axle, smc, glob):
         y_rate = terms[4]
     ys, ys_d, ys_dd = tab[i, 0], tab[i, 1], tab[i, 2]
     s = (ys_d - y_rate) + lam * (ys - y_out)
-    f = np.empty(2)
-    g1 = np.empty(2)
+    f = ws[5:7]
+    g1 = ws[7:9]
     if i == 0:
         decoupled_axis1(pos, vel, ang, rate, 0.0, p, f)
         decoupled_axis1(pos, vel, ang, rate, 1.0, p, g1)
@@ -82,9 +83,12 @@ def _sliding_axis(i, z, tab, p, axle, smc, glob):
 
 
 @njit(cache=True)
-def control(kind, z, tab, p, axle, K, smc, tmax, u, cmd, ff, fb, sv):
-    """Evaluate the control law at extended state z (10) with setpoint components tab (2, 6)."""
-    glob = np.empty(4)
+def control_ws(kind, z, tab, p, axle, K, smc, tmax, u, cmd, ff, fb, sv, ws):
+    """Evaluate the control law at extended state z (10) with setpoint components tab (2, 6).
+
+    ``ws`` is scratch space of ``CTRL_WS`` floats.
+    """
+    glob = ws[0:4]
     if kind == 1:
         ball_global(z, p, axle, glob)
     for i in range(2):
@@ -97,7 +101,7 @@ def control(kind, z, tab, p, axle, K, smc, tmax, u, cmd, ff, fb, sv):
             fb[i] = t
             sv[i] = 0.0
         elif kind == 1:  # sliding mode (3.30)
-            t_hat, t_tilde, s = _sliding_axis(i, z, tab, p, axle, smc, glob)
+            t_hat, t_tilde, s = _sliding_axis(i, z, tab, p, axle, smc, glob, ws[4:13])
             t = t_hat + t_tilde
             ff[i] = t_hat
             fb[i] = t_tilde
@@ -119,22 +123,36 @@ def control(kind, z, tab, p, axle, K, smc, tmax, u, cmd, ff, fb, sv):
         u[i] = t
 
 
+CTRL_WS = 13
+KERNEL_WS = WS_SIZE + CTRL_WS + 10
+
+
 @njit(cache=True)
-def _deriv(model, z, u, tab, p, axle, A, B, dz):
-    plant_rhs(model, z[:8], u, p, axle, A, B, dz[:8])
+def control(kind, z, tab, p, axle, K, smc, tmax, u, cmd, ff, fb, sv):
+    """Allocating convenience form of :func:`control_ws`."""
+    control_ws(kind, z, tab, p, axle, K, smc, tmax, u, cmd, ff, fb, sv, np.empty(CTRL_WS))
+
+
+@njit(cache=True)
+def _deriv(model, z, u, tab, p, axle, A, B, dz, ws):
+    plant_rhs_ws(model, z[:8], u, p, axle, A, B, dz[:8], ws)
     dz[8] = tab[0, 0] - z[0]
     dz[9] = tab[1, 0] - z[4]
 
 
 @njit(cache=True)
+def _closed_loop_ws(model, kind, z, tab, p, axle, A, B, K, smc, tmax, dz, ws):
+    """Closed-loop derivative dz/dt; ``ws`` is scratch of ``KERNEL_WS`` floats."""
+    buf = ws[WS_SIZE + CTRL_WS:WS_SIZE + CTRL_WS + 10]
+    u = buf[0:2]
+    control_ws(kind, z, tab, p, axle, K, smc, tmax, u, buf[2:4], buf[4:6], buf[6:8], buf[8:10],
+               ws[WS_SIZE:WS_SIZE + CTRL_WS])
+    _deriv(model, z, u, tab, p, axle, A, B, dz, ws)
+
+
+@njit(cache=True)
 def _closed_loop(model, kind, z, tab, p, axle, A, B, K, smc, tmax, dz):
-    u = np.empty(2)
-    cmd = np.empty(2)
-    ff = np.empty(2)
-    fb = np.empty(2)
-    sv = np.empty(2)
-    control(kind, z, tab, p, axle, K, smc, tmax, u, cmd, ff, fb, sv)
-    _deriv(model, z, u, tab, p, axle, A, B, dz)
+    _closed_loop_ws(model, kind, z, tab, p, axle, A, B, K, smc, tmax, dz, np.empty(KERNEL_WS))
 
 
 @njit(cache=True)
@@ -170,33 +188,35 @@ def run_kernel(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, tab, z0, dt, 
     k4 = np.empty(N_EXT)
     zt = np.empty(N_EXT)
     u = np.empty(2)
+    ws = np.empty(KERNEL_WS)
+    cws = ws[WS_SIZE:WS_SIZE + CTRL_WS]
     status = 0
     n = 0
     for n in range(nsteps):
-        control(kind, z, tab[2 * n], p, axle, K, smc, tmax, u, CMD[n], FF[n], FB[n], S[n])
+        control_ws(kind, z, tab[2 * n], p, axle, K, smc, tmax, u, CMD[n], FF[n], FB[n], S[n], cws)
         U[n, 0] = u[0]
         U[n, 1] = u[1]
         Z[n] = z
-        _deriv(model, z, u, tab[2 * n], p, axle, A, B, k1)
+        _deriv(model, z, u, tab[2 * n], p, axle, A, B, k1, ws)
         if method == 0:
             for k in range(N_EXT):
                 z[k] += dt * k1[k]
         elif method == 1:
             for k in range(N_EXT):
                 zt[k] = z[k] + 0.5 * dt * k1[k]
-            _closed_loop(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k2)
+            _closed_loop_ws(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k2, ws)
             for k in range(N_EXT):
                 z[k] += dt * k2[k]
         else:
             for k in range(N_EXT):
                 zt[k] = z[k] + 0.5 * dt * k1[k]
-            _closed_loop(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k2)
+            _closed_loop_ws(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k2, ws)
             for k in range(N_EXT):
                 zt[k] = z[k] + 0.5 * dt * k2[k]
-            _closed_loop(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k3)
+            _closed_loop_ws(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k3, ws)
             for k in range(N_EXT):
                 zt[k] = z[k] + dt * k3[k]
-            _closed_loop(model, kind, zt, tab[2 * n + 2], p, axle, A, B, K, smc, tmax, k4)
+            _closed_loop_ws(model, kind, zt, tab[2 * n + 2], p, axle, A, B, K, smc, tmax, k4, ws)
             for k in range(N_EXT):
                 z[k] += dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
         status = _check(z, hw, edge)

@@ -7,7 +7,7 @@ base:
   plant: {model: coupled}
   controller: {tau: null}
   setpoint: {kind: rose, r: 0.15}
-  integrator: {dt: 0.002}
+  integrator: {dt: 0.004}
 periods: "5,6"
 controllers: [integral, sliding_mode, feedforward]
 curves:

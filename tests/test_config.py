@@ -63,7 +63,7 @@ def test_defaults(tmp_path):
     assert (sp.kind, sp.n, sp.d, sp.r, sp.period, sp.x, sp.y) == ("rose", 2, 1, 0.15, 6.0, 0.0, 0.0)
     assert cfg.initial_state_vector() == [0.075, 0, 0, 0, 0.075, 0, 0, 0]
     assert cfg.duration is None and cfg.duration_value == 24.0
-    assert (cfg.integrator.method, cfg.integrator.dt) == ("rk4", 0.001)
+    assert (cfg.integrator.method, cfg.integrator.dt) == ("rk4", 0.002)
     m = cfg.metrics
     assert (m.sample_rate, m.discard_periods, m.reference) == (30.0, 2, "desired")
     assert cfg.discard_time == 12.0

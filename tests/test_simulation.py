@@ -66,7 +66,7 @@ def test_step_and_regulation_settle(kind, setpoint, target):
 @pytest.mark.parametrize("kind", ["feedforward", "integral", "sliding_mode"])
 def test_halving_the_step_changes_steady_state_lsed_by_less_than_half_a_percent(kind):
     m = []
-    for dt in (1e-3, 5e-4):
+    for dt in (2e-3, 1e-3):
         scn = make_scenario(kind=kind, period=6.0, dt=dt)
         _, met = run_scenario(scn)
         assert met["status"] == "stable"

@@ -302,7 +302,7 @@ def test_shipped_studies_load_and_validate(fname):
     assert st.r == 0.15
     if fname == "smoke.yaml":
         assert st.periods == [5.0, 6.0] and len(configs) == 6
-        assert configs[0]["integrator"]["dt"] == 0.002
+        assert configs[0]["integrator"]["dt"] == 0.004
     else:
         assert st.periods[0] == 3.0 and st.periods[-1] == 10.0 and len(st.periods) == 29
     for c in configs:
@@ -393,7 +393,7 @@ def test_write_study_outputs(tmp_path, df):
     assert "## Unstable runs" in text and "diverged" in text
     # configuration with defaults stated explicitly
     for needle in ["plant model", "coupled", "sliding-mode output measurement", "global",
-                   "integrator step dt", "0.001", "rk4", "setpoint smoothing", "componentwise",
+                   "integrator step dt", "0.002", "rk4", "setpoint smoothing", "componentwise",
                    "sliding_mode 2", "3 to 10 s in steps of 0.25 s (29 periods)"]:
         assert needle in text, needle
     claims = pd.read_csv(out / "claims.csv")

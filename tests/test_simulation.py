@@ -125,3 +125,22 @@ def test_trajectory_round_trip(tmp_path):
     np.testing.assert_array_equal(back.state, tr.state)
     np.testing.assert_array_equal(back.sliding, tr.sliding)
     assert back.status == tr.status and back.meta["controller"] == "sliding_mode"
+
+
+def test_what_consistent_smoothing_changes():
+    """Smoothing mode (b): same steady state, different transient (see README, Conventions)."""
+    res = {}
+    for mode in ("componentwise", "consistent"):
+        scn = make_scenario(kind="feedforward", period=6.0, smoothing=mode)
+        tr, met = run_scenario(scn)
+        assert met["status"] == "stable"
+        res[mode] = (tr, met)
+    a, b = res["componentwise"][1], res["consistent"][1]
+    # the steady state is the same curve: LSEDs within a few percent
+    assert abs(a["lsed_normalized"] / b["lsed_normalized"] - 1) < 0.05
+    # the transient differs: consistent mode's first-order smoothing of x_s makes the velocity
+    # setpoint jump at t = 0 ((x_d(0) - x0)/tau), so the feedback briefly saturates
+    tr_c = res["consistent"][0]
+    assert tr_c.setpoint[0, 1] == pytest.approx((0.15 - 0.075) / 1.0)
+    assert res["componentwise"][0].setpoint[0, 1] == 0.0
+    assert b["peak_torque"] == pytest.approx(1.33) and a["peak_torque"] < 1.0

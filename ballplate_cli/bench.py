@@ -71,6 +71,9 @@ LSED_AGREEMENT = 0.005
 #: The closed-loop run of items 2 and 3.
 RUN_KIND = "feedforward"
 RUN_PERIOD = 6.0
+#: Integrator step of items 2 and 3 [s], pinned (the brief's "rk4, dt = 1e-3"); the run at the
+#: package's current default step is reported as well (``run_s_default_dt``).
+RUN_DT = 1e-3
 
 
 # ------------------------------------------------------------------------------------------
@@ -253,7 +256,7 @@ def bench_run(reps: int) -> dict:
     from .runner import run_scenario, trajectory_metrics
     from .scenario import make_scenario
 
-    scn = make_scenario(kind=RUN_KIND, period=RUN_PERIOD)
+    scn = make_scenario(kind=RUN_KIND, period=RUN_PERIOD, dt=RUN_DT)
     run_scenario(scn)  # warm-up (loads or compiles the kernel)
     med, mn, _ = _timed(lambda: run_scenario(scn), reps)
     traj, m = run_scenario(scn)
@@ -277,7 +280,13 @@ def bench_run(reps: int) -> dict:
         t_kernel = max(t_sim - t_table, 0.0)
     t_metrics, _, _ = _timed(lambda: trajectory_metrics(traj, scn), reps)
     rhs_evals = 4 * nsteps  # rk4: four closed-loop evaluations per step
+    scn_def = make_scenario(kind=RUN_KIND, period=RUN_PERIOD)
+    run_scenario(scn_def)
+    t_def, _, _ = _timed(lambda: run_scenario(scn_def), reps)
     return {
+        "run_dt": scn.dt,
+        "run_s_default_dt": t_def,
+        "default_dt": scn_def.dt,
         "run_s": med,
         "run_s_min": mn,
         "run_lsed_normalized": m["lsed_normalized"],
@@ -704,9 +713,9 @@ def format_table(res: dict) -> str:
         add(f"{name:<52} {_fmt(value, spec):>14}  {unit:<10} {reps}")
 
     nc = res["rhs_calls_per_rep"]
-    for model in ("coupled", "decoupled", "linear"):
-        row(f"1. RHS {model}, compiled loop", res["rhs_us"][model], ".4f", "us/call",
-            f"{r['rhs']} x {nc} calls")
+    for k, model in enumerate(("coupled", "decoupled", "linear")):
+        row(f"{'1.' if k == 0 else '  '} RHS {model}, compiled loop", res["rhs_us"][model], ".4f",
+            "us/call", f"{r['rhs']} x {nc} calls")
     if "rhs_us_ws" in res:
         row("   RHS coupled, scratch-array form (coupled_rhs_ws)", res["rhs_us_ws"]["coupled"],
             ".4f", "us/call", f"{r['rhs']} x {nc} calls")
@@ -714,13 +723,16 @@ def format_table(res: dict) -> str:
     for model in ("coupled", "decoupled", "linear"):
         row(f"   RHS {model}, one call from Python", res["rhs_python_call_us"][model], ".3f",
             "us/call", f"{r['rhs']} x {res['rhs_python_calls_per_rep']} calls")
-    row("2. one closed-loop run (ff, coupled, T_r=6 s, 24 s)", res["run_s"], ".4f", "s", f"{r['run']}")
-    row("   - setpoint table (48001 half-steps)", bd["setpoint_table"], ".4f", "s", f"{r['run']}")
-    row("   - compiled kernel (24000 rk4 steps)", bd["kernel"], ".4f", "s", f"{r['run']}")
+    row(f"2. one closed-loop run (ff, coupled, T_r=6 s, dt={res.get('run_dt', 1e-3):g} s)", res["run_s"], ".4f", "s", f"{r['run']}")
+    row(f"   - setpoint table ({2 * res['run_steps'] + 1} half-steps)", bd["setpoint_table"], ".4f", "s", f"{r['run']}")
+    row(f"   - compiled kernel ({res['run_steps']} rk4 steps)", bd["kernel"], ".4f", "s", f"{r['run']}")
     row("   - trajectory assembly (desired curve etc.)", bd["trajectory_assembly"], ".4f", "s",
         f"{r['run']}")
     row("   - metrics", bd["metrics"], ".4f", "s", f"{r['run']}")
     row("   kernel per closed-loop evaluation", res["kernel_us_per_closed_loop_eval"], ".3f", "us")
+    if "run_s_default_dt" in res:
+        row(f"   same run at the package default dt={res['default_dt']:g} s", res["run_s_default_dt"],
+            ".4f", "s", f"{r['run']}")
     row("   run again, after the baseline", res["run_s_after_baseline"], ".4f", "s", f"{r['run']}")
     row(f"3. baseline solve_ivp RK45 rtol={b['rtol']:g} atol={b['atol']:g}", res["baseline_run_s"],
         ".3f", "s", f"{r['baseline']}")
@@ -728,7 +740,7 @@ def format_table(res: dict) -> str:
     row("   baseline cost per RHS evaluation", b["us_per_rhs_call"], ".1f", "us/call")
     row("   one-time: derive_coupled_kane (sympy)", b["derive_s"], ".2f", "s", "1")
     row("   one-time: subs + lambdify (excluded)", b["lambdify_s"], ".2f", "s", "1")
-    row("   LSED_norm ours (rk4, dt=1e-3)", b["ours_lsed_normalized"] * 1e3, ".6f", "mm")
+    row(f"   LSED_norm ours (rk4, dt={res.get('run_dt', 1e-3):g})", b["ours_lsed_normalized"] * 1e3, ".6f", "mm")
     row("   LSED_norm baseline", b["lsed_normalized"] * 1e3, ".6f", "mm")
     row("   relative difference (required <= 0.5 %)", b["lsed_rel_diff"] * 100, ".4f", "%")
     row("   speedup baseline / ours", res["speedup_vs_baseline"], ".1f", "x")
@@ -764,8 +776,10 @@ def format_table(res: dict) -> str:
             margin = ""
         elif v["target"].startswith(">="):
             margin = f"(value is {v['margin']:.2f} x the target)"
+        elif v["margin"] >= 0:
+            margin = f"({v['margin']:.1f} s to spare)"
         else:
-            margin = f"({v['margin']:+.1f} s to spare)"
+            margin = f"({-v['margin']:.1f} s over)"
         add(f"   {v['verdict']:<5} {v['what']:<58} {margin}")
     add("")
     add(f"total bench time {res['bench_wall_s']:.0f} s")

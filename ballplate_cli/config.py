@@ -202,7 +202,7 @@ ControllerKind = _choice(Literal["integral", "sliding_mode", "feedforward", "fee
 Smoothing = _choice(Literal["componentwise", "consistent", "none"])
 Measurement = _choice(Literal["global", "plate"])
 SetpointKind = _choice(Literal["rose", "step", "regulation"])
-Method = _choice(Literal["rk4", "rk2", "euler"])
+Method = _choice(Literal["rk4", "rk2", "euler", "dopri5"])
 Reference = _choice(Literal["desired", "smoothed"])
 
 #: A positive finite number (ints accepted, bools and strings rejected).
@@ -517,14 +517,21 @@ class IntegratorConfig(_Section):
 
     Parameters
     ----------
-    method : {'rk4', 'rk2', 'euler'}
-        Fixed-step scheme.
+    method : {'rk4', 'rk2', 'euler', 'dopri5'}
+        Fixed-step scheme, or ``dopri5``: adaptive Dormand-Prince 5(4) with error control.
     dt : float
-        Step size [s], 0 < dt <= 0.05.
+        Step size of the fixed-step schemes [s], 0 < dt <= 0.05.
+    rtol, atol : float
+        Relative and absolute error tolerances of ``dopri5``.
+    max_step : float
+        Largest step ``dopri5`` may take [s].
     """
 
-    method: Method = "rk4"
+    method: Method = "dopri5"
     dt: Annotated[float, Field(gt=0, le=0.05, strict=True, allow_inf_nan=False)] = 0.002
+    rtol: Annotated[float, Field(gt=0, lt=1, strict=True, allow_inf_nan=False)] = 1e-5
+    atol: Annotated[float, Field(gt=0, lt=1, strict=True, allow_inf_nan=False)] = 1e-8
+    max_step: Annotated[float, Field(gt=0, le=1, strict=True, allow_inf_nan=False)] = 0.05
 
 
 class MetricsConfig(_Section):
@@ -798,7 +805,9 @@ class SimulationConfig(_Section):
             },
             "initial_state": self.initial_state_vector(),
             "duration": float(self.duration_value),
-            "integrator": {"method": self.integrator.method, "dt": float(self.integrator.dt)},
+            "integrator": {"method": self.integrator.method, "dt": float(self.integrator.dt),
+                           "rtol": float(self.integrator.rtol), "atol": float(self.integrator.atol),
+                           "max_step": float(self.integrator.max_step)},
             "metrics": {
                 "sample_rate": float(self.metrics.sample_rate),
                 "discard_periods": int(self.metrics.discard_periods),

@@ -17,6 +17,7 @@ model; they are never typed in.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -104,11 +105,18 @@ def design_gains(kind: str, params: PlantParameters | None = None, Q=None, R=Non
         return Gains(np.asarray(K1, float), np.asarray(K2, float), "explicit")
     Qm = _as_Q(THESIS_Q_DIAG if Q is None else Q)
     Rv = THESIS_R if R is None else float(R)
+    Ka, Kb = _lqr_gains_cached("integral" if kind == "integral" else "feedforward",
+                               params or PlantParameters(), tuple(map(tuple, Qm)), Rv, axle_order)
+    return Gains(np.array(Ka), np.array(Kb), "lqr")
+
+
+@functools.lru_cache(maxsize=256)
+def _lqr_gains_cached(family: str, params: PlantParameters, Q: tuple, R: float, axle_order: str):
+    """LQR rows for both axes; cached because every run of a sweep redesigns the same gains."""
     A1, B1, A2, B2 = axis_matrices(params, axle_order)
-    aug = integral_augmented if kind == "integral" else feedforward_augmented
-    Ka = lqr(*aug(A1, B1), Qm, Rv)
-    Kb = lqr(*aug(A2, B2), Qm, Rv)
-    return Gains(Ka, Kb, "lqr")
+    aug = integral_augmented if family == "integral" else feedforward_augmented
+    Qm = np.array(Q)
+    return tuple(lqr(*aug(A1, B1), Qm, R)), tuple(lqr(*aug(A2, B2), Qm, R))
 
 
 def closed_loop_poles(kind: str, gains: Gains, params: PlantParameters | None = None,

@@ -178,8 +178,15 @@ def config_facts(study: Study, df: pd.DataFrame | None = None) -> list[tuple[str
                                                                "global")))
         rows.append(("sliding-mode boundary layer BL_size [m/s]",
                      *value("controller.sliding.bl_size", "0.001")))
-    rows.append(("integrator", *value("integrator.method", "rk4")))
-    rows.append(("integrator step dt [s]", *value("integrator.dt", "0.002")))
+    rows.append(("integrator", *value("integrator.method", "dopri5")))
+    method = _get(base, "integrator.method") or (_get(any_res, "integrator.method") if any_res else None)
+    if method == "dopri5":
+        rt, src = value("integrator.rtol", "1.000e-05")
+        at, _ = value("integrator.atol", "1.000e-08")
+        rows.append(("integrator tolerances rtol / atol", f"{rt} / {at}", src))
+        rows.append(("integrator largest step [s]", *value("integrator.max_step", "0.05")))
+    else:
+        rows.append(("integrator step dt [s]", *value("integrator.dt", "0.002")))
     x0 = _get(base, "initial_state")
     x0_src = "study file" if x0 is not None else "default"
     if x0 is None and any_res is not None:

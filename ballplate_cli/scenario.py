@@ -42,11 +42,14 @@ class Scenario:
     x0: np.ndarray
     duration: float
     dt: float
-    method: str = "rk4"
+    method: str = "dopri5"
     plate_edge: bool = True
     smc: dict = field(default_factory=lambda: {"lam": 2.0, "k_bl": 100.0, "bl_size": 0.001, "measurement": "global"})
     period: float | None = None
     meta: dict = field(default_factory=dict)
+    rtol: float = 1e-5
+    atol: float = 1e-8
+    max_step: float = 0.05
 
     def __post_init__(self):
         self.A, self.B = linear_matrices(self.params, self.axle_order)
@@ -73,10 +76,11 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                   n: int = 2, d: int = 1, r: float = 0.15, period: float = 6.0,
                   step_x: float = 0.0, step_y: float = 0.0, tau: float | None = None,
                   smoothing: str = "componentwise", x0=DEFAULT_X0, duration: float | None = None,
-                  dt: float = 2e-3, method: str = "rk4", params: PlantParameters | None = None,
+                  dt: float = 2e-3, method: str = "dopri5", params: PlantParameters | None = None,
                   axle_order: str = "beta_outer", plate_edge: bool = True, Q=None, R=None, K1=None, K2=None,
                   lam: float = 2.0, k_bl: float = 100.0, bl_size: float = 0.001,
-                  measurement: str = "global", meta: dict | None = None) -> Scenario:
+                  measurement: str = "global", meta: dict | None = None,
+                  rtol: float = 1e-5, atol: float = 1e-8, max_step: float = 0.05) -> Scenario:
     """Build a scenario from plain values (defaults: the thesis's quadrifolium at T_r = 6 s)."""
     if kind not in CONTROLLER_KINDS:
         raise ValueError(f"unknown controller kind {kind!r}; allowed: {', '.join(CONTROLLER_KINDS)}")
@@ -108,6 +112,7 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
         "measurement": measurement if kind == "sliding_mode" else None,
         "setpoint": {"kind": setpoint, "n": n, "d": d, "r": r, "period": T, "x": step_x, "y": step_y},
         "torque_max": params.torque_max, "half_width": params.half_width, "dt": dt, "method": method,
+        "rtol": rtol if method == "dopri5" else None, "atol": atol if method == "dopri5" else None,
         "gains": {"K1": gains.K1.tolist(), "K2": gains.K2.tolist(), "source": gains.source},
         "bl_size": bl_size if kind == "sliding_mode" else None,
         "duration": float(duration), "x0": x0.tolist(), "params": params.as_dict(),
@@ -115,7 +120,7 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     info.update(meta or {})
     return Scenario(params=params, model=model, axle_order=axle_order, kind=kind, gains=gains, setpoint=sp,
                     x0=x0, duration=float(duration), dt=float(dt), method=method, plate_edge=plate_edge,
-                    smc=smc, period=T, meta=info)
+                    smc=smc, period=T, meta=info, rtol=float(rtol), atol=float(atol), max_step=float(max_step))
 
 
 def scenario_from_config(cfg) -> Scenario:
@@ -133,4 +138,5 @@ def scenario_from_config(cfg) -> Scenario:
         K1=g.K1 if g is not None else None, K2=g.K2 if g is not None else None,
         lam=sl.lam, k_bl=sl.k_bl, bl_size=sl.bl_size, measurement=sl.measurement,
         meta={"name": cfg.name, "config": cfg.resolved()},
+        rtol=cfg.integrator.rtol, atol=cfg.integrator.atol, max_step=cfg.integrator.max_step,
     )

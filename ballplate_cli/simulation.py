@@ -33,7 +33,7 @@ from .plant import (
 from .scenario import Scenario
 from .trajectory import Trajectory
 
-METHODS = {"euler": 0, "rk2": 1, "rk4": 2}
+METHODS = {"euler": 0, "rk2": 1, "rk4": 2, "dopri5": 3}
 STATUS_NAMES = ("stable", "diverged", "off_plate", "solver_failed")
 N_EXT = 10  # 8 plant states + 2 error integrators
 
@@ -245,7 +245,9 @@ def _setpoint_state(tab: np.ndarray) -> np.ndarray:
 
 
 def simulate(scn: Scenario) -> Trajectory:
-    """Run one closed-loop simulation with the compiled fixed-step kernel."""
+    """Run one closed-loop simulation with the compiled kernel (fixed step, or dopri5 adaptive)."""
+    if scn.method == "dopri5":
+        return _simulate_adaptive(scn)
     t0 = time.perf_counter()
     nsteps = int(round(scn.duration / scn.dt))
     dt = scn.duration / nsteps
@@ -311,4 +313,196 @@ def simulate_reference(scn: Scenario, rtol: float = 1e-10, atol: float = 1e-12, 
                       failure_time=None if sol.success else float(t[-1]), meta=dict(scn.meta))
     traj.meta["wall_time"] = time.perf_counter() - t0
     traj.meta["nfev"] = int(sol.nfev)
+    return traj
+
+
+# ------------------------------------------------------------------------------------------
+# Adaptive Dormand-Prince 5(4) kernel (method "dopri5")
+# ------------------------------------------------------------------------------------------
+
+_C2, _C3, _C4, _C5 = 1 / 5, 3 / 10, 4 / 5, 8 / 9
+_A21 = 1 / 5
+_A31, _A32 = 3 / 40, 9 / 40
+_A41, _A42, _A43 = 44 / 45, -56 / 15, 32 / 9
+_A51, _A52, _A53, _A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
+_A61, _A62, _A63, _A64, _A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656
+_B1, _B3, _B4, _B5, _B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
+# error weights: b - b_hat
+_E1, _E3, _E4, _E5, _E6, _E7 = 71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40
+
+
+@njit(cache=True)
+def setpoint_at(t, sp_s, sp_coef, tab):
+    """Setpoint components tab (2, 6) at time t from the exponential-sum form (s_k, coef[k, 12])."""
+    flat = tab.reshape(12)
+    for j in range(12):
+        flat[j] = 0.0
+    for k in range(sp_s.shape[0]):
+        e = np.exp(sp_s[k] * t)
+        for j in range(12):
+            flat[j] += (sp_coef[k, j] * e).real
+
+
+@njit(cache=True)
+def run_kernel_adaptive(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, sp_s, sp_coef, z0, t_end,
+                        rtol, atol, h_max, max_steps):
+    """Integrate the closed loop with Dormand-Prince 5(4), error control on all 10 states.
+
+    Records every accepted step. Returns (T, Z, U, CMD, FF, FB, S, status_code, n_recorded),
+    status 3 (solver_failed) when the step size underflows or ``max_steps`` is exceeded.
+    """
+    cap = 1024
+    T = np.empty(cap)
+    Z = np.empty((cap, N_EXT))
+    U = np.empty((cap, 2))
+    CMD = np.empty((cap, 2))
+    FF = np.empty((cap, 2))
+    FB = np.empty((cap, 2))
+    S = np.empty((cap, 2))
+    ws = np.empty(KERNEL_WS)
+    cws = ws[WS_SIZE:WS_SIZE + CTRL_WS]
+    tab = np.empty((2, 6))
+    k1 = np.empty(N_EXT)
+    k2 = np.empty(N_EXT)
+    k3 = np.empty(N_EXT)
+    k4 = np.empty(N_EXT)
+    k5 = np.empty(N_EXT)
+    k6 = np.empty(N_EXT)
+    k7 = np.empty(N_EXT)
+    zt = np.empty(N_EXT)
+    znew = np.empty(N_EXT)
+    u = np.empty(2)
+    z = z0.copy()
+    t = 0.0
+    status = 0
+    n = 0
+    setpoint_at(t, sp_s, sp_coef, tab)
+    _closed_loop_ws(model, kind, z, tab, p, axle, A, B, K, smc, tmax, k1, ws)
+    h = min(h_max, 1e-3)
+    steps = 0
+    while True:
+        # record the current point
+        if n >= cap:
+            cap2 = 2 * cap
+            T2 = np.empty(cap2)
+            T2[:cap] = T
+            T = T2
+            Z2 = np.empty((cap2, N_EXT))
+            Z2[:cap] = Z
+            Z = Z2
+            U2 = np.empty((cap2, 2))
+            U2[:cap] = U
+            U = U2
+            C2 = np.empty((cap2, 2))
+            C2[:cap] = CMD
+            CMD = C2
+            F2 = np.empty((cap2, 2))
+            F2[:cap] = FF
+            FF = F2
+            B2_ = np.empty((cap2, 2))
+            B2_[:cap] = FB
+            FB = B2_
+            S2 = np.empty((cap2, 2))
+            S2[:cap] = S
+            S = S2
+            cap = cap2
+        setpoint_at(t, sp_s, sp_coef, tab)
+        control_ws(kind, z, tab, p, axle, K, smc, tmax, u, CMD[n], FF[n], FB[n], S[n], cws)
+        U[n, 0] = u[0]
+        U[n, 1] = u[1]
+        T[n] = t
+        Z[n] = z
+        n += 1
+        if status != 0 or t >= t_end * (1.0 - 1e-14):
+            break
+        # one accepted step
+        while True:
+            if t + h > t_end:
+                h = t_end - t
+            for k in range(N_EXT):
+                zt[k] = z[k] + h * _A21 * k1[k]
+            setpoint_at(t + _C2 * h, sp_s, sp_coef, tab)
+            _closed_loop_ws(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k2, ws)
+            for k in range(N_EXT):
+                zt[k] = z[k] + h * (_A31 * k1[k] + _A32 * k2[k])
+            setpoint_at(t + _C3 * h, sp_s, sp_coef, tab)
+            _closed_loop_ws(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k3, ws)
+            for k in range(N_EXT):
+                zt[k] = z[k] + h * (_A41 * k1[k] + _A42 * k2[k] + _A43 * k3[k])
+            setpoint_at(t + _C4 * h, sp_s, sp_coef, tab)
+            _closed_loop_ws(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k4, ws)
+            for k in range(N_EXT):
+                zt[k] = z[k] + h * (_A51 * k1[k] + _A52 * k2[k] + _A53 * k3[k] + _A54 * k4[k])
+            setpoint_at(t + _C5 * h, sp_s, sp_coef, tab)
+            _closed_loop_ws(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k5, ws)
+            for k in range(N_EXT):
+                zt[k] = z[k] + h * (_A61 * k1[k] + _A62 * k2[k] + _A63 * k3[k] + _A64 * k4[k] + _A65 * k5[k])
+            setpoint_at(t + h, sp_s, sp_coef, tab)
+            _closed_loop_ws(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k6, ws)
+            for k in range(N_EXT):
+                znew[k] = z[k] + h * (_B1 * k1[k] + _B3 * k3[k] + _B4 * k4[k] + _B5 * k5[k] + _B6 * k6[k])
+            _closed_loop_ws(model, kind, znew, tab, p, axle, A, B, K, smc, tmax, k7, ws)
+            err = 0.0
+            finite = True
+            for k in range(N_EXT):
+                if not math.isfinite(znew[k]):
+                    finite = False
+                e = h * (_E1 * k1[k] + _E3 * k3[k] + _E4 * k4[k] + _E5 * k5[k] + _E6 * k6[k] + _E7 * k7[k])
+                sc = atol + rtol * max(abs(z[k]), abs(znew[k]))
+                err += (e / sc) ** 2
+            err = math.sqrt(err / N_EXT) if finite else 1e10
+            steps += 1
+            if err <= 1.0:
+                fac = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
+                t = t + h
+                for k in range(N_EXT):
+                    z[k] = znew[k]
+                    k1[k] = k7[k]
+                h = min(h_max, h * fac)
+                break
+            h = h * max(0.2, 0.9 * err ** -0.2)
+            if h < 1e-12 or steps > max_steps:
+                status = 3
+                break
+        if status == 0:
+            status = _check(z, hw, edge)
+        if steps > max_steps:
+            status = 3
+    return T[:n], Z[:n], U[:n], CMD[:n], FF[:n], FB[:n], S[:n], status, n
+
+
+def _setpoint_coefficients(setpoint) -> tuple[np.ndarray, np.ndarray]:
+    """(s_k, coef[k, 12]) of all 12 setpoint components, distinct frequencies merged."""
+    comps = [setpoint.axes[i][j] for i in range(2) for j in range(6)]
+    s_all = np.concatenate([c.s for c in comps])
+    _, first, inverse = np.unique(np.round(s_all, 12), return_index=True, return_inverse=True)
+    s_unique = s_all[first]
+    coef = np.zeros((s_unique.size, 12), dtype=complex)
+    k = 0
+    for col, c in enumerate(comps):
+        np.add.at(coef[:, col], inverse[k:k + c.s.size], c.c)
+        k += c.s.size
+    return s_unique.astype(complex), coef
+
+
+def _simulate_adaptive(scn: Scenario) -> Trajectory:
+    t0 = time.perf_counter()
+    sp_s, sp_coef = _setpoint_coefficients(scn.setpoint)
+    if sp_s.size == 0:
+        sp_s, sp_coef = np.zeros(1, complex), np.zeros((1, 12), complex)
+    z0 = np.zeros(N_EXT)
+    z0[:8] = scn.x0
+    T, Z, U, CMD, FF, FB, S, status, m = run_kernel_adaptive(
+        scn.model_code, scn.axle_code, scn.params.vector(), scn.A, scn.B, scn.kind_code,
+        scn.gains.matrix(), scn.smc_vector(), scn.params.torque_max, scn.params.half_width,
+        scn.plate_edge, sp_s, sp_coef, z0, scn.duration, scn.rtol, scn.atol, scn.max_step, 2_000_000)
+    tab = scn.setpoint.table(T)
+    traj = Trajectory(
+        t=T, state=Z[:, :8].copy(), integral=Z[:, 8:].copy(), torque=U, torque_cmd=CMD,
+        torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab), desired=scn.setpoint.desired_xy(T),
+        sliding=S, status=STATUS_NAMES[status], failure_time=float(T[-1]) if status else None,
+        meta=dict(scn.meta),
+    )
+    traj.meta["wall_time"] = time.perf_counter() - t0
+    traj.meta["steps"] = int(m - 1)
     return traj

@@ -63,7 +63,7 @@ def test_defaults(tmp_path):
     assert (sp.kind, sp.n, sp.d, sp.r, sp.period, sp.x, sp.y) == ("rose", 2, 1, 0.15, 6.0, 0.0, 0.0)
     assert cfg.initial_state_vector() == [0.075, 0, 0, 0, 0.075, 0, 0, 0]
     assert cfg.duration is None and cfg.duration_value == 24.0
-    assert (cfg.integrator.method, cfg.integrator.dt) == ("rk4", 0.002)
+    assert (cfg.integrator.method, cfg.integrator.dt) == ("dopri5", 0.002)
     m = cfg.metrics
     assert (m.sample_rate, m.discard_periods, m.reference) == (30.0, 2, "desired")
     assert cfg.discard_time == 12.0
@@ -147,7 +147,7 @@ def test_initial_state_bad_entries():
     (("controller", "smoothing"), "componentwise, consistent, none"),
     (("controller", "sliding", "measurement"), "global, plate"),
     (("setpoint", "kind"), "rose, step, regulation"),
-    (("integrator", "method"), "rk4, rk2, euler"),
+    (("integrator", "method"), "rk4, rk2, euler, dopri5"),
     (("metrics", "reference"), "desired, smoothed"),
 ])
 def test_enum_errors_name_file_field_and_allowed(tmp_path, path, allowed):

@@ -18,11 +18,11 @@ def _consistent_x0(kind="feedforward", **kw):
 def test_linear_plant_feedforward_tracks_asymptotically_others_do_not():
     """Section 3.3.3, Figs 3.34-3.35: only the feed-forward controller tracks exactly."""
     x0 = _consistent_x0()
-    ff = simulate(make_scenario(kind="feedforward", model="linear", smoothing="none", x0=x0))
+    ff = simulate(make_scenario(kind="feedforward", model="linear", smoothing="none", x0=x0, method="rk4", dt=1e-3))
     late = ff.t >= 18.0
     assert ff.status == "stable"
     assert np.abs(ff.error_xy[late]).max() < 1e-9
-    off = simulate(make_scenario(kind="feedforward_off", model="linear", smoothing="none", x0=x0))
+    off = simulate(make_scenario(kind="feedforward_off", model="linear", smoothing="none", x0=x0, method="rk4"))
     assert off.status == "stable"
     assert np.abs(off.error_xy[off.t >= 18.0]).max() > 1e-4
     integ = simulate(make_scenario(kind="integral", model="linear"))
@@ -38,8 +38,8 @@ def test_linear_plant_feedforward_tracks_asymptotically_others_do_not():
 def test_feedforward_off_torque_feedback_approaches_t_hat():
     """Fig 3.32/3.36: with T_hat off, the feedback torque supplies (nearly) T_hat."""
     x0 = _consistent_x0()
-    off = simulate(make_scenario(kind="feedforward_off", model="linear", smoothing="none", x0=x0))
-    on = simulate(make_scenario(kind="feedforward", model="linear", smoothing="none", x0=x0))
+    off = simulate(make_scenario(kind="feedforward_off", model="linear", smoothing="none", x0=x0, method="rk4"))
+    on = simulate(make_scenario(kind="feedforward", model="linear", smoothing="none", x0=x0, method="rk4"))
     late = off.t >= 18
     t_hat = on.torque_ff[late, 0]
     diff = off.torque[late, 0] - t_hat
@@ -48,8 +48,8 @@ def test_feedforward_off_torque_feedback_approaches_t_hat():
 
 
 def test_regulation_responses_of_integral_and_feedforward_coincide():
-    a = simulate(make_scenario(kind="integral", setpoint="regulation"))
-    b = simulate(make_scenario(kind="feedforward", setpoint="regulation"))
+    a = simulate(make_scenario(kind="integral", setpoint="regulation", method="rk4"))
+    b = simulate(make_scenario(kind="feedforward", setpoint="regulation", method="rk4"))
     assert np.abs(a.state - b.state).max() < 1e-10
     assert np.abs(a.torque - b.torque).max() < 1e-8
 
@@ -67,29 +67,48 @@ def test_step_and_regulation_settle(kind, setpoint, target):
 def test_halving_the_step_changes_steady_state_lsed_by_less_than_half_a_percent(kind):
     m = []
     for dt in (2e-3, 1e-3):
-        scn = make_scenario(kind=kind, period=6.0, dt=dt)
+        scn = make_scenario(kind=kind, period=6.0, dt=dt, method="rk4")
         _, met = run_scenario(scn)
         assert met["status"] == "stable"
         m.append(met["lsed_normalized"])
     assert abs(m[1] - m[0]) / m[1] < 5e-3
 
 
-def test_compiled_kernel_agrees_with_tight_scipy_reference():
-    scn = make_scenario(kind="feedforward", period=6.0, duration=12.0)
+@pytest.mark.parametrize("method", ["rk4", "dopri5"])
+def test_compiled_kernel_agrees_with_tight_scipy_reference(method):
+    scn = make_scenario(kind="feedforward", period=6.0, duration=12.0, method=method)
     fast = simulate(scn)
-    ref = simulate_reference(scn, rtol=1e-9, atol=1e-12)
+    ref = simulate_reference(scn, rtol=1e-9, atol=1e-12, t_eval=fast.t)
     assert ref.status == "stable"
-    assert np.abs(fast.state - ref.state).max() < 1e-6
+    # fixed-step RK4 at 2 ms is accurate to ~1e-7; dopri5 at rtol 1e-5 to ~1e-5 of each state's scale
+    tol = 1e-6 if method == "rk4" else 1e-4 * np.abs(ref.state).max(axis=0)
+    assert np.all(np.abs(fast.state - ref.state).max(axis=0) < tol)
+    assert np.abs(fast.state[:, [0, 4]] - ref.state[:, [0, 4]]).max() < (1e-6 if method == "rk4" else 2e-5)
     mf = trajectory_metrics(fast, scn, discard_periods=1)
     mr = trajectory_metrics(ref, scn, discard_periods=1)
     assert abs(mf["lsed_normalized"] - mr["lsed_normalized"]) / mr["lsed_normalized"] < 5e-3
 
 
-def test_sliding_mode_agrees_with_reference_over_a_short_run():
-    scn = make_scenario(kind="sliding_mode", period=6.0, duration=3.0)
+@pytest.mark.parametrize("method", ["rk4", "dopri5"])
+def test_sliding_mode_agrees_with_reference_over_a_short_run(method):
+    scn = make_scenario(kind="sliding_mode", period=6.0, duration=3.0, method=method)
     fast = simulate(scn)
-    ref = simulate_reference(scn, rtol=1e-8, atol=1e-10)
+    ref = simulate_reference(scn, rtol=1e-8, atol=1e-10, t_eval=fast.t)
     assert np.abs(fast.state[:, [0, 4]] - ref.state[:, [0, 4]]).max() < 1e-5
+
+
+@pytest.mark.parametrize("kind", ["feedforward", "integral", "sliding_mode"])
+@pytest.mark.parametrize("n,d,period", [(2, 1, 6.0), (1, 2, 4.5), (3, 1, 3.75)])
+def test_adaptive_default_agrees_with_fine_fixed_step(kind, n, d, period):
+    """The default dopri5 (rtol 1e-5) gives the LSED of RK4 at 1 ms within 0.5 %, same status;
+    tightening its tolerances tenfold changes the LSED by less than 0.5 %."""
+    _, fine = run_scenario(make_scenario(kind=kind, n=n, d=d, period=period, method="rk4", dt=1e-3))
+    _, ad = run_scenario(make_scenario(kind=kind, n=n, d=d, period=period))
+    assert (ad["status"] == "stable") == (fine["status"] == "stable")
+    if fine["status"] == "stable":
+        assert abs(ad["lsed_normalized"] / fine["lsed_normalized"] - 1) < 5e-3
+        _, tight = run_scenario(make_scenario(kind=kind, n=n, d=d, period=period, rtol=1e-6, atol=1e-9))
+        assert abs(ad["lsed_normalized"] / tight["lsed_normalized"] - 1) < 5e-3
 
 
 def test_failures_are_classified_not_raised():

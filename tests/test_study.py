@@ -393,7 +393,7 @@ def test_write_study_outputs(tmp_path, df):
     assert "## Unstable runs" in text and "diverged" in text
     # configuration with defaults stated explicitly
     for needle in ["plant model", "coupled", "sliding-mode output measurement", "global",
-                   "integrator step dt", "0.002", "rk4", "setpoint smoothing", "componentwise",
+                   "integrator tolerances rtol / atol", "1.000e-05 / 1.000e-08", "dopri5", "setpoint smoothing", "componentwise",
                    "sliding_mode 2", "3 to 10 s in steps of 0.25 s (29 periods)"]:
         assert needle in text, needle
     claims = pd.read_csv(out / "claims.csv")

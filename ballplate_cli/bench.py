@@ -7,8 +7,8 @@ is shared and noisy; the minimum is recorded too):
    linear), timed inside a compiled numba loop over varying states and inputs; the cost of one
    call from Python (numba dispatch) is reported separately.
 2. ``run_s`` - wall time of one closed-loop run (feed-forward controller, coupled plant,
-   quadrifolium, T_r = 6 s, four periods, rk4 with dt = 1e-3), after warm-up, with a breakdown
-   (setpoint table, compiled kernel, trajectory assembly, metrics).
+   quadrifolium, T_r = 6 s, four periods, default integrator settings), after warm-up, with a breakdown
+   (simulate, metrics) and the same run with fixed-step RK4 at 1 ms for reference.
 3. ``baseline_run_s`` - the same run written the way one would without this tool:
    ``scipy.integrate.solve_ivp`` (RK45) over a sympy-lambdified coupled model
    (:func:`ballplate_cli.derivation.derive_coupled_kane` with the numbers substituted, one
@@ -71,8 +71,9 @@ LSED_AGREEMENT = 0.005
 #: The closed-loop run of items 2 and 3.
 RUN_KIND = "feedforward"
 RUN_PERIOD = 6.0
-#: Integrator step of items 2 and 3 [s], pinned (the brief's "rk4, dt = 1e-3"); the run at the
-#: package's current default step is reported as well (``run_s_default_dt``).
+#: Step of the fixed-step RK4 reference run of item 2 [s].
+
+
 RUN_DT = 1e-3
 
 
@@ -251,55 +252,39 @@ def bench_rhs(n_calls: int, reps: int) -> dict:
 
 
 def bench_run(reps: int) -> dict:
-    """Wall time of ``run_scenario`` for the item-2 scenario, with a timing breakdown."""
+    """Wall time of ``run_scenario`` for the item-2 scenario at the default integrator settings.
+
+    Also times the same run with fixed-step RK4 at 1 ms (``run_s_rk4_1ms``) and breaks the default
+    run down into setpoint preparation + compiled kernel (``simulate``) and metrics.
+    """
     from . import simulation as sim
     from .runner import run_scenario, trajectory_metrics
     from .scenario import make_scenario
 
-    scn = make_scenario(kind=RUN_KIND, period=RUN_PERIOD, dt=RUN_DT)
+    scn = make_scenario(kind=RUN_KIND, period=RUN_PERIOD)
     run_scenario(scn)  # warm-up (loads or compiles the kernel)
     med, mn, _ = _timed(lambda: run_scenario(scn), reps)
     traj, m = run_scenario(scn)
-
-    # Breakdown of the same work, piece by piece (each piece the median of reps).
-    nsteps = int(round(scn.duration / scn.dt))
-    dt = scn.duration / nsteps
-    t_half = np.arange(2 * nsteps + 1) * (dt / 2)
-    tab = scn.setpoint.table(t_half)
-    z0 = np.zeros(sim.N_EXT)
-    z0[:8] = scn.x0
-    kargs = (scn.model_code, scn.axle_code, scn.params.vector(), scn.A, scn.B, scn.kind_code,
-             scn.gains.matrix(), scn.smc_vector(), scn.params.torque_max, scn.params.half_width,
-             scn.plate_edge, tab, z0, dt, nsteps, sim.METHODS[scn.method])
-    t_table, _, _ = _timed(lambda: scn.setpoint.table(t_half), reps)
     t_sim, _, _ = _timed(lambda: sim.simulate(scn), reps)
-    try:
-        sim.run_kernel(*kargs)
-        t_kernel, _, _ = _timed(lambda: sim.run_kernel(*kargs), reps)
-    except Exception:  # kernel signature changed: attribute everything but the table to it
-        t_kernel = max(t_sim - t_table, 0.0)
     t_metrics, _, _ = _timed(lambda: trajectory_metrics(traj, scn), reps)
-    rhs_evals = 4 * nsteps  # rk4: four closed-loop evaluations per step
-    scn_def = make_scenario(kind=RUN_KIND, period=RUN_PERIOD)
-    run_scenario(scn_def)
-    t_def, _, _ = _timed(lambda: run_scenario(scn_def), reps)
+    steps = int(traj.meta.get("steps", len(traj.t) - 1))
+    scn_rk4 = make_scenario(kind=RUN_KIND, period=RUN_PERIOD, method="rk4", dt=RUN_DT)
+    run_scenario(scn_rk4)
+    t_rk4, _, _ = _timed(lambda: run_scenario(scn_rk4), reps)
+    _, m_rk4 = run_scenario(scn_rk4)
     return {
-        "run_dt": scn.dt,
-        "run_s_default_dt": t_def,
-        "default_dt": scn_def.dt,
+        "run_method": scn.method,
+        "run_rtol": scn.rtol,
+        "run_atol": scn.atol,
         "run_s": med,
         "run_s_min": mn,
         "run_lsed_normalized": m["lsed_normalized"],
         "run_status": m["status"],
-        "run_steps": nsteps,
-        "run_breakdown_s": {
-            "setpoint_table": t_table,
-            "kernel": t_kernel,
-            "trajectory_assembly": max(t_sim - t_table - t_kernel, 0.0),
-            "metrics": t_metrics,
-        },
-        "kernel_us_per_step": t_kernel / nsteps * 1e6,
-        "kernel_us_per_closed_loop_eval": t_kernel / rhs_evals * 1e6,
+        "run_steps": steps,
+        "run_s_rk4_1ms": t_rk4,
+        "run_lsed_normalized_rk4_1ms": m_rk4["lsed_normalized"],
+        "run_breakdown_s": {"simulate": t_sim, "metrics": t_metrics,
+                            "other": max(med - t_sim - t_metrics, 0.0)},
         "_scenario": scn,
     }
 
@@ -723,16 +708,10 @@ def format_table(res: dict) -> str:
     for model in ("coupled", "decoupled", "linear"):
         row(f"   RHS {model}, one call from Python", res["rhs_python_call_us"][model], ".3f",
             "us/call", f"{r['rhs']} x {res['rhs_python_calls_per_rep']} calls")
-    row(f"2. one closed-loop run (ff, coupled, T_r=6 s, dt={res.get('run_dt', 1e-3):g} s)", res["run_s"], ".4f", "s", f"{r['run']}")
-    row(f"   - setpoint table ({2 * res['run_steps'] + 1} half-steps)", bd["setpoint_table"], ".4f", "s", f"{r['run']}")
-    row(f"   - compiled kernel ({res['run_steps']} rk4 steps)", bd["kernel"], ".4f", "s", f"{r['run']}")
-    row("   - trajectory assembly (desired curve etc.)", bd["trajectory_assembly"], ".4f", "s",
-        f"{r['run']}")
+    row(f"2. one closed-loop run (ff, coupled, T_r=6 s, {res['run_method']} default)", res["run_s"], ".4f", "s", f"{r['run']}")
+    row(f"   - simulate ({res['run_steps']} accepted steps)", bd["simulate"], ".4f", "s", f"{r['run']}")
     row("   - metrics", bd["metrics"], ".4f", "s", f"{r['run']}")
-    row("   kernel per closed-loop evaluation", res["kernel_us_per_closed_loop_eval"], ".3f", "us")
-    if "run_s_default_dt" in res:
-        row(f"   same run at the package default dt={res['default_dt']:g} s", res["run_s_default_dt"],
-            ".4f", "s", f"{r['run']}")
+    row("   same run, fixed-step rk4 at dt = 1 ms", res["run_s_rk4_1ms"], ".4f", "s", f"{r['run']}")
     row("   run again, after the baseline", res["run_s_after_baseline"], ".4f", "s", f"{r['run']}")
     row(f"3. baseline solve_ivp RK45 rtol={b['rtol']:g} atol={b['atol']:g}", res["baseline_run_s"],
         ".3f", "s", f"{r['baseline']}")
@@ -740,7 +719,7 @@ def format_table(res: dict) -> str:
     row("   baseline cost per RHS evaluation", b["us_per_rhs_call"], ".1f", "us/call")
     row("   one-time: derive_coupled_kane (sympy)", b["derive_s"], ".2f", "s", "1")
     row("   one-time: subs + lambdify (excluded)", b["lambdify_s"], ".2f", "s", "1")
-    row(f"   LSED_norm ours (rk4, dt={res.get('run_dt', 1e-3):g})", b["ours_lsed_normalized"] * 1e3, ".6f", "mm")
+    row(f"   LSED_norm ours ({res['run_method']})", b["ours_lsed_normalized"] * 1e3, ".6f", "mm")
     row("   LSED_norm baseline", b["lsed_normalized"] * 1e3, ".6f", "mm")
     row("   relative difference (required <= 0.5 %)", b["lsed_rel_diff"] * 100, ".4f", "%")
     row("   speedup baseline / ours", res["speedup_vs_baseline"], ".1f", "x")

@@ -449,17 +449,23 @@ def bench_baseline(scn, ours_lsed: float, reps: int, quick: bool) -> dict:
 # ------------------------------------------------------------------------------------------
 
 
-def sweep_configs(periods, controllers=("integral", "sliding_mode", "feedforward")) -> list[dict]:
-    """Resolved config dicts: every controller x period on the coupled quadrifolium."""
+#: Rose curves (n, d) of the item-4 sweep.
+SWEEP_CURVES = ((2, 1), (3, 1))
+
+
+def sweep_configs(periods, controllers=("integral", "sliding_mode", "feedforward"),
+                  curves=SWEEP_CURVES) -> list[dict]:
+    """Resolved config dicts: every curve x controller x period on the coupled plant."""
     from .config import config_from_dict
 
     out = []
-    for kind in controllers:
-        for T in periods:
-            raw = {"name": f"bench_{kind}_{T:g}", "plant": {"model": "coupled"},
-                   "controller": {"kind": kind, "tau": None},
-                   "setpoint": {"kind": "rose", "n": 2, "d": 1, "r": 0.15, "period": float(T)}}
-            out.append(config_from_dict(raw, source="<bench>").resolved())
+    for n, d in curves:
+        for kind in controllers:
+            for T in periods:
+                raw = {"name": f"bench_{n}_{d}_{kind}_{T:g}", "plant": {"model": "coupled"},
+                       "controller": {"kind": kind, "tau": None},
+                       "setpoint": {"kind": "rose", "n": n, "d": d, "r": 0.15, "period": float(T)}}
+                out.append(config_from_dict(raw, source="<bench>").resolved())
     return out
 
 
@@ -634,7 +640,7 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
         "studies": 0 if (quick or skip_studies) else (study_reps or 2),
     }
     n_calls = 20_000 if quick else 200_000
-    periods = (3.0, 3.5) if quick else (3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
+    periods = (3.0, 3.5) if quick else tuple(5.0 + 0.5 * k for k in range(11))
     t_start = time.perf_counter()
     res: dict = {
         "quick": quick,
@@ -656,6 +662,16 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
     ours_again, _, _ = _timed(lambda: run_scenario(scn), reps["run"])
     res["run_s_after_baseline"] = ours_again
     res["speedup_vs_baseline"] = res["baseline_run_s"] / statistics.median([res["run_s"], ours_again])
+    # Like for like solver settings: our dopri5 at the baseline's chosen tolerances.
+    from .scenario import make_scenario
+
+    b = res["baseline"]
+    scn_tol = make_scenario(kind=RUN_KIND, period=RUN_PERIOD, rtol=b["rtol"], atol=b["atol"])
+    _, m_tol = run_scenario(scn_tol)
+    t_tol, _, _ = _timed(lambda: run_scenario(scn_tol), reps["run"])
+    res["run_s_baseline_tolerance"] = t_tol
+    res["run_lsed_normalized_baseline_tolerance"] = m_tol["lsed_normalized"]
+    res["speedup_same_tolerance"] = res["baseline_run_s"] / t_tol
     _log(verbose, "4/5 sweep throughput")
     res.update(bench_sweep(periods, reps["sweep"], with_loky1=not quick))
     if not quick:
@@ -723,6 +739,10 @@ def format_table(res: dict) -> str:
     row("   LSED_norm baseline", b["lsed_normalized"] * 1e3, ".6f", "mm")
     row("   relative difference (required <= 0.5 %)", b["lsed_rel_diff"] * 100, ".4f", "%")
     row("   speedup baseline / ours", res["speedup_vs_baseline"], ".1f", "x")
+    if "speedup_same_tolerance" in res:
+        row(f"   ours (dopri5) at the baseline's rtol={b['rtol']:g}, atol={b['atol']:g}",
+            res["run_s_baseline_tolerance"], ".4f", "s", f"{r['run']}")
+        row("   speedup at the same tolerances", res["speedup_same_tolerance"], ".1f", "x")
     row(f"4. sweep, {res['sweep_runs']} runs, jobs=1 (serial)", res["sweep_runs_per_s_jobs1"],
         ".2f", "runs/s", f"{r['sweep']}")
     if "sweep_runs_per_s_loky_jobs1" in res:

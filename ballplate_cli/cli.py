@@ -14,6 +14,8 @@ from typing import List, Optional
 
 import typer
 
+from .warmup import warm_up
+
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Study runner for ball-and-plate trajectory-tracking control (thesis reproduction).")
 
@@ -117,6 +119,7 @@ def simulate(
         cfg = load_config(config, set_)
         scn = scenario_from_config(cfg)
         out_dir = Path(out) if out else Path(cfg.output.dir or f"results/{cfg.name}")
+        warm_up()
         traj, m = run_scenario(scn, cfg.metrics.sample_rate, cfg.metrics.discard_periods, cfg.metrics.reference)
         summary = {
             "name": cfg.name, "status": m["status"], "failure_time": m["failure_time"],
@@ -230,6 +233,7 @@ def sweep(
             raise UsageFailure(f"--jobs: must be >= 1, got {jobs}")
         resolved, fields = _expand_validated(raw, axes, str(config))
         out_dir = Path(out) if out else Path(f"results/{cfg.name}_sweep")
+        warm_up()
         df = run_sweep(resolved, run_config, out_dir, jobs=jobs, backend=backend, scheduler=scheduler,
                        swept_fields=fields, progress="auto")
         n_stable = int((df["status"] == "stable").sum())
@@ -268,6 +272,7 @@ def study(
             except ConfigError as exc:
                 raise UsageFailure(str(exc)) from None
         out_dir = Path(out) if out else Path(f"results/{st.name}")
+        warm_up()
         df = run_sweep(resolved, run_config, out_dir, jobs=jobs, backend=backend, scheduler=scheduler,
                        swept_fields=fields, progress="auto")
         report = write_study_outputs(st, df, out_dir)

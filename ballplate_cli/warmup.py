@@ -1,0 +1,49 @@
+"""Compile (or load from numba's on-disk cache) every simulation kernel once, and say so.
+
+The first run on a machine compiles the kernels (tens of seconds); numba caches them in
+``ballplate_cli/__pycache__`` so every later process, including sweep workers, loads them in a
+fraction of a second. :func:`warm_up` is called by the CLI before any simulation: on a cold cache
+it tells the user what is happening instead of going silent, and in a sweep it compiles once in
+the parent so the workers do not all compile at the same time.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from typing import Callable
+
+
+def _default_echo(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5) -> float:
+    """Run a tiny simulation through every kernel; print a notice if that takes > ``threshold`` s.
+
+    Returns the time taken [s].
+    """
+    done = threading.Event()
+
+    def notice() -> None:
+        if not done.wait(threshold):
+            echo("ballplate: compiling the simulation kernels (first run on this machine or after an "
+                 "update; cached on disk afterwards, usually 10-40 s) ...")
+
+    th = threading.Thread(target=notice, daemon=True)
+    th.start()
+    t0 = time.perf_counter()
+    from .controllers import CONTROLLER_KINDS
+    from .scenario import make_scenario
+    from .simulation import simulate
+
+    for kind in CONTROLLER_KINDS:
+        for method in ("dopri5", "rk4"):
+            simulate(make_scenario(kind=kind, period=1.0, duration=0.004, method=method))
+    done.set()
+    th.join()
+    dt = time.perf_counter() - t0
+    if dt > threshold:
+        echo(f"ballplate: kernels ready ({dt:.1f} s)")
+    return dt

@@ -172,14 +172,9 @@ def _write_outputs(out_dir: Path, traj, summary: dict, cfg, figures: bool) -> No
 
 
 def _atomic_text(path: Path, text: str) -> None:
-    import os
-    import tempfile
+    from .atomic import atomic_write_text
 
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
+    atomic_write_text(path, text)
 
 
 # ------------------------------------------------------------------------------------------

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +33,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.transforms import blended_transform_factory  # noqa: E402
+
+from .atomic import atomic_write  # noqa: E402
 
 __all__ = [
     "CONTROLLER_STYLES",
@@ -77,20 +78,8 @@ def _style(kind: str, index: int) -> dict[str, str]:
 
 def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
     """Write ``fig`` as a PNG (dpi 120) to ``path`` atomically and close it; return the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png.tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=_DPI)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; results are meant to be world-readable
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+        path = atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=_DPI))
     finally:
         _close(fig)
     return path

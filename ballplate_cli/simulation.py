@@ -344,6 +344,20 @@ def setpoint_at(t, sp_s, sp_coef, tab):
 
 
 @njit(cache=True)
+def _grow1(a, cap):
+    b = np.empty(cap)
+    b[:a.shape[0]] = a
+    return b
+
+
+@njit(cache=True)
+def _grow2(a, cap):
+    b = np.empty((cap, a.shape[1]))
+    b[:a.shape[0]] = a
+    return b
+
+
+@njit(cache=True)
 def run_kernel_adaptive(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, sp_s, sp_coef, z0, t_end,
                         rtol, atol, h_max, max_steps):
     """Integrate the closed loop with Dormand-Prince 5(4), error control on all 10 states.
@@ -383,29 +397,14 @@ def run_kernel_adaptive(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, sp_s
     while True:
         # record the current point
         if n >= cap:
-            cap2 = 2 * cap
-            T2 = np.empty(cap2)
-            T2[:cap] = T
-            T = T2
-            Z2 = np.empty((cap2, N_EXT))
-            Z2[:cap] = Z
-            Z = Z2
-            U2 = np.empty((cap2, 2))
-            U2[:cap] = U
-            U = U2
-            C2 = np.empty((cap2, 2))
-            C2[:cap] = CMD
-            CMD = C2
-            F2 = np.empty((cap2, 2))
-            F2[:cap] = FF
-            FF = F2
-            B2_ = np.empty((cap2, 2))
-            B2_[:cap] = FB
-            FB = B2_
-            S2 = np.empty((cap2, 2))
-            S2[:cap] = S
-            S = S2
-            cap = cap2
+            cap *= 2
+            T = _grow1(T, cap)
+            Z = _grow2(Z, cap)
+            U = _grow2(U, cap)
+            CMD = _grow2(CMD, cap)
+            FF = _grow2(FF, cap)
+            FB = _grow2(FB, cap)
+            S = _grow2(S, cap)
         setpoint_at(t, sp_s, sp_coef, tab)
         control_ws(kind, z, tab, p, axle, K, smc, tmax, u, CMD[n], FF[n], FB[n], S[n], cws)
         U[n, 0] = u[0]

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .atomic import atomic_write
 
 STATUSES = ("stable", "diverged", "off_plate", "solver_failed")
 ARRAY_FIELDS = ("t", "state", "integral", "torque", "torque_cmd", "torque_ff", "torque_fb",
@@ -62,12 +63,8 @@ class Trajectory:
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = {"status": self.status, "failure_time": self.failure_time, "meta": self.meta}
         arrays = {k: getattr(self, k) for k in ARRAY_FIELDS}
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-        os.close(fd)
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, meta_json=np.array(json.dumps(meta, default=_json_default)), **arrays)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
+        atomic_write(path, lambda fh: np.savez_compressed(
+            fh, meta_json=np.array(json.dumps(meta, default=_json_default)), **arrays))
         return path
 
     @classmethod

@@ -362,6 +362,11 @@ def _check_gain_row(v: Any) -> Any:
     if not isinstance(v, (list, tuple)) or len(v) != 5:
         got = f"{len(v)} entries" if isinstance(v, (list, tuple)) else _num(v)
         raise _fail(f"must be a list of 5 gains, got {got}")
+    return _number_list(v)
+
+
+def _number_list(v) -> list[float]:
+    """Each entry of ``v`` as a float; a bad entry is reported at its index."""
     out = []
     for i, e in enumerate(v):
         try:
@@ -585,13 +590,7 @@ def _check_initial_state(v: Any) -> Any:
         if len(v) != len(STATE_NAMES):
             raise _fail(f"a list initial state must have {len(STATE_NAMES)} entries "
                         f"[{', '.join(STATE_NAMES)}], got {len(v)}")
-        out = []
-        for i, e in enumerate(v):
-            try:
-                out.append(_as_number(e))
-            except ValueError as exc:
-                raise _fail(str(exc), f"[{i}]") from None
-        return out
+        return _number_list(v)
     raise _fail(f"must be a mapping by state name or a list of {len(STATE_NAMES)} numbers, "
                 f"got {_num(v)}")
 

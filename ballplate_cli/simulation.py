@@ -233,14 +233,20 @@ def run_kernel(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, tab, z0, dt, 
     return Z[:m], U[:m], CMD[:m], FF[:m], FB[:m], S[:m], status, m
 
 
-def _setpoint_state(tab: np.ndarray) -> np.ndarray:
-    """(M, 2, 6) setpoint components -> (M, 8) state-order setpoint vector."""
-    out = np.empty((tab.shape[0], 8))
+def _setpoint_state(tab: np.ndarray, kind: str) -> np.ndarray:
+    """(M, 2, 6) setpoint components -> (M, 8) state-order setpoint vector the controller uses.
+
+    The angle setpoints are the consistent ones for ``feedforward``/``feedforward_off`` and zero
+    for ``integral`` (its implied angular setpoint, Section 3.1.1) and ``sliding_mode`` (none).
+    """
+    out = np.zeros((tab.shape[0], 8))
+    uses_angles = kind in ("feedforward", "feedforward_off")
     for i in range(2):
         out[:, 4 * i + 0] = tab[:, i, 0]
         out[:, 4 * i + 1] = tab[:, i, 1]
-        out[:, 4 * i + 2] = tab[:, i, 3]
-        out[:, 4 * i + 3] = tab[:, i, 4]
+        if uses_angles:
+            out[:, 4 * i + 2] = tab[:, i, 3]
+            out[:, 4 * i + 3] = tab[:, i, 4]
     return out
 
 
@@ -263,7 +269,7 @@ def simulate(scn: Scenario) -> Trajectory:
     tab_full = tab[0:2 * m:2]
     traj = Trajectory(
         t=t, state=Z[:, :8].copy(), integral=Z[:, 8:].copy(), torque=U, torque_cmd=CMD,
-        torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab_full),
+        torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab_full, scn.kind),
         desired=scn.setpoint.desired_xy(t), sliding=S,
         status=STATUS_NAMES[status], failure_time=float(t[-1]) if status else None,
         meta=dict(scn.meta),
@@ -308,7 +314,7 @@ def simulate_reference(scn: Scenario, rtol: float = 1e-10, atol: float = 1e-12, 
         control(kind, Z[j], tab[j], p, axle, K, smc, tmax, U[j], CMD[j], FF[j], FB[j], S[j])
     status = "stable" if sol.success else "solver_failed"
     traj = Trajectory(t=t, state=Z[:, :8].copy(), integral=Z[:, 8:].copy(), torque=U, torque_cmd=CMD,
-                      torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab),
+                      torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab, scn.kind),
                       desired=scn.setpoint.desired_xy(t), sliding=S, status=status,
                       failure_time=None if sol.success else float(t[-1]), meta=dict(scn.meta))
     traj.meta["wall_time"] = time.perf_counter() - t0
@@ -498,7 +504,7 @@ def _simulate_adaptive(scn: Scenario) -> Trajectory:
     tab = scn.setpoint.table(T)
     traj = Trajectory(
         t=T, state=Z[:, :8].copy(), integral=Z[:, 8:].copy(), torque=U, torque_cmd=CMD,
-        torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab), desired=scn.setpoint.desired_xy(T),
+        torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab, scn.kind), desired=scn.setpoint.desired_xy(T),
         sliding=S, status=STATUS_NAMES[status], failure_time=float(T[-1]) if status else None,
         meta=dict(scn.meta),
     )

@@ -477,9 +477,13 @@ class ControllerConfig(_Section):
         Feedback gains for the linear-gain controllers.
     sliding : SlidingConfig
         Sliding-mode parameters.
+    sample_rate : float or None
+        Discrete-time controller [Hz]: sample the state and hold the torques (zero-order hold)
+        every 1/sample_rate s; ``None`` = continuous time, as in the thesis.
     """
 
     kind: ControllerKind = "feedforward"
+    sample_rate: PosFloat | None = None
     tau: PosFloat | None = None
     smoothing: Smoothing = "componentwise"
     gains: GainsConfig = Field(default_factory=GainsConfig)
@@ -780,6 +784,7 @@ class SimulationConfig(_Section):
                 "kind": c.kind,
                 "tau": float(c.tau_value),
                 "smoothing": c.smoothing,
+                "sample_rate": None if c.sample_rate is None else float(c.sample_rate),
                 "gains": {
                     "Q": c.gains.Q_canonical(),
                     "R": float(c.gains.R_value),

@@ -50,6 +50,7 @@ class Scenario:
     rtol: float = 1e-5
     atol: float = 1e-8
     max_step: float = 0.05
+    sample_rate: float | None = None
 
     def __post_init__(self):
         self.A, self.B = linear_matrices(self.params, self.axle_order)
@@ -66,6 +67,11 @@ class Scenario:
     def kind_code(self) -> int:
         return KIND_CODES[self.kind]
 
+    @property
+    def sample_period(self) -> float:
+        """Controller sample period [s]; 0.0 for a continuous-time controller."""
+        return 0.0 if self.sample_rate is None else 1.0 / self.sample_rate
+
     def smc_vector(self) -> np.ndarray:
         s = self.smc
         return np.array([s["lam"], s["k_bl"], s["k_bl"] * s["bl_size"],
@@ -80,8 +86,17 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                   axle_order: str = "beta_outer", plate_edge: bool = True, Q=None, R=None, K1=None, K2=None,
                   lam: float = 2.0, k_bl: float = 100.0, bl_size: float = 0.001,
                   measurement: str = "global", meta: dict | None = None,
-                  rtol: float = 1e-5, atol: float = 1e-8, max_step: float = 0.05) -> Scenario:
-    """Build a scenario from plain values (defaults: the thesis's quadrifolium at T_r = 6 s)."""
+                  rtol: float = 1e-5, atol: float = 1e-8, max_step: float = 0.05,
+                  sample_rate: float | None = None) -> Scenario:
+    """Build a scenario from plain values (defaults: the thesis's quadrifolium at T_r = 6 s).
+
+    ``sample_rate`` [Hz] makes the controller discrete-time: it samples the state every
+    1/sample_rate s and holds its torques in between (zero-order hold), with its error
+    integrators updated by forward Euler at the samples (thesis Section 5.5, future work). ``None``
+    is the thesis's continuous-time controller.
+    """
+    if sample_rate is not None and not sample_rate > 0:
+        raise ValueError("sample_rate must be > 0 Hz (or None for a continuous-time controller)")
     if kind not in CONTROLLER_KINDS:
         raise ValueError(f"unknown controller kind {kind!r}; allowed: {', '.join(CONTROLLER_KINDS)}")
     if model not in PLANT_MODELS:
@@ -115,12 +130,14 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
         "rtol": rtol if method == "dopri5" else None, "atol": atol if method == "dopri5" else None,
         "gains": {"K1": gains.K1.tolist(), "K2": gains.K2.tolist(), "source": gains.source},
         "bl_size": bl_size if kind == "sliding_mode" else None,
+        "sample_rate": sample_rate,
         "duration": float(duration), "x0": x0.tolist(), "params": params.as_dict(),
     }
     info.update(meta or {})
     return Scenario(params=params, model=model, axle_order=axle_order, kind=kind, gains=gains, setpoint=sp,
                     x0=x0, duration=float(duration), dt=float(dt), method=method, plate_edge=plate_edge,
-                    smc=smc, period=T, meta=info, rtol=float(rtol), atol=float(atol), max_step=float(max_step))
+                    smc=smc, period=T, meta=info, rtol=float(rtol), atol=float(atol), max_step=float(max_step),
+                    sample_rate=None if sample_rate is None else float(sample_rate))
 
 
 def scenario_from_config(cfg) -> Scenario:
@@ -139,4 +156,5 @@ def scenario_from_config(cfg) -> Scenario:
         lam=sl.lam, k_bl=sl.k_bl, bl_size=sl.bl_size, measurement=sl.measurement,
         meta={"name": cfg.name, "config": cfg.resolved()},
         rtol=cfg.integrator.rtol, atol=cfg.integrator.atol, max_step=cfg.integrator.max_step,
+        sample_rate=c.sample_rate,
     )

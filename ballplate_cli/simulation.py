@@ -156,6 +156,27 @@ def _closed_loop(model, kind, z, tab, p, axle, A, B, K, smc, tmax, dz):
 
 
 @njit(cache=True)
+def _stage(model, kind, z, tab, p, axle, A, B, K, smc, tmax, dz, ws, ts, u_hold):
+    """Closed-loop derivative; with a sampled controller (ts > 0) the plant sees the held
+    torques ``u_hold`` and the error integrators are discrete (updated at the samples)."""
+    if ts > 0.0:
+        plant_rhs_ws(model, z[:8], u_hold, p, axle, A, B, dz[:8], ws)
+        dz[8] = 0.0
+        dz[9] = 0.0
+    else:
+        _closed_loop_ws(model, kind, z, tab, p, axle, A, B, K, smc, tmax, dz, ws)
+
+
+@njit(cache=True)
+def _sample(kind, z, tab, p, axle, K, smc, tmax, ts, u_hold, hold, cws):
+    """One controller sample: compute and hold the torques, then advance the discrete
+    integrators by forward Euler, I_{k+1} = I_k + T_s e_k. ``hold`` is (4, 2): cmd, ff, fb, s."""
+    control_ws(kind, z, tab, p, axle, K, smc, tmax, u_hold, hold[0], hold[1], hold[2], hold[3], cws)
+    z[8] += ts * (tab[0, 0] - z[0])
+    z[9] += ts * (tab[1, 0] - z[4])
+
+
+@njit(cache=True)
 def _check(z, hw, edge):
     for k in range(N_EXT):
         if not math.isfinite(z[k]):
@@ -170,10 +191,12 @@ def _check(z, hw, edge):
 
 
 @njit(cache=True)
-def run_kernel(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, tab, z0, dt, nsteps, method):
+def run_kernel(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, tab, z0, dt, nsteps, method, ts=0.0):
     """Integrate the closed loop with a fixed step; tab is the setpoint on the half-step grid.
 
-    Returns (Z, U, CMD, FF, FB, S, status_code, n_recorded).
+    ``ts`` > 0 samples the controller every ``ts`` seconds (at the first step start at or after
+    each sample instant) and holds its torques in between. Returns
+    (Z, U, CMD, FF, FB, S, status_code, n_recorded).
     """
     Z = np.empty((nsteps + 1, N_EXT))
     U = np.empty((nsteps + 1, 2))
@@ -190,33 +213,48 @@ def run_kernel(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, tab, z0, dt, 
     u = np.empty(2)
     ws = np.empty(KERNEL_WS)
     cws = ws[WS_SIZE:WS_SIZE + CTRL_WS]
+    u_hold = np.zeros(2)
+    hold = np.zeros((4, 2))
+    next_sample = 0.0
     status = 0
     n = 0
     for n in range(nsteps):
-        control_ws(kind, z, tab[2 * n], p, axle, K, smc, tmax, u, CMD[n], FF[n], FB[n], S[n], cws)
-        U[n, 0] = u[0]
-        U[n, 1] = u[1]
-        Z[n] = z
-        _deriv(model, z, u, tab[2 * n], p, axle, A, B, k1, ws)
+        if ts > 0.0:
+            if n * dt >= next_sample - 1e-9 * dt:
+                _sample(kind, z, tab[2 * n], p, axle, K, smc, tmax, ts, u_hold, hold, cws)
+                next_sample += ts
+            U[n] = u_hold
+            CMD[n] = hold[0]
+            FF[n] = hold[1]
+            FB[n] = hold[2]
+            S[n] = hold[3]
+            Z[n] = z
+            _stage(model, kind, z, tab[2 * n], p, axle, A, B, K, smc, tmax, k1, ws, ts, u_hold)
+        else:
+            control_ws(kind, z, tab[2 * n], p, axle, K, smc, tmax, u, CMD[n], FF[n], FB[n], S[n], cws)
+            U[n, 0] = u[0]
+            U[n, 1] = u[1]
+            Z[n] = z
+            _deriv(model, z, u, tab[2 * n], p, axle, A, B, k1, ws)
         if method == 0:
             for k in range(N_EXT):
                 z[k] += dt * k1[k]
         elif method == 1:
             for k in range(N_EXT):
                 zt[k] = z[k] + 0.5 * dt * k1[k]
-            _closed_loop_ws(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k2, ws)
+            _stage(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k2, ws, ts, u_hold)
             for k in range(N_EXT):
                 z[k] += dt * k2[k]
         else:
             for k in range(N_EXT):
                 zt[k] = z[k] + 0.5 * dt * k1[k]
-            _closed_loop_ws(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k2, ws)
+            _stage(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k2, ws, ts, u_hold)
             for k in range(N_EXT):
                 zt[k] = z[k] + 0.5 * dt * k2[k]
-            _closed_loop_ws(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k3, ws)
+            _stage(model, kind, zt, tab[2 * n + 1], p, axle, A, B, K, smc, tmax, k3, ws, ts, u_hold)
             for k in range(N_EXT):
                 zt[k] = z[k] + dt * k3[k]
-            _closed_loop_ws(model, kind, zt, tab[2 * n + 2], p, axle, A, B, K, smc, tmax, k4, ws)
+            _stage(model, kind, zt, tab[2 * n + 2], p, axle, A, B, K, smc, tmax, k4, ws, ts, u_hold)
             for k in range(N_EXT):
                 z[k] += dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
         status = _check(z, hw, edge)
@@ -226,9 +264,16 @@ def run_kernel(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, tab, z0, dt, 
     else:
         n = nsteps
     Z[n] = z
-    control(kind, z, tab[2 * n], p, axle, K, smc, tmax, u, CMD[n], FF[n], FB[n], S[n])
-    U[n, 0] = u[0]
-    U[n, 1] = u[1]
+    if ts > 0.0:
+        U[n] = u_hold
+        CMD[n] = hold[0]
+        FF[n] = hold[1]
+        FB[n] = hold[2]
+        S[n] = hold[3]
+    else:
+        control(kind, z, tab[2 * n], p, axle, K, smc, tmax, u, CMD[n], FF[n], FB[n], S[n])
+        U[n, 0] = u[0]
+        U[n, 1] = u[1]
     m = n + 1
     return Z[:m], U[:m], CMD[:m], FF[:m], FB[:m], S[:m], status, m
 
@@ -264,7 +309,7 @@ def simulate(scn: Scenario) -> Trajectory:
     Z, U, CMD, FF, FB, S, status, m = run_kernel(
         scn.model_code, scn.axle_code, scn.params.vector(), scn.A, scn.B, scn.kind_code,
         scn.gains.matrix(), scn.smc_vector(), scn.params.torque_max, scn.params.half_width,
-        scn.plate_edge, tab, z0, dt, nsteps, METHODS[scn.method])
+        scn.plate_edge, tab, z0, dt, nsteps, METHODS[scn.method], scn.sample_period)
     t = np.arange(m) * dt
     tab_full = tab[0:2 * m:2]
     traj = Trajectory(
@@ -288,6 +333,8 @@ def simulate_reference(scn: Scenario, rtol: float = 1e-10, atol: float = 1e-12, 
     """
     from scipy.integrate import solve_ivp
 
+    if scn.sample_rate is not None:
+        raise ValueError("simulate_reference supports continuous-time controllers only")
     kind, p, axle, K, smc, tmax = (scn.kind_code, scn.params.vector(), scn.axle_code,
                                    scn.gains.matrix(), scn.smc_vector(), scn.params.torque_max)
     model, A, B = scn.model_code, scn.A, scn.B
@@ -365,7 +412,7 @@ def _grow2(a, cap):
 
 @njit(cache=True)
 def run_kernel_adaptive(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, sp_s, sp_coef, z0, t_end,
-                        rtol, atol, h_max, max_steps):
+                        rtol, atol, h_max, max_steps, ts=0.0):
     """Integrate the closed loop with Dormand-Prince 5(4), error control on all 10 states.
 
     Records every accepted step. Returns (T, Z, U, CMD, FF, FB, S, status_code, n_recorded),
@@ -396,8 +443,11 @@ def run_kernel_adaptive(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, sp_s
     t = 0.0
     status = 0
     n = 0
+    u_hold = np.zeros(2)
+    hold = np.zeros((4, 2))
+    next_sample = 0.0
     setpoint_at(t, sp_s, sp_coef, tab)
-    _closed_loop_ws(model, kind, z, tab, p, axle, A, B, K, smc, tmax, k1, ws)
+    _stage(model, kind, z, tab, p, axle, A, B, K, smc, tmax, k1, ws, ts, u_hold)
     h = min(h_max, 1e-3)
     steps = 0
     while True:
@@ -412,9 +462,20 @@ def run_kernel_adaptive(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, sp_s
             FB = _grow2(FB, cap)
             S = _grow2(S, cap)
         setpoint_at(t, sp_s, sp_coef, tab)
-        control_ws(kind, z, tab, p, axle, K, smc, tmax, u, CMD[n], FF[n], FB[n], S[n], cws)
-        U[n, 0] = u[0]
-        U[n, 1] = u[1]
+        if ts > 0.0:
+            if t >= next_sample - 1e-12 * ts:
+                _sample(kind, z, tab, p, axle, K, smc, tmax, ts, u_hold, hold, cws)
+                next_sample += ts
+                _stage(model, kind, z, tab, p, axle, A, B, K, smc, tmax, k1, ws, ts, u_hold)
+            U[n] = u_hold
+            CMD[n] = hold[0]
+            FF[n] = hold[1]
+            FB[n] = hold[2]
+            S[n] = hold[3]
+        else:
+            control_ws(kind, z, tab, p, axle, K, smc, tmax, u, CMD[n], FF[n], FB[n], S[n], cws)
+            U[n, 0] = u[0]
+            U[n, 1] = u[1]
         T[n] = t
         Z[n] = z
         n += 1
@@ -422,50 +483,56 @@ def run_kernel_adaptive(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, sp_s
             break
         # one accepted step
         while True:
-            if t + h > t_end:
-                h = t_end - t
+            hs = h
+            if t + hs > t_end:
+                hs = t_end - t
+            truncated = False
+            if ts > 0.0 and t + hs > next_sample:
+                hs = next_sample - t  # land exactly on the next controller sample
+                truncated = True
             for k in range(N_EXT):
-                zt[k] = z[k] + h * _A21 * k1[k]
-            setpoint_at(t + _C2 * h, sp_s, sp_coef, tab)
-            _closed_loop_ws(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k2, ws)
+                zt[k] = z[k] + hs * _A21 * k1[k]
+            setpoint_at(t + _C2 * hs, sp_s, sp_coef, tab)
+            _stage(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k2, ws, ts, u_hold)
             for k in range(N_EXT):
-                zt[k] = z[k] + h * (_A31 * k1[k] + _A32 * k2[k])
-            setpoint_at(t + _C3 * h, sp_s, sp_coef, tab)
-            _closed_loop_ws(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k3, ws)
+                zt[k] = z[k] + hs * (_A31 * k1[k] + _A32 * k2[k])
+            setpoint_at(t + _C3 * hs, sp_s, sp_coef, tab)
+            _stage(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k3, ws, ts, u_hold)
             for k in range(N_EXT):
-                zt[k] = z[k] + h * (_A41 * k1[k] + _A42 * k2[k] + _A43 * k3[k])
-            setpoint_at(t + _C4 * h, sp_s, sp_coef, tab)
-            _closed_loop_ws(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k4, ws)
+                zt[k] = z[k] + hs * (_A41 * k1[k] + _A42 * k2[k] + _A43 * k3[k])
+            setpoint_at(t + _C4 * hs, sp_s, sp_coef, tab)
+            _stage(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k4, ws, ts, u_hold)
             for k in range(N_EXT):
-                zt[k] = z[k] + h * (_A51 * k1[k] + _A52 * k2[k] + _A53 * k3[k] + _A54 * k4[k])
-            setpoint_at(t + _C5 * h, sp_s, sp_coef, tab)
-            _closed_loop_ws(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k5, ws)
+                zt[k] = z[k] + hs * (_A51 * k1[k] + _A52 * k2[k] + _A53 * k3[k] + _A54 * k4[k])
+            setpoint_at(t + _C5 * hs, sp_s, sp_coef, tab)
+            _stage(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k5, ws, ts, u_hold)
             for k in range(N_EXT):
-                zt[k] = z[k] + h * (_A61 * k1[k] + _A62 * k2[k] + _A63 * k3[k] + _A64 * k4[k] + _A65 * k5[k])
-            setpoint_at(t + h, sp_s, sp_coef, tab)
-            _closed_loop_ws(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k6, ws)
+                zt[k] = z[k] + hs * (_A61 * k1[k] + _A62 * k2[k] + _A63 * k3[k] + _A64 * k4[k] + _A65 * k5[k])
+            setpoint_at(t + hs, sp_s, sp_coef, tab)
+            _stage(model, kind, zt, tab, p, axle, A, B, K, smc, tmax, k6, ws, ts, u_hold)
             for k in range(N_EXT):
-                znew[k] = z[k] + h * (_B1 * k1[k] + _B3 * k3[k] + _B4 * k4[k] + _B5 * k5[k] + _B6 * k6[k])
-            _closed_loop_ws(model, kind, znew, tab, p, axle, A, B, K, smc, tmax, k7, ws)
+                znew[k] = z[k] + hs * (_B1 * k1[k] + _B3 * k3[k] + _B4 * k4[k] + _B5 * k5[k] + _B6 * k6[k])
+            _stage(model, kind, znew, tab, p, axle, A, B, K, smc, tmax, k7, ws, ts, u_hold)
             err = 0.0
             finite = True
             for k in range(N_EXT):
                 if not math.isfinite(znew[k]):
                     finite = False
-                e = h * (_E1 * k1[k] + _E3 * k3[k] + _E4 * k4[k] + _E5 * k5[k] + _E6 * k6[k] + _E7 * k7[k])
+                e = hs * (_E1 * k1[k] + _E3 * k3[k] + _E4 * k4[k] + _E5 * k5[k] + _E6 * k6[k] + _E7 * k7[k])
                 sc = atol + rtol * max(abs(z[k]), abs(znew[k]))
                 err += (e / sc) ** 2
             err = math.sqrt(err / N_EXT) if finite else 1e10
             steps += 1
             if err <= 1.0:
                 fac = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
-                t = t + h
+                t = t + hs
                 for k in range(N_EXT):
                     z[k] = znew[k]
                     k1[k] = k7[k]
-                h = min(h_max, h * fac)
+                if not truncated:
+                    h = min(h_max, hs * fac)
                 break
-            h = h * max(0.2, 0.9 * err ** -0.2)
+            h = hs * max(0.2, 0.9 * err ** -0.2)
             if h < 1e-12 or steps > max_steps:
                 status = 3
                 break
@@ -500,7 +567,8 @@ def _simulate_adaptive(scn: Scenario) -> Trajectory:
     T, Z, U, CMD, FF, FB, S, status, m = run_kernel_adaptive(
         scn.model_code, scn.axle_code, scn.params.vector(), scn.A, scn.B, scn.kind_code,
         scn.gains.matrix(), scn.smc_vector(), scn.params.torque_max, scn.params.half_width,
-        scn.plate_edge, sp_s, sp_coef, z0, scn.duration, scn.rtol, scn.atol, scn.max_step, 2_000_000)
+        scn.plate_edge, sp_s, sp_coef, z0, scn.duration, scn.rtol, scn.atol, scn.max_step, 2_000_000,
+        scn.sample_period)
     tab = scn.setpoint.table(T)
     traj = Trajectory(
         t=T, state=Z[:, :8].copy(), integral=Z[:, 8:].copy(), torque=U, torque_cmd=CMD,

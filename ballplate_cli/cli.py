@@ -205,13 +205,14 @@ def sweep(
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<name>_sweep)."),
 ):
     """Run a parameter sweep in parallel; write runs.csv (resumable: rerun to continue)."""
-    from .config import load_config
+    from .config import load_config, load_raw_config
     from .runner import run_config
     from .sweep import parse_grid, parse_periods, run_sweep
 
     def body():
-        cfg = load_config(config, set_)
-        raw = cfg.resolved()
+        cfg = load_config(config, set_)  # validates the base config (clear errors first)
+        raw = load_raw_config(config, set_)
+        raw.setdefault("name", cfg.name)
         axes = []
         try:
             for g in grid:

@@ -1087,26 +1087,12 @@ def config_from_dict(data: Any, source: str = "<dict>") -> SimulationConfig:
     return cfg
 
 
-def load_config(path: str | Path, overrides: Sequence[str] = ()) -> SimulationConfig:
-    """Read, override and validate a YAML configuration file.
+def load_raw_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
+    """Read a YAML configuration file and apply ``--set`` overrides, without validating.
 
-    Parameters
-    ----------
-    path : str or path-like
-        The YAML file. Its stem is the default ``name``.
-    overrides : sequence of str
-        ``--set`` overrides ``"dotted.path=value"`` (see :func:`parse_override`).
-
-    Returns
-    -------
-    SimulationConfig
-
-    Raises
-    ------
-    ConfigError
-        When the file is missing or unreadable, is not valid YAML (the message gives the line),
-        its top level is not a mapping, an override is malformed, or validation fails. An
-        error in a field set by an override says so.
+    A sweep expands this raw mapping (not the resolved one), so defaults that depend on other
+    fields - such as the per-controller smoothing time constant - follow the swept values.
+    Raises :class:`ConfigError` for unreadable files, YAML errors and malformed overrides.
     """
     source = str(path)
     p = Path(path)
@@ -1130,6 +1116,32 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> SimulationCo
         raise ConfigError(source, _ROOT, "the top level must be a mapping of sections "
                           f"(name, plant, controller, ...), got {type(data).__name__}")
     data = apply_overrides(data, overrides, source)
+    return data
+
+
+def load_config(path: str | Path, overrides: Sequence[str] = ()) -> SimulationConfig:
+    """Read, override and validate a YAML configuration file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The YAML file. Its stem is the default ``name``.
+    overrides : sequence of str
+        ``--set`` overrides ``"dotted.path=value"`` (see :func:`parse_override`).
+
+    Returns
+    -------
+    SimulationConfig
+
+    Raises
+    ------
+    ConfigError
+        When the file is missing or unreadable, is not valid YAML (the message gives the line),
+        its top level is not a mapping, an override is malformed, or validation fails. An
+        error in a field set by an override says so.
+    """
+    source = str(path)
+    data = load_raw_config(path, overrides)
     try:
         return config_from_dict(data, source)
     except ConfigError as exc:

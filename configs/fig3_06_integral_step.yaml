@@ -7,7 +7,7 @@ plant:
   model: coupled
 controller:
   kind: integral
-  tau: 1.0
+  tau: null              # thesis value for the kind: 1 s (sweeps over controller.kind follow it)
 setpoint:
   kind: step
   x: -0.15

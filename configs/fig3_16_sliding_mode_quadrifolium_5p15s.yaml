@@ -7,7 +7,7 @@ plant:
   model: coupled
 controller:
   kind: sliding_mode
-  tau: 2.0
+  tau: null              # thesis value for the kind: 2 s (sweeps over controller.kind follow it)
   sliding:
     lam: 2.0
     k_bl: 100.0

@@ -8,7 +8,7 @@ plant:
   model: linear
 controller:
   kind: feedforward
-  tau: 1.0
+  tau: null              # thesis value for the kind: 1 s (sweeps over controller.kind follow it)
 setpoint:
   kind: rose
   n: 2

@@ -136,7 +136,11 @@ def simulate(
         else:
             ft = "" if m["failure_time"] is None else f" at t = {m['failure_time']:.3f} s"
             typer.echo(f"{cfg.name}: {scn.kind} on the {scn.model} plant -> {m['status']}{ft}")
-            typer.echo(f"  steady-state normalized LSED  {_fmt(m['lsed_normalized'])} m  (max error {_fmt(m['max_error'])} m)")
+            if _num(m["lsed_normalized"]) is None:
+                typer.echo("  steady-state normalized LSED  n/a (the run is not stable)")
+            else:
+                typer.echo(f"  steady-state normalized LSED  {m['lsed_normalized']:.4e} m  "
+                           f"(max error {m['max_error']:.4e} m)")
             typer.echo(f"  peak torque {m['peak_torque']:.3f} N m, saturated {100 * m['saturated_fraction']:.1f} % of the time")
             typer.echo(f"  smoothing {scn.meta['smoothing']} (tau = {scn.meta['tau']} s)"
                        + (f", output measurement {scn.meta['measurement']}" if scn.kind == "sliding_mode" else ""))
@@ -148,11 +152,6 @@ def simulate(
 def _num(v):
     import math
     return None if v is None or (isinstance(v, float) and math.isnan(v)) else v
-
-
-def _fmt(v):
-    v = _num(v)
-    return "n/a (run not stable)" if v is None else f"{v:.4e}"
 
 
 def _write_outputs(out_dir: Path, traj, summary: dict, cfg, figures: bool) -> None:

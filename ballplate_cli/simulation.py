@@ -135,7 +135,7 @@ def control(kind, z, tab, p, axle, K, smc, tmax, u, cmd, ff, fb, sv):
 
 @njit(cache=True)
 def _deriv(model, z, u, tab, p, axle, A, B, dz, ws):
-    plant_rhs_ws(model, z[:8], u, p, axle, A, B, dz[:8], ws)
+    plant_rhs_ws(model, z, u, p, axle, A, B, dz, ws)  # reads z[0:8], writes dz[0:8]; no views
     dz[8] = tab[0, 0] - z[0]
     dz[9] = tab[1, 0] - z[4]
 
@@ -160,7 +160,7 @@ def _stage(model, kind, z, tab, p, axle, A, B, K, smc, tmax, dz, ws, ts, u_hold)
     """Closed-loop derivative; with a sampled controller (ts > 0) the plant sees the held
     torques ``u_hold`` and the error integrators are discrete (updated at the samples)."""
     if ts > 0.0:
-        plant_rhs_ws(model, z[:8], u_hold, p, axle, A, B, dz[:8], ws)
+        plant_rhs_ws(model, z, u_hold, p, axle, A, B, dz, ws)
         dz[8] = 0.0
         dz[9] = 0.0
     else:

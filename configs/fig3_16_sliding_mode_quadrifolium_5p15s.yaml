@@ -20,4 +20,4 @@ setpoint:
   r: 0.15
   period: 5.15
 initial_state: {x: 0.075, y: 0.075}
-duration: 20.6          # 4 periods
+duration: null          # default: 4 setpoint periods (follows setpoint.period in a sweep)

@@ -14,4 +14,4 @@ setpoint:
   r: 0.15
   period: 3.75
 initial_state: {x: 0.075, y: 0.075}
-duration: 15.0          # 4 periods
+duration: null          # default: 4 setpoint periods (follows setpoint.period in a sweep)

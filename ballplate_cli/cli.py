@@ -247,7 +247,7 @@ def study(
 ):
     """Run a study (sweep + figures + summary tables + report)."""
     from .runner import run_config
-    from .study import load_study, study_configs, write_study_outputs
+    from .study import load_study, refinement_configs, study_configs, write_study_outputs
     from .sweep import run_sweep
 
     def body():
@@ -270,6 +270,13 @@ def study(
         warm_up()
         df = run_sweep(resolved, run_config, out_dir, jobs=jobs, backend=backend, scheduler=scheduler,
                        swept_fields=fields, progress="auto")
+        extra = refinement_configs(st, df)
+        if extra:
+            typer.echo(f"refining stability edges: {len(extra)} more runs at {st.refine_edges:g} s steps",
+                       err=True)
+            resolved += [config_from_dict(c, source=str(study_file)).resolved() for c in extra]
+            df = run_sweep(resolved, run_config, out_dir, jobs=jobs, backend=backend, scheduler=scheduler,
+                           swept_fields=fields, progress="auto")
         report = write_study_outputs(st, df, out_dir)
         typer.echo(f"{len(df)} runs -> {out_dir / 'runs.csv'}; report: {report}")
 

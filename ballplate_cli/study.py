@@ -23,6 +23,8 @@ Study YAML format
       - {label: "Rose n=2 d=3", n: 2, d: 3, figure: "Fig A.3", setpoint_panel: true}
     setpoint_panels: false              # optional; true = a setpoint panel for every curve
     claims: true                        # optional (default true); evaluate Chapter 4 claims
+    refine_edges: 0.02                  # optional [s]; resample between a curve/controller's
+                                        # last unstable period and its stability edge
 
 ``periods`` is ``"start:stop:step"`` (stop inclusive), a comma list ``"5,6"``, a YAML list of
 numbers, or one number; all must be positive. A curve's ``label`` defaults to the rose's name
@@ -104,7 +106,7 @@ EDGE_TOLERANCE = 0.5
 REFERENCE_PERIOD = 6.0
 
 _TOP_KEYS = {"name", "title", "description", "base", "periods", "controllers", "curves",
-             "setpoint_panels", "claims"}
+             "setpoint_panels", "claims", "refine_edges"}
 _CURVE_KEYS = {"label", "n", "d", "figure", "setpoint_panel"}
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")
 _KIND_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
@@ -138,6 +140,7 @@ class Study:
     claims: bool = True
     description: str = ""
     path: Path | None = None
+    refine_edges: float | None = None
     periods_spec: Any = None
     extra: dict = field(default_factory=dict)
 
@@ -308,6 +311,10 @@ def study_from_dict(raw: Any, *, source: str = "<study>") -> Study:
     claims = raw.get("claims", True)
     if not isinstance(claims, bool):
         raise _err(src, "claims", f"must be true or false, got {claims!r}")
+    refine = raw.get("refine_edges")
+    if refine is not None and (isinstance(refine, bool) or not isinstance(refine, (int, float))
+                               or not 0 < refine < 1):
+        raise _err(src, "refine_edges", f"must be a step in seconds, 0 < step < 1, or null; got {refine!r}")
 
     rc = raw.get("curves")
     if not isinstance(rc, list) or not rc:
@@ -347,7 +354,8 @@ def study_from_dict(raw: Any, *, source: str = "<study>") -> Study:
 
     return Study(name=name, title=title, base=copy.deepcopy(base), periods=periods,
                  controllers=list(ctrls), curves=curves, claims=claims, description=description,
-                 periods_spec=raw.get("periods"))
+                 periods_spec=raw.get("periods"),
+                 refine_edges=None if refine is None else float(refine))
 
 
 # --------------------------------------------------------------------------------------------
@@ -394,6 +402,46 @@ def study_configs(study: Study) -> tuple[list[dict], list[str]]:
                 }
                 out.append(deep_merge(study.base, over))
     return out, swept_fields(study)
+
+
+def refinement_configs(study: Study, df: pd.DataFrame) -> list[dict]:
+    """Extra runs that locate each curve/controller's stability edge more finely.
+
+    For every curve and controller whose coarse grid has a stability edge E (every period >= E
+    stable) and a last unstable period U < E, the periods strictly between U and E at the
+    ``refine_edges`` step are added (the thesis: "a higher density of periods may be necessary"
+    to see non-monotone stability). Returns [] when ``refine_edges`` is unset.
+    """
+    step = study.refine_edges
+    if not step:
+        return []
+    out = []
+    for curve in study.curves:
+        for kind in study.controllers:
+            sub = df[(df["setpoint.n"] == curve.n) & (df["setpoint.d"] == curve.d)
+                     & (df["controller.kind"] == kind)]
+            if sub.empty:
+                continue
+            periods = sub["setpoint.period"].to_numpy(float)
+            stable = (sub["status"] == "stable").to_numpy()
+            st = stability_edges(periods, stable)
+            edge, last_unstable = st["edge"], st["last_unstable"]
+            if math.isnan(edge) or math.isnan(last_unstable):
+                continue
+            k = 1
+            have = set(np.round(periods, 9))
+            while last_unstable + k * step < edge - 1e-9:
+                p = round(last_unstable + k * step, 9)
+                k += 1
+                if p in have:
+                    continue
+                over = {
+                    "name": f"{study.name}-{curve.slug}-{kind}-T{_period_text(p)}",
+                    "controller": {"kind": kind},
+                    "setpoint": {"kind": "rose", "n": curve.n, "d": curve.d, "period": float(p)},
+                }
+                out.append(deep_merge(study.base, over))
+    return out
 
 
 # --------------------------------------------------------------------------------------------

@@ -19,3 +19,4 @@ curves:
   - {label: "Trifolium", n: 3, d: 1, figure: "Fig 4.3"}
 setpoint_panels: false
 claims: true
+refine_edges: 0.02   # resample each stability edge at 0.02 s (the thesis: "a higher density of periods may be necessary")

@@ -1,8 +1,10 @@
 """The full Chapter 4 study end to end (slow: ``make test-slow``; CI runs the smoke study instead).
 
 Pins what our model says about the thesis's claims, so a change in physics that flips a verdict
-is noticed. The one claim we disagree with (trifolium sliding-mode stability not monotone in T_r)
-is pinned too: it is a finding, not a bug to tune away.
+is noticed. With the edges refined at 0.02 s the trifolium's non-monotone sliding-mode stability
+appears (stable at 3.56-3.58 s, unstable at 3.60-3.74 s); the quadrifolium integral controller
+stays stable down to about 4.6 s, faster than the thesis's ~5.25 s, so that claim is "partly".
+These are findings, not bugs to tune away.
 """
 
 import pandas as pd
@@ -22,11 +24,13 @@ def test_chapter4_study_reproduces_the_claims(tmp_path):
     assert res.exit_code == 0, res.output
     claims = pd.read_csv(tmp_path / "claims.csv")
     verdicts = dict(zip(claims["claim"], claims["verdict"]))
-    disagree = [c for c, v in verdicts.items() if v == "disagree"]
-    assert len(disagree) == 1 and disagree[0].startswith("Trifolium: sliding-mode stability")
-    assert sum(v == "agree" for v in verdicts.values()) == len(verdicts) - 1
+    assert "disagree" not in verdicts.values()
+    partly = [c for c, v in verdicts.items() if v == "partly"]
+    assert len(partly) == 1 and partly[0].startswith("Quadrifolium: integral and sliding mode")
+    tri = [c for c in verdicts if c.startswith("Trifolium: sliding-mode stability")]
+    assert verdicts[tri[0]] == "agree"
     summary = pd.read_csv(tmp_path / "summary.csv")
     q = summary[(summary["n"] == 2) & (summary["d"] == 1)].set_index("controller")
-    assert q.loc["feedforward", "stable_edge"] == 3.75
-    assert 4.5 <= q.loc["integral", "stable_edge"] <= 5.25
-    assert 5.25 <= q.loc["sliding_mode", "stable_edge"] <= 6.0
+    assert 3.5 <= q.loc["feedforward", "stable_edge"] <= 3.75
+    assert 4.5 <= q.loc["integral", "stable_edge"] <= 4.75
+    assert 5.5 <= q.loc["sliding_mode", "stable_edge"] <= 6.0

@@ -426,3 +426,29 @@ def test_write_study_outputs_no_claims(tmp_path, df):
     report = write_study_outputs(st, df[df["controller.kind"] == "integral"], tmp_path)
     assert not (tmp_path / "claims.csv").exists()
     assert "switched off" in report.read_text(encoding="utf-8")
+
+
+def test_refinement_configs_fill_the_gap_below_each_stability_edge():
+    st = S.study_from_dict({
+        "name": "r", "periods": "3:4:0.25", "controllers": ["integral"],
+        "curves": [{"n": 3, "d": 1}], "refine_edges": 0.05,
+        "base": {"setpoint": {"kind": "rose", "r": 0.15}},
+    })
+    df = pd.DataFrame({
+        "setpoint.n": [3] * 5, "setpoint.d": [1] * 5, "controller.kind": ["integral"] * 5,
+        "setpoint.period": [3.0, 3.25, 3.5, 3.75, 4.0],
+        "status": ["off_plate", "stable", "diverged", "stable", "stable"],
+    })
+    extra = S.refinement_configs(st, df)
+    periods = [c["setpoint"]["period"] for c in extra]
+    assert periods == pytest.approx([3.55, 3.6, 3.65, 3.7])  # between last unstable 3.5 and edge 3.75
+    assert all(c["controller"]["kind"] == "integral" for c in extra)
+    st.refine_edges = None
+    assert S.refinement_configs(st, df) == []
+
+
+@pytest.mark.parametrize("bad", [0, -0.1, 2, True, "x"])
+def test_refine_edges_must_be_a_small_positive_step(bad):
+    with pytest.raises(ValueError, match="refine_edges"):
+        S.study_from_dict({"name": "r", "periods": "3:4:0.5", "controllers": ["integral"],
+                           "curves": [{"n": 2, "d": 1}], "refine_edges": bad})

@@ -179,17 +179,22 @@ def _atomic_text(path: Path, text: str) -> None:
 # ------------------------------------------------------------------------------------------
 def _expand_validated(base_raw: dict, axes, source: str):
     """Expand a sweep, validate every run's config, return (resolved dicts, swept fields)."""
-    from .config import ConfigError, config_from_dict
     from .sweep import expand
 
-    configs = expand(base_raw, axes)
+    return _resolve_all(expand(base_raw, axes), source), [a for a, _ in axes]
+
+
+def _resolve_all(configs, source: str) -> list[dict]:
+    """Validate every run's config (one-line error on the first bad one) and resolve it."""
+    from .config import ConfigError, config_from_dict
+
     resolved = []
     for c in configs:
         try:
             resolved.append(config_from_dict(c, source=source).resolved())
         except ConfigError as exc:
             raise UsageFailure(str(exc)) from None
-    return resolved, [a for a, _ in axes]
+    return resolved
 
 
 @app.command()
@@ -258,14 +263,7 @@ def study(
         if backend not in ("serial", "loky", "dask"):
             raise UsageFailure(f"--backend: unknown value {backend!r}; allowed: serial, loky, dask")
         configs, fields = study_configs(st)
-        from .config import ConfigError, config_from_dict
-
-        resolved = []
-        for c in configs:
-            try:
-                resolved.append(config_from_dict(c, source=str(study_file)).resolved())
-            except ConfigError as exc:
-                raise UsageFailure(str(exc)) from None
+        resolved = _resolve_all(configs, str(study_file))
         out_dir = Path(out) if out else Path(f"results/{st.name}")
         warm_up()
         df = run_sweep(resolved, run_config, out_dir, jobs=jobs, backend=backend, scheduler=scheduler,
@@ -274,7 +272,7 @@ def study(
         if extra:
             typer.echo(f"refining stability edges: {len(extra)} more runs at {st.refine_edges:g} s steps",
                        err=True)
-            resolved += [config_from_dict(c, source=str(study_file)).resolved() for c in extra]
+            resolved += _resolve_all(extra, str(study_file))
             df = run_sweep(resolved, run_config, out_dir, jobs=jobs, backend=backend, scheduler=scheduler,
                            swept_fields=fields, progress="auto")
         report = write_study_outputs(st, df, out_dir)

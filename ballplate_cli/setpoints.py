@@ -244,9 +244,20 @@ class Setpoint:
     def table(self, t: np.ndarray) -> np.ndarray:
         """Evaluate every component at times ``t``: array (len(t), 2, 6)."""
         t = np.asarray(t, dtype=float)
-        # All components share a few complex frequencies: evaluate exp(s t) once per distinct s.
+        s_unique, coef = self.coefficients()
+        if s_unique.size == 0:
+            return np.zeros((t.size, 2, len(COMPONENTS)))
+        vals = np.real(np.exp(np.multiply.outer(t, s_unique)) @ coef)
+        return vals.reshape(t.size, 2, len(COMPONENTS))
+
+    def coefficients(self) -> tuple[np.ndarray, np.ndarray]:
+        """All 12 components as one exponential sum: (s_k, coef[k, 12]), distinct s_k merged.
+
+        The components share a few complex frequencies, so exp(s t) is evaluated once per
+        distinct s (here by :meth:`table`, and inside the compiled adaptive kernel).
+        """
         comps = [self.axes[i][j] for i in range(2) for j in range(len(COMPONENTS))]
-        s_all = np.concatenate([c.s for c in comps]) if comps else np.zeros(0, complex)
+        s_all = np.concatenate([c.s for c in comps]).astype(complex)
         _, first, inverse = np.unique(np.round(s_all, 12), return_index=True, return_inverse=True)
         s_unique = s_all[first]
         coef = np.zeros((s_unique.size, len(comps)), dtype=complex)
@@ -254,8 +265,7 @@ class Setpoint:
         for col, c in enumerate(comps):
             np.add.at(coef[:, col], inverse[k:k + c.s.size], c.c)
             k += c.s.size
-        vals = np.real(np.exp(np.multiply.outer(t, s_unique)) @ coef) if s_unique.size else np.zeros((t.size, len(comps)))
-        return vals.reshape(t.size, 2, len(COMPONENTS))
+        return s_unique, coef
 
     def desired_xy(self, t: np.ndarray) -> np.ndarray:
         """The un-smoothed desired (x, y) [m] at ``t``: array (len(t), 2)."""

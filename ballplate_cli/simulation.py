@@ -543,23 +543,9 @@ def run_kernel_adaptive(model, axle, p, A, B, kind, K, smc, tmax, hw, edge, sp_s
     return T[:n], Z[:n], U[:n], CMD[:n], FF[:n], FB[:n], S[:n], status, n
 
 
-def _setpoint_coefficients(setpoint) -> tuple[np.ndarray, np.ndarray]:
-    """(s_k, coef[k, 12]) of all 12 setpoint components, distinct frequencies merged."""
-    comps = [setpoint.axes[i][j] for i in range(2) for j in range(6)]
-    s_all = np.concatenate([c.s for c in comps])
-    _, first, inverse = np.unique(np.round(s_all, 12), return_index=True, return_inverse=True)
-    s_unique = s_all[first]
-    coef = np.zeros((s_unique.size, 12), dtype=complex)
-    k = 0
-    for col, c in enumerate(comps):
-        np.add.at(coef[:, col], inverse[k:k + c.s.size], c.c)
-        k += c.s.size
-    return s_unique.astype(complex), coef
-
-
 def _simulate_adaptive(scn: Scenario) -> Trajectory:
     t0 = time.perf_counter()
-    sp_s, sp_coef = _setpoint_coefficients(scn.setpoint)
+    sp_s, sp_coef = scn.setpoint.coefficients()
     if sp_s.size == 0:
         sp_s, sp_coef = np.zeros(1, complex), np.zeros((1, 12), complex)
     z0 = np.zeros(N_EXT)

@@ -34,7 +34,7 @@ smoke: $(STAMP)
 	$(BIN)/ballplate study studies/smoke.yaml --out results/smoke
 
 codegen: $(STAMP)
-	$(BIN)/python -m ballplate_cli.codegen
+	$(BIN)/python -m ballplate_cli.model.codegen
 
 clean:
 	rm -rf $(VENV) results .pytest_cache

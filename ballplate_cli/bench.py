@@ -11,12 +11,12 @@ is shared and noisy; the minimum is recorded too):
    (simulate, metrics) and the same run with fixed-step RK4 at 1 ms for reference.
 3. ``baseline_run_s`` - the same run written the way one would without this tool:
    ``scipy.integrate.solve_ivp`` (RK45) over a sympy-lambdified coupled model
-   (:func:`ballplate_cli.derivation.derive_coupled_kane` with the numbers substituted, one
+   (:func:`ballplate_cli.model.derivation.derive_coupled_kane` with the numbers substituted, one
    ``numpy.linalg.solve`` per call) and the feed-forward law (3.51) as a plain Python function
    that evaluates the setpoint with numpy at every call. Its tolerance is the loosest of a
    search list whose steady-state normalized LSED agrees with ours within 0.5 %.
 4. ``sweep_runs_per_s_jobs1`` / ``_jobs2`` - throughput of a sweep (three controllers x several
-   periods) through :func:`ballplate_cli.sweep.run_sweep`, serial and with two loky workers.
+   periods) through :func:`ballplate_cli.study.sweep.run_sweep`, serial and with two loky workers.
 5. ``studies_warm_s`` / ``studies_cold_s`` - ``ballplate study`` of ``studies/chapter4.yaml``
    plus ``studies/appendix_a.yaml`` end to end as subprocesses, with numba's on-disk cache
    warm, and cold (the package's ``*.nbi``/``*.nbc`` cache files deleted first).
@@ -45,8 +45,8 @@ from types import SimpleNamespace
 import numpy as np
 from numba import njit
 
-from . import plant
-from .params import PlantParameters
+from ballplate_cli.model import plant
+from ballplate_cli.model.params import PlantParameters
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -257,9 +257,9 @@ def bench_run(reps: int) -> dict:
     Also times the same run with fixed-step RK4 at 1 ms (``run_s_rk4_1ms``) and breaks the default
     run down into setpoint preparation + compiled kernel (``simulate``) and metrics.
     """
-    from . import simulation as sim
-    from .runner import run_scenario, trajectory_metrics
-    from .scenario import make_scenario
+    from ballplate_cli.loop import simulation as sim
+    from ballplate_cli.loop.scenario import make_scenario
+    from ballplate_cli.runner import run_scenario, trajectory_metrics
 
     scn = make_scenario(kind=RUN_KIND, period=RUN_PERIOD)
     run_scenario(scn)  # warm-up (loads or compiles the kernel)
@@ -305,8 +305,8 @@ class SympyBaseline:
     def __init__(self, params: PlantParameters | None = None, axle_order: str = "beta_outer"):
         import sympy as sp
 
-        from . import derivation as d
-        from .codegen import STATE_NAMES
+        from ballplate_cli.model import derivation as d
+        from ballplate_cli.model.codegen import STATE_NAMES
 
         params = params or PlantParameters()
         t0 = time.perf_counter()
@@ -375,7 +375,7 @@ class SympyBaseline:
         """Integrate the closed loop with RK45 and compute the same metrics as ``run_scenario``."""
         from scipy.integrate import solve_ivp
 
-        from .runner import trajectory_metrics
+        from ballplate_cli.runner import trajectory_metrics
 
         t0 = time.perf_counter()
         fun = self.make_closed_loop(scn)
@@ -456,7 +456,7 @@ SWEEP_CURVES = ((2, 1), (3, 1))
 def sweep_configs(periods, controllers=("integral", "sliding_mode", "feedforward"),
                   curves=SWEEP_CURVES) -> list[dict]:
     """Resolved config dicts: every curve x controller x period on the coupled plant."""
-    from .config import config_from_dict
+    from ballplate_cli.config.schema import config_from_dict
 
     out = []
     for n, d in curves:
@@ -470,8 +470,8 @@ def sweep_configs(periods, controllers=("integral", "sliding_mode", "feedforward
 
 
 def _sweep_once(configs, backend: str, jobs: int) -> float:
-    from .runner import run_config
-    from .sweep import run_sweep
+    from ballplate_cli.runner import run_config
+    from ballplate_cli.study.sweep import run_sweep
 
     with tempfile.TemporaryDirectory(prefix="ballplate_bench_sweep_") as tmp:
         t0 = time.perf_counter()
@@ -547,8 +547,8 @@ def studies_available() -> str | None:
     missing = [f for f in STUDY_FILES if not (REPO_ROOT / f).is_file()]
     if missing:
         return f"study files missing: {', '.join(missing)}"
-    if importlib.util.find_spec("ballplate_cli.study") is None:
-        return "ballplate_cli.study is not there yet"
+    if importlib.util.find_spec("ballplate_cli.study.study") is None:
+        return "ballplate_cli.study.study is not there yet"
     r = subprocess.run(_study_command() + ["study", "--help"], capture_output=True, text=True,
                        cwd=REPO_ROOT)
     if r.returncode != 0:
@@ -657,13 +657,13 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
     _log(verbose, "3/5 solve_ivp + sympy baseline (tolerance search, then timing)")
     res.update(bench_baseline(scn, res["run_lsed_normalized"], reps["baseline"], quick))
     # Ours again, right after the baseline, so the ratio compares like with like.
-    from .runner import run_scenario
+    from ballplate_cli.runner import run_scenario
 
     ours_again, _, _ = _timed(lambda: run_scenario(scn), reps["run"])
     res["run_s_after_baseline"] = ours_again
     res["speedup_vs_baseline"] = res["baseline_run_s"] / statistics.median([res["run_s"], ours_again])
     # Like for like solver settings: our dopri5 at the baseline's chosen tolerances.
-    from .scenario import make_scenario
+    from ballplate_cli.loop.scenario import make_scenario
 
     b = res["baseline"]
     scn_tol = make_scenario(kind=RUN_KIND, period=RUN_PERIOD, rtol=b["rtol"], atol=b["atol"])

@@ -14,7 +14,7 @@ from typing import List, Optional
 
 import typer
 
-from .warmup import warm_up
+from ballplate_cli.warmup import warm_up
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Study runner for ball-and-plate trajectory-tracking control (thesis reproduction).")
@@ -31,7 +31,7 @@ def _fail(msg: str) -> None:
 
 def _guard(fn):
     """Run ``fn`` turning user errors into one-line messages with exit status 2."""
-    from .config import ConfigError
+    from ballplate_cli.config.schema import ConfigError
 
     try:
         return fn()
@@ -52,8 +52,8 @@ def model(
     """Print the plant parameters, A and B of (1.20) and the open-loop eigenvalues."""
     import numpy as np
 
-    from .params import UNITS, PlantParameters
-    from .plant import AXLE_CODES, linear_matrices
+    from ballplate_cli.model.params import UNITS, PlantParameters
+    from ballplate_cli.model.plant import AXLE_CODES, linear_matrices
 
     def body():
         if axle_order not in AXLE_CODES:
@@ -111,9 +111,9 @@ def simulate(
     figures: bool = typer.Option(True, "--figures/--no-figures", help="Write the figures."),
 ):
     """Run one closed-loop simulation; print a summary, write the trajectory and figures."""
-    from .config import load_config
-    from .runner import run_scenario
-    from .scenario import scenario_from_config
+    from ballplate_cli.config.schema import load_config
+    from ballplate_cli.loop.scenario import scenario_from_config
+    from ballplate_cli.runner import run_scenario
 
     def body():
         cfg = load_config(config, set_)
@@ -162,7 +162,7 @@ def _write_outputs(out_dir: Path, traj, summary: dict, cfg, figures: bool) -> No
     _atomic_text(out_dir / "config.resolved.yaml", yaml.safe_dump(cfg.resolved(), sort_keys=False))
     _atomic_text(out_dir / "summary.json", json.dumps(summary, indent=2))
     if figures:
-        from . import figures as F
+        from ballplate_cli.analysis import figures as F
 
         F.save_figure(F.time_series_figure(traj), out_dir / "time_series.png")
         F.save_figure(F.ball_path_figure(traj), out_dir / "ball_path.png")
@@ -171,7 +171,7 @@ def _write_outputs(out_dir: Path, traj, summary: dict, cfg, figures: bool) -> No
 
 
 def _atomic_text(path: Path, text: str) -> None:
-    from .atomic import atomic_write_text
+    from ballplate_cli.atomic import atomic_write_text
 
     atomic_write_text(path, text)
 
@@ -179,14 +179,14 @@ def _atomic_text(path: Path, text: str) -> None:
 # ------------------------------------------------------------------------------------------
 def _expand_validated(base_raw: dict, axes, source: str):
     """Expand a sweep, validate every run's config, return (resolved dicts, swept fields)."""
-    from .sweep import expand
+    from ballplate_cli.study.sweep import expand
 
     return _resolve_all(expand(base_raw, axes), source), [a for a, _ in axes]
 
 
 def _resolve_all(configs, source: str) -> list[dict]:
     """Validate every run's config (one-line error on the first bad one) and resolve it."""
-    from .config import ConfigError, config_from_dict
+    from ballplate_cli.config.schema import ConfigError, config_from_dict
 
     resolved = []
     for c in configs:
@@ -209,9 +209,9 @@ def sweep(
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<name>_sweep)."),
 ):
     """Run a parameter sweep in parallel; write runs.csv (resumable: rerun to continue)."""
-    from .config import load_config, load_raw_config
-    from .runner import run_config
-    from .sweep import parse_grid, parse_periods, run_sweep
+    from ballplate_cli.config.schema import load_config, load_raw_config
+    from ballplate_cli.runner import run_config
+    from ballplate_cli.study.sweep import parse_grid, parse_periods, run_sweep
 
     def body():
         cfg = load_config(config, set_)  # validates the base config (clear errors first)
@@ -251,9 +251,14 @@ def study(
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<study name>)."),
 ):
     """Run a study (sweep + figures + summary tables + report)."""
-    from .runner import run_config
-    from .study import load_study, refinement_configs, study_configs, write_study_outputs
-    from .sweep import run_sweep
+    from ballplate_cli.runner import run_config
+    from ballplate_cli.study.study import (
+        load_study,
+        refinement_configs,
+        study_configs,
+        write_study_outputs,
+    )
+    from ballplate_cli.study.sweep import run_sweep
 
     def body():
         try:

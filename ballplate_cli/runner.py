@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
-from . import metrics as M
-from .scenario import Scenario, scenario_from_config
-from .simulation import simulate
-from .trajectory import Trajectory
+from ballplate_cli.analysis import metrics as M
+from ballplate_cli.loop.scenario import Scenario, scenario_from_config
+from ballplate_cli.loop.simulation import simulate
+from ballplate_cli.loop.trajectory import Trajectory
 
 METRIC_KEYS = ("status", "failure_time", "lsed_normalized", "lsed", "max_error", "peak_torque",
                "saturated_fraction", "n_samples", "wall_time")
@@ -83,7 +83,7 @@ def run_config(cfg_dict: dict) -> dict:
 
     Module-level and picklable, so joblib and Dask workers can import it.
     """
-    from .config import config_from_dict
+    from ballplate_cli.config.schema import config_from_dict
 
     cfg = config_from_dict(cfg_dict, source="<sweep>")
     scn = scenario_from_config(cfg)

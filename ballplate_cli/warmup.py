@@ -34,9 +34,9 @@ def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5)
     th = threading.Thread(target=notice, daemon=True)
     th.start()
     t0 = time.perf_counter()
-    from .controllers import CONTROLLER_KINDS
-    from .scenario import make_scenario
-    from .simulation import simulate
+    from ballplate_cli.control.linear import CONTROLLER_KINDS
+    from ballplate_cli.loop.scenario import make_scenario
+    from ballplate_cli.loop.simulation import simulate
 
     for kind in CONTROLLER_KINDS:
         for method in ("dopri5", "rk4"):

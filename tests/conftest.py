@@ -1,6 +1,6 @@
 """Shared fixtures for the plant tests.
 
-The sympy derivations are ``lru_cache``d inside :mod:`ballplate_cli.derivation`; the lambdified
+The sympy derivations are ``lru_cache``d inside :mod:`ballplate_cli.model.derivation`; the lambdified
 reference functions built here are session-scoped so every test module reuses them.
 """
 
@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ballplate_cli import codegen
-from ballplate_cli import derivation as d
-from ballplate_cli.params import PlantParameters
+from ballplate_cli.model import codegen
+from ballplate_cli.model import derivation as d
+from ballplate_cli.model.params import PlantParameters
 
 AXLE_ORDERS = d.AXLE_ORDERS
 STATE_SYMS = sp.symbols(codegen.STATE_NAMES)

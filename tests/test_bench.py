@@ -8,10 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from ballplate_cli import bench, plant
-from ballplate_cli import simulation as sim
-from ballplate_cli.params import PlantParameters
-from ballplate_cli.scenario import make_scenario
+from ballplate_cli import bench
+from ballplate_cli.loop import simulation as sim
+from ballplate_cli.loop.scenario import make_scenario
+from ballplate_cli.model import plant
+from ballplate_cli.model.params import PlantParameters
 
 REQUIRED_KEYS = ("rhs_us", "run_s", "baseline_run_s", "speedup_vs_baseline", "sweep_runs_per_s_jobs1",
                  "sweep_runs_per_s_jobs2", "scaling_2_workers", "studies_warm_s", "studies_cold_s")

@@ -1,4 +1,4 @@
-"""Shipped generated numeric code (ballplate_cli._generated via ballplate_cli.plant) equals a
+"""Shipped generated numeric code (ballplate_cli.model._generated via ballplate_cli.model.plant) equals a
 fresh symbolic derivation, and the generated file is reproducible."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ import pytest
 import sympy as sp
 from conftest import AXLE_ORDERS, STATE_SYMS, U_SYMS, plain, random_input, random_state
 
-from ballplate_cli import codegen, plant
-from ballplate_cli import derivation as d
-from ballplate_cli.plant import AXLE_CODES
+from ballplate_cli.model import codegen, plant
+from ballplate_cli.model import derivation as d
+from ballplate_cli.model.plant import AXLE_CODES
 
 ARGS_S = [STATE_SYMS, d.PARAM_SYMBOLS]
 

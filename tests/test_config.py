@@ -1,4 +1,4 @@
-"""Tests of the configuration layer (ballplate_cli.config)."""
+"""Tests of the configuration layer (ballplate_cli.config.schema)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from ballplate_cli.config import (
+from ballplate_cli.config.schema import (
     PLANT_PARAM_NAMES,
     STATE_NAMES,
     THESIS_Q_DIAG,
@@ -20,7 +20,7 @@ from ballplate_cli.config import (
     load_config,
     parse_override,
 )
-from ballplate_cli.params import PlantParameters
+from ballplate_cli.model.params import PlantParameters
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -247,7 +247,7 @@ def test_plant_parameters_value_error_becomes_config_error(monkeypatch):
     def boom(**kwargs):
         raise ValueError("plant parameter r_b must be a positive finite number, got 0.02")
 
-    monkeypatch.setattr("ballplate_cli.config.PlantParameters", boom)
+    monkeypatch.setattr("ballplate_cli.config.schema.PlantParameters", boom)
     with pytest.raises(ConfigError) as info:
         cfg.plant_parameters()
     assert info.value.file == "p.yaml"

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from ballplate_cli import controllers as C
-from ballplate_cli import plant
+from ballplate_cli.control import linear as C
+from ballplate_cli.model import plant
 
 K_INTEGRAL_1 = [-516.2, -1209.2, -378.7, 409.1, 47.6]  # (3.12)
 K_INTEGRAL_2 = [516.2, 1209.2, 378.7, 409.1, 47.6]  # (3.13)

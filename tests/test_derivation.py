@@ -1,4 +1,4 @@
-"""Symbolic derivation (ballplate_cli.derivation): Kane vs Newton-Euler, linearizations,
+"""Symbolic derivation (ballplate_cli.model.derivation): Kane vs Newton-Euler, linearizations,
 decoupled input vector (ERRATA item 6), I_pzz (ERRATA item 7), sliding-mode output terms."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import sympy as sp
 from conftest import AXLE_ORDERS, STATE_SYMS, plain, random_input, random_state
 from sympy.physics import mechanics as me
 
-from ballplate_cli import derivation as d
-from ballplate_cli import plant
+from ballplate_cli.model import derivation as d
+from ballplate_cli.model import plant
 
 
 def _numeric_AB(A, B, params):

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from ballplate_cli import figures as F
+from ballplate_cli.analysis import figures as F
 
 
 def fake_traj(status="stable", failure_time=None, kind="feedforward", n=2, d=1, T=6.0, N=1200):

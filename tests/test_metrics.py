@@ -1,4 +1,4 @@
-"""Tests of ballplate_cli.metrics against hand-computed cases."""
+"""Tests of ballplate_cli.analysis.metrics against hand-computed cases."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ballplate_cli.metrics import (
+from ballplate_cli.analysis.metrics import (
     hermite_resample,
     lsed,
     lsed_normalized,

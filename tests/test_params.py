@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from ballplate_cli import codegen
-from ballplate_cli import derivation as d
-from ballplate_cli.params import PARAM_ORDER, PlantParameters
+from ballplate_cli.model import codegen
+from ballplate_cli.model import derivation as d
+from ballplate_cli.model.params import PARAM_ORDER, PlantParameters
 
 
 def test_table_1_1_defaults():

@@ -1,4 +1,4 @@
-"""Numeric plant (ballplate_cli.plant): linearization, planar reductions, energy, symmetries.
+"""Numeric plant (ballplate_cli.model.plant): linearization, planar reductions, energy, symmetries.
 
 Printed values of the thesis appear here only as *test references*; the library derives them.
 """
@@ -10,8 +10,8 @@ import pytest
 from conftest import AXLE_ORDERS, random_input, random_state
 from scipy.integrate import solve_ivp
 
-from ballplate_cli import plant
-from ballplate_cli.params import PlantParameters
+from ballplate_cli.model import plant
+from ballplate_cli.model.params import PlantParameters
 
 # (1.20) as printed (its A has a spurious ninth column of zeros, dropped here).
 A_PRINTED = np.zeros((8, 8))

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from ballplate_cli import plant
-from ballplate_cli.setpoints import (
+from ballplate_cli.model import plant
+from ballplate_cli.setpoints.setpoint import (
     AxisFilters,
     ExpSum,
     axis_setpoint,

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
+from ballplate_cli.loop.scenario import make_scenario
+from ballplate_cli.loop.simulation import simulate, simulate_reference
+from ballplate_cli.loop.trajectory import Trajectory
 from ballplate_cli.runner import run_scenario, trajectory_metrics
-from ballplate_cli.scenario import make_scenario
-from ballplate_cli.simulation import simulate, simulate_reference
-from ballplate_cli.trajectory import Trajectory
 
 
 def _consistent_x0(kind="feedforward", **kw):

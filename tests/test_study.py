@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from ballplate_cli import study as S
-from ballplate_cli.report import write_study_outputs
+from ballplate_cli.study import study as S
+from ballplate_cli.study.report import write_study_outputs
 
 PERIODS = [3.0 + 0.25 * i for i in range(29)]  # 3 .. 10 s
 ROOT = Path(__file__).resolve().parents[1]
@@ -308,7 +308,7 @@ def test_shipped_studies_load_and_validate(fname):
     for c in configs:
         assert "gains" not in c["controller"] and c["controller"].get("tau") is None
     try:
-        from ballplate_cli.config import config_from_dict
+        from ballplate_cli.config.schema import config_from_dict
     except ImportError:  # pragma: no cover - config module not present
         return
     for c in configs[:: max(1, len(configs) // 12)]:

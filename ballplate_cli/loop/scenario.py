@@ -1,7 +1,7 @@
 """A scenario: everything one simulation needs, resolved to plain data (config -> scenario).
 
 :func:`make_scenario` builds one from keyword arguments (for scripting and tests);
-:func:`scenario_from_config` from a validated :class:`ballplate_cli.config.SimulationConfig`.
+:func:`scenario_from_config` from a validated :class:`ballplate_cli.config.schema.SimulationConfig`.
 """
 
 from __future__ import annotations
@@ -10,10 +10,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .controllers import CONTROLLER_KINDS, DEFAULT_TAU, KIND_CODES, Gains, design_gains
-from .params import PlantParameters
-from .plant import AXLE_CODES, MODEL_CODES, PLANT_MODELS, axis_matrices, linear_matrices
-from .setpoints import (
+from ballplate_cli.control.linear import (
+    CONTROLLER_KINDS,
+    DEFAULT_TAU,
+    KIND_CODES,
+    Gains,
+    design_gains,
+)
+from ballplate_cli.model.params import PlantParameters
+from ballplate_cli.model.plant import (
+    AXLE_CODES,
+    MODEL_CODES,
+    PLANT_MODELS,
+    axis_matrices,
+    linear_matrices,
+)
+from ballplate_cli.setpoints.setpoint import (
     AxisFilters,
     Setpoint,
     build_setpoint,
@@ -141,7 +153,7 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
 
 
 def scenario_from_config(cfg) -> Scenario:
-    """Scenario from a validated ``SimulationConfig`` (see :mod:`ballplate_cli.config`)."""
+    """Scenario from a validated ``SimulationConfig`` (see :mod:`ballplate_cli.config.schema`)."""
     c = cfg.controller
     sp = cfg.setpoint
     g = c.gains

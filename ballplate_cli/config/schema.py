@@ -49,7 +49,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from .params import PlantParameters
+from ballplate_cli.model.params import PlantParameters
 
 __all__ = [
     "ConfigError",
@@ -73,7 +73,7 @@ __all__ = [
     "parse_override",
 ]
 
-#: Names of the plant state components, in the order (1.2) used by :mod:`ballplate_cli.plant`.
+#: Names of the plant state components, in the order (1.2) used by :mod:`ballplate_cli.model.plant`.
 STATE_NAMES = ("x", "x_dot", "beta", "beta_dot", "y", "y_dot", "gamma", "gamma_dot")
 
 #: Default initial state (Chapter 3 intro): ball at rest at x0 = y0 = 0.075 m, plate level.
@@ -100,7 +100,7 @@ DEFAULT_FIXED_DURATION = 20.0
 #: Controller kinds whose feedback is a linear gain row per axis (K1, K2).
 LINEAR_GAIN_KINDS = ("integral", "feedforward", "feedforward_off")
 
-#: Names of the :class:`~ballplate_cli.params.PlantParameters` fields (the ``plant.params`` keys).
+#: Names of the :class:`~ballplate_cli.model.params.PlantParameters` fields (the ``plant.params`` keys).
 PLANT_PARAM_NAMES = tuple(f.name for f in dataclasses.fields(PlantParameters))
 
 _ROOT = "<root>"
@@ -236,7 +236,7 @@ class _Section(BaseModel):
 
 
 class PlantParamsConfig(_Section):
-    """Overrides of :class:`~ballplate_cli.params.PlantParameters` (only given fields are used).
+    """Overrides of :class:`~ballplate_cli.model.params.PlantParameters` (only given fields are used).
 
     Parameters
     ----------

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_write
+from ballplate_cli.atomic import atomic_write
 
 STATUSES = ("stable", "diverged", "off_plate", "solver_failed")
 ARRAY_FIELDS = ("t", "state", "integral", "torque", "torque_cmd", "torque_ff", "torque_fb",

@@ -5,7 +5,7 @@ Each axis is controlled separately (x-beta with K1, y-gamma with K2), as in the 
 * ``integral`` - FSFB with integral action (3.4)-(3.15): T_i = -K_i [int e_p, e_p, e_p_dot, th, th_dot].
 * ``sliding_mode`` - SISO sliding mode (3.16)-(3.32) on the output y1 = x cos(beta) + z_b sin(beta)
   (and its mirror y2 = y cos(gamma) - z_b sin(gamma)); the law itself is evaluated in the compiled
-  simulation kernel (:mod:`ballplate_cli.simulation`), with P_i, h_i generated from the symbolic
+  simulation kernel (:mod:`ballplate_cli.loop.simulation`), with P_i, h_i generated from the symbolic
   derivation (ERRATA item 3).
 * ``feedforward`` - FSFB with feed-forward (3.33)-(3.55): T_i = T_hat_i + K_i e_i,
   e_i = [int e_p, e_p, e_p_dot, e_th, e_th_dot], T_hat from (3.47) (ERRATA item 2).
@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .params import PlantParameters
-from .plant import axis_matrices
+from ballplate_cli.model.params import PlantParameters
+from ballplate_cli.model.plant import axis_matrices
 
 CONTROLLER_KINDS = ("integral", "sliding_mode", "feedforward", "feedforward_off")
 KIND_CODES = {"integral": 0, "sliding_mode": 1, "feedforward": 2, "feedforward_off": 3}

@@ -1,7 +1,7 @@
 """Symbolic derivation of the ball-and-plate models (thesis Section 1.1).
 
 This module is the *source* of the numbers the simulator uses; it is slow (sympy) and is run
-only by :mod:`ballplate_cli.codegen`, which writes fast numeric code to ``_generated/``, and by
+only by :mod:`ballplate_cli.model.codegen`, which writes fast numeric code to ``_generated/``, and by
 the tests, which check that the shipped generated code still matches a fresh derivation.
 
 Geometry and conventions

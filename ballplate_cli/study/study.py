@@ -43,7 +43,7 @@ Results
 -------
 :func:`summarize` and :func:`evaluate_claims` take the sweep's runs table (one row per run with
 the swept columns, ``status`` and ``lsed_normalized``); :func:`write_study_outputs` (in
-:mod:`ballplate_cli.report`) writes figures, CSV tables and ``report.md``.
+:mod:`ballplate_cli.study.report`) writes figures, CSV tables and ``report.md``.
 
 Definitions used in the summary and the claims
   * *fastest stable period*: the smallest T_r whose run is stable.
@@ -928,8 +928,8 @@ def _faster(ea: dict, eb: dict) -> str:
 def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | Path) -> Path:
     """Write figures, ``summary.csv``, ``claims.csv`` and ``report.md``; return the report path.
 
-    Thin wrapper around :func:`ballplate_cli.report.write_study_outputs`.
+    Thin wrapper around :func:`ballplate_cli.study.report.write_study_outputs`.
     """
-    from .report import write_study_outputs as _write
+    from ballplate_cli.study.report import write_study_outputs as _write
 
     return _write(study, df, out_dir)

@@ -5,7 +5,7 @@ Every right-hand side takes the state ``s`` in the order (1.2)
 (1.3) in N m, and the parameter vector ``p = PlantParameters.vector()``, and writes ``ds/dt``
 into ``out``. They are numba-compiled (``cache=True``: the compile cost is paid once per machine
 and kept in ``__pycache__``); the coupled model's code is generated from the symbolic derivation
-(:mod:`ballplate_cli.codegen`).
+(:mod:`ballplate_cli.model.codegen`).
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._generated import plant_code as gen
-from .params import PlantParameters
+from ballplate_cli.model._generated import plant_code as gen
+from ballplate_cli.model.params import PlantParameters
 
 PLANT_MODELS = ("coupled", "decoupled", "linear")
 MODEL_CODES = {"coupled": 0, "decoupled": 1, "linear": 2}

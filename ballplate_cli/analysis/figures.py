@@ -6,7 +6,7 @@ atomically (temporary file in the target directory, then :func:`os.replace`), an
 
 Inputs
 ------
-* A *trajectory* is any object with the attributes of :class:`ballplate_cli.trajectory.Trajectory`:
+* A *trajectory* is any object with the attributes of :class:`ballplate_cli.loop.trajectory.Trajectory`:
   ``t`` (N,) [s]; ``state`` (N, 8) ``[x, x_dot, beta, beta_dot, y, y_dot, gamma, gamma_dot]``;
   ``torque`` (N, 2) applied (saturated) ``[T_beta, T_gamma]`` [N m]; ``torque_ff`` (N, 2) the
   feed-forward / nullifying torque T-hat; ``torque_fb`` (N, 2) the error-feedback / switching
@@ -34,7 +34,7 @@ import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.transforms import blended_transform_factory  # noqa: E402
 
-from .atomic import atomic_write  # noqa: E402
+from ballplate_cli.atomic import atomic_write  # noqa: E402
 
 __all__ = [
     "CONTROLLER_STYLES",

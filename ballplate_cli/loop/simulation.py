@@ -21,7 +21,9 @@ import time
 import numpy as np
 from numba import njit
 
-from .plant import (
+from ballplate_cli.loop.scenario import Scenario
+from ballplate_cli.loop.trajectory import Trajectory
+from ballplate_cli.model.plant import (
     WS_SIZE,
     ball_global,
     decoupled_axis1,
@@ -30,8 +32,6 @@ from .plant import (
     sliding_terms_axis1,
     sliding_terms_axis2,
 )
-from .scenario import Scenario
-from .trajectory import Trajectory
 
 METHODS = {"euler": 0, "rk2": 1, "rk4": 2, "dopri5": 3}
 STATUS_NAMES = ("stable", "diverged", "off_plate", "solver_failed")

@@ -1,1 +1,0 @@
-"""Generated numeric code; see ballplate_cli.codegen."""

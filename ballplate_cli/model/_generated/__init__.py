@@ -1,0 +1,1 @@
+"""Generated numeric code; see ballplate_cli.model.codegen."""

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ballplate_cli.control import linear as C
+from ballplate_cli.control import lqr as C
 from ballplate_cli.model import plant
 
 K_INTEGRAL_1 = [-516.2, -1209.2, -378.7, 409.1, 47.6]  # (3.12)

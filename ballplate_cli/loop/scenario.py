@@ -10,13 +10,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ballplate_cli.control.linear import (
-    CONTROLLER_KINDS,
-    DEFAULT_TAU,
-    KIND_CODES,
-    Gains,
-    design_gains,
-)
+from ballplate_cli.control import registry
+from ballplate_cli.control.base import ControllerType, Design, DesignInputs
+from ballplate_cli.loop.assemble import Slots
 from ballplate_cli.model.params import PlantParameters
 from ballplate_cli.model.plant import (
     AXLE_CODES,
@@ -24,6 +20,7 @@ from ballplate_cli.model.plant import (
     PLANT_MODELS,
     axis_matrices,
     linear_matrices,
+    plant_vector,
 )
 from ballplate_cli.setpoints.setpoint import (
     AxisFilters,
@@ -49,7 +46,7 @@ class Scenario:
     model: str
     axle_order: str
     kind: str
-    gains: Gains
+    gains: Design
     setpoint: Setpoint
     x0: np.ndarray
     duration: float
@@ -63,9 +60,31 @@ class Scenario:
     atol: float = 1e-8
     max_step: float = 0.05
     sample_rate: float | None = None
+    #: Controller delay between sampling and applying the torques [samples] (sampled control).
+    delay: int = 0
 
     def __post_init__(self):
         self.A, self.B = linear_matrices(self.params, self.axle_order)
+        self.controller: ControllerType = registry.get(self.kind)
+
+    @property
+    def design(self) -> Design:
+        """The controller's design (compiled parameters ``cp`` and gain rows)."""
+        return self.gains
+
+    def slots(self) -> Slots:
+        """The loop's components for this scenario."""
+        return Slots(controller=self.controller.module)
+
+    def plant_vector(self) -> np.ndarray:
+        return plant_vector(self.model, self.params, self.axle_order)
+
+    def actuator_vector(self) -> np.ndarray:
+        return np.array([self.params.torque_max])
+
+    def setpoint_vector(self) -> np.ndarray:
+        """The setpoint packed for the compiled loop (:mod:`ballplate_cli.setpoints.compiled`)."""
+        return self.setpoint.packed
 
     @property
     def model_code(self) -> int:
@@ -76,18 +95,9 @@ class Scenario:
         return AXLE_CODES[self.axle_order]
 
     @property
-    def kind_code(self) -> int:
-        return KIND_CODES[self.kind]
-
-    @property
     def sample_period(self) -> float:
         """Controller sample period [s]; 0.0 for a continuous-time controller."""
         return 0.0 if self.sample_rate is None else 1.0 / self.sample_rate
-
-    def smc_vector(self) -> np.ndarray:
-        s = self.smc
-        return np.array([s["lam"], s["k_bl"], s["k_bl"] * s["bl_size"],
-                         1.0 if s["measurement"] == "global" else 0.0])
 
 
 def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint: str = "rose",
@@ -109,12 +119,11 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     """
     if sample_rate is not None and not sample_rate > 0:
         raise ValueError("sample_rate must be > 0 Hz (or None for a continuous-time controller)")
-    if kind not in CONTROLLER_KINDS:
-        raise ValueError(f"unknown controller kind {kind!r}; allowed: {', '.join(CONTROLLER_KINDS)}")
+    ctype = registry.get(kind)
     if model not in PLANT_MODELS:
         raise ValueError(f"unknown plant model {model!r}; allowed: {', '.join(PLANT_MODELS)}")
     params = params or PlantParameters()
-    tau = DEFAULT_TAU[kind] if tau is None else float(tau)
+    tau = ctype.default_tau if tau is None else float(tau)
     x0 = np.asarray(x0, dtype=float)
     if setpoint == "rose":
         desired = rose_curve(n, d, r, period)
@@ -132,8 +141,11 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     sp = build_setpoint(desired, filters, smoothing, tau, x0)
     if duration is None:
         duration = 4 * T if T is not None else 20.0
-    gains = design_gains(kind, params, Q=Q, R=R, K1=K1, K2=K2, axle_order=axle_order)
     smc = {"lam": float(lam), "k_bl": float(k_bl), "bl_size": float(bl_size), "measurement": measurement}
+    gains = ctype.design(DesignInputs(
+        params=params, axle_order=axle_order, gains={"Q": Q, "R": R, "K1": K1, "K2": K2}, sliding=smc,
+        sample_rate=sample_rate, setpoint=sp,
+        setpoint_spec={"kind": setpoint, "n": n, "d": d, "r": r, "period": T, "x": step_x, "y": step_y}))
     info = {
         "controller": kind, "plant": model, "axle_order": axle_order, "smoothing": smoothing, "tau": tau,
         "measurement": measurement if kind == "sliding_mode" else None,

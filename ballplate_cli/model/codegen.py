@@ -36,7 +36,8 @@ def _sub(expr, rep, rep_q):
     return expr.subs(rep).subs(rep_q)
 
 
-def _emit(name: str, args: str, header: list[str], outputs: list[tuple[str, sp.Expr]], ret: str | None = None) -> str:
+def _emit(name: str, args: str, header: list[str], outputs: list[tuple[str, sp.Expr]], ret: str | None = None,
+          footer: list[str] | None = None) -> str:
     exprs = [e for _, e in outputs]
     repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
     lines = [f"def {name}({args}):"]
@@ -45,10 +46,43 @@ def _emit(name: str, args: str, header: list[str], outputs: list[tuple[str, sp.E
         lines.append(f"    {sym} = {sp.pycode(e, fully_qualified_modules=False)}")
     for (target, _), e in zip(outputs, reduced):
         lines.append(f"    {target} = {sp.pycode(e, fully_qualified_modules=False)}")
+    lines += ["    " + f for f in footer or []]
     if ret:
         lines.append(f"    return {ret}")
     return "\n".join(lines) + "\n"
 
+
+#: Unrolled Cholesky solve of the symmetric positive-definite 4x4 mass matrix (lower triangle
+#: m00..m33, forcing f0..f3) for the accelerations a0..a3; plain scalars, so the compiled
+#: right-hand side creates no arrays.
+CHOLESKY_SOLVE = [
+    "l00 = sqrt(m00)",
+    "l10 = m10 / l00",
+    "l20 = m20 / l00",
+    "l30 = m30 / l00",
+    "l11 = sqrt(m11 - l10 * l10)",
+    "l21 = (m21 - l20 * l10) / l11",
+    "l31 = (m31 - l30 * l10) / l11",
+    "l22 = sqrt(m22 - l20 * l20 - l21 * l21)",
+    "l32 = (m32 - l30 * l20 - l31 * l21) / l22",
+    "l33 = sqrt(m33 - l30 * l30 - l31 * l31 - l32 * l32)",
+    "w0 = f0 / l00",
+    "w1 = (f1 - l10 * w0) / l11",
+    "w2 = (f2 - l20 * w0 - l21 * w1) / l22",
+    "w3 = (f3 - l30 * w0 - l31 * w1 - l32 * w2) / l33",
+    "a3 = w3 / l33",
+    "a2 = (w2 - l32 * a3) / l22",
+    "a1 = (w1 - l21 * a2 - l31 * a3) / l11",
+    "a0 = (w0 - l10 * a1 - l20 * a2 - l30 * a3) / l00",
+    "out[0] = x_dot",
+    "out[1] = a0",
+    "out[2] = beta_dot",
+    "out[3] = a1",
+    "out[4] = y_dot",
+    "out[5] = a2",
+    "out[6] = gamma_dot",
+    "out[7] = a3",
+]
 
 STATE_HEADER = [f"{n} = s[{i}]" for i, n in enumerate(STATE_NAMES)]
 PARAM_HEADER = [f"{n} = p[{i}]" for i, n in enumerate(PARAM_NAMES)]
@@ -75,6 +109,13 @@ def generate_source() -> str:
         parts.append(_emit(
             f"coupled_mass_forcing_{order}", "s, u, p, M, F",
             STATE_HEADER + PARAM_HEADER + ["T_beta = u[0]", "T_gamma = u[1]"], outs))
+        if M != M.T:
+            raise AssertionError(f"mass matrix of {order} is not symmetric; the Cholesky solve needs it")
+        outs = [(f"m{i}{j}", M[i, j]) for i in range(4) for j in range(i + 1)]
+        outs += [(f"f{i}", F[i]) for i in range(4)]
+        parts.append(_emit(
+            f"coupled_rhs_{order}", "s, u, p, out",
+            STATE_HEADER + PARAM_HEADER + ["T_beta = u[0]", "T_gamma = u[1]"], outs, footer=CHOLESKY_SOLVE))
         E = _sub(model.energy, rep, rep_q)
         parts.append(_emit(f"coupled_energy_{order}", "s, p", STATE_HEADER + PARAM_HEADER,
                            [("E", E)], ret="E"))

@@ -26,6 +26,8 @@ _energy_beta = njit(cache=True)(gen.coupled_energy_beta_outer)
 _energy_gamma = njit(cache=True)(gen.coupled_energy_gamma_outer)
 _glob_beta = njit(cache=True)(gen.ball_global_beta_outer)
 _glob_gamma = njit(cache=True)(gen.ball_global_gamma_outer)
+_rhs_beta = njit(cache=True)(gen.coupled_rhs_beta_outer)
+_rhs_gamma = njit(cache=True)(gen.coupled_rhs_gamma_outer)
 sliding_terms_axis1 = njit(cache=True)(gen.sliding_terms_axis1)
 sliding_terms_axis2 = njit(cache=True)(gen.sliding_terms_axis2)
 
@@ -197,6 +199,91 @@ def coupled_energy(s, p, axle):
     if axle == 0:
         return _energy_beta(s, p)
     return _energy_gamma(s, p)
+
+
+# ------------------------------------------------------------------------------------------
+# The closed loop's plant slot: one calling convention, rhs(x, u, pp, dx)
+# ------------------------------------------------------------------------------------------
+# x: state (1.2), at least 8 floats (the loop passes its extended state; only x[0:8] is read),
+# u: axle torques [T_beta, T_gamma] [N m], pp: the model's parameter vector
+# (:func:`plant_vector`), dx: written with ds/dt (8). No arrays are created.
+
+@njit(cache=True)
+def coupled_beta_outer(x, u, pp, dx):
+    """Coupled model (1.1), beta axle fixed to the base; unrolled Cholesky solve (generated)."""
+    _rhs_beta(x, u, pp, dx)
+
+
+@njit(cache=True)
+def coupled_gamma_outer(x, u, pp, dx):
+    """Coupled model (1.1), gamma axle fixed to the base; unrolled Cholesky solve (generated)."""
+    _rhs_gamma(x, u, pp, dx)
+
+
+@njit(cache=True)
+def decoupled(x, u, pp, dx):
+    """Decoupled model (1.15)-(1.16): two independent teeter-totters (pp = params.vector())."""
+    r_b, m_b, z_b, z_p, m_p, I_p, g = pp[0], pp[1], pp[2], pp[3], pp[4], pp[5], pp[7]
+    m11 = 7.0 / 5.0
+    k = z_b + 2.0 * r_b / 5.0
+    for i in range(2):
+        o = 4 * i
+        sg = 1.0 if i == 0 else -1.0  # (1.16) mirrors (1.15): m12, m21 and the gravity terms
+        q, qd, a, ad, T = x[o], x[o + 1], x[o + 2], x[o + 3], u[i]
+        m12 = sg * k
+        m21 = sg * m_b * k
+        m22 = m_b * q * q + m_b * z_b * z_b + m_p * z_p * z_p + 2.0 * m_b * r_b * r_b / 5.0 + I_p
+        b1 = ad * ad * q + sg * g * np.sin(a)
+        b2 = (T + sg * g * m_b * q * np.cos(a) + g * m_b * z_b * np.sin(a) + g * m_p * z_p * np.sin(a)
+              - 2.0 * ad * m_b * q * qd)
+        det = m11 * m22 - m12 * m21
+        dx[o] = qd
+        dx[o + 1] = (m22 * b1 - m12 * b2) / det
+        dx[o + 2] = ad
+        dx[o + 3] = (-m21 * b1 + m11 * b2) / det
+
+
+@njit(cache=True)
+def linear(x, u, pp, dx):
+    """Linear model (1.19): pp = [unused (9), A (8x8 row-major), B (8x2 row-major)]."""
+    for i in range(8):
+        acc = pp[73 + 2 * i] * u[0] + pp[73 + 2 * i + 1] * u[1]
+        for j in range(8):
+            acc += pp[9 + 8 * i + j] * x[j]
+        dx[i] = acc
+
+
+#: Model codes of :func:`thesis_plant` (pp[8]).
+PLANT_CODES = {("coupled", "beta_outer"): 0, ("coupled", "gamma_outer"): 1,
+               ("decoupled", "beta_outer"): 2, ("decoupled", "gamma_outer"): 2,
+               ("linear", "beta_outer"): 3, ("linear", "gamma_outer"): 3}
+
+
+@njit(cache=True)
+def thesis_plant(x, u, pp, dx):
+    """The loop's default plant slot: the thesis's models, chosen by the code pp[8].
+
+    pp = [params.vector() (8), code, A (64), B (16)] (:func:`plant_vector`): code 0/1 the coupled
+    model (1.1) with the beta/gamma axle outer, 2 the decoupled model (1.15)-(1.16), 3 the linear
+    model (1.19). One branch per call keeps one compiled loop for every model.
+    """
+    code = pp[8]
+    if code == 0.0:
+        _rhs_beta(x, u, pp, dx)
+    elif code == 1.0:
+        _rhs_gamma(x, u, pp, dx)
+    elif code == 2.0:
+        decoupled(x, u, pp, dx)
+    else:
+        linear(x, u, pp, dx)
+
+
+def plant_vector(model: str, params: PlantParameters, axle_order: str = "beta_outer") -> np.ndarray:
+    """Parameter vector of :func:`thesis_plant` for ``model`` and ``axle_order``."""
+    if (model, axle_order) not in PLANT_CODES:
+        raise ValueError(f"unknown plant model/axle order {model!r}/{axle_order!r}")
+    A, B = linear_matrices(params, axle_order)
+    return np.concatenate([params.vector(), [PLANT_CODES[(model, axle_order)]], A.ravel(), B.ravel()])
 
 
 # ------------------------------------------------------------------------------------------

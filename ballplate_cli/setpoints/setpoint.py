@@ -13,10 +13,13 @@ position, velocity, acceleration, angle, angle rate, feed-forward torque T_hat.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from ballplate_cli.setpoints.compiled import evaluate, pack_pair, pack_setpoint
 
 COMPONENTS = ("pos", "vel", "acc", "ang", "ang_rate", "torque_ff")
 SMOOTHING_MODES = ("componentwise", "consistent", "none")
@@ -243,12 +246,23 @@ class Setpoint:
 
     def table(self, t: np.ndarray) -> np.ndarray:
         """Evaluate every component at times ``t``: array (len(t), 2, 6)."""
-        t = np.asarray(t, dtype=float)
-        s_unique, coef = self.coefficients()
-        if s_unique.size == 0:
-            return np.zeros((t.size, 2, len(COMPONENTS)))
-        vals = np.real(np.exp(np.multiply.outer(t, s_unique)) @ coef)
-        return vals.reshape(t.size, 2, len(COMPONENTS))
+
+
+        return evaluate(self.packed, t)
+
+    @functools.cached_property
+    def packed(self) -> np.ndarray:
+        """The 12 components packed for the compiled evaluator (:mod:`.compiled`)."""
+
+
+        return pack_setpoint(*self.coefficients())
+
+    @functools.cached_property
+    def packed_desired(self) -> np.ndarray:
+        """The desired (x, y) packed as components 0 and 6 (:func:`.compiled.pack_pair`)."""
+
+
+        return pack_pair(*self.desired)
 
     def coefficients(self) -> tuple[np.ndarray, np.ndarray]:
         """All 12 components as one exponential sum: (s_k, coef[k, 12]), distinct s_k merged.
@@ -269,7 +283,9 @@ class Setpoint:
 
     def desired_xy(self, t: np.ndarray) -> np.ndarray:
         """The un-smoothed desired (x, y) [m] at ``t``: array (len(t), 2)."""
-        return np.column_stack([self.desired[0](t), self.desired[1](t)])
+
+
+        return evaluate(self.packed_desired, t)[:, :, 0].copy()
 
 
 def build_setpoint(desired: tuple[ExpSum, ExpSum], filters: tuple[AxisFilters, AxisFilters],

@@ -1,12 +1,12 @@
-"""The thesis's three controllers: gains and laws (Chapter 3).
+"""LQR gain design shared by the linear-gain controllers (Chapter 3): (3.4)-(3.15), (3.39)-(3.55).
+
+The laws themselves live one module per controller (:mod:`.integral`, :mod:`.sliding_mode`,
+:mod:`.feedforward`); this module holds the augmented per-axis models and the LQR design.
 
 Each axis is controlled separately (x-beta with K1, y-gamma with K2), as in the thesis.
 
 * ``integral`` - FSFB with integral action (3.4)-(3.15): T_i = -K_i [int e_p, e_p, e_p_dot, th, th_dot].
-* ``sliding_mode`` - SISO sliding mode (3.16)-(3.32) on the output y1 = x cos(beta) + z_b sin(beta)
-  (and its mirror y2 = y cos(gamma) - z_b sin(gamma)); the law itself is evaluated in the compiled
-  simulation kernel (:mod:`ballplate_cli.loop.simulation`), with P_i, h_i generated from the symbolic
-  derivation (ERRATA item 3).
+* ``sliding_mode`` - SISO sliding mode (3.16)-(3.32) (no gain rows; see :mod:`.sliding_mode`).
 * ``feedforward`` - FSFB with feed-forward (3.33)-(3.55): T_i = T_hat_i + K_i e_i,
   e_i = [int e_p, e_p, e_p_dot, e_th, e_th_dot], T_hat from (3.47) (ERRATA item 2).
 * ``feedforward_off`` - Section 3.3.3: the same law with T_hat = 0 (consistent setpoint kept).

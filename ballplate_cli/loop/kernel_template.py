@@ -1,0 +1,400 @@
+"""The compiled closed loop, written once; its slots are filled when it is assembled.
+
+This file is a template. :mod:`ballplate_cli.loop.assemble` copies it with the lines tagged
+``# SLOT:<name>`` replaced by imports of the chosen components, so numba compiles (and caches)
+one specialized loop per combination, with direct calls that LLVM can inline: the loop's source
+names no controller, plant model or sensor. The defaults imported below make the template itself
+a valid loop (the thesis's plant models, feed-forward controller, ideal sensor, no estimator, saturating
+actuator, no disturbance).
+
+Per evaluation (continuous time) the loop computes, in this order:
+setpoint (exact exponential sum) -> controller law on the state -> actuator -> disturbance
+torque -> plant right-hand side, plus the controller states' derivatives. A sampled controller
+(``ts`` > 0) runs sensor -> estimator -> controller at each sample instant (which the adaptive
+integrator lands on exactly), holds its command (optionally ``n_delay`` samples late) and the
+plant sees ``actuate(held command, state)`` in between.
+
+Slot calling conventions (all arrays float64, no allocation in the hot path):
+
+* plant ``plant_rhs(x, u, pp, dx)``: dx[0:8] = ds/dt of the plant state x[0:8] under axle torques u.
+* controller ``control_law(t, z, ref, cp, u, aux, ws)`` and ``control_state_rate(t, z, ref, cp, dz)``
+  (see :mod:`ballplate_cli.control.base`).
+* actuator ``actuate(u_cmd, x, ap, u)``: applied axle torques from the command.
+* sensor ``measure(k, t, x, snp, sns, y)``: measurement y[0:8] of sample k; ``sns`` its state.
+* estimator ``estimate(k, y, u_prev, ep, xe, xhat)``: state estimate xhat[0:8]; ``xe`` its state.
+* disturbance ``disturbance_torque(t, dp, u)`` adds to u; ``apply_event(i, evd, z)`` applies event
+  i (row i of ``evd``) to the state at its instant ``evt[i]``.
+
+Failure is classified, not raised: status 1 ``diverged`` (non-finite state, a plate angle beyond
+90 degrees, rates beyond 1e3), 2 ``off_plate`` (|x| or |y| beyond the half-width when the edge
+check is on), 3 ``solver_failed`` (step size underflow or too many steps).
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ballplate_cli.control.feedforward import law as control_law  # SLOT:controller_law
+from ballplate_cli.control.feedforward import state_rate as control_state_rate  # SLOT:controller_state
+from ballplate_cli.loop.components import apply_no_event as apply_event  # SLOT:event
+from ballplate_cli.loop.components import estimate_none as estimate  # SLOT:estimator
+from ballplate_cli.loop.components import measure_ideal as measure  # SLOT:sensor
+from ballplate_cli.loop.components import no_disturbance as disturbance_torque  # SLOT:disturbance
+from ballplate_cli.loop.components import saturate as actuate  # SLOT:actuator
+from ballplate_cli.model.plant import thesis_plant as plant_rhs  # SLOT:plant
+from ballplate_cli.setpoints.compiled import SCRATCH, setpoint_eval
+
+N_EXT = 10
+WS = SCRATCH + 16
+MAX_DELAY = 16
+
+# Dormand-Prince 5(4) tableau
+_C2, _C3, _C4, _C5 = 1 / 5, 3 / 10, 4 / 5, 8 / 9
+_A21 = 1 / 5
+_A31, _A32 = 3 / 40, 9 / 40
+_A41, _A42, _A43 = 44 / 45, -56 / 15, 32 / 9
+_A51, _A52, _A53, _A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
+_A61, _A62, _A63, _A64, _A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656
+_B1, _B3, _B4, _B5, _B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
+_E1, _E3, _E4, _E5, _E6, _E7 = 71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40
+
+
+@njit(cache=True, inline="always")
+def _stage(t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws):
+    """Closed-loop derivative dz/dt at (t, z)."""
+    setpoint_eval(t, sp, ref, ws)
+    if ts > 0.0:
+        actuate(u_hold, z, ap, u)
+        dz[8] = 0.0
+        dz[9] = 0.0
+    else:
+        control_law(t, z, ref, cp, ucmd, aux, ws)
+        actuate(ucmd, z, ap, u)
+        control_state_rate(t, z, ref, cp, dz)
+    disturbance_torque(t, dp, u)
+    plant_rhs(z, u, pp, dz)
+
+
+@njit(cache=True)
+def _sample(k, t, z, sp, cp, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd, aux, dzc, ws):
+    """One controller sample k at time t: sense, estimate, compute; advance the discrete
+    controller states by forward Euler; push the command through the delay line into ``hold``
+    (hold[0:2] command, hold[2:8] aux)."""
+    setpoint_eval(t, sp, ref, ws)
+    measure(k, t, z, snp, sns, y)
+    estimate(k, y, hold, ep, xe, zc)
+    zc[8] = z[8]
+    zc[9] = z[9]
+    control_law(t, zc, ref, cp, ucmd, aux, ws)
+    control_state_rate(t, zc, ref, cp, dzc)
+    z[8] += ts * dzc[8]
+    z[9] += ts * dzc[9]
+    slot = k % (n_delay + 1)
+    queue[slot, 0] = ucmd[0]
+    queue[slot, 1] = ucmd[1]
+    for j in range(6):
+        queue[slot, 2 + j] = aux[j]
+    if k >= n_delay:
+        out = (k - n_delay) % (n_delay + 1)
+        for j in range(8):
+            hold[j] = queue[out, j]
+
+
+@njit(cache=True)
+def _check(z, hw, edge):
+    for k in range(N_EXT):
+        if not math.isfinite(z[k]):
+            return 1
+    if abs(z[2]) > 0.5 * math.pi or abs(z[6]) > 0.5 * math.pi:
+        return 1
+    if abs(z[3]) > 1e3 or abs(z[7]) > 1e3 or abs(z[1]) > 1e3 or abs(z[5]) > 1e3:
+        return 1
+    if edge and (abs(z[0]) > hw or abs(z[4]) > hw):
+        return 2
+    return 0
+
+
+@njit(cache=True)
+def _grow1(a, cap):
+    b = np.empty(cap)
+    b[:a.shape[0]] = a
+    return b
+
+
+@njit(cache=True)
+def _grow2(a, cap):
+    b = np.empty((cap, a.shape[1]))
+    b[:a.shape[0]] = a
+    return b
+
+
+@njit(cache=True)
+def _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n):
+    """Record the torques and controller outputs at a stored point."""
+    if ts > 0.0:
+        actuate(hold, z, ap, u)
+        CMD[n, 0] = hold[0]
+        CMD[n, 1] = hold[1]
+        for i in range(2):
+            FF[n, i] = hold[2 + i]
+            FB[n, i] = hold[4 + i]
+            S[n, i] = hold[6 + i]
+    else:
+        setpoint_eval(t, sp, ref, ws)
+        control_law(t, z, ref, cp, ucmd, aux, ws)
+        actuate(ucmd, z, ap, u)
+        CMD[n, 0] = ucmd[0]
+        CMD[n, 1] = ucmd[1]
+        for i in range(2):
+            FF[n, i] = aux[i]
+            FB[n, i] = aux[2 + i]
+            S[n, i] = aux[4 + i]
+    U[n, 0] = u[0]
+    U[n, 1] = u[1]
+
+
+@njit(cache=True)
+def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, hw, edge, rtol, atol,
+                 h_max, max_steps, ts, n_delay):
+    """Integrate the closed loop with Dormand-Prince 5(4), error control on all 10 states.
+
+    Records every accepted step. Returns (T, Z, U, CMD, FF, FB, S, status, n_recorded,
+    n_evaluations); status 3 when the step size underflows or ``max_steps`` is exceeded.
+    """
+    cap = 1024
+    T = np.empty(cap)
+    Z = np.empty((cap, N_EXT))
+    U = np.empty((cap, 2))
+    CMD = np.empty((cap, 2))
+    FF = np.empty((cap, 2))
+    FB = np.empty((cap, 2))
+    S = np.empty((cap, 2))
+    ws = np.empty(WS)
+    ref = np.empty(12)
+    ucmd = np.empty(2)
+    u = np.empty(2)
+    aux = np.empty(6)
+    k1 = np.empty(N_EXT)
+    k2 = np.empty(N_EXT)
+    k3 = np.empty(N_EXT)
+    k4 = np.empty(N_EXT)
+    k5 = np.empty(N_EXT)
+    k6 = np.empty(N_EXT)
+    k7 = np.empty(N_EXT)
+    zt = np.empty(N_EXT)
+    znew = np.empty(N_EXT)
+    zc = np.empty(N_EXT)
+    y = np.empty(8)
+    dzc = np.empty(N_EXT)
+    hold = np.zeros(8)
+    queue = np.zeros((MAX_DELAY + 1, 8))
+    sns = sns0.copy()
+    xe = xe0.copy()
+    z = z0.copy()
+    t = 0.0
+    status = 0
+    n = 0
+    k_sample = 0
+    next_sample = 0.0
+    i_event = 0
+    n_events = evt.shape[0]
+    nfev = 0
+    h = min(h_max, 1e-3)
+    steps = 0
+    need_k1 = True
+    while True:
+        # events due now (pokes): applied before the point is recorded
+        while i_event < n_events and t >= evt[i_event] - 1e-12:
+            apply_event(i_event, evd, z)
+            i_event += 1
+            need_k1 = True
+        if ts > 0.0 and t >= next_sample - 1e-12 * ts:
+            _sample(k_sample, t, z, sp, cp, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd,
+                    aux, dzc, ws)
+            k_sample += 1
+            next_sample += ts
+            need_k1 = True
+        if need_k1:
+            _stage(t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws)
+            nfev += 1
+            need_k1 = False
+        if n >= cap:
+            cap *= 2
+            T = _grow1(T, cap)
+            Z = _grow2(Z, cap)
+            U = _grow2(U, cap)
+            CMD = _grow2(CMD, cap)
+            FF = _grow2(FF, cap)
+            FB = _grow2(FB, cap)
+            S = _grow2(S, cap)
+        _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n)
+        T[n] = t
+        for j in range(N_EXT):
+            Z[n, j] = z[j]
+        n += 1
+        if status != 0 or t >= t_end * (1.0 - 1e-14):
+            break
+        while True:  # one accepted step
+            hs = h
+            if t + hs > t_end:
+                hs = t_end - t
+            truncated = False
+            if ts > 0.0 and t + hs > next_sample:
+                hs = next_sample - t  # land exactly on the next controller sample
+                truncated = True
+            if i_event < n_events and t + hs > evt[i_event]:
+                hs = evt[i_event] - t  # and on the next event
+                truncated = True
+            for j in range(N_EXT):
+                zt[j] = z[j] + hs * _A21 * k1[j]
+            _stage(t + _C2 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws)
+            for j in range(N_EXT):
+                zt[j] = z[j] + hs * (_A31 * k1[j] + _A32 * k2[j])
+            _stage(t + _C3 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws)
+            for j in range(N_EXT):
+                zt[j] = z[j] + hs * (_A41 * k1[j] + _A42 * k2[j] + _A43 * k3[j])
+            _stage(t + _C4 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws)
+            for j in range(N_EXT):
+                zt[j] = z[j] + hs * (_A51 * k1[j] + _A52 * k2[j] + _A53 * k3[j] + _A54 * k4[j])
+            _stage(t + _C5 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k5, ws)
+            for j in range(N_EXT):
+                zt[j] = z[j] + hs * (_A61 * k1[j] + _A62 * k2[j] + _A63 * k3[j] + _A64 * k4[j] + _A65 * k5[j])
+            _stage(t + hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k6, ws)
+            for j in range(N_EXT):
+                znew[j] = z[j] + hs * (_B1 * k1[j] + _B3 * k3[j] + _B4 * k4[j] + _B5 * k5[j] + _B6 * k6[j])
+            _stage(t + hs, znew, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k7, ws)
+            nfev += 6
+            err = 0.0
+            finite = True
+            for j in range(N_EXT):
+                if not math.isfinite(znew[j]):
+                    finite = False
+                e = hs * (_E1 * k1[j] + _E3 * k3[j] + _E4 * k4[j] + _E5 * k5[j] + _E6 * k6[j] + _E7 * k7[j])
+                sc = atol + rtol * max(abs(z[j]), abs(znew[j]))
+                err += (e / sc) ** 2
+            err = math.sqrt(err / N_EXT) if finite else 1e10
+            steps += 1
+            if err <= 1.0:
+                fac = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
+                t = t + hs
+                for j in range(N_EXT):
+                    z[j] = znew[j]
+                    k1[j] = k7[j]
+                if not truncated:
+                    h = min(h_max, hs * fac)
+                break
+            h = hs * max(0.2, 0.9 * err ** -0.2)
+            if h < 1e-12 or steps > max_steps:
+                status = 3
+                break
+        if status == 0:
+            status = _check(z, hw, edge)
+        if steps > max_steps:
+            status = 3
+    return T[:n], Z[:n], U[:n], CMD[:n], FF[:n], FB[:n], S[:n], status, n, nfev
+
+
+@njit(cache=True)
+def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, hw, edge, ts,
+              n_delay):
+    """Integrate with a fixed step (method 0 Euler, 1 midpoint RK2, 2 classic RK4).
+
+    A sampled controller samples at the first step start at or after each sample instant.
+    Returns (T, Z, U, CMD, FF, FB, S, status, n_recorded, n_evaluations).
+    """
+    Z = np.empty((nsteps + 1, N_EXT))
+    U = np.empty((nsteps + 1, 2))
+    CMD = np.empty((nsteps + 1, 2))
+    FF = np.empty((nsteps + 1, 2))
+    FB = np.empty((nsteps + 1, 2))
+    S = np.empty((nsteps + 1, 2))
+    ws = np.empty(WS)
+    ref = np.empty(12)
+    ucmd = np.empty(2)
+    u = np.empty(2)
+    aux = np.empty(6)
+    k1 = np.empty(N_EXT)
+    k2 = np.empty(N_EXT)
+    k3 = np.empty(N_EXT)
+    k4 = np.empty(N_EXT)
+    zt = np.empty(N_EXT)
+    zc = np.empty(N_EXT)
+    y = np.empty(8)
+    dzc = np.empty(N_EXT)
+    hold = np.zeros(8)
+    queue = np.zeros((MAX_DELAY + 1, 8))
+    sns = sns0.copy()
+    xe = xe0.copy()
+    z = z0.copy()
+    next_sample = 0.0
+    k_sample = 0
+    i_event = 0
+    n_events = evt.shape[0]
+    status = 0
+    nfev = 0
+    n = 0
+    for n in range(nsteps):
+        t = n * dt
+        while i_event < n_events and t >= evt[i_event] - 1e-9 * dt:
+            apply_event(i_event, evd, z)
+            i_event += 1
+        if ts > 0.0 and t >= next_sample - 1e-9 * dt:
+            _sample(k_sample, t, z, sp, cp, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd,
+                    aux, dzc, ws)
+            k_sample += 1
+            next_sample += ts
+        _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n)
+        for j in range(N_EXT):
+            Z[n, j] = z[j]
+        _stage(t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws)
+        if method == 0:
+            for j in range(N_EXT):
+                z[j] += dt * k1[j]
+            nfev += 1
+        elif method == 1:
+            for j in range(N_EXT):
+                zt[j] = z[j] + 0.5 * dt * k1[j]
+            _stage(t + 0.5 * dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws)
+            for j in range(N_EXT):
+                z[j] += dt * k2[j]
+            nfev += 2
+        else:
+            for j in range(N_EXT):
+                zt[j] = z[j] + 0.5 * dt * k1[j]
+            _stage(t + 0.5 * dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws)
+            for j in range(N_EXT):
+                zt[j] = z[j] + 0.5 * dt * k2[j]
+            _stage(t + 0.5 * dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws)
+            for j in range(N_EXT):
+                zt[j] = z[j] + dt * k3[j]
+            _stage(t + dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws)
+            for j in range(N_EXT):
+                z[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            nfev += 4
+        status = _check(z, hw, edge)
+        if status != 0:
+            n += 1
+            break
+    else:
+        n = nsteps
+    for j in range(N_EXT):
+        Z[n, j] = z[j]
+    _record_control(n * dt, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n)
+    m = n + 1
+    T = np.arange(m) * dt
+    return T, Z[:m], U[:m], CMD[:m], FF[:m], FB[:m], S[:m], status, m, nfev
+
+
+@njit(cache=True)
+def closed_loop_rhs(t, z, sp, pp, cp, ap, dp, dz):
+    """Continuous-time closed-loop dz/dt (allocating; for the scipy reference integration)."""
+    _stage(t, z, sp, pp, cp, ap, dp, 0.0, np.zeros(8), np.empty(12), np.empty(2), np.empty(2),
+           np.empty(6), dz, np.empty(WS))
+
+
+@njit(cache=True)
+def control_record(t, z, sp, cp, ap, U, CMD, FF, FB, S, n):
+    """Torques and controller outputs of the continuous-time law at (t, z), into row n."""
+    _record_control(t, z, sp, cp, ap, 0.0, np.zeros(8), np.empty(12), np.empty(2), np.empty(2),
+                    np.empty(6), np.empty(WS), U, CMD, FF, FB, S, n)

@@ -211,3 +211,20 @@ def test_slow_camera_forces_the_time_varying_filter_and_still_converges():
     x0 = [0.1, 0.3, 0.02, -0.4, -0.05, -0.2, 0.01, 0.5]
     xs, xh = _simulate(ep, {"position": {"rate": 30.0}}, 1500, x0)
     assert np.abs(xh - xs)[-100:].max() < 1e-8
+
+
+def test_finite_difference_position_low_pass_is_a_first_order_step_response():
+    ep = est.design_estimator({"kind": "finite_difference", "cutoff": None, "position_cutoff": 3.0},
+                              A, B, TS, np.array([0.0, np.inf] * 4))
+    beta = 1 - math.exp(-2 * math.pi * 3.0 * TS)
+    xe, xhat = est.design_estimator_state(ep), np.empty(8)
+    est.estimator_init(ep, np.zeros(8), xe)
+    step = np.array([0.01, 0, 0.02, 0, -0.01, 0, 0.0, 0])
+    pos, vel = [], []
+    for k in range(1, 30):
+        est.estimate(k, step, np.zeros(2), ep, xe, xhat)
+        pos.append(xhat[0])
+        vel.append(xhat[1])
+    expected = 0.01 * (1 - (1 - beta) ** np.arange(1, 30))
+    np.testing.assert_allclose(pos, expected, rtol=1e-12)
+    np.testing.assert_allclose(vel, np.diff(np.concatenate([[0.0], expected])) / TS, rtol=1e-9)

@@ -2,10 +2,11 @@
 
 * ``none`` - the controller sees the measurement (with the ideal sensor, the true state). Needs
   every slot measured: with a real sensor that has no velocity channel it is refused.
-* ``finite_difference`` - the naive alternative: positions and angles as measured, velocities by
-  differencing successive samples (successive camera frames for the ball, over the time between
-  them), then a first-order low-pass, v_k = v_{k-1} + alpha (raw_k - v_{k-1}),
-  alpha = 1 - exp(-2 pi f_c T_s) (the exact discretization of 1 / (1 + s / (2 pi f_c))).
+* ``finite_difference`` - the naive alternative: positions and angles as measured (or, with
+  ``position_cutoff``, low-passed the same way), velocities by differencing successive
+  (filtered) samples (successive camera frames for the ball, over the time between them), then a
+  first-order low-pass, v_k = v_{k-1} + alpha (raw_k - v_{k-1}), alpha = 1 - exp(-2 pi f_c T_s)
+  (the exact discretization of 1 / (1 + s / (2 pi f_c)) for a held input).
 * ``kalman`` - a Kalman filter on the linear model (1.19) discretized with zero-order hold at the
   controller's sample period (A_d = e^{A T_s}, B_d = int_0^{T_s} e^{A s} ds B); the held torque
   of the previous interval is the known input. Predict x- = A_d x + B_d u_prev, update with the
@@ -46,7 +47,8 @@ EP_KIND, EP_TS, EP_CAM_RATE, EP_TV, EP_ALPHA = 0, 1, 2, 3, 4
 EP_MASK = 5           # 8 flags: slot measured
 EP_OFF_AD = 13        # offsets of the 8x8 blocks A_d, B_d (8x2), K, Q, P0, and R (8)
 EP_OFF_BD, EP_OFF_K, EP_OFF_Q, EP_OFF_P0, EP_OFF_R = 14, 15, 16, 17, 18
-EP_HEADER = 19
+EP_ALPHA_POS = 19     # finite_difference: low-pass coefficient of the positions (1: none)
+EP_HEADER = 20
 # xe layout
 XE_X = 0              # 8: current estimate
 XE_PREV = 8           # 8: previous measurement (finite_difference) / prediction (kalman)
@@ -100,7 +102,8 @@ def design_estimator(cfg: dict | None, A: np.ndarray, B: np.ndarray, sample_peri
     ----------
     cfg : dict or None
         The ``estimator`` section: ``kind`` (none | finite_difference | kalman, default none),
-        ``cutoff`` [Hz] (finite_difference, default 20; null: no low-pass), ``gain``
+        ``cutoff`` [Hz] (finite_difference, default 20; null: no low-pass), ``position_cutoff``
+        [Hz] (finite_difference, default null: positions unfiltered), ``gain``
         (steady_state | time_varying), ``process_noise: {ball [m/s^2], plate [rad/s^2]}``,
         ``measurement_noise: {position [m], angle [rad], velocity [m/s], rate [rad/s]}``
         (default: the sensor's), ``initial_std: {velocity [m/s], rate [rad/s]}``.
@@ -139,11 +142,13 @@ def design_estimator(cfg: dict | None, A: np.ndarray, B: np.ndarray, sample_peri
     if not all(mask[i] for i in POS_SLOTS):
         raise ValueError(f"estimator.kind {kind} needs positions and angles measured")
     if kind == "finite_difference":
-        _check_keys(cfg, {"cutoff"})
-        fc = cfg.get("cutoff", DEFAULTS["cutoff"])
-        if fc is not None and not (float(fc) > 0):
-            raise ValueError(f"estimator.cutoff must be a frequency in Hz > 0 or null, got {fc!r}")
-        ep[EP_ALPHA] = 1.0 if fc is None else 1.0 - math.exp(-2.0 * math.pi * float(fc) * ts)
+        _check_keys(cfg, {"cutoff", "position_cutoff"})
+        for key, slot, default in (("cutoff", EP_ALPHA, DEFAULTS["cutoff"]),
+                                   ("position_cutoff", EP_ALPHA_POS, None)):
+            fc = cfg.get(key, default)
+            if fc is not None and (isinstance(fc, bool) or not float(fc) > 0):
+                raise ValueError(f"estimator.{key} must be a frequency in Hz > 0 or null, got {fc!r}")
+            ep[slot] = 1.0 if fc is None else 1.0 - math.exp(-2.0 * math.pi * float(fc) * ts)
         return ep
     _check_keys(cfg, {"gain", "process_noise", "measurement_noise", "initial_std"})
     gain = cfg.get("gain", "steady_state")
@@ -213,6 +218,7 @@ def estimator_init(ep, y0, xe):
 def _finite_difference(k, y, ep, xe):
     ts = ep[EP_TS]
     alpha = ep[EP_ALPHA]
+    alpha_pos = ep[EP_ALPHA_POS]
     xe[XE_AGE] += 1.0
     new_frame = new_camera_frame(k, ts, ep[EP_CAM_RATE])
     for i in range(0, 8, 2):
@@ -220,10 +226,11 @@ def _finite_difference(k, y, ep, xe):
         if camera and not new_frame:
             continue
         dt = ts * xe[XE_AGE] if camera else ts
-        raw = (y[i] - xe[XE_PREV + i]) / dt
+        pos = xe[XE_PREV + i] + alpha_pos * (y[i] - xe[XE_PREV + i])
+        raw = (pos - xe[XE_PREV + i]) / dt
         xe[XE_X + i + 1] += alpha * (raw - xe[XE_X + i + 1])
-        xe[XE_X + i] = y[i]
-        xe[XE_PREV + i] = y[i]
+        xe[XE_X + i] = pos
+        xe[XE_PREV + i] = pos
     if new_frame:
         xe[XE_AGE] = 0.0
 

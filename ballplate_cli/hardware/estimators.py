@@ -37,7 +37,7 @@ KIND_CODES = {"none": 0, "finite_difference": 1, "kalman": 2}
 GAIN_MODES = ("steady_state", "time_varying")
 DEFAULTS = {
     "cutoff": 20.0,                                   # Hz, finite_difference low-pass
-    "process_noise": {"ball": 0.5, "plate": 5.0},     # m/s^2, rad/s^2 (white acceleration std)
+    "process_noise": {"ball": 0.1, "plate": 1.0},     # m/s^2, rad/s^2 (white acceleration std)
     "initial_std": {"velocity": 0.1, "rate": 0.5},    # m/s, rad/s (time-varying P0)
     "min_std": 1e-6,                                  # floor of a zero measurement std (SI)
 }

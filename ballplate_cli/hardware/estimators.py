@@ -351,3 +351,12 @@ def estimate(k, y, u_prev, ep, xe, xhat):
             _kalman(k, y, u_prev, ep, xe)
     for i in range(8):
         xhat[i] = xe[XE_X + i]
+
+
+@njit(cache=True)
+def estimate_from_start(k, y, u_prev, ep, xe, xhat):
+    """The loop's estimator slot: :func:`estimator_init` from the first measurement at k = 0,
+    then :func:`estimate`."""
+    if k == 0:
+        estimator_init(ep, y, xe)
+    estimate(k, y, u_prev, ep, xe, xhat)

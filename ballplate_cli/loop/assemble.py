@@ -43,6 +43,7 @@ class Slots:
     actuator: str = "ballplate_cli.loop.components:saturate"
     disturbance: str = "ballplate_cli.loop.components:no_disturbance"
     event: str = "ballplate_cli.loop.components:apply_no_event"
+    contact: str = "ballplate_cli.loop.components:edge_stop"
 
     def imports(self) -> dict[str, tuple[str, str]]:
         """Template slot tag -> (module, function)."""

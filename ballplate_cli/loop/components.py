@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from numba import njit
 
+from ballplate_cli.hardware.edges import angle_stop, edge_bounce
+
 
 @njit(cache=True, inline="always")
 def measure_ideal(k, t, x, snp, sns, y):
@@ -48,3 +50,28 @@ def no_disturbance(t, dp, u):
 def apply_no_event(i, evd, z):
     """No events (never called: the event list is empty)."""
     return
+
+
+@njit(cache=True, inline="always")
+def edge_stop(z, lim):
+    """The thesis's plate edge: with lim[1] = 1 the run stops (``off_plate``) once |x| or |y|
+    exceeds the half-width lim[0]; lim[1] = 0 ignores the edge."""
+    if lim[1] == 1.0 and (abs(z[0]) > lim[0] or abs(z[4]) > lim[0]):
+        return 2
+    return 0
+
+
+@njit(cache=True)
+def edge_contact(z, lim):
+    """Edge barrier and u-joint angle stops (lim = [half-width, mode, restitution, angle limit,
+    angle restitution]): mode 2 bounces the ball off the barrier, mode 1 stops the run; an angle
+    limit > 0 clamps the plate angles (:mod:`ballplate_cli.hardware.edges`)."""
+    changed = 0
+    if lim[3] > 0.0 and angle_stop(z, lim[3], lim[4]):
+        changed = 1
+    if lim[1] == 2.0:
+        if edge_bounce(z, lim[0], lim[2]):
+            changed = 1
+    elif lim[1] == 1.0 and (abs(z[0]) > lim[0] or abs(z[4]) > lim[0]):
+        return 2
+    return changed

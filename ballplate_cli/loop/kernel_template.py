@@ -21,9 +21,13 @@ Slot calling conventions (all arrays float64, no allocation in the hot path):
   (see :mod:`ballplate_cli.control.base`).
 * actuator ``actuate(u_cmd, x, ap, u)``: applied axle torques from the command.
 * sensor ``measure(k, t, x, snp, sns, y)``: measurement y[0:8] of sample k; ``sns`` its state.
-* estimator ``estimate(k, y, u_prev, ep, xe, xhat)``: state estimate xhat[0:8]; ``xe`` its state.
+* estimator ``estimate(k, y, u_prev, ep, xe, xhat)``: state estimate xhat[0:8] after sample k
+  (k = 0 initializes); ``u_prev`` the torques applied since the last sample; ``xe`` its state.
 * disturbance ``disturbance_torque(t, dp, u)`` adds to u; ``apply_event(i, evd, z)`` applies event
   i (row i of ``evd``) to the state at its instant ``evt[i]``.
+* contact ``contact(z, lim) -> int`` after every accepted step: 0 nothing, 1 the state was changed
+  (a bounce off the edge barrier, an angle stop), 2 the ball is off the plate (the run stops).
+  ``lim`` = [half-width [m], edge mode, restitution, angle limit [rad], ...].
 
 Failure is classified, not raised: status 1 ``diverged`` (non-finite state, a plate angle beyond
 90 degrees, rates beyond 1e3), 2 ``off_plate`` (|x| or |y| beyond the half-width when the edge
@@ -38,6 +42,7 @@ from numba import njit
 from ballplate_cli.control.feedforward import law as control_law  # SLOT:controller_law
 from ballplate_cli.control.feedforward import state_rate as control_state_rate  # SLOT:controller_state
 from ballplate_cli.loop.components import apply_no_event as apply_event  # SLOT:event
+from ballplate_cli.loop.components import edge_stop as contact  # SLOT:contact
 from ballplate_cli.loop.components import estimate_none as estimate  # SLOT:estimator
 from ballplate_cli.loop.components import measure_ideal as measure  # SLOT:sensor
 from ballplate_cli.loop.components import no_disturbance as disturbance_torque  # SLOT:disturbance
@@ -77,13 +82,15 @@ def _stage(t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws):
 
 
 @njit(cache=True)
-def _sample(k, t, z, sp, cp, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd, aux, dzc, ws):
-    """One controller sample k at time t: sense, estimate, compute; advance the discrete
-    controller states by forward Euler; push the command through the delay line into ``hold``
-    (hold[0:2] command, hold[2:8] aux)."""
+def _sample(k, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd, u, aux,
+            dzc, ws):
+    """One controller sample k at time t: sense, estimate (given the torque applied since the
+    last sample), compute; advance the discrete controller states by forward Euler; push the
+    command through the delay line into ``hold`` (hold[0:2] command, hold[2:8] aux)."""
     setpoint_eval(t, sp, ref, ws)
     measure(k, t, z, snp, sns, y)
-    estimate(k, y, hold, ep, xe, zc)
+    actuate(hold, z, ap, u)
+    estimate(k, y, u, ep, xe, zc)
     zc[8] = z[8]
     zc[9] = z[9]
     control_law(t, zc, ref, cp, ucmd, aux, ws)
@@ -102,7 +109,8 @@ def _sample(k, t, z, sp, cp, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, 
 
 
 @njit(cache=True)
-def _check(z, hw, edge):
+def _check(z):
+    """1 (diverged) for a non-finite state, a plate angle beyond 90 degrees or huge rates."""
     for k in range(N_EXT):
         if not math.isfinite(z[k]):
             return 1
@@ -110,8 +118,6 @@ def _check(z, hw, edge):
         return 1
     if abs(z[3]) > 1e3 or abs(z[7]) > 1e3 or abs(z[1]) > 1e3 or abs(z[5]) > 1e3:
         return 1
-    if edge and (abs(z[0]) > hw or abs(z[4]) > hw):
-        return 2
     return 0
 
 
@@ -155,7 +161,7 @@ def _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, F
 
 
 @njit(cache=True)
-def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, hw, edge, rtol, atol,
+def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, rtol, atol,
                  h_max, max_steps, ts, n_delay):
     """Integrate the closed loop with Dormand-Prince 5(4), error control on all 10 states.
 
@@ -210,8 +216,8 @@ def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, hw
             i_event += 1
             need_k1 = True
         if ts > 0.0 and t >= next_sample - 1e-12 * ts:
-            _sample(k_sample, t, z, sp, cp, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd,
-                    aux, dzc, ws)
+            _sample(k_sample, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd,
+                    u, aux, dzc, ws)
             k_sample += 1
             next_sample += ts
             need_k1 = True
@@ -289,14 +295,20 @@ def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, hw
                 status = 3
                 break
         if status == 0:
-            status = _check(z, hw, edge)
+            status = _check(z)
+        if status == 0:
+            c = contact(z, lim)
+            if c == 2:
+                status = 2
+            elif c == 1:
+                need_k1 = True
         if steps > max_steps:
             status = 3
     return T[:n], Z[:n], U[:n], CMD[:n], FF[:n], FB[:n], S[:n], status, n, nfev
 
 
 @njit(cache=True)
-def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, hw, edge, ts,
+def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, ts,
               n_delay):
     """Integrate with a fixed step (method 0 Euler, 1 midpoint RK2, 2 classic RK4).
 
@@ -340,8 +352,8 @@ def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, ev
             apply_event(i_event, evd, z)
             i_event += 1
         if ts > 0.0 and t >= next_sample - 1e-9 * dt:
-            _sample(k_sample, t, z, sp, cp, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd,
-                    aux, dzc, ws)
+            _sample(k_sample, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd,
+                    u, aux, dzc, ws)
             k_sample += 1
             next_sample += ts
         _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n)
@@ -372,7 +384,9 @@ def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, ev
             for j in range(N_EXT):
                 z[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
             nfev += 4
-        status = _check(z, hw, edge)
+        status = _check(z)
+        if status == 0 and contact(z, lim) == 2:
+            status = 2
         if status != 0:
             n += 1
             break

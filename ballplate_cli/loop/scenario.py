@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -13,6 +14,7 @@ import numpy as np
 from ballplate_cli.control import registry
 from ballplate_cli.control.base import ControllerType, Design, DesignInputs
 from ballplate_cli.loop.assemble import Slots
+from ballplate_cli.loop.hardware import HardwareSpec, Resolved, resolve
 from ballplate_cli.model.params import PlantParameters
 from ballplate_cli.model.plant import (
     AXLE_CODES,
@@ -62,25 +64,35 @@ class Scenario:
     sample_rate: float | None = None
     #: Controller delay between sampling and applying the torques [samples] (sampled control).
     delay: int = 0
+    #: Sensors, estimator, actuator, disturbances, edges (defaults: the thesis's ideal setting).
+    hardware: HardwareSpec = field(default_factory=HardwareSpec)
+    #: The model the controller is designed on (None: ``params``, the simulated plant).
+    design_params: PlantParameters | None = None
 
     def __post_init__(self):
         self.A, self.B = linear_matrices(self.params, self.axle_order)
         self.controller: ControllerType = registry.get(self.kind)
+        if not self.plate_edge and self.hardware.edge == "stop":
+            self.hardware = dataclasses.replace(self.hardware, edge="off")
 
     @property
     def design(self) -> Design:
         """The controller's design (compiled parameters ``cp`` and gain rows)."""
         return self.gains
 
-    def slots(self) -> Slots:
+    def hardware_inputs(self) -> Resolved:
+        """The hardware components and their parameter vectors (:mod:`.hardware`)."""
+        A, B = linear_matrices(self.design_params or self.params, self.axle_order)
+        return resolve(self.hardware, params=self.params, design_A=A, design_B=B,
+                       sample_rate=self.sample_rate, duration=self.duration)
+
+    def slots(self, resolved: Resolved | None = None) -> Slots:
         """The loop's components for this scenario."""
-        return Slots(controller=self.controller.module)
+        resolved = resolved or self.hardware_inputs()
+        return Slots(controller=self.controller.module, **resolved.slots)
 
     def plant_vector(self) -> np.ndarray:
         return plant_vector(self.model, self.params, self.axle_order)
-
-    def actuator_vector(self) -> np.ndarray:
-        return np.array([self.params.torque_max])
 
     def setpoint_vector(self) -> np.ndarray:
         """The setpoint packed for the compiled loop (:mod:`ballplate_cli.setpoints.compiled`)."""
@@ -109,13 +121,19 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                   lam: float = 2.0, k_bl: float = 100.0, bl_size: float = 0.001,
                   measurement: str = "global", meta: dict | None = None,
                   rtol: float = 1e-5, atol: float = 1e-8, max_step: float = 0.05,
-                  sample_rate: float | None = None) -> Scenario:
+                  sample_rate: float | None = None, delay: int = 0,
+                  hardware: HardwareSpec | None = None,
+                  design_params: PlantParameters | None = None) -> Scenario:
     """Build a scenario from plain values (defaults: the thesis's quadrifolium at T_r = 6 s).
 
     ``sample_rate`` [Hz] makes the controller discrete-time: it samples the state every
     1/sample_rate s and holds its torques in between (zero-order hold), with its error
     integrators updated by forward Euler at the samples (thesis Section 5.5, future work). ``None``
-    is the thesis's continuous-time controller.
+    is the thesis's continuous-time controller; ``delay`` holds each computed torque for that
+    many samples before it is applied. ``hardware`` adds sensors, an estimator, an actuator model,
+    disturbances and edge modes (:mod:`ballplate_cli.loop.hardware`); ``design_params`` is the
+    model the controller (gains, feed-forward setpoint, estimator) is designed on when it differs
+    from the simulated plant ``params``.
     """
     if sample_rate is not None and not sample_rate > 0:
         raise ValueError("sample_rate must be > 0 Hz (or None for a continuous-time controller)")
@@ -123,6 +141,11 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     if model not in PLANT_MODELS:
         raise ValueError(f"unknown plant model {model!r}; allowed: {', '.join(PLANT_MODELS)}")
     params = params or PlantParameters()
+    dparams = design_params or params
+    if delay and sample_rate is None:
+        raise ValueError("controller.delay needs controller.sample_rate (a discrete-time controller)")
+    if not 0 <= int(delay) <= 16:
+        raise ValueError(f"controller.delay must be 0..16 samples, got {delay}")
     tau = ctype.default_tau if tau is None else float(tau)
     x0 = np.asarray(x0, dtype=float)
     if setpoint == "rose":
@@ -136,14 +159,14 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
         T = None
     else:
         raise ValueError(f"unknown setpoint kind {setpoint!r}; allowed: rose, step, regulation")
-    A1, B1, A2, B2 = axis_matrices(params, axle_order)
+    A1, B1, A2, B2 = axis_matrices(dparams, axle_order)
     filters = (AxisFilters.from_axis(A1, B1), AxisFilters.from_axis(A2, B2))
     sp = build_setpoint(desired, filters, smoothing, tau, x0)
     if duration is None:
         duration = 4 * T if T is not None else 20.0
     smc = {"lam": float(lam), "k_bl": float(k_bl), "bl_size": float(bl_size), "measurement": measurement}
     gains = ctype.design(DesignInputs(
-        params=params, axle_order=axle_order, gains={"Q": Q, "R": R, "K1": K1, "K2": K2}, sliding=smc,
+        params=dparams, axle_order=axle_order, gains={"Q": Q, "R": R, "K1": K1, "K2": K2}, sliding=smc,
         sample_rate=sample_rate, setpoint=sp,
         setpoint_spec={"kind": setpoint, "n": n, "d": d, "r": r, "period": T, "x": step_x, "y": step_y}))
     info = {
@@ -161,7 +184,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     return Scenario(params=params, model=model, axle_order=axle_order, kind=kind, gains=gains, setpoint=sp,
                     x0=x0, duration=float(duration), dt=float(dt), method=method, plate_edge=plate_edge,
                     smc=smc, period=T, meta=info, rtol=float(rtol), atol=float(atol), max_step=float(max_step),
-                    sample_rate=None if sample_rate is None else float(sample_rate))
+                    sample_rate=None if sample_rate is None else float(sample_rate), delay=int(delay),
+                    hardware=hardware or HardwareSpec(), design_params=design_params)
 
 
 def scenario_from_config(cfg) -> Scenario:

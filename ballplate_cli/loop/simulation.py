@@ -45,12 +45,10 @@ def _setpoint_state(tab: np.ndarray, uses_angles: bool) -> np.ndarray:
 
 def _inputs(scn: Scenario) -> dict:
     """The loop's plain inputs for ``scn`` (component parameter vectors, events, limits)."""
-    empty = np.zeros(1)
-    return dict(
-        sp=scn.setpoint_vector(), pp=scn.plant_vector(), cp=scn.design.cp, ap=scn.actuator_vector(),
-        dp=empty, snp=empty, sns0=empty, ep=empty, xe0=empty,
-        evt=np.zeros(0), evd=np.zeros((0, 4)),
-    )
+    hw = scn.hardware_inputs()
+    return dict(slots=scn.slots(hw), sp=scn.setpoint_vector(), pp=scn.plant_vector(), cp=scn.design.cp,
+                ap=hw.ap, dp=hw.dp, snp=hw.snp, sns0=hw.sns0, ep=hw.ep, xe0=hw.xe0, evt=hw.evt, evd=hw.evd,
+                lim=hw.lim)
 
 
 def _trajectory(scn: Scenario, out, t0: float) -> Trajectory:
@@ -71,21 +69,21 @@ def _trajectory(scn: Scenario, out, t0: float) -> Trajectory:
 def simulate(scn: Scenario) -> Trajectory:
     """Run one closed-loop simulation (adaptive ``dopri5`` or a fixed-step method)."""
     t0 = time.perf_counter()
-    loop = assemble(scn.slots())
+    a = _inputs(scn)
+    loop = assemble(a["slots"])
     z0 = np.zeros(N_EXT)
     z0[:8] = scn.x0
-    a = _inputs(scn)
     ts = scn.sample_period
-    hw, edge = scn.params.half_width, scn.plate_edge
+    lim = a["lim"]
     if scn.method == "dopri5":
         out = loop.run_adaptive(z0, scn.duration, a["sp"], a["pp"], a["cp"], a["ap"], a["dp"], a["snp"],
-                                a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], hw, edge, scn.rtol,
+                                a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, scn.rtol,
                                 scn.atol, scn.max_step, MAX_STEPS, ts, scn.delay)
     else:
         nsteps = int(round(scn.duration / scn.dt))
         dt = scn.duration / nsteps
         out = loop.run_fixed(z0, dt, nsteps, METHODS[scn.method], a["sp"], a["pp"], a["cp"], a["ap"], a["dp"],
-                             a["snp"], a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], hw, edge, ts, scn.delay)
+                             a["snp"], a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, ts, scn.delay)
     return _trajectory(scn, out, t0)
 
 
@@ -101,8 +99,8 @@ def simulate_reference(scn: Scenario, rtol: float = 1e-10, atol: float = 1e-12, 
 
     if scn.sample_rate is not None:
         raise ValueError("simulate_reference supports continuous-time controllers only")
-    loop = assemble(scn.slots())
     a = _inputs(scn)
+    loop = assemble(a["slots"])
     sp, pp, cp, ap, dp = a["sp"], a["pp"], a["cp"], a["ap"], a["dp"]
 
     def fun(t, z):

@@ -1,0 +1,118 @@
+"""The lab's hardware in the loop: which components fill the slots, and their parameters.
+
+:class:`HardwareSpec` is plain data resolved from the config (``sensors``, ``estimator``,
+``actuator``, ``disturbances``, ``plant.plate_edge`` and angle stops, ``seed``); every field's
+default is the thesis's ideal setting, for which :func:`resolve` returns the ideal components
+of :mod:`ballplate_cli.loop.components` (the loop then runs exactly as before). The components
+themselves live in :mod:`ballplate_cli.hardware` (see its README for every field).
+
+Random draws (sensor noise, random pokes) come from :func:`ballplate_cli.hardware.mismatch.run_rng`
+seeded by ``seed`` and the run's key (its sweep run id), one stream per component.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ballplate_cli.hardware import actuators, disturbances, estimators, sensors
+from ballplate_cli.hardware.mismatch import run_rng
+
+EDGE_MODES = {"off": 0.0, "stop": 1.0, "barrier": 2.0}
+_C = "ballplate_cli.loop.components"
+
+
+@dataclass(frozen=True)
+class HardwareSpec:
+    """Hardware settings of one run (SI units; see :mod:`ballplate_cli.hardware`'s README).
+
+    ``edge``: ``stop`` (the thesis: the run ends ``off_plate``), ``off`` or ``barrier`` (the ball
+    bounces off the edge with ``restitution``); ``angle_limit`` [rad] a u-joint stop (None: none)
+    with ``angle_restitution``.
+    """
+
+    sensors: dict | None = None
+    estimator: dict | None = None
+    actuator: dict | None = None
+    disturbances: tuple = ()
+    edge: str = "stop"
+    restitution: float = 0.5
+    angle_limit: float | None = None
+    angle_restitution: float = 0.0
+    seed: int = 0
+    run_key: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def estimator_kind(self) -> str:
+        return (self.estimator or {}).get("kind", "none") or "none"
+
+
+@dataclass(frozen=True)
+class Resolved:
+    """Slot choices (``Slots`` keyword arguments) and the loop's parameter vectors."""
+
+    slots: dict
+    snp: np.ndarray
+    sns0: np.ndarray
+    ep: np.ndarray
+    xe0: np.ndarray
+    ap: np.ndarray
+    dp: np.ndarray
+    evt: np.ndarray
+    evd: np.ndarray
+    lim: np.ndarray
+
+
+def resolve(hw: HardwareSpec, *, params, design_A, design_B, sample_rate, duration) -> Resolved:
+    """Components and parameter vectors for ``hw``.
+
+    ``params`` are the simulated plant's parameters (torque limit, linkage geometry, half-width);
+    ``design_A``, ``design_B`` the linear model (1.19) the estimator is designed on (the
+    controller's model); ``sample_rate`` the controller's [Hz] (None: continuous time).
+    Raises ValueError (one line, naming the field) for settings that cannot work.
+    """
+    slots: dict = {}
+    ts = None if sample_rate is None else 1.0 / sample_rate
+    empty = np.zeros(1)
+    # sensors + estimator (sampled control only)
+    snp, sns0, ep, xe0 = empty, empty, empty, empty
+    ideal_sensor = sensors.is_ideal(hw.sensors)
+    if not ideal_sensor or hw.estimator_kind != "none":
+        if sample_rate is None:
+            what = "sensors" if not ideal_sensor else "estimator.kind"
+            raise ValueError(f"{what}: a sensor model or an estimator needs controller.sample_rate "
+                             "(a discrete-time controller)")
+        rng = run_rng(hw.seed, hw.run_key, "sensors")
+        snp = sensors.design_sensor(hw.sensors, sample_rate, duration, rng)
+        sns0 = sensors.design_sensor_state(snp)
+        sensors.sensor_init(snp, sns0)
+        slots["sensor"] = "ballplate_cli.hardware.sensors:measure"
+        cam = (hw.sensors or {}).get("position", {}) or {}
+        ep = estimators.design_estimator(hw.estimator, design_A, design_B, ts, sensors.measurement_std(snp),
+                                         camera_rate=cam.get("rate"))
+        xe0 = estimators.design_estimator_state(ep)
+        slots["estimator"] = "ballplate_cli.hardware.estimators:estimate_from_start"
+    # actuator
+    ap = np.array([params.torque_max])
+    act = hw.actuator or {}
+    if act and (act.get("model", "gear_ratio") != "gear_ratio" or act.get("torque_speed")):
+        ap = actuators.design_actuator(act, params)
+        slots["actuator"] = "ballplate_cli.hardware.actuators:actuate"
+    # disturbances
+    dp, evt, evd = empty, np.zeros(0), np.zeros(0)
+    if hw.disturbances:
+        evt, evd = disturbances.design_disturbances(list(hw.disturbances), duration,
+                                                    run_rng(hw.seed, hw.run_key, "disturbances"))
+        dp = evd if evd.size else empty
+        slots["disturbance"] = "ballplate_cli.hardware.disturbances:disturbance_torque"
+        slots["event"] = "ballplate_cli.hardware.disturbances:apply_event"
+    # edges and stops
+    if hw.edge not in EDGE_MODES:
+        raise ValueError(f"plant.plate_edge: unknown mode {hw.edge!r}; allowed: true (stop), false (off), barrier")
+    lim = np.array([params.half_width, EDGE_MODES[hw.edge], hw.restitution,
+                    0.0 if hw.angle_limit is None else float(hw.angle_limit), hw.angle_restitution])
+    if hw.edge == "barrier" or hw.angle_limit is not None:
+        slots["contact"] = f"{_C}:edge_contact"
+    return Resolved(slots, snp, sns0, ep, xe0, ap, dp, evt, evd, lim)

@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 lint: $(STAMP)
-	$(BIN)/ruff check ballplate_cli tests
+	$(BIN)/ruff check ballplate_cli tests benchmarks
 
 test: $(STAMP) lint
 	$(BIN)/pytest -q
@@ -23,7 +23,7 @@ test-slow: $(STAMP)
 	$(BIN)/pytest -q -m slow
 
 bench: $(STAMP)
-	$(BIN)/python -m ballplate_cli.bench
+	$(BIN)/python -m benchmarks
 
 reproduce: $(STAMP)
 	$(BIN)/ballplate study studies/chapter4.yaml --out results/chapter4

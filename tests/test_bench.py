@@ -1,4 +1,4 @@
-"""The benchmark machinery (ballplate_cli.bench) in its quick mode; no timing assertions."""
+"""The benchmark machinery (top-level ``benchmarks`` package) in its quick mode; no timing assertions."""
 
 from __future__ import annotations
 
@@ -8,8 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from ballplate_cli import bench
-from ballplate_cli.loop import simulation as sim
+import benchmarks as bench
 from ballplate_cli.loop.scenario import make_scenario
 from ballplate_cli.model import plant
 from ballplate_cli.model.params import PlantParameters
@@ -37,20 +36,51 @@ def test_baseline_rhs_matches_compiled_plant(baseline):
         np.testing.assert_allclose(baseline.plant_rhs(s, u), out, rtol=1e-9, atol=1e-9)
 
 
-def test_baseline_closed_loop_matches_kernel(baseline):
-    """The plain-Python feed-forward law + plant equals the compiled closed loop."""
+def test_baseline_closed_loop_matches_floor_rhs(baseline):
+    """The plain-Python feed-forward closed loop equals the floor's compiled one (two hand-written
+    versions of (3.51) + the coupled model)."""
+    from benchmarks.run import _floor_rhs
+
     scn = make_scenario(kind="feedforward", period=6.0)
     f = baseline.make_closed_loop(scn)
+    z0, _, _, p, axle, K, ff, tmax, sp_s, sp_coef = bench.floor_arguments(scn, 10)
     rng = np.random.default_rng(3)
     states, _ = bench.random_states(20, seed=11)
+    tab, u, dz, ws = np.empty(12), np.empty(2), np.empty(10), np.empty(plant.WS_SIZE)
     for s in states:
         z = np.concatenate([0.2 * s, rng.uniform(-0.01, 0.01, 2)])  # torques stay mostly unsaturated
         t = float(rng.uniform(0.0, scn.duration))
-        tab = scn.setpoint.table(np.array([t]))[0]
-        dz = np.empty(sim.N_EXT)
-        sim._closed_loop(scn.model_code, scn.kind_code, z, tab, scn.params.vector(), scn.axle_code,
-                         scn.A, scn.B, scn.gains.matrix(), scn.smc_vector(), scn.params.torque_max, dz)
+        _floor_rhs(t, z, p, axle, K, ff, tmax, sp_s, sp_coef, tab, u, dz, ws)
         np.testing.assert_allclose(f(t, z), dz, rtol=1e-9, atol=1e-9)
+
+
+def test_floor_tracks_like_the_simulator():
+    """The floor integrates the same closed loop: its LSED agrees with run_scenario's within 1 %,
+    and its untimed recording variant ends where the timed loop ends."""
+    from ballplate_cli.runner import run_scenario
+    from benchmarks.run import floor_lsed
+
+    scn = make_scenario(kind="feedforward", period=6.0)
+    traj, m = run_scenario(scn)
+    nsteps = 6000
+    assert floor_lsed(scn, nsteps) == pytest.approx(m["lsed_normalized"], rel=0.01)
+    args = bench.floor_arguments(scn, 500)
+    Z, _ = bench.floor_trajectory(*args)
+    np.testing.assert_allclose(bench.floor_loop(*args), Z[-1], rtol=0, atol=1e-14)
+
+
+def test_history_keeps_the_previous_bench(tmp_path):
+    out = tmp_path / "bench.json"
+    assert bench.merged_history(out) == []
+    out.write_text(json.dumps({"run_s": 0.027, "run_steps": 3083, "machine": {}}))
+    hist = bench.merged_history(out)
+    assert hist == [{"label": "before engine rework", "created": None, "git_commit": None,
+                     "run_s": 0.027, "run_steps": 3083}]
+    out.write_text(json.dumps({"run_s": 0.01, "created": "2026-12-16T12:00:00+00:00",
+                               "git_commit": "abc", "history": hist}))
+    hist2 = bench.merged_history(out)
+    assert [h["run_s"] for h in hist2] == [0.027, 0.01]
+    assert hist2[1]["label"] == "previous bench"
 
 
 def test_quick_bench_writes_complete_json(tmp_path, baseline):
@@ -74,6 +104,12 @@ def test_quick_bench_writes_complete_json(tmp_path, baseline):
     assert _positive_finite(b["lambdify_s"]) and b["nfev"] > 0
     assert set(data["targets"]) >= {"speedup_vs_baseline", "studies_warm_s", "scaling_2_workers"}
     assert data["targets"]["studies_warm_s"]["verdict"] == "n/a"
+    assert _positive_finite(data["floor_run_s"]) and _positive_finite(data["overhead_vs_floor"])
+    assert data["overhead_vs_floor"] == pytest.approx(data["run_s"] / data["floor_run_s"])
+    assert data["floor_rhs_evaluations"] == 4 * data["floor_rk4_steps"]
+    assert abs(data["floor_rhs_evaluations"] - data["run_rhs_evaluations"]) <= 4
+    assert data["floor_lsed_normalized"] == pytest.approx(data["run_lsed_normalized"], rel=0.05)
+    assert data["history"] == [] and "overhead_vs_floor" in data["targets"]
     text = bench.format_table(data)
     assert "PASS" in text or "MISS" in text
 

@@ -241,3 +241,27 @@ def test_hermite_range_and_input_errors():
         hermite_resample(t, y, np.zeros((3, 3)), [0.5])
     with pytest.raises(ValueError, match="y must"):
         hermite_resample(t, np.zeros((4, 2)), np.zeros((4, 2)), [0.5])
+
+
+def _hermite_by_formula(t, y, ydot, tq):
+    """The cubic Hermite basis written out (h00, h10, h01, h11), an independent implementation."""
+    i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, t.size - 2)
+    h = t[i + 1] - t[i]
+    s = (tq - t[i]) / h
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    return (h00[:, None] * y[i] + (h10 * h)[:, None] * ydot[i] + h01[:, None] * y[i + 1]
+            + (h11 * h)[:, None] * ydot[i + 1])
+
+
+def test_hermite_matches_basis_formula_on_solver_like_samples():
+    """scipy's CubicHermiteSpline gives the hand-written basis's values within 1e-9 m."""
+    rng = np.random.default_rng(5)
+    t = np.cumsum(rng.uniform(4e-4, 1e-2, 3000))
+    y = np.column_stack([0.15 * np.cos(3 * t), 0.15 * np.sin(t)])
+    ydot = np.column_stack([-0.45 * np.sin(3 * t), 0.15 * np.cos(t)])
+    tq = np.concatenate([np.linspace(t[0], t[-1], 997), t[::37], [t[-1]]])
+    np.testing.assert_allclose(hermite_resample(t, y, ydot, tq), _hermite_by_formula(t, y, ydot, tq),
+                               rtol=0, atol=1e-9)

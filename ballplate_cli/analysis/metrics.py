@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.interpolate import CubicHermiteSpline
 
 __all__ = [
     "lsed",
@@ -259,6 +260,7 @@ def hermite_resample(t, y, ydot, t_new, tol: float = 1e-9) -> np.ndarray:
     On each interval ``[t_i, t_{i+1}]`` the interpolant is the unique cubic matching ``y`` and
     ``ydot`` at both ends, so it is exact for cubic polynomials and C1 overall. This is the
     natural dense output for ODE solver samples, where ``ydot`` is the state derivative.
+    Evaluated by :class:`scipy.interpolate.CubicHermiteSpline`.
 
     Parameters
     ----------
@@ -312,19 +314,5 @@ def hermite_resample(t, y, ydot, t_new, tol: float = 1e-9) -> np.ndarray:
     if t.size == 1:
         out = np.repeat(y2, tq.size, axis=0)
     else:
-        i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, t.size - 2)
-        h = t[i + 1] - t[i]
-        s = (tq - t[i]) / h
-        s2 = s * s
-        s3 = s2 * s
-        h00 = 2 * s3 - 3 * s2 + 1
-        h10 = s3 - 2 * s2 + s
-        h01 = -2 * s3 + 3 * s2
-        h11 = s3 - s2
-        out = (
-            h00[:, None] * y2[i]
-            + (h10 * h)[:, None] * yd2[i]
-            + h01[:, None] * y2[i + 1]
-            + (h11 * h)[:, None] * yd2[i + 1]
-        )
+        out = CubicHermiteSpline(t, y2, yd2, axis=0, extrapolate=False)(tq)
     return out.reshape(t_new.shape + y.shape[1:])

@@ -1,0 +1,178 @@
+"""Shared look of every figure: controller styles, titles, failure marks, PNG saving.
+
+Figures are :class:`matplotlib.figure.Figure` objects on the Agg backend (no display is ever
+needed); :func:`save_figure` writes one as a PNG at 120 dpi atomically and closes it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.transforms import blended_transform_factory  # noqa: E402
+
+from ballplate_cli.atomic import atomic_write  # noqa: E402
+
+#: Colour, marker and display name per controller kind (fixed, so every study looks the same).
+CONTROLLER_STYLES: dict[str, dict[str, str]] = {
+    "integral": {"color": "tab:blue", "marker": "o", "label": "FSFB with integral action"},
+    "sliding_mode": {"color": "tab:green", "marker": "s", "label": "SISO sliding mode"},
+    "feedforward": {"color": "tab:purple", "marker": "^", "label": "FSFB with feed forward"},
+}
+_EXTRA_STYLES = [("tab:orange", "D"), ("tab:brown", "v"), ("tab:pink", "P"), ("tab:olive", "*")]
+_UNSTABLE_COLOR = "red"
+_DPI = 120
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+
+
+def controller_label(kind: str) -> str:
+    """Human-readable name of a controller kind (the kind itself when unknown)."""
+    return CONTROLLER_STYLES.get(str(kind), {}).get("label", str(kind))
+
+
+def _style(kind: str, index: int) -> dict[str, str]:
+    if kind in CONTROLLER_STYLES:
+        return CONTROLLER_STYLES[kind]
+    color, marker = _EXTRA_STYLES[index % len(_EXTRA_STYLES)]
+    return {"color": color, "marker": marker, "label": str(kind)}
+
+
+def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
+    """Write ``fig`` as a PNG (dpi 120) to ``path`` atomically and close it; return the path."""
+    try:
+        path = atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=_DPI))
+    finally:
+        _close(fig)
+    return path
+
+
+def _close(fig: Figure) -> None:
+    # Figures here are created with Figure() directly (not pyplot), so there is no global
+    # registry to clean; dropping the canvas reference is enough. Kept as a hook.
+    fig.clf()
+
+
+def _new_figure(figsize: tuple[float, float]) -> Figure:
+    fig = Figure(figsize=figsize, layout="constrained")
+    # Attach an Agg canvas so the figure can be drawn and saved without pyplot.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _meta(traj: Any) -> dict:
+    meta = getattr(traj, "meta", None)
+    return meta if isinstance(meta, dict) else {}
+
+
+def _find_key(obj: Any, key: str) -> Any:
+    """First value stored under ``key`` anywhere in a nested dict (depth-first), else None."""
+    if isinstance(obj, dict):
+        if key in obj and obj[key] is not None:
+            return obj[key]
+        for v in obj.values():
+            found = _find_key(v, key)
+            if found is not None:
+                return found
+    return None
+
+
+def _fmt_num(v: Any) -> str:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return str(v)
+    if math.isfinite(f) and f == int(f):
+        return str(int(f))
+    return f"{f:g}"
+
+
+def _setpoint_text(sp: Any) -> str:
+    if not isinstance(sp, dict):
+        return str(sp) if sp is not None else "setpoint ?"
+    kind = sp.get("kind", "?")
+    parts = [str(kind)]
+    if kind == "rose":
+        if sp.get("n") is not None and sp.get("d") is not None:
+            parts.append(f"n={_fmt_num(sp['n'])} d={_fmt_num(sp['d'])}")
+        if sp.get("r") is not None:
+            parts.append(f"r={_fmt_num(sp['r'])} m")
+        if sp.get("period") is not None:
+            parts.append(f"T_r={_fmt_num(sp['period'])} s")
+    else:
+        for k, v in sp.items():
+            if k != "kind" and not isinstance(v, (dict, list)) and v is not None:
+                parts.append(f"{k}={_fmt_num(v)}")
+    return ", ".join(parts)
+
+
+def _controller_text(meta: dict) -> str:
+    c = meta.get("controller", "?")
+    if isinstance(c, dict):
+        c = c.get("kind", "?")
+    return controller_label(str(c))
+
+
+def _controller_kind(meta: dict) -> str:
+    c = meta.get("controller", "")
+    return str(c.get("kind", "") if isinstance(c, dict) else c)
+
+
+def _robust_ylim(ax, values: np.ndarray) -> None:
+    """Keep a short spike (e.g. at the failure instant) from flattening the rest of a panel."""
+    v = np.abs(values[np.isfinite(values)])
+    if v.size < 10:
+        return
+    q = float(np.percentile(v, 99.0))
+    if q > 0 and v.max() > 4.0 * q:
+        ax.set_ylim(-1.3 * q, 1.3 * q)
+        ax.text(0.01, 0.03, f"clipped: peak |value| {v.max():.3g}", transform=ax.transAxes,
+                fontsize=7, color="0.3", ha="left", va="bottom")
+
+
+def _plant_text(meta: dict) -> str:
+    p = meta.get("plant", "?")
+    if isinstance(p, dict):
+        p = p.get("model", "?")
+    return f"{p} plant"
+
+
+def _title(traj: Any, what: str) -> str:
+    meta = _meta(traj)
+    status = getattr(traj, "status", "?")
+    line1 = f"{what}: {_controller_text(meta)}, {_plant_text(meta)}"
+    line2 = f"{_setpoint_text(meta.get('setpoint'))} | status: {status}"
+    if status != "stable" and getattr(traj, "failure_time", None) is not None:
+        line2 += f" at t = {float(traj.failure_time):.3g} s"
+    return line1 + "\n" + line2
+
+
+def _mark_failure(ax, traj: Any, note: bool = False) -> None:
+    status = getattr(traj, "status", "stable")
+    ft = getattr(traj, "failure_time", None)
+    if status == "stable" or ft is None or not np.isfinite(ft):
+        return
+    ax.axvline(float(ft), color=_UNSTABLE_COLOR, lw=1.2, ls=":", zorder=5)
+    if note:
+        ax.text(
+            float(ft), 0.03, f" {status} at {float(ft):.3g} s", color=_UNSTABLE_COLOR,
+            transform=blended_transform_factory(ax.transData, ax.transAxes),
+            ha="left", va="bottom", fontsize=8,
+            bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 1.0},
+        )
+
+
+# --------------------------------------------------------------------------------------------

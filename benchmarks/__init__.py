@@ -1,0 +1,38 @@
+"""Performance benchmarks of the simulator (``make bench`` = ``python -m benchmarks``).
+
+Outside the package on purpose: nothing in ``ballplate_cli`` imports it. Five measurements and
+a floor, each reported as the median of several repetitions (the machine this runs on is shared
+and noisy; the minimum is recorded too):
+
+1. ``rhs_us`` (:mod:`benchmarks.rhs`): microseconds per right-hand-side call of each plant model
+   (coupled, decoupled, linear), timed inside a compiled numba loop; the cost of one call from
+   Python (numba dispatch) is reported separately.
+2. ``run_s`` (:mod:`benchmarks.run`): wall time of one closed-loop run (feed-forward controller,
+   coupled plant, quadrifolium, T_r = 6 s, four periods, default integrator settings) after
+   warm-up, with a breakdown (simulate, metrics) and the same run with fixed-step RK4 at 1 ms.
+   ``floor_run_s``: a bare fixed-step RK4 loop over the generated coupled RHS with the
+   feed-forward law inline and as many RHS evaluations as the default run;
+   ``overhead_vs_floor`` = ``run_s`` / ``floor_run_s`` (issue 8 target <= 1.5).
+3. ``baseline_run_s`` (:mod:`benchmarks.baseline`): the same run with ``solve_ivp`` over a
+   sympy-lambdified model, at the loosest tolerance that agrees with our LSED within 0.5 %.
+4. ``sweep_runs_per_s_jobs1`` / ``_jobs2`` (:mod:`benchmarks.sweep`): sweep throughput, serial
+   and with two loky workers.
+5. ``studies_warm_s`` / ``studies_cold_s`` (:mod:`benchmarks.studies`): ``ballplate study`` of
+   Chapter 4 + Appendix A end to end, numba cache warm and cold.
+
+Results are printed with the targets (PASS/MISS) and written to ``bench.json`` at the repository
+root, keeping the previous file's headline numbers in its ``history`` list
+(:mod:`benchmarks.driver`). ``--quick`` shortens everything and skips item 5.
+"""
+
+from benchmarks.baseline import LSED_AGREEMENT, SympyBaseline, build_baseline
+from benchmarks.common import DEFAULT_OUT, PACKAGE_DIR, REPO_ROOT
+from benchmarks.driver import format_table, history_entry, main, merged_history, run_benchmarks
+from benchmarks.rhs import random_states
+from benchmarks.run import floor_arguments, floor_loop, floor_trajectory
+from benchmarks.studies import numba_cache_files
+
+__all__ = ["LSED_AGREEMENT", "SympyBaseline", "build_baseline", "DEFAULT_OUT", "PACKAGE_DIR",
+           "REPO_ROOT", "format_table", "history_entry", "main", "merged_history",
+           "run_benchmarks", "random_states", "floor_arguments", "floor_loop", "floor_trajectory",
+           "numba_cache_files"]

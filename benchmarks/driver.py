@@ -1,0 +1,286 @@
+"""Driver of ``make bench``: runs items 1-5, judges the targets, keeps the history, prints a table.
+
+``bench.json`` keeps a ``history`` list: each time it is rewritten, the previous file's headline
+numbers (``run_s``, ``run_s_min``, ``floor_run_s``, ``overhead_vs_floor``, ``studies_warm_s``, ...)
+are appended with its ``created`` date and ``git_commit`` (a file from before the history
+existed is labelled ``before engine rework``). ``run_speedup_vs_first`` is the first history
+entry's ``run_s`` divided by today's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import platform
+import statistics
+import subprocess
+import time
+from pathlib import Path
+
+from benchmarks.baseline import bench_baseline
+from benchmarks.common import (
+    DEFAULT_OUT,
+    REPO_ROOT,
+    RUN_KIND,
+    RUN_PERIOD,
+    _clean,
+    _log,
+    _timed,
+)
+from benchmarks.rhs import bench_rhs
+from benchmarks.run import bench_run
+from benchmarks.studies import bench_studies
+from benchmarks.sweep import bench_sweep, bench_sweep_blas1
+
+#: Targets: (key, comparison, threshold, description).
+TARGETS = {
+    "speedup_vs_baseline": (">=", 100.0, "item 2 at least 100x faster than item 3"),
+    "studies_warm_s": ("<", 30.0, "Chapter 4 + Appendix A studies, warm cache, under 30 s"),
+    "scaling_2_workers": (">=", 1.8, "sweep throughput with 2 workers at least 1.8x of 1"),
+    "scaling_2_workers_blas1": (">=", 1.8, "the same, BLAS threads pinned to 1 (like for like)"),
+    "overhead_vs_floor": ("<=", 1.5, "item 2 at most 1.5x the bare RK4 floor (issue 8)"),
+}
+
+#: Keys of a bench.json copied into the next file's history.
+HISTORY_KEYS = ("run_s", "run_s_min", "run_method", "run_steps", "run_lsed_normalized",
+                "floor_run_s", "overhead_vs_floor", "baseline_run_s", "speedup_vs_baseline",
+                "studies_warm_s", "studies_cold_s", "sweep_runs_per_s_jobs1", "quick")
+LEGACY_LABEL = "before engine rework"
+
+
+def history_entry(previous: dict) -> dict:
+    """The history row of a previous ``bench.json``: its headline numbers, date and commit."""
+    row = {"label": previous.get("label") or (LEGACY_LABEL if "created" not in previous
+                                               else "previous bench"),
+           "created": previous.get("created"), "git_commit": previous.get("git_commit")}
+    row.update({k: previous[k] for k in HISTORY_KEYS if k in previous})
+    return row
+
+
+def merged_history(out: str | os.PathLike | None) -> list[dict]:
+    """History for a new ``bench.json`` at ``out``: the old file's history plus the old file."""
+    if out is None or not Path(out).is_file():
+        return []
+    try:
+        previous = json.loads(Path(out).read_text())
+    except (OSError, json.JSONDecodeError):
+        return []
+    return list(previous.get("history", [])) + [history_entry(previous)]
+
+
+def _git_commit() -> str | None:
+    try:
+        r = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                           cwd=REPO_ROOT, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return r.stdout.strip() or None if r.returncode == 0 else None
+
+
+def verdicts(res: dict) -> dict:
+    out = {}
+    for key, (op, thr, desc) in TARGETS.items():
+        v = res.get(key)
+        if v is None:
+            out[key] = {"target": f"{op} {thr:g}", "verdict": "n/a", "margin": None, "what": desc}
+            continue
+        ok = {">=": v >= thr, "<": v < thr, "<=": v <= thr}[op]
+        margin = v / thr if op in (">=", "<=") else thr - v  # ratio / seconds to spare
+        out[key] = {"target": f"{op} {thr:g}", "verdict": "PASS" if ok else "MISS",
+                    "margin": margin, "what": desc}
+    return out
+
+
+def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | os.PathLike | None = DEFAULT_OUT,
+                   study_reps: int | None = None, verbose: bool = True) -> dict:
+    """Run every benchmark, write ``out`` (JSON; None = don't write) and return the results."""
+    reps = {
+        "rhs": 3 if quick else 7,
+        "run": 3 if quick else 9,
+        "baseline": 1 if quick else 3,
+        "sweep": 1 if quick else 3,
+        "studies": 0 if (quick or skip_studies) else (study_reps or 2),
+    }
+    n_calls = 20_000 if quick else 200_000
+    periods = (3.0, 3.5) if quick else tuple(5.0 + 0.5 * k for k in range(11))
+    t_start = time.perf_counter()
+    res: dict = {
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "git_commit": _git_commit(),
+        "quick": quick,
+        "repetitions": reps,
+        "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(),
+                    "loadavg_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None},
+    }
+    _log(verbose, "1/5 right-hand sides")
+    res.update(bench_rhs(n_calls, reps["rhs"]))
+    _log(verbose, "2/5 one closed-loop run")
+    run = bench_run(reps["run"])
+    scn = run.pop("_scenario")
+    res.update(run)
+    _log(verbose, "3/5 solve_ivp + sympy baseline (tolerance search, then timing)")
+    res.update(bench_baseline(scn, res["run_lsed_normalized"], reps["baseline"], quick))
+    # Ours again, right after the baseline, so the ratio compares like with like.
+    from ballplate_cli.runner import run_scenario
+
+    ours_again, _, _ = _timed(lambda: run_scenario(scn), reps["run"])
+    res["run_s_after_baseline"] = ours_again
+    res["speedup_vs_baseline"] = res["baseline_run_s"] / statistics.median([res["run_s"], ours_again])
+    # Like for like solver settings: our dopri5 at the baseline's chosen tolerances.
+    from ballplate_cli.loop.scenario import make_scenario
+
+    b = res["baseline"]
+    scn_tol = make_scenario(kind=RUN_KIND, period=RUN_PERIOD, rtol=b["rtol"], atol=b["atol"])
+    _, m_tol = run_scenario(scn_tol)
+    t_tol, _, _ = _timed(lambda: run_scenario(scn_tol), reps["run"])
+    res["run_s_baseline_tolerance"] = t_tol
+    res["run_lsed_normalized_baseline_tolerance"] = m_tol["lsed_normalized"]
+    res["speedup_same_tolerance"] = res["baseline_run_s"] / t_tol
+    _log(verbose, "4/5 sweep throughput")
+    res.update(bench_sweep(periods, reps["sweep"], with_loky1=not quick))
+    if not quick:
+        _log(verbose, "    again with BLAS threads pinned to 1 (subprocess)")
+        res.update(bench_sweep_blas1(periods, reps["sweep"]))
+    if reps["studies"]:
+        _log(verbose, "5/5 studies end to end")
+        res.update(bench_studies(reps["studies"], verbose))
+    else:
+        why = "--quick" if quick else "--skip-studies"
+        res.update({"studies_warm_s": None, "studies_cold_s": None, "studies_note": f"skipped ({why})"})
+    res["machine"]["loadavg_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+    res["bench_wall_s"] = time.perf_counter() - t_start
+    res["targets"] = verdicts(res)
+    res["history"] = merged_history(out)
+    first = next((h.get("run_s") for h in res["history"] if h.get("run_s")), None)
+    res["run_speedup_vs_first"] = first / res["run_s"] if first else None
+    res = _clean(res)
+    if out is not None:
+        Path(out).write_text(json.dumps(res, indent=2) + "\n")
+    return res
+
+
+def _fmt(v, spec: str) -> str:
+    return "n/a" if v is None else format(v, spec)
+
+
+def format_table(res: dict) -> str:
+    r = res["repetitions"]
+    b = res["baseline"]
+    bd = res["run_breakdown_s"]
+    lines = []
+    add = lines.append
+    m = res["machine"]
+    add(f"ballplate bench ({'quick' if res['quick'] else 'full'}; {m['cpu_count']} CPUs; load avg "
+        f"{m['loadavg_start'][0]:.2f} -> {m['loadavg_end'][0]:.2f}). Values are medians of the "
+        "repetitions shown.")
+    add("")
+    add(f"{'measurement':<52} {'value':>14}  {'unit':<10} reps")
+    add("-" * 86)
+
+    def row(name, value, spec, unit, reps=""):
+        add(f"{name:<52} {_fmt(value, spec):>14}  {unit:<10} {reps}")
+
+    nc = res["rhs_calls_per_rep"]
+    for k, model in enumerate(("coupled", "decoupled", "linear")):
+        row(f"{'1.' if k == 0 else '  '} RHS {model}, compiled loop", res["rhs_us"][model], ".4f",
+            "us/call", f"{r['rhs']} x {nc} calls")
+    if "rhs_us_ws" in res:
+        row("   RHS coupled, scratch-array form (coupled_rhs_ws)", res["rhs_us_ws"]["coupled"],
+            ".4f", "us/call", f"{r['rhs']} x {nc} calls")
+    row("   loop overhead (no call)", res["rhs_loop_overhead_us"], ".4f", "us/iter", f"{r['rhs']}")
+    for model in ("coupled", "decoupled", "linear"):
+        row(f"   RHS {model}, one call from Python", res["rhs_python_call_us"][model], ".3f",
+            "us/call", f"{r['rhs']} x {res['rhs_python_calls_per_rep']} calls")
+    row(f"2. one closed-loop run (ff, coupled, T_r=6 s, {res['run_method']} default)", res["run_s"], ".4f", "s", f"{r['run']}")
+    row(f"   - simulate ({res['run_steps']} accepted steps)", bd["simulate"], ".4f", "s", f"{r['run']}")
+    row("   - metrics", bd["metrics"], ".4f", "s", f"{r['run']}")
+    row(f"   floor: bare RK4, {res['floor_rk4_steps']} steps = {res['floor_rhs_evaluations']} RHS "
+        "evaluations", res["floor_run_s"], ".4f", "s", f"{r['run']}")
+    add(f"   (our run: {res['run_rhs_evaluations']} RHS evaluations, "
+        f"{res['run_rhs_evaluations_source']})")
+    row("   floor LSED_norm", res["floor_lsed_normalized"] * 1e3, ".6f", "mm")
+    row("   overhead: our run / floor", res["overhead_vs_floor"], ".2f", "x")
+    row("   same run, fixed-step rk4 at dt = 1 ms", res["run_s_rk4_1ms"], ".4f", "s", f"{r['run']}")
+    row("   run again, after the baseline", res["run_s_after_baseline"], ".4f", "s", f"{r['run']}")
+    row(f"3. baseline solve_ivp RK45 rtol={b['rtol']:g} atol={b['atol']:g}", res["baseline_run_s"],
+        ".3f", "s", f"{r['baseline']}")
+    row("   baseline RHS evaluations", b["nfev"], "d", "calls")
+    row("   baseline cost per RHS evaluation", b["us_per_rhs_call"], ".1f", "us/call")
+    row("   one-time: derive_coupled_kane (sympy)", b["derive_s"], ".2f", "s", "1")
+    row("   one-time: subs + lambdify (excluded)", b["lambdify_s"], ".2f", "s", "1")
+    row(f"   LSED_norm ours ({res['run_method']})", b["ours_lsed_normalized"] * 1e3, ".6f", "mm")
+    row("   LSED_norm baseline", b["lsed_normalized"] * 1e3, ".6f", "mm")
+    row("   relative difference (required <= 0.5 %)", b["lsed_rel_diff"] * 100, ".4f", "%")
+    row("   speedup baseline / ours", res["speedup_vs_baseline"], ".1f", "x")
+    if "speedup_same_tolerance" in res:
+        row(f"   ours (dopri5) at the baseline's rtol={b['rtol']:g}, atol={b['atol']:g}",
+            res["run_s_baseline_tolerance"], ".4f", "s", f"{r['run']}")
+        row("   speedup at the same tolerances", res["speedup_same_tolerance"], ".1f", "x")
+    row(f"4. sweep, {res['sweep_runs']} runs, jobs=1 (serial)", res["sweep_runs_per_s_jobs1"],
+        ".2f", "runs/s", f"{r['sweep']}")
+    if "sweep_runs_per_s_loky_jobs1" in res:
+        row("   sweep, jobs=1 (loky, for reference)", res["sweep_runs_per_s_loky_jobs1"], ".2f",
+            "runs/s", f"{r['sweep']}")
+    row(f"   sweep, {res['sweep_runs']} runs, jobs=2 (loky)", res["sweep_runs_per_s_jobs2"], ".2f",
+        "runs/s", f"{r['sweep']}")
+    row("   scaling rate(2) / rate(1)", res["scaling_2_workers"], ".2f", "x")
+    if "scaling_2_workers_blas1" in res:
+        row("   jobs=1 (serial), BLAS threads pinned to 1", res["sweep_runs_per_s_jobs1_blas1"],
+            ".2f", "runs/s", f"{r['sweep']}")
+        row("   jobs=2 (loky), BLAS threads pinned to 1", res["sweep_runs_per_s_jobs2_blas1"],
+            ".2f", "runs/s", f"{r['sweep']}")
+        row("   scaling, BLAS threads pinned to 1", res["scaling_2_workers_blas1"], ".2f", "x")
+    row("5. studies chapter4 + appendix_a, warm cache", res["studies_warm_s"], ".1f", "s",
+        f"{r['studies'] or ''}")
+    row("   same, cold (numba cache deleted)", res["studies_cold_s"], ".1f", "s",
+        f"{r['studies'] or ''}")
+    add(f"   note: {res['studies_note']}")
+    add("")
+    add("baseline tolerance search (atol = 1e-3 rtol; loosest that agrees within 0.5 % is used):")
+    for s in b["search"]:
+        add(f"   rtol={s['rtol']:<7g} LSED_norm={s['lsed_normalized'] * 1e3:.6f} mm  "
+            f"diff={s['rel_diff'] * 100:8.4f} %  nfev={s['nfev']:6d}  {s['wall_s']:.3f} s"
+            f"  {'agrees' if s['agrees'] else 'DISAGREES'}")
+    add("")
+    add("targets:")
+    for key, v in res["targets"].items():
+        if v["margin"] is None:
+            margin = ""
+        elif v["target"].startswith((">=", "<=")):
+            margin = f"(value is {v['margin']:.2f} x the target)"
+        elif v["margin"] >= 0:
+            margin = f"({v['margin']:.1f} s to spare)"
+        else:
+            margin = f"({-v['margin']:.1f} s over)"
+        add(f"   {v['verdict']:<5} {v['what']:<58} {margin}")
+    add("")
+    for h in res.get("history", []):
+        add(f"history: {h.get('label')} ({h.get('created') or 'date unknown'}, commit "
+            f"{h.get('git_commit') or '?'}): run_s {_fmt(h.get('run_s'), '.4f')} s")
+    if res.get("run_speedup_vs_first"):
+        add(f"run_s speed-up against the first history entry: {res['run_speedup_vs_first']:.2f} x")
+    add(f"total bench time {res['bench_wall_s']:.0f} s")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions, smaller sweep, no studies")
+    ap.add_argument("--skip-studies", action="store_true", help="skip item 5 (studies end to end)")
+    ap.add_argument("--study-reps", type=int, default=None, help="repetitions of warm and of cold studies (default 2)")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"JSON output (default {DEFAULT_OUT})")
+    ap.add_argument("--sweep-only", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--sweep-periods", default="3,4,5,6,7,8", help=argparse.SUPPRESS)
+    ap.add_argument("--sweep-reps", type=int, default=3, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.sweep_only:  # internal: item 4 alone, one JSON line on stdout
+        periods = [float(v) for v in args.sweep_periods.split(",")]
+        print(json.dumps(_clean(bench_sweep(periods, args.sweep_reps, with_loky1=False))))
+        return 0
+    res = run_benchmarks(quick=args.quick, skip_studies=args.skip_studies, out=args.out,
+                         study_reps=args.study_reps)
+    print(format_table(res))
+    print(f"\nwrote {args.out}")
+    return 0

@@ -1,0 +1,90 @@
+"""Item 5: ``ballplate study`` of Chapter 4 + Appendix A end to end, warm and cold numba cache."""
+
+from __future__ import annotations
+
+import importlib.util
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from benchmarks.common import PACKAGE_DIR, REPO_ROOT, STUDY_FILES, _log
+
+
+def _study_command() -> list[str]:
+    script = Path(sys.executable).parent / "ballplate"
+    if script.exists():
+        return [str(script)]
+    return [sys.executable, "-m", "ballplate_cli.cli"]
+
+
+def studies_available() -> str | None:
+    """None if the studies can run, else the reason they cannot."""
+    missing = [f for f in STUDY_FILES if not (REPO_ROOT / f).is_file()]
+    if missing:
+        return f"study files missing: {', '.join(missing)}"
+    if importlib.util.find_spec("ballplate_cli.study.study") is None:
+        return "ballplate_cli.study.study is not there yet"
+    r = subprocess.run(_study_command() + ["study", "--help"], capture_output=True, text=True,
+                       cwd=REPO_ROOT)
+    if r.returncode != 0:
+        return "the `ballplate study` command is not available: " + (r.stderr or r.stdout)[-300:]
+    return None
+
+
+def numba_cache_files() -> list[Path]:
+    """The package's numba cache files (``__pycache__/*.nbi``, ``*.nbc`` under ballplate_cli/)."""
+    return sorted(p for pat in ("*.nbi", "*.nbc") for p in PACKAGE_DIR.rglob(pat)
+                  if "__pycache__" in p.parts)
+
+
+def _studies_once() -> float:
+    """Both studies as subprocesses into a temp dir; wall time [s]."""
+    cmd = _study_command()
+    with tempfile.TemporaryDirectory(prefix="ballplate_bench_study_") as tmp:
+        t0 = time.perf_counter()
+        for f in STUDY_FILES:
+            out = Path(tmp) / Path(f).stem
+            r = subprocess.run(cmd + ["study", f, "--out", str(out)], capture_output=True,
+                               text=True, cwd=REPO_ROOT)
+            if r.returncode != 0:
+                raise RuntimeError(f"`ballplate study {f}` failed (exit {r.returncode}): "
+                                   + (r.stderr or r.stdout)[-500:])
+        return time.perf_counter() - t0
+
+
+def bench_studies(reps: int, verbose: bool) -> dict:
+    reason = studies_available()
+    if reason is not None:
+        return {"studies_warm_s": None, "studies_cold_s": None, "studies_note": "skipped: " + reason}
+    try:
+        _log(verbose, "  studies: warming the numba cache")
+        if not numba_cache_files():
+            _studies_once()  # nothing cached at all: the first pass fills the cache
+        warm = []
+        for k in range(reps):
+            warm.append(_studies_once())
+            _log(verbose, f"  studies warm {k + 1}/{reps}: {warm[-1]:.1f} s")
+        cold, deleted = [], []
+        for k in range(reps):
+            files = numba_cache_files()
+            for p in files:
+                p.unlink(missing_ok=True)
+            deleted.append(len(files))
+            cold.append(_studies_once())
+            _log(verbose, f"  studies cold {k + 1}/{reps}: {cold[-1]:.1f} s "
+                          f"({len(files)} cache files deleted)")
+    except RuntimeError as exc:
+        return {"studies_warm_s": None, "studies_cold_s": None, "studies_note": f"failed: {exc}"}
+    return {
+        "studies_warm_s": statistics.median(warm),
+        "studies_cold_s": statistics.median(cold),
+        "studies_warm_all_s": warm,
+        "studies_cold_all_s": cold,
+        "studies_cache_files_deleted": deleted,
+        "studies_note": "ballplate study " + " + ".join(STUDY_FILES) + " (default --jobs)",
+    }
+
+

@@ -1,0 +1,257 @@
+"""Drawn setpoints: a closed path from a CSV file as a truncated Fourier series (issue 11).
+
+The thesis left "organically drawn" setpoints for later (Section 5.5). A path is a list of points
+``(x, y)`` in metres on the plate, a closed curve, optionally with the instant ``t`` (seconds,
+within one period) at which each is to be reached; without ``t`` the path is traced at constant
+speed. :func:`path_setpoint` fits a periodic cubic spline through the points (time as the
+parameter), samples it uniformly over one period and keeps the Fourier harmonics up to ``K``:
+
+.. math:: x(t) = \\mathrm{Re} \\sum_{k=0}^{K} c_k e^{j k \\omega t}, \\quad \\omega = 2\\pi / T
+
+which is exactly the :class:`~ballplate_cli.setpoints.setpoint.ExpSum` form that
+:func:`~ballplate_cli.setpoints.setpoint.rose_curve` returns, so smoothing (3.3), the consistent
+angular setpoint (3.49) and the feed-forward torque (3.47) work unchanged. ``K`` is the smallest
+number of harmonics whose series stays within ``tol`` of the spline (at most ``max_harmonics``).
+
+Rejected with a :class:`ValueError` naming the problem: too few points, non-finite values, an
+open path (the last point far from the first), a path that retraces itself (overlapping
+segments), a point off the plate, a ``t`` column that is not increasing within one period.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from ballplate_cli.setpoints.setpoint import ExpSum
+
+__all__ = ["MIN_POINTS", "PathFit", "read_path_csv", "path_setpoint", "path_setpoint_from_csv",
+           "check_path"]
+
+#: Fewest distinct points a path may have.
+MIN_POINTS = 8
+#: The last point may be at most this many median segment lengths from the first ("closed").
+CLOSE_FACTOR = 3.0
+#: Samples of the spline per period for the Fourier transform.
+N_FFT = 4096
+#: Two segments closer in direction than this (or its supplement) and overlapping are "retraced".
+OVERLAP_ANGLE_DEG = 3.0
+
+
+@dataclass(frozen=True)
+class PathFit:
+    """A fitted path: the setpoint pair and how well the series follows the drawn points.
+
+    Attributes
+    ----------
+    x, y : ExpSum
+        Desired position [m] against time [s].
+    period : float
+        T [s].
+    harmonics : int
+        K, the highest harmonic kept.
+    max_fit_error : float
+        Largest distance between the series and the periodic spline through the points [m].
+    """
+
+    x: ExpSum
+    y: ExpSum
+    period: float
+    harmonics: int
+    max_fit_error: float
+
+    @property
+    def desired(self) -> tuple[ExpSum, ExpSum]:
+        return self.x, self.y
+
+
+def read_path_csv(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Columns ``x``, ``y`` [m] and, when present, ``t`` [s] of a CSV file with a header row."""
+    import pandas as pd
+
+    path = Path(path)
+    try:
+        df = pd.read_csv(path, comment="#", skipinitialspace=True)
+    except FileNotFoundError:
+        raise ValueError(f"{path}: path file not found") from None
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not a CSV file with columns x, y[, t]: {exc}") from None
+    cols = {str(c).strip().lower(): c for c in df.columns}
+    missing = [c for c in ("x", "y") if c not in cols]
+    if missing:
+        raise ValueError(f"{path}: missing column(s) {', '.join(missing)}; a path file needs "
+                         f"x and y in metres (and optionally t in seconds), found: "
+                         f"{', '.join(map(str, df.columns)) or 'no columns'}")
+    try:
+        x = df[cols["x"]].to_numpy(dtype=float)
+        y = df[cols["y"]].to_numpy(dtype=float)
+        t = df[cols["t"]].to_numpy(dtype=float) if "t" in cols else None
+    except ValueError as exc:
+        raise ValueError(f"{path}: non-numeric value in the path columns: {exc}") from None
+    return x, y, t
+
+
+def _segments_overlap(p: np.ndarray, tol: float) -> tuple[int, int] | None:
+    """First pair of closed-polygon segments (i, j) that lie on top of each other, else None."""
+    a, b = p, np.roll(p, -1, axis=0)
+    d = b - a
+    length = np.hypot(d[:, 0], d[:, 1])
+    u = d / length[:, None]
+    n = len(p)
+    sin_max = math.sin(math.radians(OVERLAP_ANGLE_DEG))
+    for i in range(n):
+        cross = np.abs(u[i, 0] * u[:, 1] - u[i, 1] * u[:, 0])
+        cand = np.nonzero(cross <= sin_max)[0]
+        cand = cand[cand != i]
+        if cand.size == 0:
+            continue
+        # distance of both ends of candidate segments from the line through segment i
+        rel_a = a[cand] - a[i]
+        rel_b = b[cand] - a[i]
+        off_a = np.abs(u[i, 0] * rel_a[:, 1] - u[i, 1] * rel_a[:, 0])
+        off_b = np.abs(u[i, 0] * rel_b[:, 1] - u[i, 1] * rel_b[:, 0])
+        near = (off_a <= tol) & (off_b <= tol)
+        if not near.any():
+            continue
+        # overlap of the projections on segment i, beyond a shared end point
+        pa = rel_a[near] @ u[i]
+        pb = rel_b[near] @ u[i]
+        lo = np.maximum(np.minimum(pa, pb), 0.0)
+        hi = np.minimum(np.maximum(pa, pb), length[i])
+        hit = np.nonzero(hi - lo > tol)[0]
+        if hit.size:
+            return i, int(cand[near][hit[0]])
+    return None
+
+
+def check_path(x, y, t=None, *, half_width: float = 0.25, source: str = "path") -> tuple:
+    """Validate a drawn path and return it closed-ready: (points (n, 2), t or None).
+
+    A repeated first point at the end is dropped; see the module docstring for what is rejected.
+    """
+    x = np.asarray(x, dtype=float).reshape(-1)
+    y = np.asarray(y, dtype=float).reshape(-1)
+    if x.size != y.size:
+        raise ValueError(f"{source}: x and y have different lengths ({x.size}, {y.size})")
+    if t is not None:
+        t = np.asarray(t, dtype=float).reshape(-1)
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))
+            and (t is None or np.all(np.isfinite(t)))):
+        raise ValueError(f"{source}: the path has empty or non-finite values")
+    p = np.column_stack([x, y])
+    if len(p) >= 2 and np.hypot(*(p[-1] - p[0])) <= 1e-9:
+        p = p[:-1]
+        t = None if t is None else t[:-1]
+    if len(p) < MIN_POINTS:
+        raise ValueError(f"{source}: a path needs at least {MIN_POINTS} distinct points, got "
+                         f"{len(p)}")
+    off = np.nonzero((np.abs(p[:, 0]) >= half_width) | (np.abs(p[:, 1]) >= half_width))[0]
+    if off.size:
+        k = int(off[0])
+        raise ValueError(f"{source}: point {k + 1} ({p[k, 0]:g}, {p[k, 1]:g}) m is off the plate "
+                         f"(|x|, |y| must stay below the half-width {half_width:g} m)")
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    if np.any(seg <= 1e-9):
+        k = int(np.nonzero(seg <= 1e-9)[0][0])
+        raise ValueError(f"{source}: points {k + 1} and {k + 2} coincide; remove the duplicate")
+    gap = float(np.hypot(*(p[-1] - p[0])))
+    med = float(np.median(seg))
+    if gap > CLOSE_FACTOR * med:
+        raise ValueError(f"{source}: the path is open: its last point is {gap:.3g} m from the "
+                         f"first (at most {CLOSE_FACTOR:g} x the median spacing, "
+                         f"{CLOSE_FACTOR * med:.3g} m); close the curve")
+    hit = _segments_overlap(p, tol=0.05 * med)
+    if hit is not None:
+        i, j = hit
+        raise ValueError(f"{source}: the path overlaps itself (segment {i + 1} runs along "
+                         f"segment {j + 1}); a closed path may cross itself but not retrace")
+    if t is not None:
+        if np.any(np.diff(t) <= 0):
+            raise ValueError(f"{source}: column t must be strictly increasing")
+    return p, t
+
+
+def path_setpoint(x, y, period: float, t=None, *, tol: float = 5e-4, max_harmonics: int = 60,
+                  harmonics: int | None = None, half_width: float = 0.25,
+                  source: str = "path") -> PathFit:
+    """Fit a closed drawn path and return it as a truncated Fourier series (module docstring).
+
+    Parameters
+    ----------
+    x, y : array_like
+        Points of a closed curve [m] (the first point is not repeated, or repeated exactly).
+    period : float
+        Time to trace the curve once, T > 0 [s].
+    t : array_like, optional
+        Instant of each point within one period, ``0 <= t < period``, increasing [s]; the first
+        point is taken at ``t[0]`` (shifted to 0). None: constant speed along the polygon.
+    tol : float, optional
+        Largest allowed distance of the series from the spline [m] when choosing K.
+    max_harmonics : int, optional
+        Upper bound for K.
+    harmonics : int, optional
+        Use exactly this K instead of choosing it.
+    half_width : float, optional
+        Half the plate's side [m]; every point must lie inside.
+    source : str, optional
+        Name used in error messages (the file).
+
+    Returns
+    -------
+    PathFit
+        ``x``, ``y`` ExpSums with s_k = j k 2 pi / T, k = 0..K, and the fit's error.
+    """
+    if not (math.isfinite(period) and period > 0):
+        raise ValueError(f"{source}: the period must be > 0 s, got {period!r}")
+    p, t = check_path(x, y, t, half_width=half_width, source=source)
+    if t is None:
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(np.vstack([p, p[:1]]), axis=0).T))])
+        knots = s / s[-1] * period
+    else:
+        t = t - t[0]
+        if t[-1] >= period:
+            raise ValueError(f"{source}: column t must lie within one period: the last point is at "
+                             f"t = {t[-1]:g} s after the first, the period is {period:g} s")
+        knots = np.concatenate([t, [period]])
+    spline = CubicSpline(knots, np.vstack([p, p[:1]]), bc_type="periodic")
+    tu = np.arange(N_FFT) * (period / N_FFT)
+    xy = spline(tu)
+    X = np.fft.rfft(xy, axis=0) / N_FFT  # x(t) = X_0 + sum_k 2 Re(X_k e^{j k w t})
+    w = 2 * math.pi / period
+
+    def series(K: int) -> np.ndarray:
+        c = X[: K + 1].copy()
+        c[1:] *= 2.0
+        return c
+
+    def error(K: int) -> float:
+        c = series(K)
+        k = np.arange(K + 1)
+        vals = np.real(np.exp(1j * w * np.multiply.outer(tu, k)) @ c)
+        return float(np.max(np.hypot(*(vals - xy).T)))
+
+    if harmonics is not None:
+        if not 1 <= int(harmonics) < N_FFT // 2:
+            raise ValueError(f"{source}: harmonics must be between 1 and {N_FFT // 2 - 1}")
+        K = int(harmonics)
+    else:
+        K = 1
+        while error(K) > tol and K < max_harmonics:
+            K += 1
+    c = series(K)
+    keep = np.nonzero(np.any(np.abs(c) > 1e-14, axis=1))[0]
+    s_k = 1j * w * keep.astype(float)
+    fx = ExpSum(c[keep, 0].astype(complex), s_k.astype(complex))
+    fy = ExpSum(c[keep, 1].astype(complex), s_k.astype(complex))
+    return PathFit(fx, fy, float(period), K, error(K))
+
+
+def path_setpoint_from_csv(path: str | os.PathLike, period: float, **kwargs) -> PathFit:
+    """:func:`path_setpoint` of the points in a CSV file (:func:`read_path_csv`)."""
+    x, y, t = read_path_csv(path)
+    return path_setpoint(x, y, period, t, source=str(path), **kwargs)

@@ -1,0 +1,110 @@
+"""Drawn setpoints (setpoints.path): a sampled rose reproduces the rose's run; bad paths are refused."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ballplate_cli.loop.scenario import make_scenario
+from ballplate_cli.model.plant import axis_matrices
+from ballplate_cli.runner import run_scenario
+from ballplate_cli.setpoints.path import path_setpoint, path_setpoint_from_csv
+from ballplate_cli.setpoints.setpoint import AxisFilters, build_setpoint, rose_curve
+
+PATHS = Path(__file__).resolve().parent.parent / "configs" / "paths"
+
+
+def _with_desired(scn, desired):
+    """The scenario with another desired curve, built like make_scenario builds the rose's."""
+    A1, B1, A2, B2 = axis_matrices(scn.params, scn.axle_order)
+    filters = (AxisFilters.from_axis(A1, B1), AxisFilters.from_axis(A2, B2))
+    scn.setpoint = build_setpoint(desired, filters, scn.meta["smoothing"], scn.meta["tau"], scn.x0)
+    return scn
+
+
+def _quadrifolium_csv(tmp_path, num=240, period=6.0, with_t=True):
+    x, y = rose_curve(2, 1, 0.15, period)
+    t = np.arange(num) * (period / num)
+    lines = ["x,y,t" if with_t else "x,y"]
+    for ti, xi, yi in zip(t, x(t), y(t)):
+        lines.append(f"{xi:.9f},{yi:.9f},{ti:.9f}" if with_t else f"{xi:.9f},{yi:.9f}")
+    f = tmp_path / "quadrifolium.csv"
+    f.write_text("\n".join(lines) + "\n")
+    return f
+
+
+def test_sampled_quadrifolium_recovers_the_rose_series(tmp_path):
+    fit = path_setpoint_from_csv(_quadrifolium_csv(tmp_path), 6.0)
+    x, y = rose_curve(2, 1, 0.15, 6.0)
+    t = np.linspace(0, 12, 997)
+    assert fit.max_fit_error < 5e-4
+    np.testing.assert_allclose(fit.x(t), x(t), atol=2e-4)
+    np.testing.assert_allclose(fit.y(t), y(t), atol=2e-4)
+    # the frequencies are harmonics of 2 pi / T, the rose's 1 and 3 dominate
+    w = 2 * math.pi / 6.0
+    big = np.abs(fit.x.s[np.abs(fit.x.c) > 1e-3] / (1j * w)).round().astype(int)
+    assert set(big) == {1, 3}
+
+
+@pytest.mark.parametrize("kind", ["feedforward", "integral"])
+def test_sampled_quadrifolium_gives_the_rose_lsed(tmp_path, kind):
+    fit = path_setpoint_from_csv(_quadrifolium_csv(tmp_path), 6.0)
+    _, rose = run_scenario(make_scenario(kind=kind, period=6.0))
+    _, drawn = run_scenario(_with_desired(make_scenario(kind=kind, period=6.0), fit.desired))
+    assert drawn["status"] == rose["status"] == "stable"
+    assert drawn["lsed_normalized"] == pytest.approx(rose["lsed_normalized"], rel=0.01)
+
+
+@pytest.mark.parametrize("name", ["rounded_square", "figure_eight"])
+def test_shipped_paths_are_tracked_by_feedforward(name):
+    fit = path_setpoint_from_csv(PATHS / f"{name}.csv", 8.0)
+    assert 3 <= fit.harmonics <= 30 and fit.max_fit_error <= 5e-4
+    _, m = run_scenario(_with_desired(make_scenario(kind="feedforward", period=8.0), fit.desired))
+    assert m["status"] == "stable" and m["lsed_normalized"] < 5e-3
+
+
+def test_constant_speed_without_t(tmp_path):
+    th = np.linspace(0, 2 * np.pi, 50, endpoint=False)
+    fit = path_setpoint(0.1 * np.cos(th), 0.1 * np.sin(th), 4.0)  # a circle: speed constant anyway
+    t = np.linspace(0, 4, 200)
+    np.testing.assert_allclose(fit.x(t), 0.1 * np.cos(2 * np.pi * t / 4), atol=1e-4)
+    assert fit.harmonics == 1
+
+
+def _circle(n=40, r=0.1):
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return r * np.cos(th), r * np.sin(th)
+
+
+def test_bad_paths_are_refused_with_a_reason(tmp_path):
+    x, y = _circle()
+    with pytest.raises(ValueError, match="at least 8 distinct points, got 5"):
+        path_setpoint(x[:5] * 0 + np.arange(5) * 1e-3, y[:5], 5.0)
+    with pytest.raises(ValueError, match="open"):
+        path_setpoint(x[:25], y[:25], 5.0)  # a bit over half a circle
+    with pytest.raises(ValueError, match=r"point 1 \(0.3, 0\) m is off the plate"):
+        path_setpoint(3 * x, 3 * y, 5.0)
+    out = np.linspace(0, 0.1, 10)
+    with pytest.raises(ValueError, match="overlaps itself"):  # out along a line and back
+        path_setpoint(np.concatenate([out, out[-2:0:-1]]), np.zeros(18), 5.0)
+    with pytest.raises(ValueError, match="within one period"):
+        path_setpoint(x, y, 5.0, t=np.linspace(0, 6, 40))
+    with pytest.raises(ValueError, match="strictly increasing"):
+        path_setpoint(x, y, 5.0, t=np.r_[np.linspace(0, 4, 39), 1.0])
+    with pytest.raises(ValueError, match="period must be > 0"):
+        path_setpoint(x, y, 0.0)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("a,b\n1,2\n")
+    with pytest.raises(ValueError, match=r"bad.csv: missing column\(s\) x, y"):
+        path_setpoint_from_csv(bad, 5.0)
+    with pytest.raises(ValueError, match="not found"):
+        path_setpoint_from_csv(tmp_path / "none.csv", 5.0)
+
+
+def test_figure_eight_crossing_is_allowed_and_repeated_end_point_dropped():
+    th = np.linspace(0, 2 * np.pi, 81)  # last point repeats the first
+    fit = path_setpoint(0.15 * np.sin(th), 0.15 * np.sin(th) * np.cos(th), 6.0)
+    assert fit.max_fit_error < 5e-4

@@ -286,6 +286,30 @@ def study(
     _guard(body)
 
 
+# --- commands added by h3 ---------------------------------------------------------------
+@app.command()
+def animate(
+    run_dir: Path = typer.Argument(..., help="A `ballplate simulate` output folder (its trajectory.npz)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="run.mp4 or run.gif (default RUN_DIR/animation.mp4)."),
+    fps: float = typer.Option(30.0, "--fps", help="Frames per second of the video."),
+    speed: float = typer.Option(1.0, "--speed", help="Simulated seconds per second of video."),
+    tilt_scale: float = typer.Option(1.0, "--tilt-scale", help="Exaggerate the drawn plate angles (1 = true)."),
+):
+    """Render a run as a video: the plate tilting on its u-joint, the ball, the torques."""
+    from ballplate_cli.analysis.animation import render_animation
+
+    def body():
+        target = Path(out) if out else Path(run_dir) / "animation.mp4"
+        try:
+            path = render_animation(run_dir, target, fps=fps, speed=speed, tilt_scale=tilt_scale)
+        except ValueError as exc:
+            raise UsageFailure(str(exc)) from None
+        typer.echo(f"wrote {path}")
+
+    _guard(body)
+# --- end of commands added by h3 --------------------------------------------------------
+
+
 def main() -> None:  # pragma: no cover
     app()
 

@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow lint bench reproduce smoke codegen clean
+.PHONY: install test test-slow lint bench reproduce smoke codegen clean chromium
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,11 +16,20 @@ install: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check ballplate_cli tests benchmarks
 
-test: $(STAMP) lint
+test: $(STAMP) lint chromium
 	$(BIN)/pytest -q
 
 test-slow: $(STAMP)
 	$(BIN)/pytest -q -m slow
+
+# Headless Chromium for the report.html browser test (tests/test_report_html.py), from the
+# system packages; does nothing when it is already installed. Without root it only warns: the
+# test then skips locally, and fails under CI=true.
+chromium:
+	@command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null 2>&1 || \
+	{ if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; \
+	  else echo "chromium is missing and this is not root: the browser test will be skipped"; fi; }
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks

@@ -89,3 +89,17 @@ def test_claim_row(quadrifolium_6s):
     assert SM.smoothness_claim(swapped)["verdict"] == "partly"  # in sync, but no difference
     missing = dict(quadrifolium_6s, integral=None)
     assert SM.smoothness_claim(missing)["verdict"] == "n/a"
+
+
+def test_claim_from_a_runs_table(quadrifolium_6s):
+    import pandas as pd
+
+    rows = [{"controller.kind": k, "status": "stable", "setpoint.n": 2, "setpoint.d": 1,
+             "setpoint.period": 6.0, **v} for k, v in quadrifolium_6s.items()]
+    rows.append({"controller.kind": "integral", "status": "diverged", "setpoint.n": 2,
+                 "setpoint.d": 1, "setpoint.period": 3.0})
+    df = pd.DataFrame(rows)
+    row = SM.smoothness_claim_from_runs(df)
+    assert row["verdict"] == "agree" and row["claim"].endswith("at T_r = 6 s")
+    assert SM.smoothness_claim_from_runs(df, period=3.0)["verdict"] == "n/a"
+    assert SM.smoothness_claim_from_runs(df.drop(columns=["offband_energy"]))["verdict"] == "n/a"

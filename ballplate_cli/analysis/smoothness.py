@@ -27,7 +27,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 __all__ = ["setpoint_frequencies", "rms_angular_jerk", "offband_energy_share", "smoothness",
-           "smoothness_claim", "smoothness_of_controllers", "SMOOTHNESS_KEYS"]
+           "smoothness_claim", "smoothness_claim_from_runs", "smoothness_of_controllers",
+           "SMOOTHNESS_KEYS"]
 
 SMOOTHNESS_KEYS = ("rms_jerk_beta", "rms_jerk_gamma", "offband_energy_beta",
                    "offband_energy_gamma", "offband_energy")
@@ -213,4 +214,30 @@ def smoothness_of_controllers(period: float = 6.0, n: int = 2, d: int = 1, r: fl
             out[kind] = None
             continue
         out[kind] = smoothness(traj, scn.setpoint, 2 * period, 4 * period, fs)
+    return out
+
+
+def smoothness_claim_from_runs(df, period: float = 6.0, n: int = 2, d: int = 1,
+                               tol: float = 1e-6, **kwargs) -> dict:
+    """:func:`smoothness_claim` from a runs table that has the ``SMOOTHNESS_KEYS`` columns.
+
+    Picks each controller's stable run of rose (n, d) at ``period`` [s] (the thesis compares the
+    quadrifolium at T_r = 6 s); ``n/a`` when a controller has none or the columns are missing.
+    """
+    import pandas as pd
+
+    values: dict[str, dict | None] = {}
+    have = all(k in df.columns for k in SMOOTHNESS_KEYS) and len(df)
+    for kind in ("sliding_mode", "feedforward", "integral"):
+        if not have:
+            values[kind] = None
+            continue
+        sel = df[(df["controller.kind"] == kind) & (df["status"] == "stable")
+                 & (pd.to_numeric(df["setpoint.n"]) == n) & (pd.to_numeric(df["setpoint.d"]) == d)
+                 & ((pd.to_numeric(df["setpoint.period"]) - period).abs() <= tol)]
+        row = sel.iloc[0] if len(sel) else None
+        values[kind] = None if row is None or row[list(SMOOTHNESS_KEYS)].isna().any() else \
+            {k: float(row[k]) for k in SMOOTHNESS_KEYS}
+    out = smoothness_claim(values, **kwargs)
+    out["claim"] = f"{out['claim']} at T_r = {period:g} s"
     return out

@@ -200,9 +200,9 @@ _CSS = """body{font:14px/1.45 system-ui,sans-serif;max-width:1100px;margin:2em a
 table{border-collapse:collapse;margin:1em 0;font-size:12px;display:block;overflow-x:auto}
 th,td{border:1px solid #ccc;padding:3px 6px;text-align:left}th{background:#f2f2f2;cursor:pointer;
 user-select:none;white-space:nowrap}th.asc:after{content:" \\25B2"}th.desc:after{content:" \\25BC"}
-img{max-width:100%}svg.lsed{max-width:100%;height:auto;font-size:11px}svg .pt:hover circle{r:7}
+img{max-width:100%}svg.lsed{display:block;max-width:100%;height:auto;font-size:11px}figure.interactive label{display:block;margin:.3em 0}svg .pt:hover circle{r:7}
 svg .tick{fill:#555}figure{margin:1em 0}figcaption{font-size:12px;color:#666}
-pre#selfcheck{font-size:11px;color:#666}details{margin:.5em 0}"""
+pre#selfcheck{font-size:11px;color:#666}svg[hidden]{display:none}details{margin:.5em 0}"""
 
 _JS = r"""(function(){
 var errors=[];window.addEventListener('error',function(e){errors.push(String(e.message));});
@@ -223,7 +223,7 @@ document.querySelectorAll('table').forEach(function(t){if(!t.tHead||!t.tBodies.l
   sortBy(t,i,!th.classList.contains('asc'));});});});
 document.querySelectorAll('figure.interactive select.measure').forEach(function(sel){
  sel.addEventListener('change',function(){sel.closest('figure').querySelectorAll('svg.lsed')
-  .forEach(function(s){s.hidden=s.getAttribute('data-measure')!==sel.value;});});});
+  .forEach(function(s){s.toggleAttribute('hidden',s.getAttribute('data-measure')!==sel.value);});});});
 function check(){var b=document.body.dataset,out=[],ok=true;
  function want(name,got,exp){var pass=got===exp;ok=ok&&pass;out.push(name+': '+got+' of '+exp+(pass?' ok':' MISSING'));}
  var imgs=document.querySelectorAll('img[src^="data:image/png;base64,"]');
@@ -237,9 +237,19 @@ function check(){var b=document.body.dataset,out=[],ok=true;
   for(var c=0;c<n;c++){var ks=Array.prototype.map.call(t.tBodies[0].rows,function(r){return key(r.cells[c]);})
    .filter(function(k){return k[0]===0;});var distinct={};ks.forEach(function(k){distinct[k[1]]=1;});
    if(Object.keys(distinct).length<2)continue;var th=t.tHead.rows[0].cells[c];
-   th.click();var a=vals(t,c);th.click();var d=vals(t,c);th.click();
+   var orig=Array.prototype.slice.call(t.tBodies[0].rows);th.click();var a=vals(t,c);th.click();var d=vals(t,c);
+   orig.forEach(function(r){t.tBodies[0].appendChild(r);});th.classList.remove('asc','desc');
    var up=a.every(function(v,i){return i===0||a[i-1]<=v;}),dn=d.every(function(v,i){return i===0||d[i-1]>=v;});
    sorted=(up&&dn)?'ok ('+th.textContent.replace(/[\u25B2\u25BC]/g,'').trim()+')':'WRONG ORDER';ok=ok&&up&&dn;return;}});
+ document.querySelectorAll('figure.interactive select.measure').forEach(function(sel){
+  var f=sel.closest('figure'),last=sel.options[sel.options.length-1].value;sel.value=last;
+  sel.dispatchEvent(new Event('change'));var vis=f.querySelectorAll('svg.lsed:not([hidden])');
+  var good=vis.length===1&&vis[0].getAttribute('data-measure')===last&&vis[0].getBoundingClientRect().height>0;
+  sel.value=sel.options[0].value;sel.dispatchEvent(new Event('change'));
+  good=good&&f.querySelectorAll('svg.lsed:not([hidden])').length===1;
+  if(!good){ok=false;out.push('measure selector: WRONG');}});
+ var shown=Array.prototype.filter.call(document.querySelectorAll('svg.lsed'),function(s){return s.getBoundingClientRect().height>0;}).length;
+ want('visible interactive figures',shown,+b.interactive);
  out.push('sorting: '+sorted);out.push('errors: '+(errors.length?errors.join('; '):'none'));
  ok=ok&&!errors.length;var pre=document.getElementById('selfcheck');
  pre.textContent='self-check '+(ok?'pass':'FAIL')+'\n'+out.join('\n');pre.dataset.status=ok?'pass':'fail';}

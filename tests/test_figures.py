@@ -6,6 +6,7 @@ import math
 from types import SimpleNamespace
 
 import matplotlib
+import matplotlib.patches
 import numpy as np
 import pandas as pd
 import pytest
@@ -203,3 +204,67 @@ def test_time_series_spike_does_not_flatten_torque_panel():
     assert ax.get_ylim()[1] < 10.0
     assert any("clipped" in t.get_text() for t in ax.texts)
     assert any("nullifying" in t.get_text() for t in ax.get_legend().get_texts())
+
+
+# issue 13 item 9: panels that mean something, the LSED's reference and window, legends off the data
+
+
+def test_time_series_integral_has_no_empty_split_panel():
+    tr = fake_traj(kind="integral")
+    tr.torque_ff = np.zeros_like(tr.torque_ff)
+    fig = F.time_series_figure(tr)
+    assert len(fig.axes) == 8
+    assert not any("hat T" in (a.get_ylabel() or "") for a in fig.axes)
+    assert len(F.time_series_figure(fake_traj()).axes) == 10
+
+
+def test_time_series_error_against_desired_window_shaded_lsed_in_title():
+    tr = fake_traj()
+    fig = F.time_series_figure(tr, lsed=3.2e-4)
+    err_ax = fig.axes[8]  # last row, x column
+    line = err_ax.get_lines()[0]
+    np.testing.assert_allclose(line.get_ydata(), tr.desired[:, 0] - tr.state[:, 0])
+    assert "desired" in line.get_label()
+    assert F.steady_state_window(tr) == (12.0, 24.0)
+    for ax in fig.axes:
+        spans = [(p.get_x(), p.get_x() + p.get_width()) for p in ax.patches
+                 if isinstance(p, matplotlib.patches.Rectangle)]
+        assert any(np.isclose(a, 12.0) and np.isclose(b, 24.0) for a, b in spans), spans
+    assert "normalized LSED 3.200e-04 m" in fig._suptitle.get_text()
+    tr.meta["config"] = {"metrics": {"reference": "smoothed"}}
+    fig = F.time_series_figure(tr)
+    np.testing.assert_allclose(fig.axes[8].get_lines()[0].get_ydata(),
+                               tr.setpoint[:, 0] - tr.state[:, 0])
+
+
+def _bbox(artist, fig):
+    return artist.get_window_extent(fig.canvas.get_renderer())
+
+
+def test_legends_are_off_the_data():
+    for fig in (F.time_series_figure(fake_traj(status="diverged", failure_time=10.0)),
+                F.ball_path_figure(fake_traj()), F.sliding_figure(fake_traj(kind="sliding_mode"))):
+        fig.canvas.draw()
+        for ax in fig.axes:
+            leg = ax.get_legend()
+            assert leg is not None
+            assert _bbox(leg, fig).x0 >= _bbox(ax, fig).x1 - 1.0  # right of the panel
+            assert _bbox(leg, fig).x1 <= fig.bbox.x1 + 1.0  # and not cut off
+
+
+def test_ball_path_shows_where_the_ball_left_the_plate():
+    tr = fake_traj(status="off_plate", failure_time=20.0)
+    tr.state[-1, 4] = 0.31
+    ax = F.ball_path_figure(tr).axes[0]
+    assert ax.get_ylim()[1] > 0.31
+
+
+def test_lsed_study_band_labels_are_not_clipped():
+    fig = F.lsed_study_figure(lsed_df(), "Quadrifolium")
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    labels = [t for t in ax.texts if t.get_text() in ("integral", "sliding", "feed-fwd")]
+    assert len(labels) == 3
+    for t in labels:
+        b, a = _bbox(t, fig), _bbox(ax, fig)
+        assert a.x0 <= b.x0 and b.x1 <= a.x1  # inside the axes, so inside the figure

@@ -8,7 +8,12 @@ Modules: :mod:`.style` (controller styles, titles, saving), :mod:`.run` (time se
 sliding variables of one run), :mod:`.study` (LSED study figures, rose setpoint panels).
 """
 
-from ballplate_cli.analysis.figures.run import ball_path_figure, sliding_figure, time_series_figure
+from ballplate_cli.analysis.figures.run import (
+    ball_path_figure,
+    sliding_figure,
+    steady_state_window,
+    time_series_figure,
+)
 from ballplate_cli.analysis.figures.study import (
     _rose_closing_angle,
     lsed_study_figure,
@@ -24,6 +29,7 @@ __all__ = [
     "time_series_figure",
     "ball_path_figure",
     "sliding_figure",
+    "steady_state_window",
     "lsed_study_figure",
     "setpoint_curve_figure",
     "rose_points",

@@ -28,19 +28,46 @@ from ballplate_cli.analysis.figures.style import (
     _title,
 )
 
-__all__ = ["time_series_figure", "ball_path_figure", "sliding_figure"]
+__all__ = ["time_series_figure", "ball_path_figure", "sliding_figure", "steady_state_window"]
 
 # single-run figures
 # --------------------------------------------------------------------------------------------
 
 
-def time_series_figure(traj: Any) -> Figure:
+def steady_state_window(traj: Any) -> tuple[float, float] | None:
+    """The LSED's steady-state window [s] of a run, from its metadata (None without a period).
+
+    The last ``n_periods - discard_periods`` setpoint periods: ``[discard * T_r, t_end]`` with
+    ``discard_periods`` from the run's metrics settings (2 when not recorded).
+    """
+    meta = _meta(traj)
+    sp = meta.get("setpoint")
+    period = sp.get("period") if isinstance(sp, dict) else None
+    if period is None:
+        return None
+    disc = _find_key(meta, "discard_periods")
+    disc = 2.0 if disc is None else float(disc)
+    end = float(meta.get("duration") or np.asarray(traj.t, dtype=float)[-1])
+    start = disc * float(period)
+    return (start, end) if start < end else None
+
+
+def _reference(meta: dict) -> str:
+    ref = _find_key(meta, "reference")
+    return "smoothed" if ref == "smoothed" else "desired"
+
+
+def time_series_figure(traj: Any, lsed: float | None = None) -> Figure:
     """Response panels in the style of Figs 3.5-3.7 / 3.26-3.29, x axis (left) and y axis (right).
 
     Rows: ball position with the smoothed setpoint (and the un-smoothed desired curve dashed);
     plate angle with its setpoint; applied torque with the saturation limits dashed; feed-forward
-    (T-hat) and feedback (T-tilde) torques; tracking error e = x_s - x. A dotted red line marks
-    ``failure_time`` when the run is not stable.
+    (T-hat) and feedback (T-tilde) torques, a row shown only when T-hat is not identically zero
+    (the integral controller has none); tracking error against the LSED's reference (the desired
+    curve, e = x_d - x, unless the run's ``metrics.reference`` is ``smoothed``). The LSED's
+    steady-state window is shaded, the normalized LSED ``lsed`` [m] (or ``meta['lsed_normalized']``)
+    is in the title, a dotted red line marks ``failure_time`` when the run is not stable, and the
+    legends sit outside the panels.
     """
     t = np.asarray(traj.t, dtype=float)
     st = np.asarray(traj.state, dtype=float)
@@ -51,14 +78,19 @@ def time_series_figure(traj: Any) -> Figure:
     tfb = np.asarray(traj.torque_fb, dtype=float)
     meta = _meta(traj)
     tmax = meta.get("torque_max")
+    has_des = des.ndim == 2 and des.shape[1] == 2 and len(des) == len(t)
+    use_des = has_des and _reference(meta) == "desired"
+    show_split = bool(np.any(np.abs(tff[np.isfinite(tff)]) > 0))
 
     if _controller_kind(meta) == "sliding_mode":
         ff_name, fb_name = "nullifying", "switching"
     else:
         ff_name, fb_name = "feed-forward", "feedback"
 
-    fig = _new_figure((12.0, 11.0))
-    axes = fig.subplots(5, 2, sharex=True, squeeze=False)
+    n_rows = 5 if show_split else 4
+    fig = _new_figure((14.0, 2.2 * n_rows + 0.6))
+    axes = fig.subplots(n_rows, 2, sharex=True, squeeze=False)
+    window = steady_state_window(traj)
     axis_spec = [
         # (pos idx, angle idx, torque col, pos name, angle name, torque subscript)
         (0, 2, 0, "x", r"\beta", r"\beta"),
@@ -68,14 +100,15 @@ def time_series_figure(traj: Any) -> Figure:
         ax = axes[0, col]
         ax.plot(t, st[:, ip], color="tab:blue", lw=1.3, label=f"${pn}$")
         ax.plot(t, sp[:, ip], color="tab:red", lw=1.0, label=f"${pn}_s$ (smoothed)")
-        if des.ndim == 2 and des.shape[1] > it:
+        if has_des:
             ax.plot(t, des[:, it], color="k", lw=0.9, ls="--", alpha=0.7, label=f"${pn}_d$ (desired)")
         ax.set_ylabel(f"${pn}$ [m]")
         ax.set_title(f"{'x' if col == 0 else 'y'} axis (system {col + 1})", fontsize=10)
 
         ax = axes[1, col]
         ax.plot(t, st[:, ia], color="tab:blue", lw=1.3, label=f"${an}$")
-        ax.plot(t, sp[:, ia], color="tab:red", lw=1.0, ls="--", label=f"${an}_s$")
+        if np.any(sp[:, ia] != 0.0):  # the integral controller has no angle setpoint
+            ax.plot(t, sp[:, ia], color="tab:red", lw=1.0, ls="--", label=f"${an}_s$")
         ax.set_ylabel(f"${an}$ [rad]")
 
         ax = axes[2, col]
@@ -86,24 +119,41 @@ def time_series_figure(traj: Any) -> Figure:
                            label="torque limit" if sgn > 0 else None)
         ax.set_ylabel(f"$T_{{{ts}}}$ [N m]")
 
-        ax = axes[3, col]
-        ax.plot(t, tff[:, it], color="tab:red", lw=1.0, ls="--", label=rf"$\hat T_{{{ts}}}$ ({ff_name})")
-        ax.plot(t, tfb[:, it], color="tab:green", lw=1.1, label=rf"$\tilde T_{{{ts}}}$ ({fb_name})")
-        ax.set_ylabel(r"$\hat T, \tilde T$ [N m]")
-        _robust_ylim(ax, np.concatenate([tff[:, it], tfb[:, it]]))
+        if show_split:
+            ax = axes[3, col]
+            ax.plot(t, tff[:, it], color="tab:red", lw=1.0, ls="--",
+                    label=rf"$\hat T_{{{ts}}}$ ({ff_name})")
+            ax.plot(t, tfb[:, it], color="tab:green", lw=1.1,
+                    label=rf"$\tilde T_{{{ts}}}$ ({fb_name})")
+            ax.set_ylabel(r"$\hat T, \tilde T$ [N m]")
+            _robust_ylim(ax, np.concatenate([tff[:, it], tfb[:, it]]))
 
-        ax = axes[4, col]
-        ax.plot(t, sp[:, ip] - st[:, ip], color="tab:blue", lw=1.2, label=f"$e_{pn} = {pn}_s - {pn}$")
+        ax = axes[n_rows - 1, col]
+        if use_des:
+            err, lab = des[:, it] - st[:, ip], f"$e_{pn} = {pn}_d - {pn}$ (desired, as the LSED)"
+        else:
+            err, lab = sp[:, ip] - st[:, ip], f"$e_{pn} = {pn}_s - {pn}$ (smoothed, as the LSED)"
+        ax.plot(t, err, color="tab:blue", lw=1.2, label=lab)
         ax.axhline(0.0, color="k", lw=0.6)
         ax.set_ylabel(f"$e_{pn}$ [m]")
         ax.set_xlabel("t [s]")
+        if window is not None:
+            _robust_ylim(ax, err[t >= window[0]] if np.any(t >= window[0]) else err)
 
-        for row in range(5):
+        for row in range(n_rows):
             a = axes[row, col]
+            if window is not None:
+                a.axvspan(*window, color="0.92", zorder=0,
+                          label="LSED window" if row == 0 else None)
             _mark_failure(a, traj, note=(row == 0))
             a.grid(True, alpha=0.3)
-            a.legend(loc="upper right", fontsize=7, framealpha=0.8)
-    fig.suptitle(_title(traj, "Response"), fontsize=11)
+            a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False,
+                     borderaxespad=0.0)
+    title = _title(traj, "Response")
+    value = lsed if lsed is not None else meta.get("lsed_normalized")
+    if value is not None and np.isfinite(float(value)):
+        title += f" | normalized LSED {float(value):.3e} m"
+    fig.suptitle(title, fontsize=11)
     return fig
 
 
@@ -114,7 +164,7 @@ def ball_path_figure(traj: Any) -> Figure:
     meta = _meta(traj)
     hw = float(meta.get("half_width", 0.25) or 0.25)
 
-    fig = _new_figure((6.5, 6.8))
+    fig = _new_figure((8.5, 6.6))
     ax = fig.add_subplot(1, 1, 1)
     ax.plot([-hw, hw, hw, -hw, -hw], [-hw, -hw, hw, hw, -hw], color="0.3", lw=1.5, label="plate edge")
     if des.ndim == 2 and des.shape[1] >= 2:
@@ -127,13 +177,16 @@ def ball_path_figure(traj: Any) -> Figure:
     else:
         ax.plot(st[-1, 0], st[-1, 4], "s", ms=5, color="tab:blue", label="end")
     ax.set_aspect("equal", adjustable="box")
-    pad = 0.05 * hw
-    ax.set_xlim(-hw - pad, hw + pad)
-    ax.set_ylim(-hw - pad, hw + pad)
+    # the whole plate, and the ball's last point when it left the plate (up to twice the plate)
+    reach = np.abs(st[np.all(np.isfinite(st[:, [0, 4]]), axis=1)][:, [0, 4]])
+    far = min(float(reach.max()) if reach.size else hw, 2.0 * hw)
+    lim = max(hw, far) * 1.05
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8, framealpha=0.85)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
     ax.set_title(_title(traj, "Ball path"), fontsize=10)
     return fig
 
@@ -156,7 +209,7 @@ def sliding_figure(traj: Any) -> Figure:
         ax.set_ylabel(f"$s_{i + 1}$ [m/s]")
         _mark_failure(ax, traj, note=(i == 0))
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(_title(traj, "Sliding variables"), fontsize=11)
     return fig

@@ -76,8 +76,10 @@ def lsed_study_figure(df: pd.DataFrame, curve_label: str, *, figure_label: str |
                     mew=2, color=_UNSTABLE_COLOR, label=lab, transform=top, clip_on=False,
                     zorder=6)
             unstable_label_used = True
-            ax.text(1.005, yrow, _short(kind), transform=ax.transAxes, color=style["color"],
-                    fontsize=7, va="center", ha="left")
+            # inside the axes (right end of the band), so no margin can clip it
+            ax.text(0.995, yrow, _short(kind), transform=ax.transAxes, color=style["color"],
+                    fontsize=7, va="center", ha="right",
+                    bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 0.5})
 
     if finite_vals:
         lo, hi = min(finite_vals), max(finite_vals)

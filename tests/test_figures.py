@@ -268,3 +268,13 @@ def test_lsed_study_band_labels_are_not_clipped():
     for t in labels:
         b, a = _bbox(t, fig), _bbox(ax, fig)
         assert a.x0 <= b.x0 and b.x1 <= a.x1  # inside the axes, so inside the figure
+
+
+def test_lsed_study_figure_other_measure():
+    df = lsed_df().assign(dtw_normalized=lambda d: 0.5 * d["lsed_normalized"])
+    fig = F.lsed_study_figure(df, "Quadrifolium", measure="dtw_normalized")
+    ax = fig.axes[0]
+    assert ax.get_ylabel() == "normalized DTW [m]" and ax.get_title().startswith("normalized DTW")
+    ff = next(ln for ln in ax.get_lines() if ln.get_label() == "FSFB with feed forward")
+    ref = df[df["controller.kind"] == "feedforward"].sort_values("setpoint.period")
+    np.testing.assert_allclose(ff.get_ydata()[3:], ref["dtw_normalized"].to_numpy()[3:])

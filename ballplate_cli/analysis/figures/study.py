@@ -20,21 +20,27 @@ from ballplate_cli.analysis.figures.style import (
     _style,
 )
 
-__all__ = ["lsed_study_figure", "setpoint_curve_figure", "rose_points"]
+__all__ = ["lsed_study_figure", "setpoint_curve_figure", "rose_points", "MEASURE_LABELS"]
+
+#: y-axis label of each runs.csv distance column a study figure can show (log scale, metres).
+MEASURE_LABELS = {"lsed_normalized": "normalized LSED [m]", "dtw_normalized": "normalized DTW [m]",
+                  "frechet": "discrete Fréchet distance [m]", "max_error": "max error [m]"}
 
 # study figures
 # --------------------------------------------------------------------------------------------
 
 
 def lsed_study_figure(df: pd.DataFrame, curve_label: str, *, figure_label: str | None = None,
-                      n: int | None = None, d: int | None = None) -> Figure:
+                      n: int | None = None, d: int | None = None,
+                      measure: str = "lsed_normalized") -> Figure:
     """Figure 4.1-style LSED study: normalized LSED (log y) against T_r for each controller.
 
     ``df`` holds the runs of one curve (or pass ``n``/``d`` to select them). Stable runs are
     connected markers per controller (the line breaks across unstable periods). Runs whose
     status is not ``stable`` are red ``x`` markers, at their LSED when it is finite, otherwise in
     a band along the top of the axes (one row per controller, labelled); the legend has one
-    ``unstable`` entry.
+    ``unstable`` entry. ``measure`` picks another distance column of ``runs.csv`` for the y axis
+    (``dtw_normalized``, ``frechet``, ``max_error``; see :mod:`ballplate_cli.analysis.similarity`).
     """
     if n is not None and "setpoint.n" in df:
         df = df[df["setpoint.n"] == n]
@@ -52,7 +58,8 @@ def lsed_study_figure(df: pd.DataFrame, curve_label: str, *, figure_label: str |
         sub = df[df["controller.kind"] == kind].sort_values("setpoint.period")
         style = _style(kind, i)
         period = sub["setpoint.period"].to_numpy(dtype=float)
-        lsed = pd.to_numeric(sub["lsed_normalized"], errors="coerce").to_numpy(dtype=float)
+        lsed = (pd.to_numeric(sub[measure], errors="coerce").to_numpy(dtype=float)
+                if measure in sub else np.full(len(sub), np.nan))
         stable = (sub["status"] == "stable").to_numpy()
         ok = stable & np.isfinite(lsed) & (lsed > 0)
         y = np.where(ok, lsed, np.nan)  # NaN breaks the connecting line at unstable periods
@@ -91,8 +98,10 @@ def lsed_study_figure(df: pd.DataFrame, curve_label: str, *, figure_label: str |
         span = max(p.max() - p.min(), 1.0)
         ax.set_xlim(p.min() - 0.03 * span, p.max() + 0.03 * span)
     ax.set_xlabel("$T_r$, time to trace the curve once [s]")
-    ax.set_ylabel("normalized LSED [m]")
+    ax.set_ylabel(MEASURE_LABELS.get(measure, measure))
     title = f"LSED study, {curve_label}"
+    if measure != "lsed_normalized":
+        title = f"{MEASURE_LABELS.get(measure, measure).split(' [')[0]} study, {curve_label}"
     if figure_label:
         title = f"{figure_label} (reproduction): {title}"
     ax.set_title(title, fontsize=11)

@@ -1,10 +1,10 @@
 """The hardware components in a closed loop (issue 9), driven from Python in this test.
 
-The lead wires the components into the compiled kernel; until then this small sampled loop
-(sensor -> estimator -> control law -> delay -> actuator -> held torque on the coupled plant,
-RK4 sub-steps) checks that they work together: with the ideal defaults it reproduces today's
-sampled kernel, and the issue's acceptance claim holds for the default Kalman and
-finite-difference settings (feed-forward, 200 Hz, quadrifolium T_r = 6 s).
+This small sampled loop (sensor -> estimator -> control law -> delay -> actuator -> held torque on
+the coupled plant, RK4 sub-steps), written independently of the compiled loop, checks that the
+components work together, and that the compiled loop with the same components in its slots
+(:mod:`ballplate_cli.loop.hardware`) reproduces it: with the ideal defaults and with a noisy
+sensor, a Kalman filter, a delay and a poke.
 """
 
 from __future__ import annotations
@@ -30,9 +30,11 @@ from ballplate_cli.hardware.sensors import (
     sensor_init,
 )
 from ballplate_cli.hardware.timing import delay_init, delay_step, design_delay
+from ballplate_cli.loop.assemble import assemble
+from ballplate_cli.loop.hardware import HardwareSpec
 from ballplate_cli.loop.scenario import make_scenario
-from ballplate_cli.loop.simulation import control, simulate
-from ballplate_cli.model.plant import plant_rhs
+from ballplate_cli.loop.simulation import simulate
+from ballplate_cli.model.plant import thesis_plant
 
 FS = 200.0
 SUB = 5  # RK4 sub-steps per controller sample
@@ -42,7 +44,8 @@ def run_loop(scn, sensor=None, estimator=None, actuator=None, delay=0, events=No
     """Sampled closed loop; returns (t, state at the samples (n, 8), status)."""
     ts = 1.0 / FS
     n = int(round(scn.duration * FS))
-    p, K, smc, tmax = scn.params.vector(), scn.gains.matrix(), scn.smc_vector(), scn.params.torque_max
+    law = assemble(make_scenario(kind=scn.kind).slots()).control_law
+    pp, cp, ws, aux = scn.plant_vector(), scn.design.cp, np.empty(256), np.empty(6)
     tab = scn.setpoint.table(np.arange(n + 1) * ts)
     sp = design_sensor(sensor, FS, scn.duration, run_rng(seed, "loop", "sensors"))
     ss = design_sensor_state(sp)
@@ -59,7 +62,6 @@ def run_loop(scn, sensor=None, estimator=None, actuator=None, delay=0, events=No
     z = np.zeros(10)
     y, xhat, u_cmd, u_del, u, u_prev = (np.zeros(8), np.zeros(8), np.zeros(2), np.zeros(2),
                                         np.zeros(2), np.zeros(2))
-    cmd, ff, fb, sv = np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)
     k1, k2, k3, k4 = (np.empty(8) for _ in range(4))
     out = np.empty((n + 1, 8))
     h = ts / SUB
@@ -77,24 +79,24 @@ def run_loop(scn, sensor=None, estimator=None, actuator=None, delay=0, events=No
             estimator_init(ep, y, xe)
         estimate(k, y, u_prev, ep, xe, xhat)
         z[:8] = xhat
-        control(scn.kind_code, z, tab[k], p, scn.axle_code, K, smc, tmax, u_cmd, cmd, ff, fb, sv)
+        law(k * ts, z, np.ascontiguousarray(tab[k].reshape(12)), cp, u_cmd, aux, ws)
         z[8] += ts * (tab[k, 0, 0] - xhat[0])
         z[9] += ts * (tab[k, 1, 0] - xhat[4])
         delay_step(k, u_cmd, dl, u_del)
         actuate(u_del, x, ap, u)
         for _ in range(SUB):  # torque held over the sample (actuator evaluated at the sample)
-            plant_rhs(scn.model_code, x, u, p, scn.axle_code, scn.A, scn.B, k1)
-            plant_rhs(scn.model_code, x + h / 2 * k1, u, p, scn.axle_code, scn.A, scn.B, k2)
-            plant_rhs(scn.model_code, x + h / 2 * k2, u, p, scn.axle_code, scn.A, scn.B, k3)
-            plant_rhs(scn.model_code, x + h * k3, u, p, scn.axle_code, scn.A, scn.B, k4)
+            thesis_plant(x, u, pp, k1)
+            thesis_plant(x + h / 2 * k1, u, pp, k2)
+            thesis_plant(x + h / 2 * k2, u, pp, k3)
+            thesis_plant(x + h * k3, u, pp, k4)
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         u_prev[:] = u
     return np.arange(n + 1) * ts, out, "stable"
 
 
-def _scenario(duration=24.0):
+def _scenario(duration=24.0, **kw):
     return make_scenario(kind="feedforward", model="coupled", period=6.0, duration=duration,
-                         method="rk4", dt=1.0 / (FS * SUB), sample_rate=FS)
+                         method="rk4", dt=1.0 / (FS * SUB), sample_rate=FS, **kw)
 
 
 def test_ideal_components_reproduce_todays_sampled_kernel():
@@ -136,3 +138,19 @@ def test_delay_latency_encoder_linkage_and_a_poke_together_with_kalman():
     rec = recovery_per_event(t, xs[:, [0, 4]], scn.setpoint.desired_xy(t), [7.0])[0]
     assert rec["peak_deviation"] > 0.005  # the poke shows
     assert 0.0 < rec["recovery_time"] < 2.0  # ... and the ball comes back within 5 mm
+
+
+def test_compiled_loop_with_hardware_reproduces_the_python_loop():
+    """Sensor noise + bias + encoder, Kalman filter, one-sample delay and a poke: the compiled
+    loop's slots give the same run as the Python loop above (gear-ratio actuator: the linkage
+    is evaluated continuously in the compiled loop but held per sample here)."""
+    sensor = {"position": {"noise": 0.001, "bias": [0.0005, 0.0]}, "angle": {"counts_per_rev": 4096}}
+    events = [{"kind": "poke", "time": 3.0, "velocity": [0.05, -0.02]}]
+    hw = HardwareSpec(sensors=sensor, estimator={"kind": "kalman"}, disturbances=tuple(events), seed=3,
+                      run_key="loop")
+    scn = _scenario(duration=6.0, delay=1, hardware=hw)
+    t, xs, status = run_loop(scn, sensor, {"kind": "kalman"}, None, 1, events, seed=3)
+    traj = simulate(scn)
+    assert status == "stable" and traj.status == "stable"
+    # the compiled loop records the post-event state at the poke; compare on the sample grid
+    np.testing.assert_allclose(traj.state[::SUB][:len(xs)], xs, rtol=0, atol=1e-9)

@@ -66,9 +66,47 @@ _E1, _E3, _E4, _E5, _E6, _E7 = 71 / 57600, -71 / 16695, 71 / 1920, -17253 / 3392
 
 
 @njit(cache=True, inline="always")
-def _stage(t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws):
-    """Closed-loop derivative dz/dt at (t, z)."""
+def _setpoint(t, sp, rec, ref, ws):
+    """The setpoint at t, plus the decaying offset of the last recovery re-smoothing (if any):
+    ref_j(t) += delta_j exp(-(t - t_r) / tau) (rec = [mode, threshold, tau, active, t_r, armed,
+    delta (12)])."""
     setpoint_eval(t, sp, ref, ws)
+    if rec[3] > 0.0:
+        e = math.exp(-(t - rec[4]) / rec[2])
+        for j in range(12):
+            ref[j] += rec[6 + j] * e
+
+
+@njit(cache=True)
+def _recover(t, x, sp, rec, ref, ws):
+    """Recovery law ``resmooth`` (thesis Section 5.5: re-apply the smoothing (3.3) from the
+    disturbed state): when the position error |p_s - p| exceeds rec[1] [m], the position,
+    velocity, angle and angle-rate setpoints of both axes restart from the state x (seen by the
+    controller) and decay onto the desired ones with time constant rec[2]; re-armed once the
+    error is below half the threshold. Returns True when it re-smoothed."""
+    if rec[0] == 0.0:
+        return False
+    _setpoint(t, sp, rec, ref, ws)
+    err = math.sqrt((ref[0] - x[0]) ** 2 + (ref[6] - x[4]) ** 2)
+    if rec[5] > 0.0 and err > rec[1]:
+        setpoint_eval(t, sp, ref, ws)
+        for i in range(2):
+            for c in range(4):  # pos, vel (components 0, 1) and ang, ang_rate (3, 4)
+                j = 6 * i + (c if c < 2 else c + 1)
+                rec[6 + j] = x[4 * i + c] - ref[j]
+        rec[3] = 1.0
+        rec[4] = t
+        rec[5] = 0.0
+        return True
+    if rec[5] == 0.0 and err < 0.5 * rec[1]:
+        rec[5] = 1.0
+    return False
+
+
+@njit(cache=True, inline="always")
+def _stage(t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws, rec):
+    """Closed-loop derivative dz/dt at (t, z)."""
+    _setpoint(t, sp, rec, ref, ws)
     if ts > 0.0:
         actuate(u_hold, z, ap, u)
         dz[8] = 0.0
@@ -83,16 +121,17 @@ def _stage(t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws):
 
 @njit(cache=True)
 def _sample(k, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd, u, aux,
-            dzc, ws):
+            dzc, ws, rec):
     """One controller sample k at time t: sense, estimate (given the torque applied since the
     last sample), compute; advance the discrete controller states by forward Euler; push the
     command through the delay line into ``hold`` (hold[0:2] command, hold[2:8] aux)."""
-    setpoint_eval(t, sp, ref, ws)
     measure(k, t, z, snp, sns, y)
     actuate(hold, z, ap, u)
     estimate(k, y, u, ep, xe, zc)
     zc[8] = z[8]
     zc[9] = z[9]
+    _recover(t, zc, sp, rec, ref, ws)
+    _setpoint(t, sp, rec, ref, ws)
     control_law(t, zc, ref, cp, ucmd, aux, ws)
     control_state_rate(t, zc, ref, cp, dzc)
     z[8] += ts * dzc[8]
@@ -136,7 +175,7 @@ def _grow2(a, cap):
 
 
 @njit(cache=True)
-def _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n):
+def _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec):
     """Record the torques and controller outputs at a stored point."""
     if ts > 0.0:
         actuate(hold, z, ap, u)
@@ -147,7 +186,7 @@ def _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, F
             FB[n, i] = hold[4 + i]
             S[n, i] = hold[6 + i]
     else:
-        setpoint_eval(t, sp, ref, ws)
+        _setpoint(t, sp, rec, ref, ws)
         control_law(t, z, ref, cp, ucmd, aux, ws)
         actuate(ucmd, z, ap, u)
         CMD[n, 0] = ucmd[0]
@@ -162,7 +201,7 @@ def _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, F
 
 @njit(cache=True)
 def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, rtol, atol,
-                 h_max, max_steps, ts, n_delay):
+                 h_max, max_steps, ts, n_delay, rec0):
     """Integrate the closed loop with Dormand-Prince 5(4), error control on all 10 states.
 
     Records every accepted step. Returns (T, Z, U, CMD, FF, FB, S, status, n_recorded,
@@ -197,6 +236,7 @@ def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, li
     queue = np.zeros((MAX_DELAY + 1, 8))
     sns = sns0.copy()
     xe = xe0.copy()
+    rec = rec0.copy()
     z = z0.copy()
     t = 0.0
     status = 0
@@ -217,12 +257,12 @@ def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, li
             need_k1 = True
         if ts > 0.0 and t >= next_sample - 1e-12 * ts:
             _sample(k_sample, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd,
-                    u, aux, dzc, ws)
+                    u, aux, dzc, ws, rec)
             k_sample += 1
             next_sample += ts
             need_k1 = True
         if need_k1:
-            _stage(t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws)
+            _stage(t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec)
             nfev += 1
             need_k1 = False
         if n >= cap:
@@ -234,7 +274,7 @@ def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, li
             FF = _grow2(FF, cap)
             FB = _grow2(FB, cap)
             S = _grow2(S, cap)
-        _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n)
+        _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
         T[n] = t
         for j in range(N_EXT):
             Z[n, j] = z[j]
@@ -254,22 +294,22 @@ def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, li
                 truncated = True
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * _A21 * k1[j]
-            _stage(t + _C2 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws)
+            _stage(t + _C2 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A31 * k1[j] + _A32 * k2[j])
-            _stage(t + _C3 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws)
+            _stage(t + _C3 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A41 * k1[j] + _A42 * k2[j] + _A43 * k3[j])
-            _stage(t + _C4 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws)
+            _stage(t + _C4 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A51 * k1[j] + _A52 * k2[j] + _A53 * k3[j] + _A54 * k4[j])
-            _stage(t + _C5 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k5, ws)
+            _stage(t + _C5 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k5, ws, rec)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A61 * k1[j] + _A62 * k2[j] + _A63 * k3[j] + _A64 * k4[j] + _A65 * k5[j])
-            _stage(t + hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k6, ws)
+            _stage(t + hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k6, ws, rec)
             for j in range(N_EXT):
                 znew[j] = z[j] + hs * (_B1 * k1[j] + _B3 * k3[j] + _B4 * k4[j] + _B5 * k5[j] + _B6 * k6[j])
-            _stage(t + hs, znew, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k7, ws)
+            _stage(t + hs, znew, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k7, ws, rec)
             nfev += 6
             err = 0.0
             finite = True
@@ -302,6 +342,8 @@ def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, li
                 status = 2
             elif c == 1:
                 need_k1 = True
+        if status == 0 and ts == 0.0 and _recover(t, z, sp, rec, ref, ws):
+            need_k1 = True
         if steps > max_steps:
             status = 3
     return T[:n], Z[:n], U[:n], CMD[:n], FF[:n], FB[:n], S[:n], status, n, nfev
@@ -309,7 +351,7 @@ def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, li
 
 @njit(cache=True)
 def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, ts,
-              n_delay):
+              n_delay, rec0):
     """Integrate with a fixed step (method 0 Euler, 1 midpoint RK2, 2 classic RK4).
 
     A sampled controller samples at the first step start at or after each sample instant.
@@ -338,6 +380,7 @@ def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, ev
     queue = np.zeros((MAX_DELAY + 1, 8))
     sns = sns0.copy()
     xe = xe0.copy()
+    rec = rec0.copy()
     z = z0.copy()
     next_sample = 0.0
     k_sample = 0
@@ -353,13 +396,13 @@ def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, ev
             i_event += 1
         if ts > 0.0 and t >= next_sample - 1e-9 * dt:
             _sample(k_sample, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd,
-                    u, aux, dzc, ws)
+                    u, aux, dzc, ws, rec)
             k_sample += 1
             next_sample += ts
-        _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n)
+        _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
         for j in range(N_EXT):
             Z[n, j] = z[j]
-        _stage(t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws)
+        _stage(t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec)
         if method == 0:
             for j in range(N_EXT):
                 z[j] += dt * k1[j]
@@ -367,26 +410,28 @@ def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, ev
         elif method == 1:
             for j in range(N_EXT):
                 zt[j] = z[j] + 0.5 * dt * k1[j]
-            _stage(t + 0.5 * dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws)
+            _stage(t + 0.5 * dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
             for j in range(N_EXT):
                 z[j] += dt * k2[j]
             nfev += 2
         else:
             for j in range(N_EXT):
                 zt[j] = z[j] + 0.5 * dt * k1[j]
-            _stage(t + 0.5 * dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws)
+            _stage(t + 0.5 * dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
             for j in range(N_EXT):
                 zt[j] = z[j] + 0.5 * dt * k2[j]
-            _stage(t + 0.5 * dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws)
+            _stage(t + 0.5 * dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec)
             for j in range(N_EXT):
                 zt[j] = z[j] + dt * k3[j]
-            _stage(t + dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws)
+            _stage(t + dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec)
             for j in range(N_EXT):
                 z[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
             nfev += 4
         status = _check(z)
         if status == 0 and contact(z, lim) == 2:
             status = 2
+        if status == 0 and ts == 0.0:
+            _recover((n + 1) * dt, z, sp, rec, ref, ws)
         if status != 0:
             n += 1
             break
@@ -394,7 +439,7 @@ def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, ev
         n = nsteps
     for j in range(N_EXT):
         Z[n, j] = z[j]
-    _record_control(n * dt, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n)
+    _record_control(n * dt, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
     m = n + 1
     T = np.arange(m) * dt
     return T, Z[:m], U[:m], CMD[:m], FF[:m], FB[:m], S[:m], status, m, nfev
@@ -404,11 +449,11 @@ def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, ev
 def closed_loop_rhs(t, z, sp, pp, cp, ap, dp, dz):
     """Continuous-time closed-loop dz/dt (allocating; for the scipy reference integration)."""
     _stage(t, z, sp, pp, cp, ap, dp, 0.0, np.zeros(8), np.empty(12), np.empty(2), np.empty(2),
-           np.empty(6), dz, np.empty(WS))
+           np.empty(6), dz, np.empty(WS), np.zeros(18))
 
 
 @njit(cache=True)
 def control_record(t, z, sp, cp, ap, U, CMD, FF, FB, S, n):
     """Torques and controller outputs of the continuous-time law at (t, z), into row n."""
     _record_control(t, z, sp, cp, ap, 0.0, np.zeros(8), np.empty(12), np.empty(2), np.empty(2),
-                    np.empty(6), np.empty(WS), U, CMD, FF, FB, S, n)
+                    np.empty(6), np.empty(WS), U, CMD, FF, FB, S, n, np.zeros(18))

@@ -33,6 +33,7 @@ from ballplate_cli.setpoints.setpoint import (
     step_setpoint,
 )
 
+RECOVERY_LAWS = ("none", "resmooth")
 DEFAULT_X0 = (0.075, 0.0, 0.0, 0.0, 0.075, 0.0, 0.0, 0.0)
 
 
@@ -68,6 +69,11 @@ class Scenario:
     hardware: HardwareSpec = field(default_factory=HardwareSpec)
     #: The model the controller is designed on (None: ``params``, the simulated plant).
     design_params: PlantParameters | None = None
+    #: Recovery law: ``none`` or ``resmooth`` (re-apply (3.3) when the position error exceeds
+    #: ``recovery_threshold`` [m]), with the smoothing time constant ``tau`` [s].
+    recovery: str = "none"
+    recovery_threshold: float = 0.02
+    tau: float = 1.0
 
     def __post_init__(self):
         self.A, self.B = linear_matrices(self.params, self.axle_order)
@@ -93,6 +99,18 @@ class Scenario:
 
     def plant_vector(self) -> np.ndarray:
         return plant_vector(self.model, self.params, self.axle_order)
+
+    def recovery_vector(self) -> np.ndarray:
+        """``rec`` of the loop: [mode, threshold [m], tau [s], active, t_r, armed, offsets (12)]."""
+        if self.recovery not in RECOVERY_LAWS:
+            raise ValueError(f"controller.recovery: unknown value {self.recovery!r}; allowed: "
+                             f"{', '.join(RECOVERY_LAWS)}")
+        rec = np.zeros(18)
+        rec[0] = RECOVERY_LAWS.index(self.recovery)
+        rec[1] = self.recovery_threshold
+        rec[2] = self.tau
+        rec[5] = 1.0
+        return rec
 
     def setpoint_vector(self) -> np.ndarray:
         """The setpoint packed for the compiled loop (:mod:`ballplate_cli.setpoints.compiled`)."""
@@ -123,7 +141,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                   rtol: float = 1e-5, atol: float = 1e-8, max_step: float = 0.05,
                   sample_rate: float | None = None, delay: int = 0,
                   hardware: HardwareSpec | None = None,
-                  design_params: PlantParameters | None = None) -> Scenario:
+                  design_params: PlantParameters | None = None, recovery: str = "none",
+                  recovery_threshold: float = 0.02) -> Scenario:
     """Build a scenario from plain values (defaults: the thesis's quadrifolium at T_r = 6 s).
 
     ``sample_rate`` [Hz] makes the controller discrete-time: it samples the state every
@@ -133,7 +152,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     many samples before it is applied. ``hardware`` adds sensors, an estimator, an actuator model,
     disturbances and edge modes (:mod:`ballplate_cli.loop.hardware`); ``design_params`` is the
     model the controller (gains, feed-forward setpoint, estimator) is designed on when it differs
-    from the simulated plant ``params``.
+    from the simulated plant ``params``. ``recovery='resmooth'`` re-applies the smoothing (3.3)
+    from the disturbed state when the position error exceeds ``recovery_threshold`` [m].
     """
     if sample_rate is not None and not sample_rate > 0:
         raise ValueError("sample_rate must be > 0 Hz (or None for a continuous-time controller)")
@@ -185,7 +205,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                     x0=x0, duration=float(duration), dt=float(dt), method=method, plate_edge=plate_edge,
                     smc=smc, period=T, meta=info, rtol=float(rtol), atol=float(atol), max_step=float(max_step),
                     sample_rate=None if sample_rate is None else float(sample_rate), delay=int(delay),
-                    hardware=hardware or HardwareSpec(), design_params=design_params)
+                    hardware=hardware or HardwareSpec(), design_params=design_params, recovery=recovery,
+                    recovery_threshold=float(recovery_threshold), tau=float(tau))
 
 
 def scenario_from_config(cfg) -> Scenario:

@@ -48,7 +48,7 @@ def _inputs(scn: Scenario) -> dict:
     hw = scn.hardware_inputs()
     return dict(slots=scn.slots(hw), sp=scn.setpoint_vector(), pp=scn.plant_vector(), cp=scn.design.cp,
                 ap=hw.ap, dp=hw.dp, snp=hw.snp, sns0=hw.sns0, ep=hw.ep, xe0=hw.xe0, evt=hw.evt, evd=hw.evd,
-                lim=hw.lim)
+                lim=hw.lim, rec=scn.recovery_vector())
 
 
 def _trajectory(scn: Scenario, out, t0: float) -> Trajectory:
@@ -78,12 +78,12 @@ def simulate(scn: Scenario) -> Trajectory:
     if scn.method == "dopri5":
         out = loop.run_adaptive(z0, scn.duration, a["sp"], a["pp"], a["cp"], a["ap"], a["dp"], a["snp"],
                                 a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, scn.rtol,
-                                scn.atol, scn.max_step, MAX_STEPS, ts, scn.delay)
+                                scn.atol, scn.max_step, MAX_STEPS, ts, scn.delay, a["rec"])
     else:
         nsteps = int(round(scn.duration / scn.dt))
         dt = scn.duration / nsteps
         out = loop.run_fixed(z0, dt, nsteps, METHODS[scn.method], a["sp"], a["pp"], a["cp"], a["ap"], a["dp"],
-                             a["snp"], a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, ts, scn.delay)
+                             a["snp"], a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, ts, scn.delay, a["rec"])
     return _trajectory(scn, out, t0)
 
 

@@ -1,0 +1,99 @@
+"""The hardware components in the compiled loop's slots (issue 9), run end to end.
+
+Component-level physics (Kalman gain = Riccati solution, bounce, linkage at zero angle, poke
+momentum) is tested in ``test_hardware_*.py``; ``test_hardware_closed_loop.py`` checks the
+compiled loop against an independent Python loop. Here: what a user of ``simulate`` relies on.
+"""
+
+import numpy as np
+import pytest
+
+from ballplate_cli.loop.hardware import HardwareSpec
+from ballplate_cli.loop.scenario import make_scenario
+from ballplate_cli.loop.simulation import simulate
+from ballplate_cli.runner import run_scenario
+
+NOISY = {"position": {"noise": 0.001}}
+
+
+def _lsed(**kw):
+    _, m = run_scenario(make_scenario(**kw))
+    return m["status"], m["lsed_normalized"]
+
+
+def test_default_hardware_is_the_ideal_loop():
+    a = simulate(make_scenario(sample_rate=200.0))
+    b = simulate(make_scenario(sample_rate=200.0, hardware=HardwareSpec(sensors={}, estimator={"kind": "none"})))
+    assert np.array_equal(a.state, b.state) and np.array_equal(a.torque, b.torque)
+
+
+def test_same_seed_same_run_other_seed_other_run():
+    def run(seed, key="r"):
+        hw = HardwareSpec(sensors=NOISY, estimator={"kind": "kalman"}, seed=seed, run_key=key)
+        return simulate(make_scenario(sample_rate=200.0, duration=3.0, hardware=hw)).state
+    a, b, c, d = run(0), run(0), run(1), run(0, "other run")
+    assert np.array_equal(a, b)
+    assert not np.allclose(a, c) and not np.allclose(a, d)
+
+
+def test_kalman_tracks_through_1mm_noise_where_finite_differences_lose_the_ball():
+    """Feed-forward, 200 Hz, quadrifolium T_r = 6 s. With the thesis's gains (about 1.2e3 N m/m)
+    1 mm of position noise is already ~1.2 N m of torque noise: differencing loses the ball,
+    the Kalman filter (steady-state gain) keeps the LSED within 3x of the ideal sensor's. At
+    0.1 mm both are stable and the Kalman filter is better."""
+    ideal = _lsed(sample_rate=200.0)
+    kal = _lsed(sample_rate=200.0, hardware=HardwareSpec(sensors=NOISY, estimator={"kind": "kalman"}))
+    fd = _lsed(sample_rate=200.0, hardware=HardwareSpec(sensors=NOISY, estimator={"kind": "finite_difference"}))
+    assert ideal[0] == kal[0] == "stable" and kal[1] < 3 * ideal[1]
+    assert fd[0] != "stable"
+    small = {"position": {"noise": 1e-4}}
+    kal = _lsed(sample_rate=200.0, hardware=HardwareSpec(sensors=small, estimator={"kind": "kalman"}))
+    fd = _lsed(sample_rate=200.0, hardware=HardwareSpec(sensors=small, estimator={"kind": "finite_difference"}))
+    assert kal[0] == fd[0] == "stable" and kal[1] < fd[1]
+
+
+def test_a_noisy_sensor_needs_a_sampled_controller():
+    with pytest.raises(ValueError, match="controller.sample_rate"):
+        simulate(make_scenario(hardware=HardwareSpec(sensors=NOISY, estimator={"kind": "kalman"})))
+
+
+@pytest.mark.parametrize("speed", [0.1, 0.3])
+def test_resmooth_recovers_pokes_that_diverge_without_it(speed):
+    hw = HardwareSpec(disturbances=({"kind": "poke", "time": 7.0, "velocity": [speed, 0.0]},))
+    assert _lsed(hardware=hw)[0] != "stable"
+    status, lsed = _lsed(hardware=hw, recovery="resmooth")
+    assert status == "stable" and lsed < 2e-3
+
+
+def test_poke_jumps_the_recorded_velocity_by_the_configured_amount():
+    hw = HardwareSpec(disturbances=({"kind": "poke", "time": 1.0, "velocity": [0.02, -0.01]},))
+    base = simulate(make_scenario(method="rk4", dt=1e-3, duration=2.0))
+    poked = simulate(make_scenario(method="rk4", dt=1e-3, duration=2.0, hardware=hw))
+    i = int(np.flatnonzero(np.isclose(base.t, 1.0))[0])
+    np.testing.assert_array_equal(poked.state[:i], base.state[:i])  # identical before the poke
+    dv = poked.state[i, [1, 5]] - base.state[i, [1, 5]]
+    np.testing.assert_allclose(dv, [0.02, -0.01], rtol=0, atol=1e-12)
+
+
+def test_barrier_and_angle_stop_keep_the_ball_on_the_plate():
+    """T_r = 3 s is beyond the feed-forward controller: with the thesis's edge the ball leaves
+    the plate; with the barrier and a 0.25 rad u-joint stop it bounces and the run goes on."""
+    stop = simulate(make_scenario(period=3.0))
+    assert stop.status == "off_plate"
+    traj = simulate(make_scenario(period=3.0, hardware=HardwareSpec(edge="barrier", angle_limit=0.25)))
+    hw = traj.meta["params"]["half_width"]
+    assert traj.status == "stable" and traj.t[-1] == pytest.approx(12.0)
+    assert np.abs(traj.state[:, [0, 4]]).max() <= hw + 1e-12
+    assert np.abs(traj.state[:, [2, 6]]).max() <= 0.25 + 1e-12
+
+
+def test_linkage_at_small_angles_is_the_gear_ratio():
+    """Near the origin the linkage's ratio is 2.21 (0.25 / 0.113): regulation with small plate
+    angles gives nearly the gear-ratio run."""
+    a = simulate(make_scenario(setpoint="regulation", x0=(0.01, 0, 0, 0, 0.01, 0, 0, 0), duration=5.0))
+    b = simulate(make_scenario(setpoint="regulation", x0=(0.01, 0, 0, 0, 0.01, 0, 0, 0), duration=5.0,
+                               hardware=HardwareSpec(actuator={"model": "linkage"})))
+    assert b.status == "stable"
+    n = min(len(a.t), len(b.t), 200)
+    diff = np.abs(a.torque[:n] - b.torque[:n]).max()
+    assert 0.0 < diff < 0.01 * np.abs(a.torque[:n]).max()

@@ -290,5 +290,167 @@ def main() -> None:  # pragma: no cover
     app()
 
 
+
+# --- commands added by h4 ---------------------------------------------------------------------
+# limits, tune, edge (issue 10). Every import is lazy so `ballplate --help` stays fast.
+
+
+def _h4_range(spec: str, option: str) -> tuple[float, float]:
+    """``lo:hi`` -> (lo, hi) with 0 < lo < hi [s]."""
+    try:
+        lo, hi = (float(v) for v in spec.split(":"))
+    except ValueError:
+        raise UsageFailure(f"{option}: expected lo:hi in seconds, got {spec!r}") from None
+    if not (0 < lo < hi) or not all(map(lambda v: v == v and abs(v) != float("inf"), (lo, hi))):
+        raise UsageFailure(f"{option}: need 0 < lo < hi, got {spec!r}")
+    return lo, hi
+
+
+def _h4_periods(spec: str) -> list[float]:
+    from ballplate_cli.study.sweep import parse_periods
+
+    try:
+        return parse_periods(spec)
+    except ValueError as exc:
+        raise UsageFailure(f"--periods: {exc}") from None
+
+
+def _h4_rose(cfg, config: Path) -> None:
+    if cfg.setpoint.kind != "rose":
+        raise UsageFailure(f"{config}: setpoint.kind: this command needs a rose setpoint, "
+                           f"got {cfg.setpoint.kind!r}")
+
+
+@app.command()
+def limits(
+    config: Path = typer.Argument(..., help="Simulation config YAML (a rose setpoint)."),
+    periods: str = typer.Option("2:10", "--periods", help="T_r values: start:stop[:step] or a list."),
+    set_: List[str] = typer.Option([], "--set", help="Override a config field."),
+    points: int = typer.Option(256, "--points", help="Samples per period (>= 16)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<name>_limits)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object (SI units) on stdout."),
+):
+    """Peak torque and plate angle that exact tracking needs, linear and coupled, vs T_r."""
+    from ballplate_cli.config.schema import load_config
+
+    def body():
+        cfg = load_config(config, set_)
+        _h4_rose(cfg, config)
+        grid = _h4_periods(periods)
+        if points < 16:
+            raise UsageFailure(f"--points: must be >= 16, got {points}")
+        from ballplate_cli.analysis.figures import save_figure
+        from ballplate_cli.control.limits import limits_figure, limits_table
+
+        sp = cfg.setpoint
+        res = limits_table(sp.n, sp.d, sp.r, grid, cfg.plant_parameters(), cfg.plant.axle_order, points)
+        out_dir = Path(out) if out else Path(f"results/{cfg.name_value}_limits")
+        out_dir.mkdir(parents=True, exist_ok=True)
+        fig = save_figure(limits_figure(res, f"{cfg.name_value}: exact tracking, n={sp.n}, d={sp.d}, "
+                                       f"r={sp.r:g} m"), out_dir / "limits.png")
+        _atomic_text(out_dir / "limits.json", json.dumps(res, indent=2))
+        if as_json:
+            typer.echo(json.dumps({k: res[k] for k in ("rows", "limit_period_linear",
+                                                         "limit_period_nonlinear")}))
+            return
+        typer.echo(f"{'T_r [s]':>8} {'T lin [N m]':>12} {'T coupled':>10} {'angle lin [deg]':>16} "
+                   f"{'angle coupled':>14}")
+        import math
+
+        for row in res["rows"]:
+            typer.echo(f"{row['period']:8.3f} {row['peak_torque_linear']:12.4f} "
+                       f"{row['peak_torque_nonlinear']:10.4f} "
+                       f"{math.degrees(row['peak_angle_linear']):16.3f} "
+                       f"{math.degrees(row['peak_angle_nonlinear']):14.3f}")
+        typer.echo(f"torque_max {res['torque_max']:g} N m is exceeded below T_r = "
+                   f"{res['limit_period_linear']:.3f} s (linear), "
+                   f"{res['limit_period_nonlinear']:.3f} s (coupled); figure {fig}")
+
+    _guard(body)
+
+
+@app.command()
+def tune(
+    config: Path = typer.Argument(..., help="Base simulation config YAML."),
+    param: List[str] = typer.Option(..., "--param", help="Field to tune, FIELD or FIELD=lo:hi (repeatable)."),
+    periods: str = typer.Option("4:8", "--periods", help="T_r values of every trial."),
+    objective: str = typer.Option("mean_lsed", "--objective", help="mean_lsed | max_lsed | fastest_stable_period."),
+    trials: int = typer.Option(200, "--trials", help="Total trials (a rerun continues the study)."),
+    jobs: int = typer.Option(1, "--jobs", help="Parallel runs within a trial (joblib)."),
+    seed: int = typer.Option(0, "--seed", help="Sampler seed."),
+    set_: List[str] = typer.Option([], "--set", help="Override a base config field."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<name>_tune)."),
+):
+    """Tune numeric config fields with Optuna (TPE); thesis values are the first trial."""
+    from ballplate_cli.config.schema import load_config, load_raw_config
+
+    def body():
+        from ballplate_cli.study import tune as T
+
+        cfg = load_config(config, set_)
+        raw = load_raw_config(config, set_)
+        raw.setdefault("name", cfg.name_value)
+        if objective not in T.OBJECTIVES:
+            raise UsageFailure(f"--objective: unknown value {objective!r}; allowed: {', '.join(T.OBJECTIVES)}")
+        if trials < 1 or jobs < 1:
+            raise UsageFailure("--trials and --jobs must be >= 1")
+        grid = _h4_periods(periods)
+        resolved = cfg.resolved()
+        try:
+            specs = [T.parse_param(p, resolved) for p in param]
+        except ValueError as exc:
+            raise UsageFailure(f"{config}: {exc}") from None
+        _resolve_all([T.apply_params(raw, specs, {n: v for s in specs
+                                                   for n, v in s.default_params().items()})],
+                     str(config))
+        out_dir = Path(out) if out else Path(f"results/{cfg.name_value}_tune")
+        warm_up()
+        st = T.run_tuning(raw, specs, grid, objective, trials, out_dir, jobs=jobs, seed=seed)
+        summary = T.write_outputs(st, raw, specs, out_dir)
+        typer.echo(f"{summary['n_trials']} trials; best {objective} = {summary['best_value']:.6g} "
+                   f"(trial {summary['best_trial']}; thesis values {summary['thesis_value']:.6g}) "
+                   f"-> {out_dir / 'best_config.yaml'}")
+
+    _guard(body)
+
+
+@app.command()
+def edge(
+    config: Path = typer.Argument(..., help="Simulation config YAML (a rose setpoint)."),
+    between: str = typer.Option("2:10", "--between", help="T_r range lo:hi [s]."),
+    tol: float = typer.Option(0.01, "--tol", help="Final bracket width [s]."),
+    step: float = typer.Option(0.25, "--step", help="Coarse grid step [s]."),
+    jobs: int = typer.Option(1, "--jobs", help="Parallel runs (joblib)."),
+    set_: List[str] = typer.Option([], "--set", help="Override a config field."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
+):
+    """Bisect every stability change in T_r; report the fastest stable period."""
+    from ballplate_cli.config.schema import load_config, load_raw_config
+
+    def body():
+        cfg = load_config(config, set_)
+        _h4_rose(cfg, config)
+        lo, hi = _h4_range(between, "--between")
+        if not tol > 0 or not step > 0 or jobs < 1:
+            raise UsageFailure("--tol and --step must be > 0 and --jobs >= 1")
+        from ballplate_cli.study.edge import find_edges
+
+        raw = load_raw_config(config, set_)
+        warm_up()
+        res = find_edges(raw, lo, hi, tol=tol, step=step, jobs=jobs)
+        if as_json:
+            typer.echo(json.dumps(res.as_dict()))
+            return
+        for tr in res.transitions:
+            a, b = ("stable", "unstable") if tr["stable_below"] else ("unstable", "stable")
+            typer.echo(f"  {a} -> {b} between T_r = {tr['lower']:.4f} and {tr['upper']:.4f} s "
+                       f"({tr['status_below']} / {tr['status_above']})")
+        typer.echo(f"fastest stable T_r {res.fastest_stable:.4f} s; stable for every T_r >= "
+                   f"{res.edge:.4f} s ({len(res.runs)} runs)")
+
+    _guard(body)
+
+
+# (moved below the h4 block so `python -m ballplate_cli.cli` sees every command)
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(app())

@@ -1,0 +1,59 @@
+"""CLI of issue 10's commands: limits, tune, edge (output shape, one-line errors with exit 2)."""
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from ballplate_cli.cli import app
+
+ROOT = Path(__file__).resolve().parents[1]
+QUAD = str(ROOT / "configs" / "fig3_28_feedforward_quadrifolium_6s.yaml")
+STEP = str(ROOT / "configs" / "fig3_27_feedforward_step.yaml")
+runner = CliRunner()
+
+
+def test_limits_json(tmp_path):
+    res = runner.invoke(app, ["limits", QUAD, "--periods", "3:4:0.5", "--points", "64",
+                              "--out", str(tmp_path), "--json"])
+    assert res.exit_code == 0, res.output
+    obj = json.loads(res.stdout)
+    assert set(obj) == {"rows", "limit_period_linear", "limit_period_nonlinear"}
+    assert [r["period"] for r in obj["rows"]] == [3.0, 3.5, 4.0]
+    assert set(obj["rows"][0]) == {"period", "peak_torque_linear", "peak_torque_nonlinear",
+                                   "peak_angle_linear", "peak_angle_nonlinear"}
+    assert 3.4 < obj["limit_period_linear"] < 3.6
+    assert (tmp_path / "limits.png").stat().st_size > 10_000
+
+
+def test_edge_text(tmp_path):
+    res = runner.invoke(app, ["edge", QUAD, "--between", "5.5:6", "--step", "0.5", "--tol", "0.1"])
+    assert res.exit_code == 0, res.output
+    assert "fastest stable T_r 5.5000 s" in res.stdout
+
+
+def test_tune_writes_outputs(tmp_path):
+    res = runner.invoke(app, ["tune", QUAD, "--param", "controller.gains.R", "--periods", "6",
+                              "--trials", "2", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    for f in ("best_config.yaml", "trials.csv", "tradeoff.png", "study.db"):
+        assert (tmp_path / f).exists()
+    assert "2 trials" in res.stdout
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["limits", QUAD, "--periods", "5:2"], "--periods"),
+    (["limits", STEP], "setpoint.kind"),
+    (["limits", QUAD, "--set", "setpoint.r=-1"], "setpoint.r"),
+    (["edge", QUAD, "--between", "6"], "--between"),
+    (["edge", QUAD, "--between", "2:10", "--tol", "0"], "--tol"),
+    (["tune", QUAD, "--param", "controller.gains.nope"], "unknown config field"),
+    (["tune", QUAD, "--param", "controller.kind"], "not numeric"),
+    (["tune", QUAD, "--param", "controller.gains.R", "--objective", "best"], "--objective"),
+])
+def test_bad_input_is_one_line_exit_2(args, needle):
+    res = runner.invoke(app, args)
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in res.output

@@ -315,6 +315,19 @@ def _h4_periods(spec: str) -> list[float]:
         raise UsageFailure(f"--periods: {exc}") from None
 
 
+def _h4_json_safe(obj):
+    """NaN/inf -> None, recursively (strict JSON)."""
+    import math
+
+    if isinstance(obj, dict):
+        return {k: _h4_json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_h4_json_safe(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
 def _h4_rose(cfg, config: Path) -> None:
     if cfg.setpoint.kind != "rose":
         raise UsageFailure(f"{config}: setpoint.kind: this command needs a rose setpoint, "
@@ -348,10 +361,10 @@ def limits(
         out_dir.mkdir(parents=True, exist_ok=True)
         fig = save_figure(limits_figure(res, f"{cfg.name_value}: exact tracking, n={sp.n}, d={sp.d}, "
                                        f"r={sp.r:g} m"), out_dir / "limits.png")
-        _atomic_text(out_dir / "limits.json", json.dumps(res, indent=2))
+        _atomic_text(out_dir / "limits.json", json.dumps(_h4_json_safe(res), indent=2))
         if as_json:
-            typer.echo(json.dumps({k: res[k] for k in ("rows", "limit_period_linear",
-                                                         "limit_period_nonlinear")}))
+            obj = {k: res[k] for k in ("rows", "limit_period_linear", "limit_period_nonlinear")}
+            typer.echo(json.dumps(_h4_json_safe(obj)))
             return
         typer.echo(f"{'T_r [s]':>8} {'T lin [N m]':>12} {'T coupled':>10} {'angle lin [deg]':>16} "
                    f"{'angle coupled':>14}")

@@ -418,7 +418,10 @@ def tune(
                      str(config))
         out_dir = Path(out) if out else Path(f"results/{cfg.name_value}_tune")
         warm_up()
-        st = T.run_tuning(raw, specs, grid, objective, trials, out_dir, jobs=jobs, seed=seed)
+        try:
+            st = T.run_tuning(raw, specs, grid, objective, trials, out_dir, jobs=jobs, seed=seed)
+        except ValueError as exc:
+            raise UsageFailure(str(exc)) from None
         summary = T.write_outputs(st, raw, specs, out_dir)
         typer.echo(f"{summary['n_trials']} trials; best {objective} = {summary['best_value']:.6g} "
                    f"(trial {summary['best_trial']}; thesis values {summary['thesis_value']:.6g}) "

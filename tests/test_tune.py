@@ -65,6 +65,8 @@ def test_tune_is_reproducible_and_best_config_reproduces_objective(tmp_path):
     # resuming with more trials continues the same study
     st = T.run_tuning(raw, specs, PERIODS, "mean_lsed", 4, tmp_path / "run1", seed=0)
     assert len(T.trial_table(st)) == 4
+    with pytest.raises(ValueError, match="other settings"):
+        T.run_tuning(raw, specs, PERIODS, "max_lsed", 5, tmp_path / "run1", seed=0)
 
 
 def test_evaluate_objectives_with_a_fake_runner():

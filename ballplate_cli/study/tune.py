@@ -184,6 +184,14 @@ def run_tuning(raw: dict, specs: Sequence[ParamSpec], periods: Sequence[float], 
         study_name=STUDY_NAME, storage=f"sqlite:///{(out / 'study.db').resolve()}",
         direction="minimize", load_if_exists=True,
         sampler=optuna.samplers.TPESampler(seed=seed))
+    signature = {"objective": objective, "periods": [float(p) for p in periods],
+                 "params": [[sp.path, sp.lo, sp.hi, sp.log] for sp in specs]}
+    previous = study.user_attrs.get("signature")
+    if previous is None:
+        study.set_user_attr("signature", signature)
+    elif previous != signature:
+        raise ValueError(f"{out / 'study.db'} holds a study with other settings ({previous}); "
+                         "use another --out or the same --objective, --periods and --param")
     if not study.trials:
         params = {}
         for s in specs:

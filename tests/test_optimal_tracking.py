@@ -138,3 +138,14 @@ def test_warm_start_across_periods(tmp_path):
     cold = S.solve_uncached(d.replace(period=3.0))
     assert out[3.0].ok and out[3.25].ok
     np.testing.assert_allclose(out[3.0].state, cold.state, atol=1e-6)
+
+
+def test_failed_warm_start_falls_back_to_cold(tmp_path):
+    d = TrackingDesign(period=3.0, model="linear", n_intervals=16)
+    bad = S.OptimalReference(t=np.zeros(16), state=np.full((16, 8), 1e3), torque=np.full((16, 2), 1e3),
+                             period=3.0, status="solved", message="", objective=0.0, rms_error=0.0,
+                             max_error=0.0)
+    # from the default guess IPOPT needs 6 iterations here, from this guess 11: limit 8
+    assert not S.solve_uncached(d.replace(max_iter=8), bad).ok
+    ref = solve_reference(d.replace(max_iter=8), bad, directory=tmp_path)
+    assert ref.ok

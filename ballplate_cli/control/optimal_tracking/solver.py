@@ -217,7 +217,8 @@ def solve_reference(design: TrackingDesign, warm: OptimalReference | None = None
     design : TrackingDesign
     warm : OptimalReference, optional
         Initial guess (e.g. the solution at a neighbouring T_r); default the linear
-        consistent trajectory (3.47)-(3.50) with the torque clipped to the bound.
+        consistent trajectory (3.47)-(3.50) with the torque clipped to the bound. If the warm
+        solve fails, the design is solved again from the default guess.
     use_cache : bool
         Read and write ``<cache dir>/<design.key()>.npz``. Failed solves are cached too (the
         solve is deterministic for a given design and initial guess).
@@ -230,6 +231,8 @@ def solve_reference(design: TrackingDesign, warm: OptimalReference | None = None
         if hit is not None:
             return hit
     ref = solve_uncached(design, warm)
+    if not ref.ok and warm is not None:  # a poor warm start must not be cached as a failure
+        ref = solve_uncached(design, None)
     if use_cache:
         try:
             _save(ref, path)

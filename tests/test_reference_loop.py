@@ -52,3 +52,41 @@ def test_design_from_config():
         design_from_config(cfg, {"gain": 1})
     with pytest.raises(ValueError, match="rose"):
         design_from_config(load_config("configs/fig3_27_feedforward_step.yaml"))
+
+
+def test_transition_onto_the_orbit(tmp_path):
+    from scipy.integrate import solve_ivp
+
+    from ballplate_cli.control.optimal_tracking.table import reference_table
+    from ballplate_cli.control.optimal_tracking.transition import solve_transition, transition_at
+    from ballplate_cli.model.plant import rhs
+
+    T = 3.5
+    cfg = load_config(CONFIG, [f"setpoint.period={T}"])
+    d = design_from_config(cfg, {"n_intervals": 80})
+    orbit = solve_reference(d, directory=tmp_path)
+    x0 = cfg.initial_state_vector()
+    tr = solve_transition(d, orbit, x0, directory=tmp_path)
+    assert tr.ok, tr.message
+    np.testing.assert_allclose(tr.state[0], x0, atol=1e-12)
+    assert np.abs(tr.torque).max() <= d.torque_bound + 1e-8
+    h = T / d.n_intervals
+    u0, u1 = tr.torque[-1], orbit.torque[0]  # the last interval ends on the orbit's first point
+    sol = solve_ivp(lambda t, s: rhs("coupled", s, u0 + (u1 - u0) * t / h), (0, h), tr.state[-1],
+                    method="DOP853", rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(sol.y[:, -1], orbit.state[0], atol=2e-5)
+    cp, cpt = reference_table(orbit), reference_table(tr)
+    x, u = np.empty(8), np.empty(2)
+    transition_at(T - 1e-9, cp, cpt, x, u)
+    np.testing.assert_allclose(x, orbit.state[0], atol=1e-6)
+    transition_at(0.0, cp, cpt, x, u)
+    np.testing.assert_allclose(x, x0, atol=1e-12)
+    assert solve_transition(d, orbit, x0, directory=tmp_path).from_cache
+    # with the planned transition the steady state is closer to the curve than with the blend
+    ts = M.steady_state_times(T, 4, 2, 30.0)
+    xd, yd = rose_curve(2, 1, 0.15, T)
+    lsed = {}
+    for name, trans in (("blend", None), ("transition", tr)):
+        res = simulate_reference_loop(orbit, d, x0, 4 * T, tau=1.0, transition=trans)
+        lsed[name] = M.lsed_normalized(res["dense"](ts)[[0, 4]].T, np.column_stack([xd(ts), yd(ts)]))
+    assert lsed["transition"] < 0.5 * lsed["blend"] and lsed["transition"] < 1e-3

@@ -11,10 +11,10 @@ SciPy under the law the compiled loop is meant to run,
 with the thesis's feed-forward LQR rows K_i ((3.39)-(3.40), (3.53)-(3.54)) and d/dt int e_p =
 x_ref - x. It is slow (Python right-hand side) and exists to validate the compiled
 implementation and to measure what the controller can reach. The transition from the initial
-state onto the periodic orbit: the reference is blended onto the orbit from the initial state
-with the thesis's componentwise smoothing (3.3) (:func:`blended_reference`) and the feedback
-does the rest; without the blend the saturated LQR loses the ball from the default initial
-state (0.075, 0.075) m even at T_r = 6 s.
+state onto the periodic orbit is either planned offline (:mod:`.transition`, the better one) or
+the orbit blended from the initial state with the thesis's componentwise smoothing (3.3)
+(:func:`blended_reference`), the feedback doing the rest; with neither, the saturated LQR loses
+the ball from the default initial state (0.075, 0.075) m even at T_r = 6 s.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from scipy.integrate import solve_ivp
 from ballplate_cli.control.linear import design_gains
 from ballplate_cli.control.optimal_tracking.design import OptimalReference, TrackingDesign
 from ballplate_cli.control.optimal_tracking.table import reference_at, reference_table
+from ballplate_cli.control.optimal_tracking.transition import transition_at
 from ballplate_cli.model.plant import AXLE_CODES, WS_SIZE, coupled_rhs_ws
 
 #: Design options a config may give (e.g. under a future ``controller.optimal`` section).
@@ -71,11 +72,21 @@ def blended_reference(t, cp, tau, x0, xr, ur):
 
 
 @njit(cache=True)
-def tracking_law(t, z, cp, K, tmax, tau, x0, u):
+def reference_signal(t, cp, cp_tr, tau, x0, xr, ur):
+    """The transition table ``cp_tr`` then the orbit ``cp`` (when ``cp_tr`` is non-empty),
+    else the orbit blended from ``x0`` (:func:`blended_reference`)."""
+    if cp_tr.size > 0:
+        transition_at(t, cp, cp_tr, xr, ur)
+    else:
+        blended_reference(t, cp, tau, x0, xr, ur)
+
+
+@njit(cache=True)
+def tracking_law(t, z, cp, cp_tr, K, tmax, tau, x0, u):
     """u = sat(u_ref(t) + K_i e_i) per axis (module docstring); z = [s(8), int e_x, int e_y]."""
     xr = np.empty(8)
     ur = np.empty(2)
-    blended_reference(t, cp, tau, x0, xr, ur)
+    reference_signal(t, cp, cp_tr, tau, x0, xr, ur)
     for i in range(2):
         v = ur[i] + K[i, 0] * z[8 + i]
         for j in range(4):
@@ -84,30 +95,34 @@ def tracking_law(t, z, cp, K, tmax, tau, x0, u):
 
 
 @njit(cache=True)
-def _closed_loop_rhs(t, z, cp, K, tmax, tau, x0, p, axle, out):
+def _closed_loop_rhs(t, z, cp, cp_tr, K, tmax, tau, x0, p, axle, out):
     u = np.empty(2)
-    tracking_law(t, z, cp, K, tmax, tau, x0, u)
+    tracking_law(t, z, cp, cp_tr, K, tmax, tau, x0, u)
     ds = np.empty(8)
     coupled_rhs_ws(z[:8].copy(), u, p, axle, ds, np.empty(WS_SIZE))
     out[:8] = ds
     xr = np.empty(8)
     ur = np.empty(2)
-    blended_reference(t, cp, tau, x0, xr, ur)
+    reference_signal(t, cp, cp_tr, tau, x0, xr, ur)
     out[8] = xr[0] - z[0]
     out[9] = xr[4] - z[4]
 
 
 def simulate_reference_loop(ref: OptimalReference, design: TrackingDesign, x0, duration: float,
                             tau: float = 1.0, Q=None, R=None, rtol: float = 1e-8,
-                            atol: float = 1e-10) -> dict:
+                            atol: float = 1e-10, transition: OptimalReference | None = None
+                            ) -> dict:
     """Closed loop of the module docstring on the coupled plant (adaptive RK45).
 
-    ``tau`` [s] blends the reference onto the orbit from ``x0`` (:func:`blended_reference`).
+    ``tau`` [s] blends the reference onto the orbit from ``x0`` (:func:`blended_reference`),
+    unless a ``transition`` (:func:`.transition.solve_transition`) is given: then the reference
+    is the transition for t < T_r and the orbit after.
 
     Returns ``t`` [s], ``state`` (n, 8), ``torque`` (n, 2) [N m], ``success`` and ``dense``
     (the solver's continuous output of the extended state).
     """
     cp = reference_table(ref)
+    cp_tr = reference_table(transition) if transition is not None else np.zeros(0)
     K = np.ascontiguousarray(
         design_gains("feedforward", design.params, Q=Q, R=R, axle_order=design.axle_order).matrix())
     tmax = design.params.torque_max
@@ -116,7 +131,7 @@ def simulate_reference_loop(ref: OptimalReference, design: TrackingDesign, x0, d
     out = np.empty(10)
 
     def f(t, z):
-        _closed_loop_rhs(t, z, cp, K, tmax, tau, x0v, p, axle, out)
+        _closed_loop_rhs(t, z, cp, cp_tr, K, tmax, tau, x0v, p, axle, out)
         return out.copy()
 
     x0v = np.asarray(x0, dtype=np.float64)
@@ -124,6 +139,6 @@ def simulate_reference_loop(ref: OptimalReference, design: TrackingDesign, x0, d
     sol = solve_ivp(f, (0.0, duration), z0, method="RK45", rtol=rtol, atol=atol, dense_output=True)
     torque = np.empty((sol.t.size, 2))
     for k, (t, z) in enumerate(zip(sol.t, sol.y.T)):
-        tracking_law(t, z, cp, K, tmax, tau, x0v, torque[k])
+        tracking_law(t, z, cp, cp_tr, K, tmax, tau, x0v, torque[k])
     return {"t": sol.t, "state": sol.y.T[:, :8], "torque": torque, "success": sol.success,
             "dense": sol.sol}

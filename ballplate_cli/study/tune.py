@@ -65,7 +65,7 @@ class ParamSpec:
     def names(self) -> list[str]:
         """Optuna parameter names (``path[i]`` per entry of a list field, as log10 factors)."""
         if self.vector:
-            return [f"{self.path}[{i}]" for i in range(len(self.default))]
+            return [f"{self.path}[{i}]:log10_factor" for i in range(len(self.default))]
         return [self.path]
 
     def default_params(self) -> dict[str, float]:

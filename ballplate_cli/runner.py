@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from ballplate_cli.analysis import metrics as M
+from ballplate_cli.control.base import DesignFailed
 from ballplate_cli.loop.scenario import Scenario, scenario_from_config
 from ballplate_cli.loop.simulation import simulate
 from ballplate_cli.loop.trajectory import Trajectory
@@ -86,7 +87,12 @@ def run_config(cfg_dict: dict) -> dict:
     from ballplate_cli.config.schema import config_from_dict
 
     cfg = config_from_dict(cfg_dict, source="<sweep>")
-    scn = scenario_from_config(cfg)
+    try:
+        scn = scenario_from_config(cfg)
+    except DesignFailed as exc:  # e.g. the optimal-control solver gave up: a run status, not a crash
+        out = {k: math.nan for k in METRIC_KEYS}
+        out.update(status="solver_failed", failure_time=0.0, error=str(exc))
+        return out
     _, metrics = run_scenario(scn, cfg.metrics.sample_rate, cfg.metrics.discard_periods, cfg.metrics.reference)
     return {k: _plain(metrics.get(k)) for k in METRIC_KEYS}
 

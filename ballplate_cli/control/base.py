@@ -33,6 +33,11 @@ from ballplate_cli.model.params import PlantParameters
 N_EXT = 10
 
 
+class DesignFailed(RuntimeError):
+    """A controller's offline design could not be completed (e.g. the optimal-control solver
+    gave up); ``str()`` is the reason. The runner records the run as ``solver_failed``."""
+
+
 @dataclass(frozen=True)
 class DesignInputs:
     """Everything a controller's design step may use (plain data, resolved from the config).

@@ -49,3 +49,15 @@ register(ControllerType(
 register(ControllerType(
     "feedforward_off", "ballplate_cli.control.feedforward", feedforward.design_off, default_tau=1.0,
     uses_angle_setpoint=True, summary="FSFB with the feed-forward torque off (Section 3.3.3)"))
+
+
+def _optimal_design(inputs):
+    # imported on first use: CasADi is a heavy import that only this controller needs
+    from ballplate_cli.control.optimal_tracking import controller
+
+    return controller.design(inputs)
+
+
+register(ControllerType(
+    "optimal_tracking", "ballplate_cli.control.optimal_tracking.controller", _optimal_design,
+    default_tau=1.0, summary="torque-aware optimal periodic reference + LQR feedback (beyond the thesis)"))

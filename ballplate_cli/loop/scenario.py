@@ -142,7 +142,7 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                   sample_rate: float | None = None, delay: int = 0,
                   hardware: HardwareSpec | None = None,
                   design_params: PlantParameters | None = None, recovery: str = "none",
-                  recovery_threshold: float = 0.02) -> Scenario:
+                  recovery_threshold: float = 0.02, optimal: dict | None = None) -> Scenario:
     """Build a scenario from plain values (defaults: the thesis's quadrifolium at T_r = 6 s).
 
     ``sample_rate`` [Hz] makes the controller discrete-time: it samples the state every
@@ -154,6 +154,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     model the controller (gains, feed-forward setpoint, estimator) is designed on when it differs
     from the simulated plant ``params``. ``recovery='resmooth'`` re-applies the smoothing (3.3)
     from the disturbed state when the position error exceeds ``recovery_threshold`` [m].
+    ``optimal`` holds the ``optimal_tracking`` controller's design options
+    (:data:`ballplate_cli.control.optimal_tracking.controller.DEFAULTS`).
     """
     if sample_rate is not None and not sample_rate > 0:
         raise ValueError("sample_rate must be > 0 Hz (or None for a continuous-time controller)")
@@ -188,7 +190,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     gains = ctype.design(DesignInputs(
         params=dparams, axle_order=axle_order, gains={"Q": Q, "R": R, "K1": K1, "K2": K2}, sliding=smc,
         sample_rate=sample_rate, setpoint=sp,
-        setpoint_spec={"kind": setpoint, "n": n, "d": d, "r": r, "period": T, "x": step_x, "y": step_y}))
+        setpoint_spec={"kind": setpoint, "n": n, "d": d, "r": r, "period": T, "x": step_x, "y": step_y},
+        extra={"plant_model": model, "x0": x0, "tau": tau, "optimal": optimal or {}}))
     info = {
         "controller": kind, "plant": model, "axle_order": axle_order, "smoothing": smoothing, "tau": tau,
         "measurement": measurement if kind == "sliding_mode" else None,

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 from scipy.integrate import solve_ivp
 
-from ballplate_cli.control.linear import design_gains
+from ballplate_cli.control.lqr import design_gains
 from ballplate_cli.control.optimal_tracking.design import OptimalReference, TrackingDesign
 from ballplate_cli.control.optimal_tracking.table import reference_at, reference_table
 from ballplate_cli.control.optimal_tracking.transition import transition_at

@@ -78,6 +78,18 @@ def _make_ws_loop(fn):
     return loop
 
 
+@njit(cache=False)
+def _loop_slot(states, inputs, pp, n, out):
+    """The engine's plant slot: :func:`plant.thesis_plant` (coupled, Cholesky solve, generated)."""
+    m = states.shape[0]
+    acc = 0.0
+    for i in range(n):
+        k = i % m
+        plant.thesis_plant(states[k], inputs[k], pp, out)
+        acc += out[1] + out[3] + out[5] + out[7]
+    return acc
+
+
 def random_states(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """``n`` random plant states (within the plate, angles up to 0.5 rad) and torques [N m]."""
     rng = np.random.default_rng(seed)
@@ -97,6 +109,7 @@ def bench_rhs(n_calls: int, reps: int) -> dict:
         "decoupled": lambda n: _loop_decoupled(states, inputs, p, n, out),
         "linear": lambda n: _loop_linear(states, inputs, A, B, n, out),
         "loop_overhead": lambda n: _loop_empty(states, inputs, p, n, out),
+        "coupled_slot": lambda n: _loop_slot(states, inputs, plant.plant_vector("coupled", params), n, out),
     }
     res: dict = {"rhs_us": {}, "rhs_us_min": {}}
     for name, fn in loops.items():

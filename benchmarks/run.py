@@ -1,9 +1,11 @@
 """Item 2: one closed-loop run through the simulator, and the floor it is measured against.
 
 The *floor* (issue 8) is what a bare hand-written loop costs: fixed-step classical RK4 over the
-generated coupled right-hand side (:func:`ballplate_cli.model.plant.coupled_rhs_ws`) with the
-feed-forward law (3.51) written inline and the setpoint evaluated from its exponential-sum form
-at every stage; no recording, no failure checks, no saturation bookkeeping beyond the clip. It
+generated coupled right-hand side (:func:`ballplate_cli.model.plant.coupled_beta_outer`, the
+same code the engine calls) with the feed-forward law (3.51) written inline and the setpoint
+evaluated at every stage by the same compiled evaluator
+(:func:`ballplate_cli.setpoints.compiled.setpoint_eval`); no recording, no failure checks, no
+saturation bookkeeping beyond the clip. It
 makes as many RHS evaluations as our default (dopri5) run, so ``overhead_vs_floor`` = ``run_s`` /
 ``floor_run_s`` is the price of everything the simulator does besides the physics.
 """
@@ -14,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from ballplate_cli.model import plant
+from ballplate_cli.setpoints.compiled import SCRATCH, setpoint_eval
 from benchmarks.common import RUN_DT, RUN_KIND, RUN_PERIOD, _timed
 
 #: Stages per dopri5 step that call the RHS (7 stages, the 7th reused as the next step's 1st).
@@ -21,14 +24,9 @@ DOPRI5_NEW_STAGES = 6
 
 
 @njit(cache=False)
-def _floor_rhs(t, z, p, axle, K, ff, tmax, sp_s, sp_coef, tab, u, dz, ws):
+def _floor_rhs(t, z, p, axle, K, ff, tmax, sp, tab, u, dz, ws):
     """Closed loop dz/dt (8 plant states + 2 error integrals) with the feed-forward law inline."""
-    for j in range(12):
-        tab[j] = 0.0
-    for k in range(sp_s.shape[0]):
-        e = np.exp(sp_s[k] * t)
-        for j in range(12):
-            tab[j] += (sp_coef[k, j] * e).real
+    setpoint_eval(t, sp, tab, ws)
     for i in range(2):
         o = 6 * i
         j = 4 * i
@@ -36,13 +34,13 @@ def _floor_rhs(t, z, p, axle, K, ff, tmax, sp_s, sp_coef, tab, u, dz, ws):
             + K[i, 2] * (tab[o + 1] - z[j + 1]) + K[i, 3] * (tab[o + 3] - z[j + 2]) \
             + K[i, 4] * (tab[o + 4] - z[j + 3])
         u[i] = min(max(v, -tmax), tmax)
-    plant.coupled_rhs_ws(z, u, p, axle, dz, ws)
+    plant.coupled_beta_outer(z, u, p, dz)
     dz[8] = tab[0] - z[0]
     dz[9] = tab[6] - z[4]
 
 
 @njit(cache=False)
-def floor_loop(z0, t_end, nsteps, p, axle, K, ff, tmax, sp_s, sp_coef):
+def floor_loop(z0, t_end, nsteps, p, axle, K, ff, tmax, sp):
     """Fixed-step RK4 from ``z0`` over ``[0, t_end]`` in ``nsteps`` steps; the final state only."""
     n = z0.shape[0]
     z = z0.copy()
@@ -53,27 +51,27 @@ def floor_loop(z0, t_end, nsteps, p, axle, K, ff, tmax, sp_s, sp_coef):
     k4 = np.empty(n)
     tab = np.empty(12)
     u = np.empty(2)
-    ws = np.empty(plant.WS_SIZE)
+    ws = np.empty(SCRATCH)
     h = t_end / nsteps
     for step in range(nsteps):
         t = step * h
-        _floor_rhs(t, z, p, axle, K, ff, tmax, sp_s, sp_coef, tab, u, k1, ws)
+        _floor_rhs(t, z, p, axle, K, ff, tmax, sp, tab, u, k1, ws)
         for i in range(n):
             zt[i] = z[i] + 0.5 * h * k1[i]
-        _floor_rhs(t + 0.5 * h, zt, p, axle, K, ff, tmax, sp_s, sp_coef, tab, u, k2, ws)
+        _floor_rhs(t + 0.5 * h, zt, p, axle, K, ff, tmax, sp, tab, u, k2, ws)
         for i in range(n):
             zt[i] = z[i] + 0.5 * h * k2[i]
-        _floor_rhs(t + 0.5 * h, zt, p, axle, K, ff, tmax, sp_s, sp_coef, tab, u, k3, ws)
+        _floor_rhs(t + 0.5 * h, zt, p, axle, K, ff, tmax, sp, tab, u, k3, ws)
         for i in range(n):
             zt[i] = z[i] + h * k3[i]
-        _floor_rhs(t + h, zt, p, axle, K, ff, tmax, sp_s, sp_coef, tab, u, k4, ws)
+        _floor_rhs(t + h, zt, p, axle, K, ff, tmax, sp, tab, u, k4, ws)
         for i in range(n):
             z[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     return z
 
 
 @njit(cache=False)
-def floor_trajectory(z0, t_end, nsteps, p, axle, K, ff, tmax, sp_s, sp_coef):
+def floor_trajectory(z0, t_end, nsteps, p, axle, K, ff, tmax, sp):
     """:func:`floor_loop` keeping every step's state and derivative (for its accuracy, untimed)."""
     n = z0.shape[0]
     Z = np.empty((nsteps + 1, n))
@@ -85,40 +83,39 @@ def floor_trajectory(z0, t_end, nsteps, p, axle, K, ff, tmax, sp_s, sp_coef):
     k4 = np.empty(n)
     tab = np.empty(12)
     u = np.empty(2)
-    ws = np.empty(plant.WS_SIZE)
+    ws = np.empty(SCRATCH)
     h = t_end / nsteps
     for step in range(nsteps + 1):
         t = step * h
-        _floor_rhs(t, z, p, axle, K, ff, tmax, sp_s, sp_coef, tab, u, D[step], ws)
+        _floor_rhs(t, z, p, axle, K, ff, tmax, sp, tab, u, D[step], ws)
         Z[step] = z
         if step == nsteps:
             break
         k1 = D[step]
         for i in range(n):
             zt[i] = z[i] + 0.5 * h * k1[i]
-        _floor_rhs(t + 0.5 * h, zt, p, axle, K, ff, tmax, sp_s, sp_coef, tab, u, k2, ws)
+        _floor_rhs(t + 0.5 * h, zt, p, axle, K, ff, tmax, sp, tab, u, k2, ws)
         for i in range(n):
             zt[i] = z[i] + 0.5 * h * k2[i]
-        _floor_rhs(t + 0.5 * h, zt, p, axle, K, ff, tmax, sp_s, sp_coef, tab, u, k3, ws)
+        _floor_rhs(t + 0.5 * h, zt, p, axle, K, ff, tmax, sp, tab, u, k3, ws)
         for i in range(n):
             zt[i] = z[i] + h * k3[i]
-        _floor_rhs(t + h, zt, p, axle, K, ff, tmax, sp_s, sp_coef, tab, u, k4, ws)
+        _floor_rhs(t + h, zt, p, axle, K, ff, tmax, sp, tab, u, k4, ws)
         for i in range(n):
             z[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     return Z, D
 
 
 def floor_arguments(scn, nsteps: int) -> tuple:
-    """The positional arguments of :func:`floor_loop` for a scenario (coupled plant)."""
-    sp_s, sp_coef = scn.setpoint.coefficients()
-    if sp_s.size == 0:
-        sp_s, sp_coef = np.zeros(1, complex), np.zeros((1, 12), complex)
+    """The positional arguments of :func:`floor_loop` for a scenario (coupled plant, beta outer)."""
+    if scn.model != "coupled" or scn.axle_order != "beta_outer":
+        raise ValueError("the floor loop is written for the coupled plant with the beta axle outer")
     z0 = np.zeros(10)
     z0[:8] = scn.x0
     ff = 1.0 if scn.kind == "feedforward" else 0.0
     return (z0, float(scn.duration), int(nsteps), scn.params.vector(), scn.axle_code,
             np.ascontiguousarray(scn.gains.matrix(), dtype=float), ff, float(scn.params.torque_max),
-            np.ascontiguousarray(sp_s), np.ascontiguousarray(sp_coef))
+            scn.setpoint.packed)
 
 
 def dopri5_rhs_evaluations(traj) -> tuple[int, str]:

@@ -43,14 +43,14 @@ def test_baseline_closed_loop_matches_floor_rhs(baseline):
 
     scn = make_scenario(kind="feedforward", period=6.0)
     f = baseline.make_closed_loop(scn)
-    z0, _, _, p, axle, K, ff, tmax, sp_s, sp_coef = bench.floor_arguments(scn, 10)
+    z0, _, _, p, axle, K, ff, tmax, sp = bench.floor_arguments(scn, 10)
     rng = np.random.default_rng(3)
     states, _ = bench.random_states(20, seed=11)
-    tab, u, dz, ws = np.empty(12), np.empty(2), np.empty(10), np.empty(plant.WS_SIZE)
+    tab, u, dz, ws = np.empty(12), np.empty(2), np.empty(10), np.empty(256)
     for s in states:
         z = np.concatenate([0.2 * s, rng.uniform(-0.01, 0.01, 2)])  # torques stay mostly unsaturated
         t = float(rng.uniform(0.0, scn.duration))
-        _floor_rhs(t, z, p, axle, K, ff, tmax, sp_s, sp_coef, tab, u, dz, ws)
+        _floor_rhs(t, z, p, axle, K, ff, tmax, sp, tab, u, dz, ws)
         np.testing.assert_allclose(f(t, z), dz, rtol=1e-9, atol=1e-9)
 
 
@@ -90,7 +90,7 @@ def test_quick_bench_writes_complete_json(tmp_path, baseline):
     assert data == json.loads(json.dumps(res))
     for key in REQUIRED_KEYS:
         assert key in data, key
-    assert set(data["rhs_us"]) == {"coupled", "decoupled", "linear"}
+    assert set(data["rhs_us"]) == {"coupled", "decoupled", "linear", "coupled_slot"}
     for model, v in data["rhs_us"].items():
         assert _positive_finite(v), (model, v)
     for key in REQUIRED_KEYS[1:7]:

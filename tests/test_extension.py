@@ -73,10 +73,12 @@ def test_the_loop_source_names_no_controller():
 def test_registered_controller_regulates_through_simulate():
     traj = simulate(make_scenario(kind=KIND, setpoint="regulation", duration=8.0))
     assert traj.status == "stable"
-    # the law really ran: the commanded torque is -K x at the initial state
+    # the law really ran: the commanded torque is -K (x - x_s) with the smoothed setpoint x_s
     K1 = design(DesignInputs(params=make_scenario().params)).cp[:4]
-    x0 = traj.state[0]
-    assert traj.torque_cmd[0, 0] == pytest.approx(-(K1 @ x0[[0, 1, 2, 3]]), rel=1e-9)
+    n = len(traj.t) // 10
+    e = traj.state[n, [0, 1, 2, 3]] - np.r_[traj.setpoint[n, [0, 1]], 0.0, 0.0]
+    assert abs(traj.torque_cmd[n, 0]) > 1e-3
+    assert traj.torque_cmd[n, 0] == pytest.approx(-(K1 @ e), rel=1e-9)
     assert np.abs(traj.state[-1, [0, 4]]).max() < 1e-3  # the ball is brought to the centre
     assert np.all(traj.integral == 0.0)  # its state_rate keeps the controller states at zero
 

@@ -14,32 +14,19 @@ from typing import List, Optional
 
 import typer
 
+from ballplate_cli.errors import UsageFailure, run_guarded
 from ballplate_cli.warmup import warm_up
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Study runner for ball-and-plate trajectory-tracking control (thesis reproduction).")
 
 
-class UsageFailure(Exception):
-    """A user error that the CLI reports in one line with exit status 2."""
+RESUME_HINT = "interrupted; finished runs are kept - rerun the same command to resume"
 
 
-def _fail(msg: str) -> None:
-    typer.echo(f"error: {msg}", err=True)
-    raise typer.Exit(2)
-
-
-def _guard(fn):
-    """Run ``fn`` turning user errors into one-line messages with exit status 2."""
-    from ballplate_cli.config.schema import ConfigError
-
-    try:
-        return fn()
-    except (ConfigError, UsageFailure) as exc:
-        _fail(str(exc))
-    except KeyboardInterrupt:
-        typer.echo("interrupted; finished runs are kept - rerun the same command to resume", err=True)
-        raise typer.Exit(130)
+def _guard(fn, interrupted: str = RESUME_HINT):
+    """Run a command body: usage errors -> one line, exit 2; see :func:`.errors.run_guarded`."""
+    return run_guarded(fn, interrupted)
 
 
 # ------------------------------------------------------------------------------------------

@@ -456,7 +456,7 @@ SWEEP_CURVES = ((2, 1), (3, 1))
 def sweep_configs(periods, controllers=("integral", "sliding_mode", "feedforward"),
                   curves=SWEEP_CURVES) -> list[dict]:
     """Resolved config dicts: every curve x controller x period on the coupled plant."""
-    from ballplate_cli.config.schema import config_from_dict
+    from ballplate_cli.config import config_from_dict
 
     out = []
     for n, d in curves:

@@ -98,7 +98,7 @@ def simulate(
     figures: bool = typer.Option(True, "--figures/--no-figures", help="Write the figures."),
 ):
     """Run one closed-loop simulation; print a summary, write the trajectory and figures."""
-    from ballplate_cli.config.schema import load_config
+    from ballplate_cli.config import load_config
     from ballplate_cli.loop.scenario import scenario_from_config
     from ballplate_cli.runner import run_scenario
 
@@ -173,7 +173,7 @@ def _expand_validated(base_raw: dict, axes, source: str):
 
 def _resolve_all(configs, source: str) -> list[dict]:
     """Validate every run's config (one-line error on the first bad one) and resolve it."""
-    from ballplate_cli.config.schema import ConfigError, config_from_dict
+    from ballplate_cli.config import ConfigError, config_from_dict
 
     resolved = []
     for c in configs:
@@ -196,7 +196,7 @@ def sweep(
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<name>_sweep)."),
 ):
     """Run a parameter sweep in parallel; write runs.csv (resumable: rerun to continue)."""
-    from ballplate_cli.config.schema import load_config, load_raw_config
+    from ballplate_cli.config import load_config, load_raw_config
     from ballplate_cli.runner import run_config
     from ballplate_cli.study.sweep import parse_grid, parse_periods, run_sweep
 

@@ -83,7 +83,7 @@ def run_config(cfg_dict: dict) -> dict:
 
     Module-level and picklable, so joblib and Dask workers can import it.
     """
-    from ballplate_cli.config.schema import config_from_dict
+    from ballplate_cli.config import config_from_dict
 
     cfg = config_from_dict(cfg_dict, source="<sweep>")
     scn = scenario_from_config(cfg)

@@ -1,4 +1,4 @@
-"""Tests of the configuration layer (ballplate_cli.config.schema)."""
+"""Tests of the configuration layer (ballplate_cli.config)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from ballplate_cli.config.schema import (
+from ballplate_cli.config import (
     PLANT_PARAM_NAMES,
     STATE_NAMES,
     THESIS_Q_DIAG,
@@ -247,7 +247,7 @@ def test_plant_parameters_value_error_becomes_config_error(monkeypatch):
     def boom(**kwargs):
         raise ValueError("plant parameter r_b must be a positive finite number, got 0.02")
 
-    monkeypatch.setattr("ballplate_cli.config.schema.PlantParameters", boom)
+    monkeypatch.setattr("ballplate_cli.config.model.PlantParameters", boom)
     with pytest.raises(ConfigError) as info:
         cfg.plant_parameters()
     assert info.value.file == "p.yaml"

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ballplate_cli.config.schema import ConfigError, config_from_dict
+from ballplate_cli.config import ConfigError, config_from_dict
 from ballplate_cli.loop.scenario import make_scenario
 from ballplate_cli.loop.simulation import simulate
 from ballplate_cli.runner import run_scenario

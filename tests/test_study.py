@@ -308,7 +308,7 @@ def test_shipped_studies_load_and_validate(fname):
     for c in configs:
         assert "gains" not in c["controller"] and c["controller"].get("tau") is None
     try:
-        from ballplate_cli.config.schema import config_from_dict
+        from ballplate_cli.config import config_from_dict
     except ImportError:  # pragma: no cover - config module not present
         return
     for c in configs[:: max(1, len(configs) // 12)]:

@@ -1,19 +1,72 @@
 """Simulation configuration: YAML schema, validation and ``--set`` overrides (thesis Chapter 3).
 
-Public API: :func:`load_config`, :func:`config_from_dict`, :func:`load_raw_config`,
-:func:`parse_override`, :func:`apply_overrides`, :class:`ConfigError` and
-:class:`SimulationConfig`.
+A configuration file describes one simulated scenario: plant model, controller, setpoint,
+initial state, integration and metrics settings. Every field is optional; the defaults reproduce
+the thesis set-up (quadrifolium, r = 0.15 m, T_r = 6 s, FSFB with feed forward on the coupled
+plant, ball released at rest from x0 = y0 = 0.075 m). All quantities are SI.
+
+Errors of any kind (missing file, YAML syntax, unknown field, bad value, inconsistent fields) are
+raised as :class:`ConfigError`, whose ``str()`` is one line ``"{file}: {field}: {message}"``.
+
+Modules
+-------
+errors
+    :class:`ConfigError`, "did you mean" suggestions, pydantic error conversion.
+fields
+    Shared field types, thesis constants (Q (3.14), R (3.15), tau per controller) and the
+    section base class.
+plant, controller, setpoint, run_settings
+    The sections (``run_settings``: integrator, metrics, output).
+model
+    :class:`SimulationConfig`, the cross-field checks and :meth:`SimulationConfig.resolved`.
+loading
+    YAML loading, ``--set`` overrides, :func:`load_config`, :func:`config_from_dict`,
+    :func:`load_raw_config`.
 """
 
-from ballplate_cli.config.schema import (
-    ConfigError,
-    SimulationConfig,
+from ballplate_cli.config.controller import ControllerConfig, GainsConfig, SlidingConfig
+from ballplate_cli.config.errors import ConfigError
+from ballplate_cli.config.fields import (
+    LINEAR_GAIN_KINDS,
+    PLANT_PARAM_NAMES,
+    STATE_NAMES,
+    THESIS_Q_DIAG,
+    THESIS_R,
+    THESIS_TAU,
+)
+from ballplate_cli.config.loading import (
     apply_overrides,
     config_from_dict,
     load_config,
     load_raw_config,
     parse_override,
 )
+from ballplate_cli.config.model import SimulationConfig
+from ballplate_cli.config.plant import PlantConfig, PlantParamsConfig
+from ballplate_cli.config.run_settings import IntegratorConfig, MetricsConfig, OutputConfig
+from ballplate_cli.config.setpoint import SetpointConfig
 
-__all__ = ["ConfigError", "SimulationConfig", "apply_overrides", "config_from_dict", "load_config",
-           "load_raw_config", "parse_override"]
+__all__ = [
+    "ConfigError",
+    "ControllerConfig",
+    "GainsConfig",
+    "IntegratorConfig",
+    "LINEAR_GAIN_KINDS",
+    "MetricsConfig",
+    "OutputConfig",
+    "PLANT_PARAM_NAMES",
+    "PlantConfig",
+    "PlantParamsConfig",
+    "STATE_NAMES",
+    "SetpointConfig",
+    "SimulationConfig",
+    "SlidingConfig",
+    "THESIS_Q_DIAG",
+    "THESIS_R",
+    "THESIS_TAU",
+    "apply_overrides",
+    "config_from_dict",
+    "load_config",
+    "load_raw_config",
+    "parse_override",
+]

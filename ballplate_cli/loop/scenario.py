@@ -1,7 +1,7 @@
 """A scenario: everything one simulation needs, resolved to plain data (config -> scenario).
 
 :func:`make_scenario` builds one from keyword arguments (for scripting and tests);
-:func:`scenario_from_config` from a validated :class:`ballplate_cli.config.schema.SimulationConfig`.
+:func:`scenario_from_config` from a validated :class:`ballplate_cli.config.SimulationConfig`.
 """
 
 from __future__ import annotations
@@ -153,7 +153,7 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
 
 
 def scenario_from_config(cfg) -> Scenario:
-    """Scenario from a validated ``SimulationConfig`` (see :mod:`ballplate_cli.config.schema`)."""
+    """Scenario from a validated ``SimulationConfig`` (see :mod:`ballplate_cli.config`)."""
     c = cfg.controller
     sp = cfg.setpoint
     g = c.gains

@@ -87,7 +87,7 @@ def _get(d: Any, dotted: str) -> Any:
 def _resolve(base: dict, kind: str) -> dict | None:
     """The simulator's fully resolved config for ``base`` with controller ``kind`` (or None)."""
     try:
-        from ballplate_cli.config.schema import config_from_dict
+        from ballplate_cli.config import config_from_dict
         from ballplate_cli.study.study import deep_merge
 
         cfg = deep_merge(base, {"controller": {"kind": kind}})

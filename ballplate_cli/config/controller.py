@@ -1,0 +1,190 @@
+"""The ``controller`` section: kind, setpoint smoothing, LQR weights or gains, sliding mode."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from pydantic import BeforeValidator, Field, model_validator
+
+from ballplate_cli.config.errors import _fail, _num
+from ballplate_cli.config.fields import (
+    THESIS_Q_DIAG,
+    THESIS_R,
+    THESIS_TAU,
+    ControllerKind,
+    Measurement,
+    PosFloat,
+    Smoothing,
+    _as_number,
+    _number_list,
+    _Section,
+)
+
+
+def _check_Q(v: Any) -> Any:
+    """Q as 5 non-negative diagonal entries or a symmetric finite 5x5 matrix (loose PSD check)."""
+    if v is None:
+        return None
+    if not isinstance(v, (list, tuple)):
+        raise _fail(f"must be a list of 5 diagonal entries or a 5x5 matrix, got {_num(v)}")
+    if len(v) != 5:
+        raise _fail(f"must have 5 entries (diagonal) or 5 rows (matrix), got {len(v)}")
+    if all(not isinstance(row, (list, tuple)) for row in v):
+        diag = []
+        for i, e in enumerate(v):
+            try:
+                x = _as_number(e)
+            except ValueError as exc:
+                raise _fail(str(exc), f"[{i}]") from None
+            if x < 0:
+                raise _fail(f"diagonal entries must be >= 0, got {_num(e)}", f"[{i}]")
+            diag.append(x)
+        return diag
+    matrix = []
+    for i, row in enumerate(v):
+        if not isinstance(row, (list, tuple)) or len(row) != 5:
+            raise _fail("a matrix Q must have 5 rows of 5 numbers", f"[{i}]")
+        out = []
+        for j, e in enumerate(row):
+            try:
+                out.append(_as_number(e))
+            except ValueError as exc:
+                raise _fail(str(exc), f"[{i}][{j}]") from None
+        matrix.append(out)
+    for i in range(5):
+        if matrix[i][i] < 0:
+            raise _fail(f"diagonal entries must be >= 0, got {_num(matrix[i][i])}", f"[{i}][{i}]")
+        for j in range(i + 1, 5):
+            a, b = matrix[i][j], matrix[j][i]
+            if abs(a - b) > 1e-9 * max(1.0, abs(a), abs(b)):
+                raise _fail(f"must be symmetric, but Q[{i}][{j}] = {_num(a)} and "
+                            f"Q[{j}][{i}] = {_num(b)}")
+    return matrix
+
+
+def _check_gain_row(v: Any) -> Any:
+    if v is None:
+        return None
+    if not isinstance(v, (list, tuple)) or len(v) != 5:
+        got = f"{len(v)} entries" if isinstance(v, (list, tuple)) else _num(v)
+        raise _fail(f"must be a list of 5 gains, got {got}")
+    return _number_list(v)
+
+
+class GainsConfig(_Section):
+    """Full-state feedback gains of the linear-gain controllers (Sections 3.1.2, 3.3.2).
+
+    The gain rows act on the augmented per-axis state (3.4)
+    [integral of e_x, e_x, e_x_dot, beta, beta_dot]; units follow from torque [N m].
+
+    Parameters
+    ----------
+    Q : list of float or list of list of float or None
+        LQR state weight: 5 diagonal entries or a symmetric 5x5 matrix; ``None`` = (3.14).
+    R : float or None
+        LQR input weight (> 0); ``None`` = (3.15).
+    K1, K2 : list of float or None
+        Explicit gain rows for axis 1 (T_beta) and axis 2 (T_gamma), 5 entries each. When both
+        are given they replace the LQR design; giving only one is an error. The sign convention
+        is the controller's (compare (3.12) with (3.53)).
+    """
+
+    Q: Annotated[Any, BeforeValidator(_check_Q)] = None
+    R: PosFloat | None = None
+    K1: Annotated[Any, BeforeValidator(_check_gain_row)] = None
+    K2: Annotated[Any, BeforeValidator(_check_gain_row)] = None
+
+    @model_validator(mode="after")
+    def _both_rows(self) -> "GainsConfig":
+        if (self.K1 is None) != (self.K2 is None):
+            given, missing = ("K1", "K2") if self.K2 is None else ("K2", "K1")
+            raise _fail(f"required when {given} is given (explicit gains need both K1 and K2)",
+                        missing)
+        return self
+
+    @property
+    def explicit(self) -> bool:
+        """True when explicit K1 and K2 replace the LQR design."""
+        return self.K1 is not None
+
+    def Q_matrix(self) -> list[list[float]]:
+        """Q as a 5x5 matrix (the thesis Q (3.14) when unset)."""
+        q = list(THESIS_Q_DIAG) if self.Q is None else self.Q
+        if q and not isinstance(q[0], list):
+            return [[float(q[i]) if i == j else 0.0 for j in range(5)] for i in range(5)]
+        return [[float(e) for e in row] for row in q]
+
+    @property
+    def R_value(self) -> float:
+        """R actually used (the thesis R (3.15) when unset)."""
+        return THESIS_R if self.R is None else float(self.R)
+
+    def Q_canonical(self) -> list[float] | list[list[float]]:
+        """Q as its diagonal when it is diagonal, else the full matrix (for :meth:`resolved`)."""
+        m = self.Q_matrix()
+        if all(m[i][j] == 0.0 for i in range(5) for j in range(5) if i != j):
+            return [m[i][i] for i in range(5)]
+        return m
+
+
+class SlidingConfig(_Section):
+    """SISO sliding-mode parameters (Section 3.2, Table 3.2).
+
+    Parameters
+    ----------
+    lam : float
+        Sliding-surface slope lambda_1 of (3.20) [1/s].
+    k_bl : float
+        Linear gain on s_1 before the unity-slope saturation [N m s/m].
+    bl_size : float
+        Boundary-layer size: the value of s_1 at which the saturation starts [m/s].
+    measurement : {'global', 'plate'}
+        How y_1 and its rate are measured: ``'global'`` = the ball centre's true base-frame
+        position from the coupled geometry (the thesis's Simulink model, ERRATA clarification),
+        ``'plate'`` = the decoupled formula y_1 = x cos(beta) + z_b sin(beta).
+    """
+
+    lam: PosFloat = 2.0
+    k_bl: PosFloat = 100.0
+    bl_size: PosFloat = 0.001
+    measurement: Measurement = "global"
+
+    @property
+    def bl_sat(self) -> float:
+        """Saturated output BL_sat = k_BL * BL_size of the boundary layer (0.1 in Table 3.2)."""
+        return self.k_bl * self.bl_size
+
+
+class ControllerConfig(_Section):
+    """Controller (Sections 3.1-3.3).
+
+    Parameters
+    ----------
+    kind : {'integral', 'sliding_mode', 'feedforward', 'feedforward_off'}
+        FSFB with integral action (3.1), SISO sliding mode (3.2), FSFB with feed forward (3.3)
+        or the same with the feed-forward torque turned off (3.3.3).
+    tau : float or None
+        Time constant of the setpoint smoothing (3.3) [s]; ``None`` = :data:`THESIS_TAU`.
+    smoothing : {'componentwise', 'consistent', 'none'}
+        How (3.3) is applied: to every setpoint component from its initial value (ERRATA
+        clarification), in a dynamically consistent way, or not at all.
+    gains : GainsConfig
+        Feedback gains for the linear-gain controllers.
+    sliding : SlidingConfig
+        Sliding-mode parameters.
+    sample_rate : float or None
+        Discrete-time controller [Hz]: sample the state and hold the torques (zero-order hold)
+        every 1/sample_rate s; ``None`` = continuous time, as in the thesis.
+    """
+
+    kind: ControllerKind = "feedforward"
+    sample_rate: PosFloat | None = None
+    tau: PosFloat | None = None
+    smoothing: Smoothing = "componentwise"
+    gains: GainsConfig = Field(default_factory=GainsConfig)
+    sliding: SlidingConfig = Field(default_factory=SlidingConfig)
+
+    @property
+    def tau_value(self) -> float:
+        """Smoothing time constant actually used [s]."""
+        return THESIS_TAU[self.kind] if self.tau is None else float(self.tau)

@@ -1,0 +1,99 @@
+"""Shared field types, thesis constants and the base class of every configuration section."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Annotated, Any, Literal, get_args
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+
+from ballplate_cli.config.errors import _fail, _num, _suggest
+from ballplate_cli.model.params import PlantParameters
+
+#: Names of the plant state components, in the order (1.2) used by :mod:`ballplate_cli.model.plant`.
+STATE_NAMES = ("x", "x_dot", "beta", "beta_dot", "y", "y_dot", "gamma", "gamma_dot")
+
+#: Default initial state (Chapter 3 intro): ball at rest at x0 = y0 = 0.075 m, plate level.
+DEFAULT_INITIAL_STATE = {"x": 0.075, "y": 0.075}
+
+#: Diagonal of the LQR state weight Q (3.14), shared by the integral (3.1.2) and feed-forward
+#: (3.3.2) controllers. A tuning choice of the thesis, not a derived constant.
+THESIS_Q_DIAG = (2.5e7, 1.0e8, 1.0e6, 0.5836, 0.1111)
+
+#: LQR input weight R (3.15) [1/(N m)^2 relative to Q].
+THESIS_R = 93.8262
+
+#: Smoothing time constant tau of (3.3) per controller kind [s]: 1 s for the integral controller
+#: (Section 3.1.2), 2 s for sliding mode (Table 3.2), 1 s for feed forward (Section 3.3.2), and
+#: the same 1 s with the feed-forward torque turned off (Section 3.3.3).
+THESIS_TAU = {"integral": 1.0, "sliding_mode": 2.0, "feedforward": 1.0, "feedforward_off": 1.0}
+
+#: Default duration of a rose-curve run, in setpoint periods T_r.
+DEFAULT_ROSE_PERIODS = 4
+
+#: Default duration of a step or regulation run [s].
+DEFAULT_FIXED_DURATION = 20.0
+
+#: Controller kinds whose feedback is a linear gain row per axis (K1, K2).
+LINEAR_GAIN_KINDS = ("integral", "feedforward", "feedforward_off")
+
+#: Names of the :class:`~ballplate_cli.model.params.PlantParameters` fields (the ``plant.params`` keys).
+PLANT_PARAM_NAMES = tuple(f.name for f in dataclasses.fields(PlantParameters))
+
+
+def _choice(lit: Any) -> Any:
+    """Annotated Literal whose error says which values are allowed."""
+    allowed = get_args(lit)
+
+    def check(v: Any) -> Any:
+        if not isinstance(v, str) or v not in allowed:
+            raise _fail(f"unknown value {_num(v)}; allowed: {', '.join(allowed)}" + _suggest(v, allowed))
+        return v
+
+    return Annotated[lit, BeforeValidator(check)]
+
+
+PlantModel = _choice(Literal["coupled", "decoupled", "linear"])
+AxleOrder = _choice(Literal["beta_outer", "gamma_outer"])
+ControllerKind = _choice(Literal["integral", "sliding_mode", "feedforward", "feedforward_off"])
+Smoothing = _choice(Literal["componentwise", "consistent", "none"])
+Measurement = _choice(Literal["global", "plate"])
+SetpointKind = _choice(Literal["rose", "step", "regulation"])
+Method = _choice(Literal["rk4", "rk2", "euler", "dopri5"])
+Reference = _choice(Literal["desired", "smoothed"])
+
+#: A positive finite number (ints accepted, bools and strings rejected).
+PosFloat = Annotated[float, Field(gt=0, strict=True, allow_inf_nan=False)]
+#: A finite number.
+FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+#: A positive integer.
+PosInt = Annotated[int, Field(gt=0, strict=True)]
+
+
+def _as_number(v: Any, what: str = "a finite number") -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"must be {what}, got {_num(v)}")
+    return float(v)
+
+
+class _Section(BaseModel):
+    """Base of every config model: unknown fields are errors, ``null`` means all defaults."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _null_is_empty(cls, data: Any) -> Any:
+        return {} if data is None else data
+
+
+def _number_list(v) -> list[float]:
+    """Each entry of ``v`` as a float; a bad entry is reported at its index."""
+    out = []
+    for i, e in enumerate(v):
+        try:
+            out.append(_as_number(e))
+        except ValueError as exc:
+            raise _fail(str(exc), f"[{i}]") from None
+    return out

@@ -1,0 +1,272 @@
+"""Reading configurations: YAML with duplicate-key detection, ``--set`` overrides, validation.
+
+Public API
+----------
+load_config(path, overrides=())
+    Read a YAML file, apply ``--set path=value`` overrides, validate.
+load_raw_config(path, overrides=())
+    The same without validating (sweeps expand the raw mapping).
+config_from_dict(data, source="<dict>")
+    Validate an already-parsed mapping.
+parse_override(text)
+    Split ``"controller.tau=2"`` into ``(("controller", "tau"), 2)``.
+apply_overrides(data, overrides, source)
+    Apply ``--set`` strings to a raw (unvalidated) mapping, returning a new mapping.
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from ballplate_cli.config.errors import _CLI, _ROOT, ConfigError, _convert, _num
+from ballplate_cli.config.model import SimulationConfig
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe YAML loader that reads ``1e-3`` as a float (YAML 1.2) and rejects duplicate keys."""
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, Any] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+            except TypeError:
+                duplicate = False
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping", node.start_mark,
+                    f"found duplicate key {key!r}", key_node.start_mark)
+            try:
+                seen[key] = True
+            except TypeError:
+                pass
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def _yaml_error(exc: yaml.YAMLError, source: str) -> ConfigError:
+    """ConfigError for a YAML syntax error, naming the 1-based line (and column)."""
+    mark = getattr(exc, "problem_mark", None)
+    context_mark = getattr(exc, "context_mark", None)
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    context = getattr(exc, "context", None)
+    mark = mark or context_mark
+    if mark is None:
+        return ConfigError(source, "<yaml>", f"YAML syntax error: {problem}")
+    line = mark.line + 1
+    msg = f"YAML syntax error at line {line}, column {mark.column + 1}: {problem}"
+    if context and context_mark is not None and context_mark is not mark:
+        msg += f" ({context} at line {context_mark.line + 1}, column {context_mark.column + 1})"
+    return ConfigError(source, "<yaml>", msg, line=line)
+
+
+def _yaml_load(text: str) -> Any:
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
+
+
+_PATH_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*$")
+
+
+def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
+    """Parse one ``--set`` override.
+
+    Parameters
+    ----------
+    text : str
+        ``"dotted.path=value"``; the value is parsed as a YAML scalar or flow collection, so
+        ``controller.tau=2``, ``setpoint.kind=step``, ``initial_state=[0,0,0,0,0,0,0,0]``,
+        ``initial_state={x: 0.1}`` and ``controller.tau=null`` all work.
+
+    Returns
+    -------
+    path : tuple of str
+        The keys, e.g. ``("controller", "tau")``.
+    value : object
+        The parsed value.
+
+    Raises
+    ------
+    ConfigError
+        With field ``"--set"`` when the text is not ``path=value`` or the value is not YAML.
+    """
+    if not isinstance(text, str) or "=" not in text:
+        raise ConfigError(_CLI, "--set", f"expected path=value (e.g. controller.tau=2), got {text!r}")
+    path_text, value_text = text.split("=", 1)
+    path_text = path_text.strip()
+    if not _PATH_RE.match(path_text):
+        raise ConfigError(_CLI, "--set", f"bad field path {path_text!r} in {text!r}; expected "
+                          "dotted names like controller.gains.R")
+    try:
+        value = _yaml_load(value_text.strip()) if value_text.strip() else None
+    except yaml.YAMLError as exc:
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(_CLI, "--set", f"cannot parse the value of {text!r} as YAML: "
+                          f"{problem}") from None
+    return tuple(path_text.split(".")), value
+
+
+def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str] = (),
+                    source: str = "<dict>") -> dict[str, Any]:
+    """Apply ``--set`` overrides to a raw configuration mapping.
+
+    Parameters
+    ----------
+    data : mapping
+        The raw (unvalidated) configuration; it is not modified.
+    overrides : sequence of str
+        ``"path=value"`` strings, applied in order (a later one wins). Missing or ``null``
+        intermediate sections are created; a value replaces what was there (mappings are not
+        merged).
+    source : str
+        The file name used in errors.
+
+    Returns
+    -------
+    dict
+        A deep copy of ``data`` with the overrides applied.
+
+    Raises
+    ------
+    ConfigError
+        For malformed overrides, or when a path goes through a value that is not a mapping.
+    """
+    out = copy.deepcopy(dict(data))
+    for text in overrides:
+        path, value = parse_override(text)
+        node = out
+        for i, key in enumerate(path[:-1]):
+            child = node.get(key)
+            if child is None:
+                child = node[key] = {}
+            elif not isinstance(child, dict):
+                where = ".".join(path[: i + 1])
+                raise ConfigError(source, where, f"cannot apply --set {text}: {where} is "
+                                  f"{_num(child)}, not a mapping")
+            node = child
+        node[path[-1]] = value
+    return out
+
+
+def _default_name(source: str) -> str:
+    if source.startswith("<"):
+        return "unnamed"
+    return Path(source).stem or "unnamed"
+
+
+def config_from_dict(data: Any, source: str = "<dict>") -> SimulationConfig:
+    """Validate a parsed configuration mapping.
+
+    Parameters
+    ----------
+    data : mapping or None
+        The configuration; ``None`` means all defaults.
+    source : str
+        File name used in error messages; its stem is the default ``name``.
+
+    Returns
+    -------
+    SimulationConfig
+
+    Raises
+    ------
+    ConfigError
+        On the first problem found.
+    """
+    source = str(source)
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(source, _ROOT, "the top level must be a mapping of sections "
+                          f"(name, plant, controller, ...), got {type(data).__name__}")
+    data = dict(data)
+    if data.get("name") is None:
+        data["name"] = _default_name(source)
+    try:
+        cfg = SimulationConfig.model_validate(data)
+    except ValidationError as exc:
+        raise _convert(exc, source, SimulationConfig) from None
+    except ConfigError as exc:
+        raise exc.with_file(source) from None
+    cfg._source = source
+    return cfg
+
+
+def load_raw_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
+    """Read a YAML configuration file and apply ``--set`` overrides, without validating.
+
+    A sweep expands this raw mapping (not the resolved one), so defaults that depend on other
+    fields - such as the per-controller smoothing time constant - follow the swept values.
+    Raises :class:`ConfigError` for unreadable files, YAML errors and malformed overrides.
+    """
+    source = str(path)
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(source, "<file>", "no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(source, "<file>", "is a directory, not a YAML file") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(source, "<file>", f"not UTF-8 text ({exc.reason})") from None
+    except OSError as exc:
+        raise ConfigError(source, "<file>", f"cannot read: {exc.strerror or exc}") from None
+    try:
+        data = _yaml_load(text)
+    except yaml.YAMLError as exc:
+        raise _yaml_error(exc, source) from None
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(source, _ROOT, "the top level must be a mapping of sections "
+                          f"(name, plant, controller, ...), got {type(data).__name__}")
+    data = apply_overrides(data, overrides, source)
+    return data
+
+
+def load_config(path: str | Path, overrides: Sequence[str] = ()) -> SimulationConfig:
+    """Read, override and validate a YAML configuration file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The YAML file. Its stem is the default ``name``.
+    overrides : sequence of str
+        ``--set`` overrides ``"dotted.path=value"`` (see :func:`parse_override`).
+
+    Returns
+    -------
+    SimulationConfig
+
+    Raises
+    ------
+    ConfigError
+        When the file is missing or unreadable, is not valid YAML (the message gives the line),
+        its top level is not a mapping, an override is malformed, or validation fails. An
+        error in a field set by an override says so.
+    """
+    source = str(path)
+    data = load_raw_config(path, overrides)
+    try:
+        return config_from_dict(data, source)
+    except ConfigError as exc:
+        for text in reversed(list(overrides)):
+            opath = text.split("=", 1)[0].strip()
+            if exc.field == opath or exc.field.startswith((opath + ".", opath + "[")) \
+                    or opath.startswith(exc.field + "."):
+                raise ConfigError(exc.file, exc.field, f"{exc.message} (from --set {text})",
+                                  exc.line) from None
+        raise

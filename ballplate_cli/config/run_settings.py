@@ -1,0 +1,63 @@
+"""The ``integrator``, ``metrics`` and ``output`` sections: how a run is computed and measured."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from pydantic import Field
+
+from ballplate_cli.config.fields import Method, PosFloat, Reference, _Section
+
+
+class IntegratorConfig(_Section):
+    """Fixed-step integration of the closed loop.
+
+    Parameters
+    ----------
+    method : {'rk4', 'rk2', 'euler', 'dopri5'}
+        Fixed-step scheme, or ``dopri5``: adaptive Dormand-Prince 5(4) with error control.
+    dt : float
+        Step size of the fixed-step schemes [s], 0 < dt <= 0.05.
+    rtol, atol : float
+        Relative and absolute error tolerances of ``dopri5``.
+    max_step : float
+        Largest step ``dopri5`` may take [s].
+    """
+
+    method: Method = "dopri5"
+    dt: Annotated[float, Field(gt=0, le=0.05, strict=True, allow_inf_nan=False)] = 0.002
+    rtol: Annotated[float, Field(gt=0, lt=1, strict=True, allow_inf_nan=False)] = 1e-5
+    atol: Annotated[float, Field(gt=0, lt=1, strict=True, allow_inf_nan=False)] = 1e-8
+    max_step: Annotated[float, Field(gt=0, le=1, strict=True, allow_inf_nan=False)] = 0.05
+
+
+class MetricsConfig(_Section):
+    """Tracking metrics (lock-step Euclidean distance, Section 2.2).
+
+    Parameters
+    ----------
+    sample_rate : float
+        Rate at which the response is sampled for metrics [Hz].
+    discard_periods : int
+        Setpoint periods discarded at the start of a rose run (transient) before measuring;
+        ignored for step and regulation runs.
+    reference : {'desired', 'smoothed'}
+        Compare against the un-smoothed desired setpoint or the smoothed one (3.3).
+    """
+
+    sample_rate: PosFloat = 30.0
+    discard_periods: Annotated[int, Field(ge=0, strict=True)] = 2
+    reference: Reference = "desired"
+
+
+class OutputConfig(_Section):
+    """Where results go.
+
+    Parameters
+    ----------
+    dir : str or None
+        Output directory (relative paths are relative to the working directory);
+        ``None`` = ``results/<name>``.
+    """
+
+    dir: Annotated[str, Field(strict=True, min_length=1)] | None = None

@@ -1,8 +1,10 @@
 """``ballplate`` command line: a thin Typer layer over the library.
 
-Every user error (bad YAML, unknown names, impossible values, bad sweep specs) is reported as
-one line naming the file and field, with exit status 2 and no traceback; nothing is written
-before the inputs have been validated.
+Every user error (bad YAML, unknown names, impossible values, bad sweep specs, bad options) is
+reported as one line naming the option or the file and field, with exit status 2 and no
+traceback; nothing is written before the inputs have been validated. Exit statuses are listed
+in :mod:`ballplate_cli.errors` (0 ok, 1 internal error with a log file, 2 usage, 3
+``simulate --strict`` on an unstable run, 130 interrupted).
 """
 
 from __future__ import annotations
@@ -13,12 +15,58 @@ from pathlib import Path
 from typing import List, Optional
 
 import typer
+from typer.core import TyperGroup
 
-from ballplate_cli.errors import UsageFailure, run_guarded
+from ballplate_cli.errors import (
+    EXIT_UNSTABLE,
+    INTERRUPTED,
+    UsageFailure,
+    run_guarded,
+)
 from ballplate_cli.warmup import warm_up
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+
+class OneLineErrorGroup(TyperGroup):
+    """The command group: option-parsing errors become one line ``error: ...`` (exit 2)."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        from typer import _click
+
+        try:
+            rv = super().main(args=args, prog_name=prog_name, complete_var=complete_var,
+                              standalone_mode=False, **extra)
+            code = rv if isinstance(rv, int) else 0
+        except _click.exceptions.NoArgsIsHelpError as exc:
+            typer.echo(exc.ctx.get_help() if exc.ctx is not None else exc.format_message())
+            code = 0
+        except _click.exceptions.ClickException as exc:
+            typer.echo(f"error: {' '.join(exc.format_message().split())}", err=True)
+            code = exc.exit_code
+        except typer.Abort:
+            typer.echo(INTERRUPTED, err=True)
+            code = 130
+        if standalone_mode:
+            sys.exit(code)
+        return code
+
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, cls=OneLineErrorGroup,
+                  context_settings={"help_option_names": ["-h", "--help"]},
                   help="Study runner for ball-and-plate trajectory-tracking control (thesis reproduction).")
+
+
+def _version(value: bool) -> None:
+    if value:
+        from ballplate_cli import __version__
+
+        typer.echo(f"ballplate {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")) -> None:
+    """Study runner for ball-and-plate trajectory-tracking control (thesis reproduction)."""
 
 
 RESUME_HINT = "interrupted; finished runs are kept - rerun the same command to resume"
@@ -30,62 +78,50 @@ def _guard(fn, interrupted: str = RESUME_HINT):
 
 
 # ------------------------------------------------------------------------------------------
+def _model_config(config: Optional[Path], set_: List[str]):
+    """The config of ``model``: the file (or defaults) with ``--set``; a bare ``NAME=VALUE``
+    is a plant parameter (``plant.params.NAME``), a dotted one any config field."""
+    from ballplate_cli.config import apply_overrides, config_from_dict, load_config
+
+    overrides = []
+    for item in set_:
+        name = item.split("=", 1)[0].strip()
+        overrides.append(item if ("." in name or "=" not in item) else f"plant.params.{item.strip()}")
+    if config is not None:
+        return load_config(config, overrides)
+    return config_from_dict(apply_overrides({}, overrides, "<command line>"), "<command line>")
+
+
 @app.command()
 def model(
+    config: Optional[Path] = typer.Option(None, "--config", "-c", help="Simulation config YAML (plant, controller, setpoint); default: the thesis defaults."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
-    axle_order: str = typer.Option("beta_outer", help="Which u-joint axle is fixed to the base: beta_outer | gamma_outer."),
-    set_: List[str] = typer.Option([], "--set", help="Parameter override, e.g. --set m_b=0.3 (SI units)."),
+    axle_order: Optional[str] = typer.Option(None, help="Which u-joint axle is fixed to the base: beta_outer | gamma_outer (default: the config's)."),
+    set_: List[str] = typer.Option([], "--set", help="Override: a plant parameter m_b=0.3 (SI units) or any config field controller.kind=integral."),
+    bode: Optional[Path] = typer.Option(None, "--bode", help="Also write a Bode plot PNG of (3.49) and the linear controllers' closed loops to this file."),
 ):
-    """Print the plant parameters, A and B of (1.20) and the open-loop eigenvalues."""
-    import numpy as np
-
-    from ballplate_cli.model.params import UNITS, PlantParameters
-    from ballplate_cli.model.plant import AXLE_CODES, linear_matrices
+    """Print the plant parameters, labelled A and B of (1.20), the open-loop eigenvalues, and the
+    configured controller's gains and closed-loop poles."""
+    from ballplate_cli.model.plant import AXLE_CODES
+    from ballplate_cli.model_view import model_report, model_text, write_bode
 
     def body():
-        if axle_order not in AXLE_CODES:
+        if axle_order is not None and axle_order not in AXLE_CODES:
             raise UsageFailure(f"--axle-order: unknown value {axle_order!r}; allowed: beta_outer, gamma_outer")
-        overrides = {}
-        for item in set_:
-            if "=" not in item:
-                raise UsageFailure(f"--set: expected NAME=VALUE, got {item!r}")
-            k, v = item.split("=", 1)
-            try:
-                overrides[k.strip()] = float(v)
-            except ValueError:
-                raise UsageFailure(f"--set {k}: expected a number, got {v!r}") from None
-        try:
-            params = PlantParameters(**overrides)
-        except TypeError:
-            bad = [k for k in overrides if k not in UNITS]
-            raise UsageFailure(f"--set: unknown parameter {bad[0]!r}; allowed: {', '.join(UNITS)}") from None
-        except ValueError as exc:
-            raise UsageFailure(f"--set: {exc}") from None
-        A, B = linear_matrices(params, axle_order)
-        ev = np.linalg.eigvals(A)
-        ev = ev[np.lexsort((ev.imag, ev.real))]
+        if bode is not None and bode.suffix.lower() != ".png":
+            raise UsageFailure(f"--bode: expected a .png file name, got {str(bode)!r}")
+        cfg = _model_config(config, set_)
+        obj = model_report(cfg, axle_order)
+        if bode is not None:
+            write_bode(cfg, bode, axle_order)
         if as_json:
-            obj = {"params": params.as_dict(), "units": UNITS, "axle_order": axle_order,
-                   "state_order": ["x", "x_dot", "beta", "beta_dot", "y", "y_dot", "gamma", "gamma_dot"],
-                   "input_order": ["T_beta", "T_gamma"],
-                   "A": A.tolist(), "B": B.tolist(), "eigenvalues": [[float(e.real), float(e.imag)] for e in ev]}
             typer.echo(json.dumps(obj, indent=2))
-            return
-        typer.echo(f"Plant parameters (axle order: {axle_order})")
-        for k, v in params.as_dict().items():
-            typer.echo(f"  {k:13s} {v:<10.6g} {UNITS.get(k, '')}")
-        names = ["x", "x_dot", "beta", "beta_dot", "y", "y_dot", "gamma", "gamma_dot"]
-        typer.echo("\nA (1.20), state order [" + ", ".join(names) + "]")
-        for i, row in enumerate(A):
-            typer.echo(f"  {names[i]:>9s} " + " ".join(f"{v:9.4f}" for v in row))
-        typer.echo("\nB (1.20), inputs [T_beta, T_gamma]")
-        for i, row in enumerate(B):
-            typer.echo(f"  {names[i]:>9s} " + " ".join(f"{v:9.4f}" for v in row))
-        typer.echo("\nOpen-loop eigenvalues [1/s]")
-        for e in ev:
-            typer.echo(f"  {e.real:+.4f} {e.imag:+.4f}j")
+        else:
+            typer.echo("\n".join(model_text(obj)))
+            if bode is not None:
+                typer.echo(f"\nBode plot: {bode}")
 
-    _guard(body)
+    _guard(body, INTERRUPTED)
 
 
 # ------------------------------------------------------------------------------------------
@@ -93,74 +129,42 @@ def model(
 def simulate(
     config: Path = typer.Argument(..., help="Simulation config YAML."),
     set_: List[str] = typer.Option([], "--set", help="Override a config field, e.g. --set controller.tau=2."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default: output.dir or results/<name>)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default: output.dir or results/<name>); simulate replaces the files it owns there."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as one JSON object on stdout."),
     figures: bool = typer.Option(True, "--figures/--no-figures", help="Write the figures."),
+    export: List[str] = typer.Option([], "--export", help="Also write the trajectory as trajectory.csv or trajectory.parquet (repeatable)."),
+    strict: bool = typer.Option(False, "--strict", help="Exit with status 3 when the run is not stable."),
 ):
     """Run one closed-loop simulation; print a summary, write the trajectory and figures."""
-    from ballplate_cli.config import load_config
-    from ballplate_cli.loop.scenario import scenario_from_config
-    from ballplate_cli.runner import run_scenario
+    from ballplate_cli.config import ineffective_settings, load_config
+    from ballplate_cli.loop.trajectory import EXPORT_FORMATS
+    from ballplate_cli.runner import run_simulation_config, run_summary
+    from ballplate_cli.single_run import summary_lines, write_run_outputs
 
     def body():
+        for fmt in export:
+            if fmt not in EXPORT_FORMATS:
+                raise UsageFailure(f"--export: unknown format {fmt!r}; allowed: {', '.join(EXPORT_FORMATS)}")
         cfg = load_config(config, set_)
-        scn = scenario_from_config(cfg)
-        out_dir = Path(out) if out else Path(cfg.output.dir or f"results/{cfg.name}")
+        if out is not None:  # the real folder goes into config.resolved.yaml and the metadata
+            cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"dir": str(out)})})
+        out_dir = cfg.output_dir
+        for field, why in ineffective_settings(cfg):
+            typer.echo(f"warning: {config}: {field} {why}", err=True)
         warm_up()
-        traj, m = run_scenario(scn, cfg.metrics.sample_rate, cfg.metrics.discard_periods, cfg.metrics.reference)
-        summary = {
-            "name": cfg.name, "status": m["status"], "failure_time": m["failure_time"],
-            "lsed_normalized": _num(m["lsed_normalized"]), "lsed": _num(m["lsed"]),
-            "max_error": _num(m["max_error"]), "peak_torque": m["peak_torque"],
-            "saturated_fraction": m["saturated_fraction"], "wall_time": m["wall_time"],
-            "controller": scn.kind, "plant": scn.model, "smoothing": scn.meta["smoothing"],
-            "measurement": scn.meta["measurement"], "metrics_reference": cfg.metrics.reference,
-            "integrator": scn.method, "dt": scn.dt, "out_dir": str(out_dir),
-        }
-        _write_outputs(out_dir, traj, summary, cfg, figures)
+        scn, traj, m = run_simulation_config(cfg)
+        written = traj if cfg.output.rate is None else traj.resample(cfg.output.rate, scn.setpoint.desired_xy)
+        summary = run_summary(cfg, m, out_dir)
+        write_run_outputs(out_dir, cfg.resolved(), summary, traj, written, figures, export)
         if as_json:
             typer.echo(json.dumps(summary))
         else:
-            ft = "" if m["failure_time"] is None else f" at t = {m['failure_time']:.3f} s"
-            typer.echo(f"{cfg.name}: {scn.kind} on the {scn.model} plant -> {m['status']}{ft}")
-            if _num(m["lsed_normalized"]) is None:
-                typer.echo("  steady-state normalized LSED  n/a (the run is not stable)")
-            else:
-                typer.echo(f"  steady-state normalized LSED  {m['lsed_normalized']:.4e} m  "
-                           f"(max error {m['max_error']:.4e} m)")
-            typer.echo(f"  peak torque {m['peak_torque']:.3f} N m, saturated {100 * m['saturated_fraction']:.1f} % of the time")
-            typer.echo(f"  smoothing {scn.meta['smoothing']} (tau = {scn.meta['tau']} s)"
-                       + (f", output measurement {scn.meta['measurement']}" if scn.kind == "sliding_mode" else ""))
-            typer.echo(f"  wall time {m['wall_time']:.3f} s; wrote {out_dir}/")
+            typer.echo("\n".join(summary_lines(summary, scn.meta["tau"])))
+        if strict and m["status"] != "stable":
+            typer.echo(f"error: --strict: the run is {m['status']}, not stable", err=True)
+            raise typer.Exit(EXIT_UNSTABLE)
 
-    _guard(body)
-
-
-def _num(v):
-    import math
-    return None if v is None or (isinstance(v, float) and math.isnan(v)) else v
-
-
-def _write_outputs(out_dir: Path, traj, summary: dict, cfg, figures: bool) -> None:
-    import yaml
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    traj.save(out_dir / "trajectory.npz")
-    _atomic_text(out_dir / "config.resolved.yaml", yaml.safe_dump(cfg.resolved(), sort_keys=False))
-    _atomic_text(out_dir / "summary.json", json.dumps(summary, indent=2))
-    if figures:
-        from ballplate_cli.analysis import figures as F
-
-        F.save_figure(F.time_series_figure(traj), out_dir / "time_series.png")
-        F.save_figure(F.ball_path_figure(traj), out_dir / "ball_path.png")
-        if traj.meta.get("controller") == "sliding_mode":
-            F.save_figure(F.sliding_figure(traj), out_dir / "sliding.png")
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    from ballplate_cli.atomic import atomic_write_text
-
-    atomic_write_text(path, text)
+    _guard(body, INTERRUPTED)
 
 
 # ------------------------------------------------------------------------------------------
@@ -278,4 +282,4 @@ def main() -> None:  # pragma: no cover
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(app())
+    main()

@@ -78,6 +78,38 @@ def run_scenario(scn: Scenario, sample_rate: float = 30.0, discard_periods: floa
     return traj, metrics
 
 
+def run_simulation_config(cfg) -> tuple[Scenario, Trajectory, dict]:
+    """Simulate a validated :class:`~ballplate_cli.config.SimulationConfig` with its own metric
+    options; (scenario, trajectory at the integrator's samples, metrics)."""
+    scn = scenario_from_config(cfg)
+    traj, metrics = run_scenario(scn, cfg.metrics.sample_rate, cfg.metrics.discard_periods,
+                                 cfg.metrics.reference)
+    return scn, traj, {k: _plain(v) for k, v in metrics.items()}
+
+
+def run_summary(cfg, metrics: dict, out_dir=None) -> dict:
+    """The ``simulate --json`` / ``summary.json`` record of one run.
+
+    Keys: ``name``, the metrics (``status``, ``failure_time`` [s], ``lsed_normalized``,
+    ``lsed``, ``max_error`` [m] - ``None`` unless stable -, ``peak_torque`` [N m],
+    ``saturated_fraction``, ``n_samples``, ``wall_time`` [s]), ``metrics_reference``, the
+    settings that took effect (:func:`ballplate_cli.config.effective_settings`), ``output_rate``
+    [Hz] when ``output.rate`` is set, and ``out_dir`` (``None`` when nothing was written).
+    """
+    from ballplate_cli.config import effective_settings
+
+    out = {"name": cfg.name_value}
+    for key in METRIC_KEYS:
+        value = metrics.get(key)
+        out[key] = None if isinstance(value, float) and math.isnan(value) else value
+    out["metrics_reference"] = cfg.metrics.reference
+    out.update(effective_settings(cfg))
+    if cfg.output.rate is not None:
+        out["output_rate"] = float(cfg.output.rate)
+    out["out_dir"] = None if out_dir is None else str(out_dir)
+    return out
+
+
 def run_config(cfg_dict: dict) -> dict:
     """Sweep worker: validate a config dict, simulate, return the flat metrics dict.
 

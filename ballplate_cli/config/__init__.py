@@ -17,6 +17,8 @@ fields
     section base class.
 plant, controller, setpoint, run_settings
     The sections (``run_settings``: integrator, metrics, output).
+effect
+    Which settings take effect (for ``summary.json``) and which are ignored (warnings).
 model
     :class:`SimulationConfig`, the cross-field checks and :meth:`SimulationConfig.resolved`.
 loading
@@ -25,6 +27,7 @@ loading
 """
 
 from ballplate_cli.config.controller import ControllerConfig, GainsConfig, SlidingConfig
+from ballplate_cli.config.effect import effective_settings, ineffective_settings
 from ballplate_cli.config.errors import ConfigError
 from ballplate_cli.config.fields import (
     LINEAR_GAIN_KINDS,
@@ -44,7 +47,7 @@ from ballplate_cli.config.loading import (
 from ballplate_cli.config.model import SimulationConfig
 from ballplate_cli.config.plant import PlantConfig, PlantParamsConfig
 from ballplate_cli.config.run_settings import IntegratorConfig, MetricsConfig, OutputConfig
-from ballplate_cli.config.setpoint import SetpointConfig
+from ballplate_cli.config.setpoint import ROSE_CURVES, SetpointConfig
 
 __all__ = [
     "ConfigError",
@@ -57,6 +60,7 @@ __all__ = [
     "PLANT_PARAM_NAMES",
     "PlantConfig",
     "PlantParamsConfig",
+    "ROSE_CURVES",
     "STATE_NAMES",
     "SetpointConfig",
     "SimulationConfig",
@@ -66,6 +70,8 @@ __all__ = [
     "THESIS_TAU",
     "apply_overrides",
     "config_from_dict",
+    "effective_settings",
+    "ineffective_settings",
     "load_config",
     "load_raw_config",
     "parse_override",

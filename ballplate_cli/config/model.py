@@ -114,6 +114,10 @@ class SimulationConfig(_Section):
                 if not abs(value) < hw:
                     raise _fail(f"step target must be on the plate, |{axis}_s| < half_width = "
                                 f"{_num(hw)} m, got {_num(value)}", f"setpoint.{axis}")
+        if sp.kind == "rose" and sp.r > hw and not self.plant.allow_offplate_setpoint:
+            raise _fail(f"the desired path leaves the plate: the rose reaches |x| = r = "
+                        f"{_num(sp.r)} m > half_width = {_num(hw)} m (set "
+                        "plant.allow_offplate_setpoint: true to allow it)", "setpoint.r")
         if self.controller.kind == "sliding_mode" and self.controller.gains.explicit:
             raise _fail("explicit gains are only used by the linear-gain controllers ("
                         f"{', '.join(LINEAR_GAIN_KINDS)}), not by sliding_mode",
@@ -233,6 +237,8 @@ class SimulationConfig(_Section):
                 "axle_order": self.plant.axle_order,
                 "params": {k: float(v) for k, v in self.plant_parameters().as_dict().items()},
                 "plate_edge": bool(self.plant.plate_edge),
+                # non-default only, so the run ids of existing sweeps stay the same
+                **({"allow_offplate_setpoint": True} if self.plant.allow_offplate_setpoint else {}),
             },
             "controller": {
                 "kind": c.kind,
@@ -271,5 +277,6 @@ class SimulationConfig(_Section):
                 "discard_periods": int(self.metrics.discard_periods),
                 "reference": self.metrics.reference,
             },
-            "output": {"dir": self.output_dir.as_posix()},
+            "output": {"dir": self.output_dir.as_posix(),
+                       **({} if self.output.rate is None else {"rate": float(self.output.rate)})},
         }

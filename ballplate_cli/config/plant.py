@@ -82,9 +82,13 @@ class PlantConfig(_Section):
         Overrides of the Table 1.1 parameters.
     plate_edge : bool
         Classify the run as ``off_plate`` when |x| or |y| exceeds ``half_width`` [m].
+    allow_offplate_setpoint : bool
+        Accept a desired path that leaves the plate (a rose with ``setpoint.r`` > ``half_width``);
+        by default such a config is an error naming ``setpoint.r``.
     """
 
     model: PlantModel = "coupled"
     axle_order: AxleOrder = "beta_outer"
     params: PlantParamsConfig = Field(default_factory=PlantParamsConfig)
     plate_edge: Annotated[bool, Field(strict=True)] = True
+    allow_offplate_setpoint: Annotated[bool, Field(strict=True)] = False

@@ -58,6 +58,13 @@ class OutputConfig(_Section):
     dir : str or None
         Output directory (relative paths are relative to the working directory);
         ``None`` = ``results/<name>``.
+    rate : float or None
+        Fixed output rate of the written trajectory [Hz]: ``simulate`` resamples the recorded
+        samples (which fall at the integrator's steps) at t_k = k / rate by cubic Hermite
+        dense output (see :meth:`ballplate_cli.loop.trajectory.Trajectory.resample`), so runs
+        overlay sample by sample; ``None`` = the integrator's own samples. Metrics are not
+        affected (they always use their own 30 Hz resampling).
     """
 
     dir: Annotated[str, Field(strict=True, min_length=1)] | None = None
+    rate: PosFloat | None = None

@@ -1,0 +1,104 @@
+"""Which settings of a configuration take effect, and warnings for those that do not.
+
+A setting that is valid but ignored in its context (``integrator.dt`` with the adaptive
+``dopri5``, ``controller.tau`` with ``smoothing: none``, sliding-mode parameters of a linear
+controller, ...) is not an error, but ``simulate`` warns about it (one line each, on stderr)
+and leaves it out of ``summary.json``. Only settings the user gave explicitly are warned about;
+a ``null`` (= default) value is not.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+FIXED_STEP_METHODS = ("rk4", "rk2", "euler")
+
+
+def _given(section: Any, *names: str) -> list[str]:
+    """The fields among ``names`` the user set explicitly to a non-null value."""
+    return [n for n in names if n in section.model_fields_set and getattr(section, n) is not None]
+
+
+def ineffective_settings(cfg: Any) -> list[tuple[str, str]]:
+    """Explicitly given settings that have no effect on the run.
+
+    Parameters
+    ----------
+    cfg : SimulationConfig
+        As validated from the user's file (not a resolved dict, where every field is "given").
+
+    Returns
+    -------
+    list of (field, reason)
+        ``field`` is the dotted path, ``reason`` one line saying why it does not apply.
+    """
+    out: list[tuple[str, str]] = []
+    c, sp, integ = cfg.controller, cfg.setpoint, cfg.integrator
+    if integ.method == "dopri5":
+        for name in _given(integ, "dt"):
+            out.append((f"integrator.{name}", "is ignored by the adaptive method dopri5 (it sets "
+                        "its own steps from rtol/atol/max_step; dt is used by rk4, rk2, euler)"))
+    else:
+        for name in _given(integ, "rtol", "atol", "max_step"):
+            out.append((f"integrator.{name}", f"is used only by method dopri5, not by "
+                        f"{integ.method} (fixed step dt = {integ.dt:g} s)"))
+    if c.smoothing == "none":
+        for name in _given(c, "tau"):
+            out.append((f"controller.{name}", "is ignored with controller.smoothing: none"))
+    if c.kind != "sliding_mode":
+        for name in _given(c.sliding, "lam", "k_bl", "bl_size", "measurement"):
+            out.append((f"controller.sliding.{name}", f"is used only by the sliding_mode "
+                        f"controller, not by {c.kind}"))
+    if c.kind == "sliding_mode":
+        for name in _given(c.gains, "Q", "R"):
+            out.append((f"controller.gains.{name}", "is used only by the linear-gain "
+                        "controllers, not by sliding_mode"))
+    elif c.gains.explicit:
+        for name in _given(c.gains, "Q", "R"):
+            out.append((f"controller.gains.{name}", "is ignored because explicit gains K1, K2 "
+                        "replace the LQR design"))
+    if sp.kind != "rose":
+        for name in _given(sp, "curve", "n", "d", "r", "period"):
+            out.append((f"setpoint.{name}", f"applies to a rose setpoint, not to {sp.kind}"))
+        if "discard_periods" in cfg.metrics.model_fields_set:
+            out.append(("metrics.discard_periods", f"applies to a rose setpoint; a {sp.kind} run "
+                        "is measured over the last half of the run"))
+    if sp.kind != "step":
+        for name in _given(sp, "x", "y"):
+            out.append((f"setpoint.{name}", f"is the step target, not used by a {sp.kind} "
+                        "setpoint"))
+    uses_geometry = cfg.plant.model == "coupled" or (
+        c.kind == "sliding_mode" and c.sliding.measurement == "global")
+    if not uses_geometry:
+        for name in _given(cfg.plant, "axle_order"):
+            out.append((f"plant.{name}", f"matters only for the coupled plant (or sliding mode "
+                        f"with measurement: global), not for the {cfg.plant.model} plant"))
+    return out
+
+
+def effective_settings(cfg: Any) -> dict[str, Any]:
+    """The settings that took effect in a run, for ``summary.json`` (no ignored ones).
+
+    Returns
+    -------
+    dict
+        ``controller``, ``plant`` and ``integrator`` always; ``smoothing`` and ``tau`` [s]
+        (``tau`` only when smoothing is on); ``measurement`` for sliding mode; ``dt`` [s] for a
+        fixed-step method or ``rtol``/``atol``/``max_step`` for dopri5; ``sample_rate`` [Hz]
+        of a discrete-time controller.
+    """
+    c, integ = cfg.controller, cfg.integrator
+    out: dict[str, Any] = {"controller": c.kind, "plant": cfg.plant.model,
+                           "smoothing": c.smoothing}
+    if c.smoothing != "none":
+        out["tau"] = float(c.tau_value)
+    if c.kind == "sliding_mode":
+        out["measurement"] = c.sliding.measurement
+    if c.sample_rate is not None:
+        out["sample_rate"] = float(c.sample_rate)
+    out["integrator"] = integ.method
+    if integ.method in FIXED_STEP_METHODS:
+        out["dt"] = float(integ.dt)
+    else:
+        out.update(rtol=float(integ.rtol), atol=float(integ.atol), max_step=float(integ.max_step))
+    return out

@@ -132,3 +132,158 @@ def test_sweep_expands_the_raw_config_so_per_kind_defaults_follow_the_grid():
     resolved, fields = _expand_validated(raw, [("controller.kind", ["integral", "sliding_mode", "feedforward"])], str(cfg))
     assert fields == ["controller.kind"]
     assert [r["controller"]["tau"] for r in resolved] == [1.0, 2.0, 1.0]
+
+
+# ------------------------------------------------------------------------------------------
+# simulate: clean folders, provenance, warnings, --strict, exports; model; option errors
+# ------------------------------------------------------------------------------------------
+SM6 = ROOT / "configs" / "fig3_12_sliding_mode_quadrifolium_6s.yaml"
+IN6 = ROOT / "configs" / "fig3_07_integral_quadrifolium_6s.yaml"
+FF6 = ROOT / "configs" / "fig3_28_feedforward_quadrifolium_6s.yaml"
+
+
+def test_simulate_replaces_its_own_files_and_keeps_others(tmp_path):
+    out = tmp_path / "run"
+    assert runner.invoke(app, ["simulate", str(SM6), "--out", str(out)]).exit_code == 0
+    assert (out / "sliding.png").exists()
+    (out / "notes.txt").write_text("mine")
+    res = runner.invoke(app, ["simulate", str(IN6), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert not (out / "sliding.png").exists() and (out / "time_series.png").exists()
+    res = runner.invoke(app, ["simulate", str(IN6), "--out", str(out), "--no-figures"])
+    assert res.exit_code == 0 and not list(out.glob("*.png"))
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_simulate_records_the_real_folder_and_provenance(tmp_path):
+    out = tmp_path / "elsewhere"
+    p = _run_cli("simulate", str(FF6), "--out", str(out), "--no-figures", "--json", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    import yaml
+
+    resolved = yaml.safe_load((out / "config.resolved.yaml").read_text())
+    assert resolved["output"]["dir"] == out.as_posix()
+    assert json.loads(p.stdout)["out_dir"] == str(out)
+    prov = json.loads((out / "provenance.json").read_text())
+    assert prov["command"] == ["ballplate", "simulate", str(FF6), "--out", str(out),
+                               "--no-figures", "--json"]
+    assert prov["config"] == resolved
+    assert {"version", "git_commit", "created", "python", "packages", "machine"} <= set(prov)
+    assert {"numpy", "scipy", "numba", "pandas"} <= set(prov["packages"])
+    # the recorded command reproduces the folder's results
+    again = _run_cli(*prov["command"][1:], cwd=tmp_path)
+    assert again.returncode == 0
+    a, b = json.loads(p.stdout), json.loads(again.stdout)
+    assert a["lsed_normalized"] == b["lsed_normalized"] and a["status"] == b["status"]
+
+
+def test_simulate_warns_once_per_ignored_setting_and_summarizes_what_applied(tmp_path):
+    res = runner.invoke(app, ["simulate", str(IN6), "--out", str(tmp_path), "--no-figures",
+                              "--set", "integrator.dt=0.004", "--set", "controller.sliding.lam=3"])
+    assert res.exit_code == 0, res.output
+    warnings = [ln for ln in res.stderr.splitlines() if ln.startswith("warning:")]
+    assert len(warnings) == 2
+    assert "integrator.dt is ignored by the adaptive method dopri5" in warnings[0]
+    assert "controller.sliding.lam" in warnings[1]
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert "dt" not in s and "measurement" not in s and s["rtol"] == 1e-5 and s["tau"] == 1.0
+
+
+def test_simulate_strict_exits_3_on_an_unstable_run(tmp_path):
+    args = ["simulate", str(IN6), "--out", str(tmp_path), "--no-figures", "--set", "setpoint.period=3"]
+    res = runner.invoke(app, args + ["--strict"])
+    assert res.exit_code == 3 and "--strict: the run is" in res.stderr
+    assert (tmp_path / "summary.json").exists()
+    assert runner.invoke(app, args).exit_code == 0
+    assert runner.invoke(app, ["simulate", str(FF6), "--out", str(tmp_path), "--no-figures",
+                               "--strict"]).exit_code == 0
+
+
+def test_simulate_exports_resampled_csv_and_parquet(tmp_path):
+    res = runner.invoke(app, ["simulate", str(FF6), "--out", str(tmp_path), "--no-figures",
+                              "--export", "csv", "--export", "parquet", "--set", "output.rate=20"])
+    assert res.exit_code == 0, res.output
+    csv = pd.read_csv(tmp_path / "trajectory.csv", float_precision="round_trip")
+    pq = pd.read_parquet(tmp_path / "trajectory.parquet")
+    assert len(csv) == len(pq) == 24 * 20 + 1
+    np.testing.assert_allclose(csv["t"], np.arange(481) / 20.0, atol=1e-12)
+    np.testing.assert_array_equal(csv["x"], pq["x"])
+    from ballplate_cli.loop.trajectory import Trajectory
+
+    assert Trajectory.load(tmp_path / "trajectory.npz").t.size == 481
+    bad = runner.invoke(app, ["simulate", str(FF6), "--out", str(tmp_path / "x"), "--export", "xlsx"])
+    assert bad.exit_code == 2 and bad.stderr.strip().startswith("error: --export: unknown format")
+
+
+def test_simulate_interrupted_is_one_line_exit_130(tmp_path, monkeypatch):
+    def interrupted(cfg):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("ballplate_cli.runner.run_simulation_config", interrupted)
+    res = runner.invoke(app, ["simulate", str(FF6), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 130 and res.stderr.strip().splitlines()[-1].startswith("interrupted")
+    assert not (tmp_path / "o").exists()
+
+
+def test_internal_error_in_a_command_is_one_line_with_a_log(tmp_path, monkeypatch):
+    monkeypatch.setenv("BALLPLATE_LOG_DIR", str(tmp_path / "logs"))
+
+    def broken(cfg):
+        raise RuntimeError("kernel exploded")
+
+    monkeypatch.setattr("ballplate_cli.runner.run_simulation_config", broken)
+    res = runner.invoke(app, ["simulate", str(FF6), "--out", str(tmp_path / "o")])
+    last = res.stderr.strip().splitlines()[-1]
+    assert res.exit_code == 1 and "RuntimeError: kernel exploded; traceback in" in last
+    assert "Traceback" in Path(last.rsplit("traceback in ", 1)[1]).read_text()
+
+
+def test_version_and_short_help():
+    res = runner.invoke(app, ["--version"])
+    from ballplate_cli import __version__
+
+    assert res.exit_code == 0 and res.stdout.strip() == f"ballplate {__version__}"
+    for args in (["-h"], ["simulate", "-h"], ["model", "-h"]):
+        res = runner.invoke(app, args)
+        assert res.exit_code == 0 and "Usage" in res.stdout
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["simulate"], "Missing argument"),
+    (["sweep", "x.yaml", "--jobs", "abc"], "'--jobs'"),
+    (["simulate", "x.yaml", "--bogus"], "--bogus"),
+    (["simulte", "x.yaml"], "Did you mean 'simulate'"),
+    (["model", "--axle-order", "middle"], "--axle-order: unknown value 'middle'"),
+    (["model", "--set", "m_bb=1"], "plant.params.m_bb: unknown field"),
+    (["model", "--bode", "plot.pdf"], "--bode: expected a .png"),
+])
+def test_option_errors_are_one_line_exit_2(args, needle, tmp_path):
+    p = _run_cli(*args, cwd=tmp_path)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], p.stderr
+
+
+def test_model_labels_gains_and_poles_of_the_configured_controller():
+    res = runner.invoke(app, ["model", "--config", str(IN6), "--json"])
+    obj = json.loads(res.stdout)
+    c = obj["controller"]
+    assert c["kind"] == "integral" and c["gains_source"] == "lqr"
+    assert c["gain_components"]["K1"] == ["int_e_x", "e_x", "e_x_dot", "beta", "beta_dot"]
+    poles = np.array(c["closed_loop_poles"]["axis1"])
+    assert poles.shape == (5, 2) and poles[:, 0].max() < 0
+    text = runner.invoke(app, ["model", "-c", str(IN6)]).stdout
+    assert "  x_dot   -1.8791" in text.replace("     x_dot", "  x_dot")
+    header = next(ln for ln in text.splitlines() if ln.strip().startswith("x ") and "gamma_dot" in ln)
+    assert header.split() == ["x", "x_dot", "beta", "beta_dot", "y", "y_dot", "gamma", "gamma_dot"]
+    assert "T_beta   T_gamma" in text and "closed-loop poles axis1" in text
+    sm = json.loads(runner.invoke(app, ["model", "-c", str(SM6), "--json"]).stdout)
+    assert sm["controller"]["kind"] == "sliding_mode" and sm["controller"]["K1"] is None
+    heavy = json.loads(runner.invoke(app, ["model", "--json", "--set", "m_b=0.3"]).stdout)
+    assert heavy["params"]["m_b"] == 0.3
+
+
+def test_model_bode_writes_a_png(tmp_path):
+    res = runner.invoke(app, ["model", "-c", str(FF6), "--bode", str(tmp_path / "bode.png")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "bode.png").stat().st_size > 20_000

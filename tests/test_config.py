@@ -539,3 +539,93 @@ def test_config_file_loads(path):
         if kind == "sliding_mode":
             s = cfg.controller.sliding
             assert (s.lam, s.k_bl, s.bl_size, s.measurement) == (2.0, 100.0, 0.001, "global")
+
+
+# ------------------------------------------------------------------------------------------
+# Named curves, off-plate setpoints, output.rate, settings that do not apply
+# ------------------------------------------------------------------------------------------
+
+
+def test_curve_names_are_aliases_of_the_study_rose_names():
+    from ballplate_cli.config import ROSE_CURVES
+    from ballplate_cli.study.study import ROSE_NAMES
+
+    slug = {v.lower().replace("ü", "u").replace("ç", "c").replace(" ", "_"): k
+            for k, v in ROSE_NAMES.items()}
+    assert {name: nd for name, nd in ROSE_CURVES.items()} == slug
+    for name, (n, d) in ROSE_CURVES.items():
+        sp = config_from_dict({"setpoint": {"curve": name}}).resolved()["setpoint"]
+        assert (sp["n"], sp["d"]) == (n, d) and "curve" not in sp
+
+
+def test_curve_with_matching_n_d_is_accepted_and_conflicts_name_the_field():
+    cfg = config_from_dict({"setpoint": {"curve": "trifolium", "n": 3}})
+    assert (cfg.setpoint.n, cfg.setpoint.d) == (3, 1)
+    err = error_of({"setpoint": {"curve": "trifolium", "d": 2}})
+    assert err.field == "setpoint.d" and "conflicts with curve: trifolium" in err.message
+    err = error_of({"setpoint": {"curve": "trifollium"}})
+    assert err.field == "setpoint.curve" and "did you mean 'trifolium'" in err.message
+
+
+def test_a_desired_path_off_the_plate_is_an_error_unless_allowed():
+    err = error_of({"setpoint": {"r": 0.3}})
+    assert err.field == "setpoint.r" and "half_width = 0.25" in err.message
+    assert "plant.allow_offplate_setpoint" in err.message
+    config_from_dict({"setpoint": {"r": 0.25}})  # on the edge is on the plate
+    config_from_dict({"setpoint": {"r": 0.3}, "plant": {"params": {"half_width": 0.35}}})
+    config_from_dict({"setpoint": {"r": 0.5, "kind": "step"}})  # r does not apply to a step
+    cfg = config_from_dict({"setpoint": {"r": 0.3}, "plant": {"allow_offplate_setpoint": True}})
+    res = cfg.resolved()
+    assert res["plant"]["allow_offplate_setpoint"] is True
+    assert config_from_dict(res).resolved() == res
+
+
+def test_new_fields_at_their_defaults_keep_the_resolved_dict_and_run_ids():
+    from ballplate_cli.study.sweep import run_id
+
+    res = config_from_dict({}).resolved()
+    assert "allow_offplate_setpoint" not in res["plant"] and res["output"] == {"dir": "results/unnamed"}
+    assert run_id(res) == run_id(config_from_dict({"plant": {"allow_offplate_setpoint": False},
+                                                   "output": {"rate": None}}).resolved())
+    rated = config_from_dict({"output": {"rate": 50}}).resolved()
+    assert rated["output"]["rate"] == 50.0
+    assert error_of({"output": {"rate": 0}}).field == "output.rate"
+
+
+@pytest.mark.parametrize("data,field", [
+    ({"integrator": {"dt": 0.004}}, "integrator.dt"),
+    ({"integrator": {"method": "rk4", "rtol": 1e-6}}, "integrator.rtol"),
+    ({"controller": {"smoothing": "none", "tau": 2}}, "controller.tau"),
+    ({"controller": {"kind": "integral", "sliding": {"lam": 3}}}, "controller.sliding.lam"),
+    ({"controller": {"kind": "sliding_mode", "gains": {"R": 10}}}, "controller.gains.R"),
+    ({"setpoint": {"kind": "step", "period": 3}}, "setpoint.period"),
+    ({"setpoint": {"x": 0.1}}, "setpoint.x"),
+    ({"plant": {"model": "decoupled", "axle_order": "gamma_outer"}}, "plant.axle_order"),
+])
+def test_settings_that_do_not_apply_are_reported(data, field):
+    from ballplate_cli.config import ineffective_settings
+
+    assert [f for f, _ in ineffective_settings(config_from_dict(data))] == [field]
+
+
+def test_settings_that_apply_or_are_null_are_not_reported():
+    from ballplate_cli.config import ineffective_settings
+
+    for data in ({}, {"integrator": {"method": "rk4", "dt": 0.001}}, {"controller": {"tau": None}},
+                 {"controller": {"kind": "sliding_mode", "sliding": {"lam": 3}}},
+                 {"setpoint": {"kind": "step", "x": 0.1}}):
+        assert ineffective_settings(config_from_dict(data)) == []
+    for path in sorted(CONFIGS.glob("*.yaml")):
+        assert ineffective_settings(load_config(path)) == [], path.name
+
+
+def test_effective_settings_leave_out_what_did_not_apply():
+    from ballplate_cli.config import effective_settings
+
+    s = effective_settings(config_from_dict({"controller": {"smoothing": "none"}}))
+    assert "tau" not in s and "dt" not in s and "measurement" not in s
+    assert s["integrator"] == "dopri5" and s["rtol"] == 1e-5
+    s = effective_settings(config_from_dict({"controller": {"kind": "sliding_mode"},
+                                             "integrator": {"method": "rk4"}}))
+    assert s["tau"] == 2.0 and s["measurement"] == "global" and s["dt"] == 0.002
+    assert "rtol" not in s

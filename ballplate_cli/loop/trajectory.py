@@ -110,7 +110,7 @@ class Trajectory:
         df = self.to_pandas()
         df.attrs = {}
         if fmt == "csv":
-            atomic_write(path, lambda fh: df.to_csv(fh, index=False, float_format="%.17g"),
+            atomic_write(path, lambda fh: df.to_csv(fh, index=False),
                          binary=False)
         else:
             atomic_write(path, lambda fh: df.to_parquet(fh, index=False))

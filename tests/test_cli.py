@@ -144,13 +144,14 @@ FF6 = ROOT / "configs" / "fig3_28_feedforward_quadrifolium_6s.yaml"
 
 def test_simulate_replaces_its_own_files_and_keeps_others(tmp_path):
     out = tmp_path / "run"
-    assert runner.invoke(app, ["simulate", str(SM6), "--out", str(out)]).exit_code == 0
+    short = ["--set", "duration=2", "--set", "metrics.discard_periods=0"]  # quick figures
+    assert runner.invoke(app, ["simulate", str(SM6), "--out", str(out), *short]).exit_code == 0
     assert (out / "sliding.png").exists()
     (out / "notes.txt").write_text("mine")
-    res = runner.invoke(app, ["simulate", str(IN6), "--out", str(out)])
+    res = runner.invoke(app, ["simulate", str(IN6), "--out", str(out), *short])
     assert res.exit_code == 0, res.output
     assert not (out / "sliding.png").exists() and (out / "time_series.png").exists()
-    res = runner.invoke(app, ["simulate", str(IN6), "--out", str(out), "--no-figures"])
+    res = runner.invoke(app, ["simulate", str(IN6), "--out", str(out), "--no-figures", *short])
     assert res.exit_code == 0 and not list(out.glob("*.png"))
     assert (out / "notes.txt").read_text() == "mine"
 

@@ -221,7 +221,10 @@ class SimulationConfig(_Section):
         when diagonal, else the 5x5 matrix), ``initial_state`` as the 8-list and
         ``output.dir``. Derived quantities that are not inputs (``bl_sat``) are not included,
         so the result is itself a valid configuration that resolves to the same dict. Key
-        order and values are deterministic; floats are Python floats.
+        order and values are deterministic; floats are Python floats. ``setpoint.curve`` is
+        resolved into ``n``, ``d``; ``plant.allow_offplate_setpoint`` and ``output.rate``
+        appear only when not at their defaults (false, null), so the run ids of configs
+        written before these fields existed do not change.
 
         Returns
         -------

@@ -17,7 +17,9 @@ from typing import List, Optional
 import typer
 from typer.core import TyperGroup
 
+from ballplate_cli import errors
 from ballplate_cli.errors import (
+    EXIT_INTERRUPTED,
     EXIT_UNSTABLE,
     INTERRUPTED,
     UsageFailure,
@@ -43,8 +45,10 @@ class OneLineErrorGroup(TyperGroup):
             typer.echo(f"error: {' '.join(exc.format_message().split())}", err=True)
             code = exc.exit_code
         except typer.Abort:
+            code = EXIT_INTERRUPTED
+        if code == EXIT_INTERRUPTED and not errors.interrupt_reported():
+            # Ctrl-C outside a command body (while parsing options): typer exits 130 silently
             typer.echo(INTERRUPTED, err=True)
-            code = 130
         if standalone_mode:
             sys.exit(code)
         return code
@@ -102,10 +106,10 @@ def model(
 ):
     """Print the plant parameters, labelled A and B of (1.20), the open-loop eigenvalues, and the
     configured controller's gains and closed-loop poles."""
-    from ballplate_cli.model.plant import AXLE_CODES
-    from ballplate_cli.model_view import model_report, model_text, write_bode
-
     def body():
+        from ballplate_cli.model.plant import AXLE_CODES
+        from ballplate_cli.model_view import model_report, model_text, write_bode
+
         if axle_order is not None and axle_order not in AXLE_CODES:
             raise UsageFailure(f"--axle-order: unknown value {axle_order!r}; allowed: beta_outer, gamma_outer")
         if bode is not None and bode.suffix.lower() != ".png":
@@ -136,12 +140,12 @@ def simulate(
     strict: bool = typer.Option(False, "--strict", help="Exit with status 3 when the run is not stable."),
 ):
     """Run one closed-loop simulation; print a summary, write the trajectory and figures."""
-    from ballplate_cli.config import ineffective_settings, load_config
-    from ballplate_cli.loop.trajectory import EXPORT_FORMATS
-    from ballplate_cli.runner import run_simulation_config, run_summary
-    from ballplate_cli.single_run import summary_lines, write_run_outputs
+    def body():  # imports inside, so an interrupt while importing is reported too
+        from ballplate_cli.config import ineffective_settings, load_config
+        from ballplate_cli.loop.trajectory import EXPORT_FORMATS
+        from ballplate_cli.runner import run_simulation_config, run_summary
+        from ballplate_cli.single_run import summary_lines, write_run_outputs
 
-    def body():
         for fmt in export:
             if fmt not in EXPORT_FORMATS:
                 raise UsageFailure(f"--export: unknown format {fmt!r}; allowed: {', '.join(EXPORT_FORMATS)}")
@@ -277,8 +281,14 @@ def study(
     _guard(body)
 
 
-def main() -> None:  # pragma: no cover
-    app()
+def main() -> None:
+    """The ``ballplate`` entry point: ``app()``, plus one line for a Ctrl-C that arrives while
+    Typer builds the command (before any command runs)."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        print(INTERRUPTED, file=sys.stderr, flush=True)
+        sys.exit(EXIT_INTERRUPTED)
 
 
 if __name__ == "__main__":  # pragma: no cover

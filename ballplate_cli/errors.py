@@ -116,6 +116,7 @@ def run_guarded(body: Callable[[], Any], interrupted: str = INTERRUPTED) -> Any:
         raise typer.Exit(EXIT_USAGE) from None
     except KeyboardInterrupt:
         _echo_err(interrupted)
+        _INTERRUPT_REPORTED[0] = True
         raise typer.Exit(EXIT_INTERRUPTED) from None
     except (typer.Exit, typer.Abort, click.exceptions.Exit, click.ClickException, SystemExit):
         raise
@@ -124,6 +125,14 @@ def run_guarded(body: Callable[[], Any], interrupted: str = INTERRUPTED) -> Any:
         where = f"; traceback in {log}" if log is not None else ""
         _echo_err(f"internal error: {type(exc).__name__}: {_one_line(str(exc))}{where}")
         raise typer.Exit(EXIT_INTERNAL) from None
+
+
+_INTERRUPT_REPORTED = [False]
+
+
+def interrupt_reported() -> bool:
+    """True once :func:`run_guarded` has printed its line for a KeyboardInterrupt."""
+    return _INTERRUPT_REPORTED[0]
 
 
 def _one_line(text: str) -> str:

@@ -288,3 +288,23 @@ def test_model_bode_writes_a_png(tmp_path):
     res = runner.invoke(app, ["model", "-c", str(FF6), "--bode", str(tmp_path / "bode.png")])
     assert res.exit_code == 0, res.output
     assert (tmp_path / "bode.png").stat().st_size > 20_000
+
+
+@pytest.mark.parametrize("delay", [0.0, 1.5])
+def test_a_real_sigint_is_one_line_exit_130(tmp_path, delay):
+    """SIGINT to a running ``simulate`` (right at start: option parsing and imports; later: the
+    kernel warm-up, the run or the writing) ends with one line on stderr and status 130."""
+    import signal
+    import time
+
+    script = ("import sys; sys.argv = ['ballplate', *sys.argv[1:]]; "
+              "from ballplate_cli.cli import main; print('ready', flush=True); main()")
+    p = subprocess.Popen([sys.executable, "-c", script, "simulate", str(FF6), "--out",
+                          str(tmp_path / "o"), "--set", "duration=300"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("interrupted")

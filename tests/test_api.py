@@ -13,7 +13,7 @@ import ballplate_cli as bp
 from ballplate_cli.cli import app
 from ballplate_cli.config import ConfigError, load_config
 from ballplate_cli.control.frequency import ball_to_angle_response, closed_loop_response
-from ballplate_cli.control.linear import design_gains
+from ballplate_cli.control.lqr import design_gains
 from ballplate_cli.model.plant import axis_matrices
 from ballplate_cli.setpoints.setpoint import AxisFilters
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ballplate_cli.control.linear import closed_loop_poles, design_gains
+from ballplate_cli.control.lqr import closed_loop_poles, design_gains
 from ballplate_cli.model.params import PlantParameters
 from ballplate_cli.model.plant import linear_matrices
 

@@ -369,7 +369,7 @@ def limits(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object (SI units) on stdout."),
 ):
     """Peak torque and plate angle that exact tracking needs, linear and coupled, vs T_r."""
-    from ballplate_cli.config.schema import load_config
+    from ballplate_cli.config import load_config
 
     def body():
         cfg = load_config(config, set_)
@@ -379,6 +379,7 @@ def limits(
             raise UsageFailure(f"--points: must be >= 16, got {points}")
         from ballplate_cli.analysis.figures import save_figure
         from ballplate_cli.control.limits import limits_figure, limits_table
+    from ballplate_cli.atomic import atomic_write_text
 
         sp = cfg.setpoint
         res = limits_table(sp.n, sp.d, sp.r, grid, cfg.plant_parameters(), cfg.plant.axle_order, points)
@@ -386,7 +387,7 @@ def limits(
         out_dir.mkdir(parents=True, exist_ok=True)
         fig = save_figure(limits_figure(res, f"{cfg.name_value}: exact tracking, n={sp.n}, d={sp.d}, "
                                        f"r={sp.r:g} m"), out_dir / "limits.png")
-        _atomic_text(out_dir / "limits.json", json.dumps(_h4_json_safe(res), indent=2))
+        atomic_write_text(out_dir / "limits.json", json.dumps(_h4_json_safe(res), indent=2))
         if as_json:
             obj = {k: res[k] for k in ("rows", "limit_period_linear", "limit_period_nonlinear")}
             typer.echo(json.dumps(_h4_json_safe(obj)))
@@ -420,7 +421,7 @@ def tune(
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<name>_tune)."),
 ):
     """Tune numeric config fields with Optuna (TPE); thesis values are the first trial."""
-    from ballplate_cli.config.schema import load_config, load_raw_config
+    from ballplate_cli.config import load_config, load_raw_config
 
     def body():
         from ballplate_cli.study import tune as T
@@ -466,7 +467,7 @@ def edge(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
 ):
     """Bisect every stability change in T_r; report the fastest stable period."""
-    from ballplate_cli.config.schema import load_config, load_raw_config
+    from ballplate_cli.config import load_config, load_raw_config
 
     def body():
         cfg = load_config(config, set_)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ballplate_cli.config.schema import load_raw_config
+from ballplate_cli.config import load_raw_config
 from ballplate_cli.runner import run_config
 from ballplate_cli.study.edge import coarse_grid, find_edges
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ballplate_cli.analysis import metrics as M
-from ballplate_cli.config.schema import config_from_dict, load_config, load_raw_config
+from ballplate_cli.config import config_from_dict, load_config, load_raw_config
 from ballplate_cli.control.optimal_tracking import solve_reference
 from ballplate_cli.control.optimal_tracking.reference_loop import (
     design_from_config,

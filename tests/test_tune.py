@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from ballplate_cli.config.schema import config_from_dict, load_raw_config
+from ballplate_cli.config import config_from_dict, load_raw_config
 from ballplate_cli.study import tune as T
 
 CONFIG = "configs/fig3_28_feedforward_quadrifolium_6s.yaml"

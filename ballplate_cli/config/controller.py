@@ -10,7 +10,6 @@ from ballplate_cli.config.errors import _fail, _num
 from ballplate_cli.config.fields import (
     THESIS_Q_DIAG,
     THESIS_R,
-    THESIS_TAU,
     ControllerKind,
     Measurement,
     PosFloat,
@@ -19,6 +18,7 @@ from ballplate_cli.config.fields import (
     _number_list,
     _Section,
 )
+from ballplate_cli.config.hardware import Delay, Recovery
 
 
 def _check_Q(v: Any) -> Any:
@@ -175,10 +175,26 @@ class ControllerConfig(_Section):
     sample_rate : float or None
         Discrete-time controller [Hz]: sample the state and hold the torques (zero-order hold)
         every 1/sample_rate s; ``None`` = continuous time, as in the thesis.
+    delay : int
+        Computation delay [samples] between sampling and applying the torques (0..16).
+    recovery : {'none', 'resmooth'}
+        ``resmooth`` re-applies the smoothing (3.3) from the disturbed state when the position
+        error exceeds ``recovery_threshold`` [m] (default 0.02).
+    model_params : dict or None
+        The plant parameters the controller is designed on (gains, feed-forward, Kalman model);
+        ``None`` = ``plant.params``. Keys as ``plant.params``.
+    optimal : dict or None
+        ``optimal_tracking`` design options: model (coupled | linear), margin (0.1),
+        n_intervals (100), torque_rate_weight, tol, max_iter, transition (planned | blend).
     """
 
     kind: ControllerKind = "feedforward"
     sample_rate: PosFloat | None = None
+    delay: Delay = 0
+    recovery: Recovery = "none"
+    recovery_threshold: PosFloat = 0.02
+    model_params: dict[str, float] | None = None
+    optimal: dict[str, Any] | None = None
     tau: PosFloat | None = None
     smoothing: Smoothing = "componentwise"
     gains: GainsConfig = Field(default_factory=GainsConfig)
@@ -187,4 +203,6 @@ class ControllerConfig(_Section):
     @property
     def tau_value(self) -> float:
         """Smoothing time constant actually used [s]."""
-        return THESIS_TAU[self.kind] if self.tau is None else float(self.tau)
+        from ballplate_cli.control import registry
+
+        return registry.get(self.kind).default_tau if self.tau is None else float(self.tau)

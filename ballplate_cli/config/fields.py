@@ -56,7 +56,17 @@ def _choice(lit: Any) -> Any:
 
 PlantModel = _choice(Literal["coupled", "decoupled", "linear"])
 AxleOrder = _choice(Literal["beta_outer", "gamma_outer"])
-ControllerKind = _choice(Literal["integral", "sliding_mode", "feedforward", "feedforward_off"])
+def _controller_kind(v: Any) -> Any:
+    """``controller.kind``: any kind in the controller registry (:mod:`ballplate_cli.control.registry`)."""
+    from ballplate_cli.control import registry
+
+    allowed = registry.kinds()
+    if not isinstance(v, str) or v not in allowed:
+        raise _fail(f"unknown value {_num(v)}; allowed: {', '.join(allowed)}" + _suggest(v, allowed))
+    return v
+
+
+ControllerKind = Annotated[str, BeforeValidator(_controller_kind)]
 Smoothing = _choice(Literal["componentwise", "consistent", "none"])
 Measurement = _choice(Literal["global", "plate"])
 SetpointKind = _choice(Literal["rose", "step", "regulation"])

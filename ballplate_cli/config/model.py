@@ -23,6 +23,7 @@ from ballplate_cli.config.fields import (
     _number_list,
     _Section,
 )
+from ballplate_cli.config.hardware import Seed, check_hardware
 from ballplate_cli.config.plant import PlantConfig
 from ballplate_cli.config.run_settings import IntegratorConfig, MetricsConfig, OutputConfig
 from ballplate_cli.config.setpoint import SetpointConfig
@@ -77,6 +78,13 @@ class SimulationConfig(_Section):
     integrator : IntegratorConfig
     metrics : MetricsConfig
     output : OutputConfig
+    seed : int
+        Seeds every random draw (sensor noise, random pokes, plant.randomize) together with the
+        run's id, so a run is reproducible from its config and runs of a sweep do not share noise.
+    sensors, estimator, actuator : dict or None
+        Hardware components (see ``ballplate_cli/hardware/README.md``); None = ideal.
+    disturbances : list of dict
+        Pokes, torque pulses, random pokes (same README).
     """
 
     name: str | None = None
@@ -89,6 +97,11 @@ class SimulationConfig(_Section):
     integrator: IntegratorConfig = Field(default_factory=IntegratorConfig)
     metrics: MetricsConfig = Field(default_factory=MetricsConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
+    seed: Seed = 0
+    sensors: dict[str, Any] | None = None
+    estimator: dict[str, Any] | None = None
+    actuator: dict[str, Any] | None = None
+    disturbances: list[dict[str, Any]] = Field(default_factory=list)
 
     _source: str = PrivateAttr(default="<dict>")
 
@@ -129,6 +142,7 @@ class SimulationConfig(_Section):
                     raise _fail(f"initial ball position is off the plate, |{axis}| > half_width "
                                 f"= {_num(hw)} m, got {_num(value)} (set plant.plate_edge: "
                                 "false to allow it)", f"initial_state.{axis}")
+        check_hardware(self)
         duration = self.duration_value
         if duration < self.integrator.dt:
             raise _fail(f"must be at least one integrator step (dt = {_num(self.integrator.dt)} "
@@ -239,9 +253,11 @@ class SimulationConfig(_Section):
                 "model": self.plant.model,
                 "axle_order": self.plant.axle_order,
                 "params": {k: float(v) for k, v in self.plant_parameters().as_dict().items()},
-                "plate_edge": bool(self.plant.plate_edge),
+                "plate_edge": "barrier" if self.plant.plate_edge == "barrier" else bool(self.plant.plate_edge),
                 # non-default only, so the run ids of existing sweeps stay the same
                 **({"allow_offplate_setpoint": True} if self.plant.allow_offplate_setpoint else {}),
+                **_non_default(self.plant, {"restitution": 0.5, "angle_limit": None, "angle_restitution": 0.0,
+                                            "randomize": {}}),
             },
             "controller": {
                 "kind": c.kind,
@@ -260,6 +276,8 @@ class SimulationConfig(_Section):
                     "bl_size": float(c.sliding.bl_size),
                     "measurement": c.sliding.measurement,
                 },
+                **_non_default(c, {"delay": 0, "recovery": "none", "recovery_threshold": 0.02,
+                                   "model_params": None, "optimal": None}),
             },
             "setpoint": {
                 "kind": sp.kind,
@@ -282,4 +300,29 @@ class SimulationConfig(_Section):
             },
             "output": {"dir": self.output_dir.as_posix(),
                        **({} if self.output.rate is None else {"rate": float(self.output.rate)})},
+            **self._resolved_hardware(),
         }
+
+    def _resolved_hardware(self) -> dict[str, Any]:
+        """The hardware fields (issue 9), each only when not at its default (run ids of configs
+        without them stay the same). Merged into :meth:`resolved` at the top level, with the
+        plant/controller ones added to their sections by :meth:`resolved`'s caller below."""
+        out: dict[str, Any] = {}
+        if self.seed:
+            out["seed"] = int(self.seed)
+        for key in ("sensors", "estimator", "actuator"):
+            if getattr(self, key):
+                out[key] = getattr(self, key)
+        if self.disturbances:
+            out["disturbances"] = list(self.disturbances)
+        return out
+
+
+def _non_default(section, defaults: dict) -> dict:
+    """The fields of ``section`` that differ from ``defaults`` (for :meth:`SimulationConfig.resolved`)."""
+    out = {}
+    for key, default in defaults.items():
+        value = getattr(section, key)
+        if value != default and value is not None or (default is not None and value is None):
+            out[key] = float(value) if isinstance(value, float) else value
+    return out

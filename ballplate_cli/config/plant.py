@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from pydantic import Field, field_validator
+from pydantic import BeforeValidator, Field, field_validator
 
 from ballplate_cli.config.errors import _fail
 from ballplate_cli.config.fields import AxleOrder, PlantModel, PosFloat, _Section
+from ballplate_cli.config.hardware import AngleLimit, Restitution
 
 
 class PlantParamsConfig(_Section):
@@ -69,6 +70,12 @@ class PlantParamsConfig(_Section):
         return {k: getattr(self, k) for k in type(self).model_fields if k in self.model_fields_set}
 
 
+def _check_edge(v: Any) -> Any:
+    if v is True or v is False or v == "barrier":
+        return v
+    raise _fail(f"unknown value {v!r}; allowed: true (stop the run off the plate), false, barrier")
+
+
 class PlantConfig(_Section):
     """Plant model (Chapter 1).
 
@@ -80,8 +87,19 @@ class PlantConfig(_Section):
         Which u-joint axle is fixed to the base (the coupled model's geometry).
     params : PlantParamsConfig
         Overrides of the Table 1.1 parameters.
-    plate_edge : bool
-        Classify the run as ``off_plate`` when |x| or |y| exceeds ``half_width`` [m].
+    plate_edge : bool or 'barrier'
+        ``true``: classify the run as ``off_plate`` when |x| or |y| exceeds ``half_width`` [m];
+        ``false``: ignore the edge; ``barrier``: the ball bounces off the edge with
+        ``restitution`` and the run goes on.
+    restitution : float
+        Coefficient of restitution of the edge barrier, 0..1 (0.5).
+    angle_limit : float or None
+        U-joint stop [rad] on both plate angles (None: no stop); ``angle_restitution`` 0 zeroes
+        the rate at the stop, > 0 bounces it.
+    randomize : dict
+        Per-run relative standard deviations of named plant parameters, e.g. ``{m_b: 0.1}``:
+        the simulated plant is drawn (seeded by ``seed`` and the run) around ``params`` while the
+        controller keeps designing on ``controller.model_params`` (default: ``params``).
     allow_offplate_setpoint : bool
         Accept a desired path that leaves the plate (a rose with ``setpoint.r`` > ``half_width``);
         by default such a config is an error naming ``setpoint.r``.
@@ -90,5 +108,16 @@ class PlantConfig(_Section):
     model: PlantModel = "coupled"
     axle_order: AxleOrder = "beta_outer"
     params: PlantParamsConfig = Field(default_factory=PlantParamsConfig)
-    plate_edge: Annotated[bool, Field(strict=True)] = True
+    plate_edge: Annotated[Any, BeforeValidator(_check_edge)] = True
     allow_offplate_setpoint: Annotated[bool, Field(strict=True)] = False
+    restitution: Restitution = 0.5
+    angle_limit: AngleLimit | None = None
+    angle_restitution: Restitution = 0.0
+    randomize: dict[str, float] = Field(default_factory=dict)
+
+    @property
+    def edge_mode(self) -> str:
+        """``stop`` (true, the thesis), ``off`` (false) or ``barrier``."""
+        if self.plate_edge == "barrier":
+            return "barrier"
+        return "stop" if self.plate_edge else "off"

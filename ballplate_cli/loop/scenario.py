@@ -213,20 +213,50 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
 
 
 def scenario_from_config(cfg) -> Scenario:
-    """Scenario from a validated ``SimulationConfig`` (see :mod:`ballplate_cli.config`)."""
+    """Scenario from a validated ``SimulationConfig`` (see :mod:`ballplate_cli.config`).
+
+    The run key that seeds the random draws is the hash of the resolved config (its sweep run id),
+    so a run is reproducible from its config alone; ``plant.randomize`` draws the simulated
+    plant around ``plant.params`` while the controller designs on ``controller.model_params``
+    (default ``plant.params``).
+    """
+    import hashlib
+    import json
+
+    from ballplate_cli.hardware.mismatch import randomize_params
+
     c = cfg.controller
     sp = cfg.setpoint
     g = c.gains
     sl = c.sliding
-    return make_scenario(
+    resolved = cfg.resolved()
+    run_key = hashlib.sha256(json.dumps({k: v for k, v in resolved.items() if k not in ("name", "output")},
+                                        sort_keys=True, default=str).encode()).hexdigest()[:16]
+    nominal = cfg.plant_parameters()
+    design = dataclasses.replace(nominal, **c.model_params) if c.model_params else None
+    params = nominal
+    if cfg.plant.randomize:
+        from ballplate_cli.hardware.mismatch import run_rng
+
+        params = randomize_params(nominal, dict(cfg.plant.randomize), run_rng(cfg.seed, run_key, "randomize"))
+        design = design or nominal
+    hw = HardwareSpec(sensors=cfg.sensors, estimator=cfg.estimator, actuator=cfg.actuator,
+                      disturbances=tuple(cfg.disturbances), edge=cfg.plant.edge_mode,
+                      restitution=cfg.plant.restitution, angle_limit=cfg.plant.angle_limit,
+                      angle_restitution=cfg.plant.angle_restitution, seed=cfg.seed, run_key=run_key)
+    scn = make_scenario(
         kind=c.kind, model=cfg.plant.model, setpoint=sp.kind, n=sp.n, d=sp.d, r=sp.r, period=sp.period,
         step_x=sp.x, step_y=sp.y, tau=cfg.tau_value, smoothing=c.smoothing, x0=cfg.initial_state_vector(),
         duration=cfg.duration_value, dt=cfg.integrator.dt, method=cfg.integrator.method,
-        params=cfg.plant_parameters(), axle_order=cfg.plant.axle_order, plate_edge=cfg.plant.plate_edge,
+        params=params, axle_order=cfg.plant.axle_order, plate_edge=cfg.plant.plate_edge is not False,
         Q=g.Q if g is not None else None, R=g.R if g is not None else None,
         K1=g.K1 if g is not None else None, K2=g.K2 if g is not None else None,
         lam=sl.lam, k_bl=sl.k_bl, bl_size=sl.bl_size, measurement=sl.measurement,
-        meta={"name": cfg.name, "config": cfg.resolved()},
+        meta={"name": cfg.name, "config": resolved, "run_key": run_key},
         rtol=cfg.integrator.rtol, atol=cfg.integrator.atol, max_step=cfg.integrator.max_step,
-        sample_rate=c.sample_rate,
+        sample_rate=c.sample_rate, delay=c.delay, hardware=hw, design_params=design,
+        recovery=c.recovery, recovery_threshold=c.recovery_threshold, optimal=c.optimal,
     )
+    if cfg.plant.randomize:
+        scn.meta["params"] = params.as_dict()
+    return scn

@@ -378,8 +378,8 @@ def limits(
         if points < 16:
             raise UsageFailure(f"--points: must be >= 16, got {points}")
         from ballplate_cli.analysis.figures import save_figure
+        from ballplate_cli.atomic import atomic_write_text
         from ballplate_cli.control.limits import limits_figure, limits_table
-    from ballplate_cli.atomic import atomic_write_text
 
         sp = cfg.setpoint
         res = limits_table(sp.n, sp.d, sp.r, grid, cfg.plant_parameters(), cfg.plant.axle_order, points)

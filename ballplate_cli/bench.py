@@ -547,8 +547,8 @@ def studies_available() -> str | None:
     missing = [f for f in STUDY_FILES if not (REPO_ROOT / f).is_file()]
     if missing:
         return f"study files missing: {', '.join(missing)}"
-    if importlib.util.find_spec("ballplate_cli.study.study") is None:
-        return "ballplate_cli.study.study is not there yet"
+    if importlib.util.find_spec("ballplate_cli.study.spec") is None:
+        return "ballplate_cli.study.spec is not there yet"
     r = subprocess.run(_study_command() + ["study", "--help"], capture_output=True, text=True,
                        cwd=REPO_ROOT)
     if r.returncode != 0:

@@ -179,7 +179,7 @@ def _atomic_text(path: Path, text: str) -> None:
 # ------------------------------------------------------------------------------------------
 def _expand_validated(base_raw: dict, axes, source: str):
     """Expand a sweep, validate every run's config, return (resolved dicts, swept fields)."""
-    from ballplate_cli.study.sweep import expand
+    from ballplate_cli.study.grid import expand
 
     return _resolve_all(expand(base_raw, axes), source), [a for a, _ in axes]
 
@@ -211,7 +211,7 @@ def sweep(
     """Run a parameter sweep in parallel; write runs.csv (resumable: rerun to continue)."""
     from ballplate_cli.config.schema import load_config, load_raw_config
     from ballplate_cli.runner import run_config
-    from ballplate_cli.study.sweep import parse_grid, parse_periods, run_sweep
+    from ballplate_cli.study import parse_grid, parse_periods, run_sweep
 
     def body():
         cfg = load_config(config, set_)  # validates the base config (clear errors first)
@@ -252,13 +252,13 @@ def study(
 ):
     """Run a study (sweep + figures + summary tables + report)."""
     from ballplate_cli.runner import run_config
-    from ballplate_cli.study.study import (
+    from ballplate_cli.study import (
         load_study,
         refinement_configs,
+        run_sweep,
         study_configs,
         write_study_outputs,
     )
-    from ballplate_cli.study.sweep import run_sweep
 
     def body():
         try:

@@ -22,7 +22,7 @@ import math
 import os
 import time
 
-from ballplate_cli.study.sweep import run_id
+from ballplate_cli.study.grid import run_id
 
 KIND_OFFSET = {"integral": 0.0, "sliding_mode": 0.5}
 

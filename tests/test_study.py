@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from ballplate_cli.study import study as S
+from ballplate_cli import study as S
 from ballplate_cli.study.report import write_study_outputs
 
 PERIODS = [3.0 + 0.25 * i for i in range(29)]  # 3 .. 10 s
@@ -324,7 +324,8 @@ def test_appendix_panels():
 
 @pytest.mark.parametrize("text, field", [
     ("title: x\nperiods: '5,6'\ncontrollers: [integral]\ncurves: [{n: 2, d: 1}]\n", "name"),
-    (GOOD.replace('periods: "3:4:0.5"', 'periods: "3:4"'), "periods"),
+    (GOOD.replace('periods: "3:4:0.5"', 'periods: "3:4:0.5:1"'), "periods"),
+    (GOOD.replace('periods: "3:4:0.5"', 'periods: [5, x]'), "periods"),
     (GOOD.replace('periods: "3:4:0.5"', 'periods: "5,-1"'), "periods"),
     (GOOD.replace('periods: "3:4:0.5"', 'periods: "4:3:0.5"'), "periods"),
     (GOOD.replace("controllers: [integral, feedforward]", "controllers: []"), "controllers"),
@@ -359,12 +360,27 @@ def test_load_study_bad_files(tmp_path):
 
 
 def test_parse_periods_forms():
+    """One parser for sweep and study: ranges (with or without step), lists, YAML lists, numbers."""
     assert S.parse_periods("3:10:0.25")[-1] == 10.0
     assert len(S.parse_periods("3:10:0.25")) == 29
-    assert S.parse_periods("6,5") == [5.0, 6.0]
+    assert S.parse_periods("3:10") == S.parse_periods("3:10:0.25")  # default step 0.25 s
+    assert S.parse_periods("6,5") == [6.0, 5.0]  # given order; a study sorts (below)
     assert S.parse_periods([4, 4.5]) == [4.0, 4.5]
+    assert S.parse_periods(["4", 4.5]) == [4.0, 4.5]
     assert S.parse_periods(6) == [6.0]
     assert S.parse_periods("0.1:0.3:0.1") == [0.1, 0.2, 0.3]
+    for bad in (True, None, [], [1, "x"], [float("nan")], [-1], {"a": 1}):
+        with pytest.raises(ValueError):
+            S.parse_periods(bad)
+
+
+@pytest.mark.parametrize("periods, expected", [
+    ('"6,5,6"', [5.0, 6.0]), ('"5:6"', [5.0, 5.25, 5.5, 5.75, 6.0]), ("[6, 5]", [5.0, 6.0]),
+    ("6", [6.0]), ('"5:6:0.5"', [5.0, 5.5, 6.0]),
+])
+def test_study_periods_every_form_sorted_unique(tmp_path, periods, expected):
+    st = S.load_study(write(tmp_path, GOOD.replace('periods: "3:4:0.5"', f"periods: {periods}")))
+    assert st.periods == expected
 
 
 # --------------------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ import pandas as pd
 import pytest
 import sweep_fake_runner as fake
 
-from ballplate_cli.study.sweep import (
+from ballplate_cli.study import (
     canonical_json,
     expand,
     get_dotted,
@@ -232,7 +232,7 @@ def test_run_ids_stable_across_processes():
     code = textwrap.dedent(
         """
         import json, sys
-        from ballplate_cli.study.sweep import expand, run_id
+        from ballplate_cli.study import expand, run_id
         base, axes = json.loads(sys.stdin.read())
         print(json.dumps([run_id(c) for c in expand(base, [tuple(a) for a in axes])]))
         """
@@ -397,7 +397,7 @@ def test_partial_last_line_is_ignored_and_repaired(tmp_path):
 
 def test_lock_rejects_concurrent_sweep(tmp_path):
     fcntl = pytest.importorskip("fcntl")
-    from ballplate_cli.study.sweep import SweepLockedError
+    from ballplate_cli.study import SweepLockedError
 
     (tmp_path / ".sweep.lock").touch()
     with open(tmp_path / ".sweep.lock") as fh:
@@ -437,7 +437,7 @@ def test_progress_log_lines(tmp_path, capsys):
 
 SCRIPT = """
 import sys
-from ballplate_cli.study.sweep import expand, parse_periods, run_sweep
+from ballplate_cli.study import expand, parse_periods, run_sweep
 from sweep_fake_runner import fake_run
 
 base = {"setpoint": {"period": 1.0}, "controller": {"kind": "integral"}}

@@ -1,12 +1,12 @@
 """Study outputs: LSED figures, setpoint panels, ``summary.csv``, ``claims.csv``, ``report.md``.
 
 :func:`write_study_outputs` is the one entry point (also re-exported by
-:mod:`ballplate_cli.study.study`). It writes into ``out_dir``:
+:mod:`ballplate_cli.study`). It writes into ``out_dir``:
 
 * ``lsed_<slug>.png`` -- one Figure 4.1-style LSED study per curve;
 * ``setpoint_<slug>.png`` -- the rose-curve panel (Figs A.3a, A.4a) for curves that ask for it;
-* ``summary.csv`` -- :func:`ballplate_cli.study.study.summarize`;
-* ``claims.csv`` -- :func:`ballplate_cli.study.study.evaluate_claims` (when the study's ``claims`` is on);
+* ``summary.csv`` -- :func:`ballplate_cli.study.summary.summarize`;
+* ``claims.csv`` -- :func:`ballplate_cli.study.claims.evaluate_claims` (when the study's ``claims`` is on);
 * ``report.md`` -- title, the configuration used (defaults stated explicitly), the claims table,
   the summary table, the figures (relative links) and the list of unstable runs.
 
@@ -25,13 +25,11 @@ import pandas as pd
 
 from ballplate_cli.analysis import figures as F
 from ballplate_cli.atomic import atomic_write_text
-from ballplate_cli.study.study import (
-    REFERENCE_PERIOD,
-    Study,
-    curve_name,
-    evaluate_claims,
-    summarize,
-)
+from ballplate_cli.study.claims import evaluate_claims
+from ballplate_cli.study.curves import curve_name
+from ballplate_cli.study.dotted import deep_merge, get_dotted
+from ballplate_cli.study.spec import Study
+from ballplate_cli.study.summary import REFERENCE_PERIOD, summarize
 
 __all__ = ["write_study_outputs", "config_facts", "markdown_table"]
 
@@ -76,19 +74,13 @@ def markdown_table(df: pd.DataFrame, columns: list[str] | None = None,
 
 
 def _get(d: Any, dotted: str) -> Any:
-    cur = d
-    for part in dotted.split("."):
-        if not isinstance(cur, dict) or part not in cur:
-            return None
-        cur = cur[part]
-    return cur
+    return get_dotted(d, dotted, None)
 
 
 def _resolve(base: dict, kind: str) -> dict | None:
     """The simulator's fully resolved config for ``base`` with controller ``kind`` (or None)."""
     try:
         from ballplate_cli.config.schema import config_from_dict
-        from ballplate_cli.study.study import deep_merge
 
         cfg = deep_merge(base, {"controller": {"kind": kind}})
         return config_from_dict(cfg, source="<study base>").resolved()

@@ -1,0 +1,96 @@
+"""From a study to its runs: :func:`study_configs` and the edge refinement :func:`refinement_configs`.
+
+Each run's config is the deep merge of the study's ``base`` with
+``{name, controller: {kind}, setpoint: {kind: rose, n, d, period}}``; :func:`study_configs`
+returns ``(configs, swept_fields)``, the swept fields being :data:`SWEPT_FIELDS` (dotted names,
+as they appear as ``runs.csv`` columns). Gains and ``tau`` are not set by the study files
+shipped in ``studies/``, so each controller uses its thesis gains and its per-kind default time
+constant.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from ballplate_cli.study.dotted import deep_merge
+from ballplate_cli.study.spec import Study
+from ballplate_cli.study.summary import stability_edges
+
+__all__ = ["SWEPT_FIELDS", "refinement_configs", "study_configs", "swept_fields"]
+
+#: Dotted names of the fields a study sweeps (the ``runs.csv`` columns that identify a run).
+SWEPT_FIELDS = ["controller.kind", "setpoint.n", "setpoint.d", "setpoint.period"]
+
+
+def swept_fields(study: Study | None = None) -> list[str]:
+    """Dotted names of the swept fields (the same for every study: :data:`SWEPT_FIELDS`)."""
+    return list(SWEPT_FIELDS)
+
+
+def _period_text(p: float) -> str:
+    return f"{p:g}"
+
+
+def study_configs(study: Study) -> tuple[list[dict], list[str]]:
+    """Expand a study into run configs; return ``(configs, swept_fields)``.
+
+    ``configs`` has one config dict per curve x controller x period (in that nesting order):
+    ``base`` deep-merged with ``{name, controller: {kind}, setpoint: {kind: rose, n, d,
+    period}}``. ``swept_fields`` is :data:`SWEPT_FIELDS`, the dotted names under which the
+    sweep records the varied values in ``runs.csv``.
+    """
+    out = []
+    for curve in study.curves:
+        for kind in study.controllers:
+            for p in study.periods:
+                over = {
+                    "name": f"{study.name}-{curve.slug}-{kind}-T{_period_text(p)}",
+                    "controller": {"kind": kind},
+                    "setpoint": {"kind": "rose", "n": curve.n, "d": curve.d, "period": float(p)},
+                }
+                out.append(deep_merge(study.base, over))
+    return out, swept_fields(study)
+
+
+def refinement_configs(study: Study, df: pd.DataFrame) -> list[dict]:
+    """Extra runs that locate each curve/controller's stability edge more finely.
+
+    For every curve and controller whose coarse grid has a stability edge E (every period >= E
+    stable) and a last unstable period U < E, the periods strictly between U and E at the
+    ``refine_edges`` step are added (the thesis: "a higher density of periods may be necessary"
+    to see non-monotone stability). Returns [] when ``refine_edges`` is unset.
+    """
+    step = study.refine_edges
+    if not step:
+        return []
+    out = []
+    for curve in study.curves:
+        for kind in study.controllers:
+            sub = df[(df["setpoint.n"] == curve.n) & (df["setpoint.d"] == curve.d)
+                     & (df["controller.kind"] == kind)]
+            if sub.empty:
+                continue
+            periods = sub["setpoint.period"].to_numpy(float)
+            stable = (sub["status"] == "stable").to_numpy()
+            st = stability_edges(periods, stable)
+            edge, last_unstable = st["edge"], st["last_unstable"]
+            if math.isnan(edge) or math.isnan(last_unstable):
+                continue
+            k = 1
+            have = set(np.round(periods, 9))
+            while last_unstable + k * step < edge - 1e-9:
+                p = round(last_unstable + k * step, 9)
+                k += 1
+                if p in have:
+                    continue
+                over = {
+                    "name": f"{study.name}-{curve.slug}-{kind}-T{_period_text(p)}",
+                    "controller": {"kind": kind},
+                    "setpoint": {"kind": "rose", "n": curve.n, "d": curve.d, "period": float(p)},
+                }
+                out.append(deep_merge(study.base, over))
+    return out
+

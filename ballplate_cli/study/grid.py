@@ -1,0 +1,297 @@
+"""Sweep grids: ``--grid`` specs, cartesian expansion, canonical JSON, run ids, varying fields.
+
+A sweep is a base config plus *axes*, each a ``(dotted_field, values)`` pair such as
+``("setpoint.period", [3.0, 3.25, ...])`` or ``("controller.kind", ["integral",
+"sliding_mode"])``. :func:`expand` takes the cartesian product of the axes. Every run is
+identified by :func:`run_id`, a hash of its fully resolved config, which is what makes a sweep
+resumable.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import math
+import os
+import re
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import yaml
+
+from ballplate_cli.study.dotted import set_dotted, split_path
+
+__all__ = ["canonical_json", "expand", "parse_grid", "run_id", "varying_fields"]
+
+_INT_RE = re.compile(r"[-+]?[0-9]+")
+_FLOAT_RE = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?")
+_SPECIAL_FLOATS = {
+    ".inf": math.inf, ".Inf": math.inf, ".INF": math.inf,
+    "+.inf": math.inf, "+.Inf": math.inf, "+.INF": math.inf,
+    "-.inf": -math.inf, "-.Inf": -math.inf, "-.INF": -math.inf,
+    ".nan": math.nan, ".NaN": math.nan, ".NAN": math.nan,
+}  # fmt: skip
+_BOOLS = {"true": True, "True": True, "TRUE": True, "false": False, "False": False, "FALSE": False}
+_NULLS = {"null", "Null", "NULL", "~"}
+
+
+def _split_top_level(text: str, spec: str) -> list[str]:
+    """Split on commas that are not inside quotes or ``[]``/``{}``."""
+    items: list[str] = []
+    buf: list[str] = []
+    depth = 0
+    quote: str | None = None
+    for ch in text:
+        if quote is not None:
+            if ch == quote:
+                quote = None
+        elif ch in "'\"":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+            if depth < 0:
+                raise ValueError(f"invalid grid spec {spec!r}: unbalanced brackets")
+        elif ch == "," and depth == 0:
+            items.append("".join(buf))
+            buf = []
+            continue
+        buf.append(ch)
+    if quote is not None:
+        raise ValueError(f"invalid grid spec {spec!r}: unterminated quote")
+    if depth != 0:
+        raise ValueError(f"invalid grid spec {spec!r}: unbalanced brackets")
+    items.append("".join(buf))
+    return items
+
+
+def _parse_scalar(token: str, spec: str) -> Any:
+    tok = token.strip()
+    if not tok:
+        raise ValueError(f"invalid grid spec {spec!r}: empty value")
+    if tok[0] in "'\"[{":
+        try:
+            return yaml.safe_load(tok)
+        except yaml.YAMLError as exc:
+            raise ValueError(
+                f"invalid grid spec {spec!r}: cannot parse value {tok!r}: {exc}"
+            ) from None
+    if _INT_RE.fullmatch(tok):
+        return int(tok, 10)
+    if _FLOAT_RE.fullmatch(tok):
+        return float(tok)
+    if tok in _SPECIAL_FLOATS:
+        return _SPECIAL_FLOATS[tok]
+    if tok in _BOOLS:
+        return _BOOLS[tok]
+    if tok in _NULLS:
+        return None
+    return tok
+
+
+def parse_grid(spec: str) -> tuple[str, list]:
+    """Parse a ``--grid`` specification ``"dotted.field=v1,v2,..."``.
+
+    Values are YAML scalars resolved with the YAML 1.2 core schema: decimal integers
+    (``10``, ``010`` is ten), floats (``0.5``, ``1e-3``, ``.inf``, ``.nan``), booleans
+    (``true``/``false``), null (``null``, ``~``), and strings otherwise. Unlike YAML 1.1 (PyYAML),
+    ``yes``/``no``/``on``/``off`` stay strings. Quoted values (``'1'``, ``"a,b"``) are strings and
+    may contain commas; flow collections (``[1, 2]``, ``{a: 1}``) are parsed with YAML.
+
+    Parameters
+    ----------
+    spec : str
+        The specification, e.g. ``"controller.kind=integral,sliding_mode"``.
+
+    Returns
+    -------
+    tuple of (str, list)
+        The dotted field name and its values in the given order.
+
+    Raises
+    ------
+    ValueError
+        If ``=`` is missing, the field name or a value is empty, or quotes/brackets are
+        unbalanced.
+    """
+    if not isinstance(spec, str) or "=" not in spec:
+        raise ValueError(f"invalid grid spec {spec!r}: expected field=value1,value2,...")
+    field, _, rhs = spec.partition("=")
+    field = field.strip()
+    if not field or re.search(r"\s", field):
+        raise ValueError(f"invalid grid spec {spec!r}: bad field name {field!r}")
+    try:
+        split_path(field)
+    except ValueError:
+        raise ValueError(f"invalid grid spec {spec!r}: bad field name {field!r}") from None
+    if not rhs.strip():
+        raise ValueError(f"invalid grid spec {spec!r}: no values after '='")
+    values = [_parse_scalar(tok, spec) for tok in _split_top_level(rhs, spec)]
+    return field, values
+
+
+
+def expand(base: Mapping, axes: Sequence[tuple[str, Sequence]]) -> list[dict]:
+    """Cartesian product of axes applied to a base config.
+
+    The order is deterministic: the first axis varies slowest, the last fastest (like nested
+    ``for`` loops in axis order), and values keep their given order.
+
+    Parameters
+    ----------
+    base : Mapping
+        Base config; not modified.
+    axes : sequence of (str, sequence)
+        ``(dotted_field, values)`` pairs; e.g. the periods axis is
+        ``("setpoint.period", parse_periods("3:10"))``.
+
+    Returns
+    -------
+    list of dict
+        One independent deep copy per combination. With no axes, ``[deepcopy(base)]``.
+
+    Raises
+    ------
+    ValueError
+        If an axis has no values or a field appears in two axes.
+    """
+    names = [name for name, _ in axes]
+    for name in names:
+        split_path(name)
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise ValueError(f"field(s) swept by more than one axis: {sorted(dup)}")
+    value_lists = []
+    for name, values in axes:
+        values = list(values)
+        if not values:
+            raise ValueError(f"axis {name!r} has no values")
+        value_lists.append(values)
+    configs = []
+    for combo in itertools.product(*value_lists):
+        cfg = copy.deepcopy(dict(base))
+        for name, value in zip(names, combo):
+            cfg = set_dotted(cfg, name, value)
+        configs.append(cfg)
+    return configs
+
+
+def _canonical(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        out = {}
+        for key, value in obj.items():
+            skey = str(key)
+            if skey in out:
+                raise TypeError(f"config keys collide after conversion to str: {key!r}")
+            out[skey] = _canonical(value)
+        return out
+    if isinstance(obj, np.ndarray):
+        return _canonical(obj.tolist())
+    if isinstance(obj, (list, tuple)):
+        return [_canonical(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, int):
+        return int(obj)
+    if isinstance(obj, float):
+        if math.isfinite(obj) and obj.is_integer() and abs(obj) < 2**53:
+            return int(obj)
+        return float(obj)
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    raise TypeError(f"config value of type {type(obj).__name__} is not JSON-like: {obj!r}")
+
+
+def canonical_json(cfg: Mapping) -> str:
+    """Canonical JSON text of a config, the input of :func:`run_id`.
+
+    Keys are sorted, separators are compact, output is ASCII. Values are normalized so that
+    equal configs give equal text: tuples and numpy arrays become lists, numpy scalars become
+    Python scalars, floats are written with ``repr`` (shortest round-trip form), and a float
+    with an integral value equals the integer (``6.0`` and ``6`` hash the same, so a YAML
+    ``period: 6`` matches the swept ``6.0``). Booleans are not numbers here.
+
+    Parameters
+    ----------
+    cfg : Mapping
+        Fully resolved config.
+
+    Returns
+    -------
+    str
+        The canonical text.
+
+    Raises
+    ------
+    TypeError
+        On values that are not JSON-like (other than path-like objects, written as strings).
+    """
+    return json.dumps(
+        _canonical(cfg), sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=True
+    )
+
+
+def run_id(resolved_cfg: Mapping) -> str:
+    """Stable identifier of a run: the first 16 hex digits of SHA-256 of its canonical JSON.
+
+    The id depends only on the config content (see :func:`canonical_json`), not on dict order,
+    the process, ``PYTHONHASHSEED`` or the platform, so it can be used to resume a sweep.
+
+    Parameters
+    ----------
+    resolved_cfg : Mapping
+        The fully resolved config of the run (after sweep values are applied).
+
+    Returns
+    -------
+    str
+        16 lowercase hexadecimal characters.
+    """
+    return hashlib.sha256(canonical_json(resolved_cfg).encode("ascii")).hexdigest()[:16]
+
+
+def _flatten(cfg: Mapping, prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in cfg.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping) and value:
+            out.update(_flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def varying_fields(configs: Sequence[Mapping]) -> list[str]:
+    """Dotted names of the leaf fields whose value differs between configs.
+
+    Used as the default ``swept_fields`` of :func:`run_sweep`. Order is first appearance in the
+    configs. Lists are leaves. A field swept over a single value is not detected; pass
+    ``swept_fields`` explicitly in that case.
+
+    Parameters
+    ----------
+    configs : sequence of Mapping
+        The expanded configs.
+
+    Returns
+    -------
+    list of str
+        The varying fields.
+    """
+    flats = [_flatten(c) for c in configs]
+    names: dict[str, None] = {}
+    for flat in flats:
+        names.update(dict.fromkeys(flat))
+    varying = []
+    for name in names:
+        seen = {json.dumps(_canonical(f.get(name, "<missing>")), sort_keys=True) for f in flats}
+        if len(seen) > 1:
+            varying.append(name)
+    return varying
+

@@ -1,0 +1,137 @@
+"""Sweep progress on stderr: a rich bar on a terminal, plain ``sweep: ...`` lines otherwise."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from ballplate_cli.study.records import RUNS_FILE
+
+__all__ = ["Progress", "format_duration"]
+
+
+def format_duration(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    if seconds < 60:
+        return f"{seconds:.1f} s"
+    minutes, sec = divmod(int(round(seconds)), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours}h{minutes:02d}m{sec:02d}s" if hours else f"{minutes}m{sec:02d}s"
+
+
+def _stderr_is_tty() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+class Progress:
+    """Rich bar on a terminal, plain ``sweep: ...`` lines otherwise, or nothing."""
+
+    LOG_EVERY_S = 60.0
+
+    def __init__(self, progress: bool | str, total: int, done: int):
+        if progress in (True, "auto"):
+            mode = "rich" if _stderr_is_tty() else "log"
+        elif progress in (False, None, "off"):
+            mode = "off"
+        elif progress in ("rich", "log"):
+            mode = progress
+        else:
+            raise ValueError(
+                f"progress must be True, False, 'auto', 'rich', 'log' or 'off', got {progress!r}"
+            )
+        self.mode = mode
+        self.total = total
+        self.done = done
+        self.initial = done
+        self.errors = 0
+        self.t0 = time.monotonic()
+        self._last_log = self.t0
+        self._last_decile = self._decile(done)
+        self._bar = None
+
+    def _decile(self, done: int) -> int:
+        return (10 * done) // self.total if self.total else 10
+
+    def _line(self, text: str) -> None:
+        if self._bar is not None:
+            self._bar.console.print(text, markup=False, highlight=False)
+        elif self.mode != "off":
+            print(text, file=sys.stderr, flush=True)
+
+    def start(self, n_todo: int, backend: str, jobs: str) -> None:
+        skipped = self.done
+        msg = f"sweep: {self.total} runs"
+        if skipped:
+            msg += f" ({skipped} already done, {n_todo} to run)"
+        msg += f", backend {backend}, jobs {jobs}"
+        self._line(msg)
+        if self.mode == "rich" and n_todo:
+            from rich.console import Console
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+
+            self._bar = Progress(
+                TextColumn("sweep"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("runs"),
+                TimeElapsedColumn(),
+                TextColumn("elapsed,"),
+                TimeRemainingColumn(),
+                TextColumn("remaining"),
+                console=Console(stderr=True),
+            )
+            self._bar.start()
+            self._task = self._bar.add_task("sweep", total=self.total, completed=self.done)
+
+    def _status(self) -> str:
+        elapsed = time.monotonic() - self.t0
+        ran = self.done - self.initial
+        left = self.total - self.done
+        remaining = elapsed / ran * left if ran else math.inf
+        text = f"sweep: {self.done}/{self.total} runs done, {format_duration(elapsed)} elapsed"
+        if left:
+            text += f", ~{format_duration(remaining)} remaining"
+        if self.errors:
+            text += f" ({self.errors} error{'s' if self.errors != 1 else ''})"
+        return text
+
+    def advance(self, status: Any) -> None:
+        self.done += 1
+        if status == "error":
+            self.errors += 1
+        if self._bar is not None:
+            self._bar.advance(self._task)
+            return
+        if self.mode != "log":
+            return
+        now = time.monotonic()
+        decile = self._decile(self.done)
+        if decile > self._last_decile or now - self._last_log >= self.LOG_EVERY_S:
+            self._last_decile = decile
+            self._last_log = now
+            if self.done < self.total:  # the final line is printed by finish()
+                self._line(self._status())
+
+    def stop(self) -> None:
+        if self._bar is not None:
+            self._bar.stop()
+            self._bar = None
+
+    def finish(self, out_dir: Path) -> None:
+        self.stop()
+        self._line(self._status() + f"; results in {out_dir / RUNS_FILE}")
+

@@ -1,0 +1,210 @@
+"""The sweep's files: the append-only record log ``records.jsonl`` and the table ``runs.csv``.
+
+``records.jsonl``
+    Append-only log, one JSON object per finished run, written by the parent process only, each
+    line flushed and fsync'ed as soon as the run finishes. It is the source of truth for resume.
+    A truncated last line (crash during a write) is discarded on the next start.
+``runs.csv``
+    The table of all finished runs of the sweep, in expansion order, one row per run. It is
+    regenerated from the records and replaced atomically (temp file + ``os.replace``), so a
+    reader never sees a half-written file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import threading
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ballplate_cli.study.dotted import get_dotted
+
+__all__ = [
+    "RECORDS_FILE",
+    "RUNS_FILE",
+    "RecordLog",
+    "build_table",
+    "fsync_dir",
+    "json_value",
+    "read_records",
+    "write_csv_atomic",
+]
+
+#: Name of the append-only record log inside ``out_dir``.
+RECORDS_FILE = "records.jsonl"
+#: Name of the results table inside ``out_dir``.
+RUNS_FILE = "runs.csv"
+
+#: Result columns placed right after the swept fields in ``runs.csv``; ``wall_time`` goes last.
+_LEADING_RESULT_COLUMNS = ("status", "failure_time", "lsed_normalized")
+_TRAILING_RESULT_COLUMNS = ("wall_time",)
+
+
+def json_value(value: Any) -> Any:
+    """Result value -> JSON-safe value (non-finite floats become ``None``)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    if isinstance(value, (list, tuple)):
+        return [json_value(v) for v in value]
+    if isinstance(value, Mapping):
+        return {str(k): json_value(v) for k, v in value.items()}
+    return str(value)
+
+
+
+def fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:  # pragma: no cover - e.g. Windows
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def read_records(path: str | os.PathLike, repair: bool = False) -> list[dict]:
+    """Read a ``records.jsonl`` log, tolerating a crash in the middle of a write.
+
+    Parameters
+    ----------
+    path : path-like
+        The log file. A missing file gives an empty list.
+    repair : bool, optional
+        If true and the file ends with an incomplete line (no trailing newline and not valid
+        JSON), truncate the file to its last complete line so appends start on a fresh line. A
+        complete JSON object that only lacks its newline is kept and the newline is added.
+
+    Returns
+    -------
+    list of dict
+        The records in file order. Unparseable lines and lines without a string ``run_id`` are
+        skipped (with a warning on stderr for lines other than a truncated last one).
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return []
+    records: list[dict] = []
+    lines = data.split(b"\n")
+    tail = lines.pop()  # b"" if the file ends with a newline
+    bad = 0
+    for raw in lines:
+        rec = _parse_record(raw)
+        if rec is None:
+            if raw.strip():
+                bad += 1
+        else:
+            records.append(rec)
+    if bad:
+        print(f"sweep: warning: skipped {bad} malformed line(s) in {path}", file=sys.stderr)
+    if tail.strip():
+        rec = _parse_record(tail)
+        if rec is not None:
+            records.append(rec)
+            if repair:
+                with open(path, "ab") as fh:
+                    fh.write(b"\n")
+                    fh.flush()
+                    os.fsync(fh.fileno())
+        elif repair:
+            os.truncate(path, len(data) - len(tail))
+    return records
+
+
+def _parse_record(raw: bytes) -> dict | None:
+    try:
+        rec = json.loads(raw)
+    except (ValueError, UnicodeDecodeError):
+        return None
+    if not isinstance(rec, dict) or not isinstance(rec.get("run_id"), str):
+        return None
+    return rec
+
+
+class RecordLog:
+    """Append-only JSONL writer: one ``os.write`` per record, then fsync, under a lock."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self._lock = threading.Lock()
+        existed = path.exists()
+        self._fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        if not existed:
+            fsync_dir(path.parent)
+
+    def append(self, record: Mapping) -> None:
+        line = json.dumps(record, allow_nan=False, separators=(",", ":"), ensure_ascii=False)
+        data = (line + "\n").encode("utf-8")
+        with self._lock:
+            view = memoryview(data)
+            while view:
+                written = os.write(self._fd, view)
+                view = view[written:]
+            os.fsync(self._fd)
+
+    def close(self) -> None:
+        with self._lock:
+            if self._fd is not None:
+                os.close(self._fd)
+                self._fd = None
+
+
+def build_table(
+    runs: Sequence[tuple[int, str, dict]], records: Mapping[str, dict], swept_fields: Sequence[str]
+) -> pd.DataFrame:
+    rows = []
+    extra: dict[str, None] = {}
+    fixed = {"run_id", *swept_fields, *_LEADING_RESULT_COLUMNS, *_TRAILING_RESULT_COLUMNS}
+    for _, rid, cfg in runs:
+        rec = records.get(rid)
+        if rec is None:
+            continue
+        row = {"run_id": rid}
+        for field in swept_fields:
+            row[field] = get_dotted(cfg, field, None)
+        for key, value in rec.items():
+            if key not in row:
+                row[key] = value
+                if key not in fixed:
+                    extra[key] = None
+        rows.append(row)
+    columns = [
+        "run_id",
+        *swept_fields,
+        *_LEADING_RESULT_COLUMNS,
+        *extra,
+        *_TRAILING_RESULT_COLUMNS,
+    ]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def write_csv_atomic(df: pd.DataFrame, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+            df.to_csv(fh, index=False)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    fsync_dir(path.parent)
+

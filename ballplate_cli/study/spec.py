@@ -1,0 +1,230 @@
+"""Study files (thesis Chapter 4 and Appendix A): the YAML format, loading and validation.
+
+A *study* is a grid of simulations -- rose curves x controllers x periods T_r -- that share one
+base configuration, plus what to make of the results: one normalized-LSED figure per curve
+(Figs 4.1-4.3, A.1-A.4), optional setpoint-curve panels (Figs A.3a, A.4a), a summary table and a
+check of the thesis's Chapter 4 claims against our numbers.
+
+Study YAML format
+-----------------
+::
+
+    name: chapter4                      # required; [A-Za-z0-9_.-]+, used for run names
+    title: "Chapter 4: normalized LSED studies"   # optional (defaults to name)
+    description: "..."                  # optional free text copied into the report
+    base:                               # optional; a simulate config dict (same schema)
+      plant: {model: coupled}
+      setpoint: {kind: rose, r: 0.15}
+      integrator: {dt: 0.002}
+    periods: "3:10:0.25"                # required; see below
+    controllers: [integral, sliding_mode, feedforward]   # required, non-empty, unique
+    curves:                             # required, non-empty
+      - {label: "Quadrifolium", n: 2, d: 1, figure: "Fig 4.1"}
+      - {label: "Rose n=2 d=3", n: 2, d: 3, figure: "Fig A.3", setpoint_panel: true}
+    setpoint_panels: false              # optional; true = a setpoint panel for every curve
+    claims: true                        # optional (default true); evaluate Chapter 4 claims
+    refine_edges: 0.02                  # optional [s]; resample between a curve/controller's
+                                        # last unstable period and its stability edge
+
+``periods`` takes every form of :func:`ballplate_cli.study.periods.parse_periods`:
+``"start:stop"`` (step 0.25 s), ``"start:stop:step"`` (stop inclusive), a comma list ``"5,6"``,
+a YAML list of numbers, or one number; all must be positive. They are sorted and duplicates
+dropped. A curve's ``label`` defaults to the rose's name (Quadrifolium, Dürer folium, ...),
+``figure`` is optional, ``setpoint_panel`` overrides the study-wide ``setpoint_panels``. Unknown
+keys are errors (typos should not silently change a study). Every error is a
+:class:`ValueError` naming the file and the field.
+
+How a study becomes runs is :mod:`ballplate_cli.study.expansion`.
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ballplate_cli.study.curves import curve_name, slugify
+from ballplate_cli.study.periods import parse_periods
+
+__all__ = ["Curve", "Study", "load_study", "study_from_dict"]
+
+_TOP_KEYS = {"name", "title", "description", "base", "periods", "controllers", "curves",
+             "setpoint_panels", "claims", "refine_edges"}
+_CURVE_KEYS = {"label", "n", "d", "figure", "setpoint_panel"}
+_NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")
+_KIND_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+
+@dataclass(frozen=True)
+class Curve:
+    """One rose curve of a study."""
+
+    label: str
+    n: int
+    d: int
+    figure: str | None = None
+    setpoint_panel: bool = False
+
+    @property
+    def slug(self) -> str:
+        return slugify(self.label)
+
+
+@dataclass
+class Study:
+    """A parsed study file (see the module docstring for the YAML format)."""
+
+    name: str
+    title: str
+    base: dict
+    periods: list[float]
+    controllers: list[str]
+    curves: list[Curve]
+    claims: bool = True
+    description: str = ""
+    path: Path | None = None
+    refine_edges: float | None = None
+    periods_spec: Any = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def r(self) -> float | None:
+        sp = self.base.get("setpoint") if isinstance(self.base, dict) else None
+        return sp.get("r") if isinstance(sp, dict) else None
+
+
+
+def _err(src: str, fieldname: str, msg: str) -> ValueError:
+    return ValueError(f"{src}: field '{fieldname}': {msg}")
+
+
+def _int_field(src: str, fieldname: str, v: Any) -> int:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or float(v) != int(v) or int(v) <= 0:
+        raise _err(src, fieldname, f"must be a positive integer, got {v!r}")
+    return int(v)
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study YAML file; raise ValueError naming the file and field."""
+    path = Path(path)
+    src = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"{src}: cannot read study file: {exc}") from exc
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{src}: not valid YAML: {exc}") from exc
+    study = study_from_dict(raw, source=src)
+    study.path = path
+    return study
+
+
+def study_from_dict(raw: Any, *, source: str = "<study>") -> Study:
+    """Validate a study mapping (the parsed YAML); see :func:`load_study`."""
+    src = source
+    if not isinstance(raw, dict):
+        raise ValueError(f"{src}: a study file must be a mapping, got {type(raw).__name__}")
+    unknown = sorted(set(raw) - _TOP_KEYS)
+    if unknown:
+        raise _err(src, unknown[0], f"unknown key (allowed: {', '.join(sorted(_TOP_KEYS))})")
+
+    name = raw.get("name")
+    if not isinstance(name, str) or not _NAME_RE.match(name):
+        raise _err(src, "name", f"required, letters/digits/_.- only, got {name!r}")
+    title = raw.get("title", name)
+    if not isinstance(title, str):
+        raise _err(src, "title", f"must be a string, got {title!r}")
+    description = raw.get("description", "") or ""
+    if not isinstance(description, str):
+        raise _err(src, "description", "must be a string")
+
+    base = raw.get("base", {}) or {}
+    if not isinstance(base, dict):
+        raise _err(src, "base", f"must be a mapping (a simulate config), got {type(base).__name__}")
+    for sec in ("controller", "plant", "setpoint", "integrator"):
+        if sec in base and base[sec] is not None and not isinstance(base[sec], dict):
+            raise _err(src, f"base.{sec}", f"must be a mapping, got {base[sec]!r}")
+    sp = base.get("setpoint") or {}
+    if sp.get("kind", "rose") != "rose":
+        raise _err(src, "base.setpoint.kind", f"an LSED study sweeps rose curves, got {sp['kind']!r}")
+    if "r" in sp:
+        r = sp["r"]
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not (r > 0):
+            raise _err(src, "base.setpoint.r", f"must be a positive number [m], got {r!r}")
+
+    if raw.get("periods") is None:
+        raise _err(src, "periods", 'required (e.g. "3:10:0.25" or [5, 6])')
+    try:
+        periods = sorted({round(v, 9) for v in parse_periods(raw["periods"])})
+    except ValueError as exc:
+        raise _err(src, "periods", str(exc)) from None
+
+    ctrls = raw.get("controllers")
+    if isinstance(ctrls, str):
+        ctrls = [ctrls]
+    if not isinstance(ctrls, list) or not ctrls:
+        raise _err(src, "controllers", f"required non-empty list of controller kinds, got {ctrls!r}")
+    for i, c in enumerate(ctrls):
+        if not isinstance(c, str) or not _KIND_RE.match(c):
+            raise _err(src, f"controllers[{i}]", f"not a controller kind: {c!r}")
+    if len(set(ctrls)) != len(ctrls):
+        raise _err(src, "controllers", f"duplicate entries in {ctrls}")
+
+    panels_all = raw.get("setpoint_panels", False)
+    if not isinstance(panels_all, bool):
+        raise _err(src, "setpoint_panels", f"must be true or false, got {panels_all!r}")
+    claims = raw.get("claims", True)
+    if not isinstance(claims, bool):
+        raise _err(src, "claims", f"must be true or false, got {claims!r}")
+    refine = raw.get("refine_edges")
+    if refine is not None and (isinstance(refine, bool) or not isinstance(refine, (int, float))
+                               or not 0 < refine < 1):
+        raise _err(src, "refine_edges", f"must be a step in seconds, 0 < step < 1, or null; got {refine!r}")
+
+    rc = raw.get("curves")
+    if not isinstance(rc, list) or not rc:
+        raise _err(src, "curves", "required non-empty list of {label, n, d[, figure]}")
+    curves: list[Curve] = []
+    seen: set[tuple[int, int]] = set()
+    slugs: set[str] = set()
+    for i, c in enumerate(rc):
+        f = f"curves[{i}]"
+        if not isinstance(c, dict):
+            raise _err(src, f, f"must be a mapping with n and d, got {c!r}")
+        unk = sorted(set(c) - _CURVE_KEYS)
+        if unk:
+            raise _err(src, f"{f}.{unk[0]}", f"unknown key (allowed: {', '.join(sorted(_CURVE_KEYS))})")
+        for k in ("n", "d"):
+            if k not in c:
+                raise _err(src, f"{f}.{k}", "required")
+        n = _int_field(src, f"{f}.n", c["n"])
+        d = _int_field(src, f"{f}.d", c["d"])
+        if (n, d) in seen:
+            raise _err(src, f, f"duplicate curve n={n} d={d}")
+        seen.add((n, d))
+        label = c.get("label") or curve_name(n, d)
+        if not isinstance(label, str):
+            raise _err(src, f"{f}.label", f"must be a string, got {label!r}")
+        fig = c.get("figure")
+        if fig is not None and not isinstance(fig, str):
+            raise _err(src, f"{f}.figure", f"must be a string, got {fig!r}")
+        panel = c.get("setpoint_panel", panels_all)
+        if not isinstance(panel, bool):
+            raise _err(src, f"{f}.setpoint_panel", f"must be true or false, got {panel!r}")
+        curve = Curve(label=label, n=n, d=d, figure=fig, setpoint_panel=panel)
+        if curve.slug in slugs:
+            raise _err(src, f"{f}.label", f"label {label!r} gives a file name used by another curve")
+        slugs.add(curve.slug)
+        curves.append(curve)
+
+    return Study(name=name, title=title, base=copy.deepcopy(base), periods=periods,
+                 controllers=list(ctrls), curves=curves, claims=claims, description=description,
+                 periods_spec=raw.get("periods"),
+                 refine_edges=None if refine is None else float(refine))
+

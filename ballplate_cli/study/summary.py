@@ -1,0 +1,146 @@
+"""Study summary: stability edges and LSED per curve and controller (:func:`summarize`).
+
+:func:`summarize` takes the sweep's runs table (one row per run with the swept columns,
+``status`` and ``lsed_normalized``).
+
+Definitions
+  * *fastest stable period*: the smallest T_r whose run is stable.
+  * *stability edge*: the smallest X such that every run with T_r >= X is stable (NaN when the
+    slowest run is unstable). Below the edge lies the *last unstable period*. Because the sweep
+    is a grid, the true edge lies in (last unstable period, edge]; when every run is stable it
+    lies at or below the fastest period swept.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ballplate_cli.study.curves import curve_name, curve_rank, kind_rank
+
+__all__ = ["REFERENCE_PERIOD", "require_columns", "stability_edges", "summarize"]
+
+#: Period [s] at which the summary compares controllers (the period of Figs 3.7, 3.12, 3.28).
+REFERENCE_PERIOD = 6.0
+
+
+def require_columns(df: pd.DataFrame, cols: list[str]) -> None:
+    missing = [c for c in cols if c not in df.columns]
+    if missing:
+        raise ValueError(f"runs table lacks column(s) {missing}; has {list(df.columns)}")
+
+
+def stability_edges(periods: Any, stable: Any) -> dict[str, float]:
+    """Stability statistics of one curve x controller over a period grid.
+
+    Returns ``fastest_stable`` (smallest stable T_r), ``edge`` (smallest X with every run at
+    T_r >= X stable; NaN when the slowest run is unstable), ``last_unstable`` (largest unstable
+    T_r, NaN if none), ``min_period``/``max_period`` and ``monotone`` (1.0 when no stable run lies
+    below an unstable one, else 0.0).
+    """
+    p = np.asarray(periods, dtype=float)
+    s = np.asarray(stable, dtype=bool)
+    nan = float("nan")
+    if p.size == 0:
+        return dict(fastest_stable=nan, edge=nan, last_unstable=nan, min_period=nan,
+                    max_period=nan, monotone=nan)
+    order = np.argsort(p, kind="stable")
+    p, s = p[order], s[order]
+    fastest = float(p[s].min()) if s.any() else nan
+    last_unstable = float(p[~s].max()) if (~s).any() else nan
+    if not s[-1]:
+        edge = nan
+    elif np.isnan(last_unstable):
+        edge = float(p[0])
+    else:
+        edge = float(p[p > last_unstable].min())
+    monotone = 1.0 if (np.isnan(last_unstable) or not (s & (p < last_unstable)).any()) else 0.0
+    return dict(fastest_stable=fastest, edge=edge, last_unstable=last_unstable,
+                min_period=float(p[0]), max_period=float(p[-1]), monotone=monotone)
+
+
+def _at_period(sub: pd.DataFrame, period: float) -> pd.DataFrame:
+    return sub[np.isclose(sub["setpoint.period"].astype(float), period, atol=1e-6)]
+
+
+def _lsed_at(sub: pd.DataFrame, period: float) -> float:
+    """Normalized LSED of the stable run at ``period`` (NaN if absent, unstable or not finite)."""
+    rows = _at_period(sub, period)
+    rows = rows[rows["status"] == "stable"]
+    vals = pd.to_numeric(rows["lsed_normalized"], errors="coerce").dropna()
+    return float(vals.iloc[0]) if len(vals) else float("nan")
+
+
+def _extra_group_cols(df: pd.DataFrame) -> list[str]:
+    """Other dotted (swept) columns that vary; the summary keeps their values apart."""
+    base = {"controller.kind", "setpoint.n", "setpoint.d", "setpoint.period"}
+    return [c for c in df.columns if "." in c and c not in base and df[c].nunique(dropna=False) > 1]
+
+
+def summarize(df: pd.DataFrame, *, ref_period: float = REFERENCE_PERIOD,
+              labels: dict[tuple[int, int], str] | None = None) -> pd.DataFrame:
+    """Per curve (n, d) and controller: stability edges, LSED at ``ref_period`` and LSED ratios.
+
+    Columns: ``curve``, ``n``, ``d``, ``controller``, (any other varying swept column),
+    ``runs``, ``stable``, ``unstable``, ``fastest_stable_period``, ``stable_edge`` (stable for
+    every T_r >= this), ``last_unstable_period``, ``monotone_stability``, ``lsed_at_<ref>s``,
+    ``ratio_to_feedforward_<ref>s`` and ``ratio_to_sliding_mode_<ref>s`` (this controller's LSED
+    over the other's at ``ref_period``, both stable; so integral/feedforward, sliding_mode/
+    feedforward and integral/sliding_mode are all in the table).
+    """
+    require_columns(df, ["controller.kind", "setpoint.n", "setpoint.d", "setpoint.period", "status",
+                  "lsed_normalized"])
+    tag = f"{ref_period:g}s"
+    lsed_col = f"lsed_at_{tag}"
+    extra = _extra_group_cols(df)
+    keys = ["setpoint.n", "setpoint.d", *extra, "controller.kind"]
+    rows = []
+    if len(df) == 0:
+        return pd.DataFrame(columns=["curve", "n", "d", *extra, "controller", "runs", "stable",
+                                     "unstable", "fastest_stable_period", "stable_edge",
+                                     "last_unstable_period", "monotone_stability", lsed_col,
+                                     f"ratio_to_feedforward_{tag}", f"ratio_to_sliding_mode_{tag}"])
+    for key, sub in df.groupby(keys, sort=True, dropna=False):
+        n, d = int(key[0]), int(key[1])
+        kind = key[-1]
+        stable = (sub["status"] == "stable").to_numpy()
+        e = stability_edges(sub["setpoint.period"], stable)
+        row = {
+            "curve": (labels or {}).get((n, d), curve_name(n, d)),
+            "n": n, "d": d,
+            **{c: v for c, v in zip(extra, key[2:-1])},
+            "controller": kind,
+            "runs": int(len(sub)),
+            "stable": int(stable.sum()),
+            "unstable": int((~stable).sum()),
+            "fastest_stable_period": e["fastest_stable"],
+            "stable_edge": e["edge"],
+            "last_unstable_period": e["last_unstable"],
+            "monotone_stability": bool(e["monotone"] == 1.0) if not np.isnan(e["monotone"]) else None,
+            lsed_col: _lsed_at(sub, ref_period),
+        }
+        rows.append(row)
+    out = pd.DataFrame(rows)
+    order = sorted(range(len(out)), key=lambda i: (
+        curve_rank(out.at[i, "n"], out.at[i, "d"]),
+        tuple(str(out.at[i, c]) for c in extra), kind_rank(out.at[i, "controller"])))
+    out = out.iloc[order].reset_index(drop=True)
+    grp = ["n", "d", *extra]
+    for other in ("feedforward", "sliding_mode"):
+        col = f"ratio_to_{other}_{tag}"
+        vals = []
+        for _, r in out.iterrows():
+            mask = (out["controller"] == other)
+            for g in grp:
+                mask &= out[g] == r[g]
+            ref = out.loc[mask, lsed_col]
+            if r["controller"] == other or ref.empty or not np.isfinite(ref.iloc[0]) \
+                    or not np.isfinite(r[lsed_col]) or ref.iloc[0] <= 0:
+                vals.append(float("nan"))
+            else:
+                vals.append(float(r[lsed_col] / ref.iloc[0]))
+        out[col] = vals
+    return out
+

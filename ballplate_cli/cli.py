@@ -181,7 +181,11 @@ def _expand_validated(base_raw: dict, axes, source: str):
     """Expand a sweep, validate every run's config, return (resolved dicts, swept fields)."""
     from ballplate_cli.study.grid import expand
 
-    return _resolve_all(expand(base_raw, axes), source), [a for a, _ in axes]
+    try:
+        configs = expand(base_raw, axes)
+    except (ValueError, TypeError) as exc:
+        raise UsageFailure(f"--grid: {exc}") from None
+    return _resolve_all(configs, source), [a for a, _ in axes]
 
 
 def _resolve_all(configs, source: str) -> list[dict]:
@@ -197,49 +201,43 @@ def _resolve_all(configs, source: str) -> list[dict]:
     return resolved
 
 
+def _command(fn, *args, **kwargs) -> None:
+    """Run a study/sweep command function; its usage errors become one-line exit-2 failures."""
+    from ballplate_cli.study.commands import CommandError
+
+    def body():
+        try:
+            code = fn(*args, **kwargs)
+        except CommandError as exc:
+            raise UsageFailure(str(exc)) from None
+        if code:
+            raise typer.Exit(code)
+
+    _guard(body)
+
+
 @app.command()
 def sweep(
     config: Path = typer.Argument(..., help="Base simulation config YAML."),
-    periods: Optional[str] = typer.Option(None, "--periods", help="Setpoint periods: start:stop[:step] (inclusive, default step 0.25) or a list 3,3.5,4."),
+    periods: Optional[str] = typer.Option(None, "--periods", help="Setpoint periods: start:stop[:step] (inclusive, default step 0.25), a list 3,3.5,4 or one number."),
     grid: List[str] = typer.Option([], "--grid", help="Extra axis FIELD=V1,V2,... e.g. --grid controller.kind=integral,feedforward."),
     set_: List[str] = typer.Option([], "--set", help="Override a base config field."),
     jobs: Optional[int] = typer.Option(None, "--jobs", help="Parallel workers (default: all cores)."),
-    backend: str = typer.Option("loky", "--backend", help="serial | loky (joblib processes) | dask."),
+    backend: str = typer.Option("loky", "--backend", help="serial | loky (worker processes) | dask."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address for --backend dask, e.g. tcp://127.0.0.1:8786."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<name>_sweep)."),
+    run_timeout: Optional[float] = typer.Option(None, "--run-timeout", help="Stop a run after SECONDS and record it as timeout."),
+    append: bool = typer.Option(False, "--append", help="Add these runs to a folder that holds a different sweep."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="Print the number of runs, the varying fields and how many are done; write nothing."),
 ):
-    """Run a parameter sweep in parallel; write runs.csv (resumable: rerun to continue)."""
-    from ballplate_cli.config.schema import load_config, load_raw_config
-    from ballplate_cli.runner import run_config
-    from ballplate_cli.study import parse_grid, parse_periods, run_sweep
+    """Run a parameter sweep in parallel; write runs.csv (resumable: rerun to continue).
 
-    def body():
-        cfg = load_config(config, set_)  # validates the base config (clear errors first)
-        raw = load_raw_config(config, set_)
-        raw.setdefault("name", cfg.name)
-        axes = []
-        try:
-            for g in grid:
-                axes.append(parse_grid(g))
-            if periods is not None:
-                axes.append(("setpoint.period", parse_periods(periods)))
-        except ValueError as exc:
-            raise UsageFailure(f"{config}: {exc}") from None
-        if backend not in ("serial", "loky", "dask"):
-            raise UsageFailure(f"--backend: unknown value {backend!r}; allowed: serial, loky, dask")
-        if backend == "dask" and not scheduler:
-            raise UsageFailure("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
-        if jobs is not None and jobs < 1:
-            raise UsageFailure(f"--jobs: must be >= 1, got {jobs}")
-        resolved, fields = _expand_validated(raw, axes, str(config))
-        out_dir = Path(out) if out else Path(f"results/{cfg.name}_sweep")
-        warm_up()
-        df = run_sweep(resolved, run_config, out_dir, jobs=jobs, backend=backend, scheduler=scheduler,
-                       swept_fields=fields, progress="auto")
-        n_stable = int((df["status"] == "stable").sum())
-        typer.echo(f"{len(df)} runs ({n_stable} stable) -> {out_dir / 'runs.csv'}")
+    Exit status 0 when every run finished, 4 when some run ended error, crashed or timeout.
+    """
+    from ballplate_cli.study.commands import sweep_command
 
-    _guard(body)
+    _command(sweep_command, config, periods, grid, set_, jobs, backend, scheduler, out,
+             run_timeout=run_timeout, append=append, dry_run=dry_run)
 
 
 @app.command()
@@ -249,41 +247,51 @@ def study(
     backend: str = typer.Option("loky", "--backend", help="serial | loky | dask."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<study name>)."),
+    run_timeout: Optional[float] = typer.Option(None, "--run-timeout", help="Stop a run after SECONDS (overrides the study file's run_timeout)."),
+    append: bool = typer.Option(False, "--append", help="Add these runs to a folder that holds a different sweep or study."),
 ):
-    """Run a study (sweep + figures + summary tables + report)."""
-    from ballplate_cli.runner import run_config
-    from ballplate_cli.study import (
-        load_study,
-        refinement_configs,
-        run_sweep,
-        study_configs,
-        write_study_outputs,
-    )
+    """Run a study (sweep + figures + summary tables + report); exit 4 if some run did not finish."""
+    from ballplate_cli.study.commands import study_command
 
-    def body():
-        try:
-            st = load_study(study_file)
-        except ValueError as exc:
-            raise UsageFailure(str(exc)) from None
-        if backend not in ("serial", "loky", "dask"):
-            raise UsageFailure(f"--backend: unknown value {backend!r}; allowed: serial, loky, dask")
-        configs, fields = study_configs(st)
-        resolved = _resolve_all(configs, str(study_file))
-        out_dir = Path(out) if out else Path(f"results/{st.name}")
-        warm_up()
-        df = run_sweep(resolved, run_config, out_dir, jobs=jobs, backend=backend, scheduler=scheduler,
-                       swept_fields=fields, progress="auto")
-        extra = refinement_configs(st, df)
-        if extra:
-            typer.echo(f"refining stability edges: {len(extra)} more runs at {st.refine_edges:g} s steps",
-                       err=True)
-            resolved += _resolve_all(extra, str(study_file))
-            df = run_sweep(resolved, run_config, out_dir, jobs=jobs, backend=backend, scheduler=scheduler,
-                           swept_fields=fields, progress="auto")
-        report = write_study_outputs(st, df, out_dir)
-        typer.echo(f"{len(df)} runs -> {out_dir / 'runs.csv'}; report: {report}")
+    _command(study_command, study_file, jobs, backend, scheduler, out, run_timeout=run_timeout,
+             append=append)
 
-    _guard(body)
+
+@app.command()
+def show(
+    run_dir: Path = typer.Argument(..., help="A sweep or study output folder."),
+    run_id: str = typer.Argument(..., help="A run id from its runs.csv (a unique prefix is enough)."),
+    as_json: bool = typer.Option(False, "--json", help="One JSON object: run_id, config, result."),
+):
+    """Print one sweep run's resolved config (valid YAML for simulate) and its recorded result."""
+    from ballplate_cli.study.commands import show_command
+
+    _command(show_command, run_dir, run_id, as_json=as_json)
+
+
+@app.command()
+def rerun(
+    run_dir: Path = typer.Argument(..., help="A sweep or study output folder."),
+    run_id: str = typer.Argument(..., help="A run id from its runs.csv (a unique prefix is enough)."),
+    out: Path = typer.Option(..., "--out", help="Output directory for the re-simulated run."),
+    figures: bool = typer.Option(True, "--figures/--no-figures", help="Write the figures."),
+):
+    """Re-simulate one run of a sweep folder from its recorded config, with figures."""
+    from ballplate_cli.study.commands import write_rerun_config
+
+    holder = {}
+
+    def prepare() -> int:
+        holder["path"] = write_rerun_config(run_dir, run_id, out)
+        return 0
+
+    _command(prepare)
+    args = ["simulate", str(holder["path"]), "--out", str(out)]
+    if not figures:
+        args.append("--no-figures")
+    code = app(args, standalone_mode=False)
+    if code:
+        raise typer.Exit(code)
 
 
 def main() -> None:  # pragma: no cover

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import time
 
 from ballplate_cli.study.grid import run_id
@@ -61,3 +62,42 @@ def fake_run(cfg: dict) -> dict:
 def not_a_dict(cfg: dict):
     """A broken ``run_fn`` that returns a list instead of a dict."""
     return [cfg["setpoint"]["period"]]
+
+
+def _kill_self_if_asked(cfg: dict) -> None:
+    """Fault injection, driven by environment variables (they do not change the run id).
+
+    ``SWEEP_FAKE_KILL_ON``: a period whose run SIGKILLs its own worker process, every time.
+    ``SWEEP_FAKE_HANG_ON``: a period whose run sleeps for an hour (for time limits).
+    ``SWEEP_FAKE_KILL_EVERY`` with ``SWEEP_FAKE_KILL_DIR``: runs whose id hashes to 0 modulo
+    the given number SIGKILL their worker the first time only (a marker file in the folder
+    records that it happened), so the retry succeeds.
+    """
+    period = float(cfg["setpoint"]["period"])
+    kill_on = os.environ.get("SWEEP_FAKE_KILL_ON")
+    if kill_on and period == float(kill_on):
+        calls = os.environ.get("SWEEP_FAKE_CALLS")
+        if calls:  # count the attempt before dying
+            with open(calls, "a", encoding="utf-8") as fh:
+                fh.write(run_id(cfg) + "\n")
+        os.kill(os.getpid(), signal.SIGKILL)
+    hang_on = os.environ.get("SWEEP_FAKE_HANG_ON")
+    if hang_on and period == float(hang_on):
+        time.sleep(3600)
+    every = os.environ.get("SWEEP_FAKE_KILL_EVERY")
+    folder = os.environ.get("SWEEP_FAKE_KILL_DIR")
+    if every and folder:
+        rid = run_id(cfg)
+        if int(rid, 16) % int(every) == 0:
+            try:
+                fd = os.open(os.path.join(folder, rid), os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                return
+            os.close(fd)
+            os.kill(os.getpid(), signal.SIGKILL)
+
+
+def faulty_run(cfg: dict) -> dict:
+    """``fake_run`` with the fault injection of :func:`_kill_self_if_asked`."""
+    _kill_self_if_asked(cfg)
+    return fake_run(cfg)

@@ -24,7 +24,7 @@ import yaml
 
 from ballplate_cli.study.dotted import set_dotted, split_path
 
-__all__ = ["canonical_json", "expand", "parse_grid", "run_id", "varying_fields"]
+__all__ = ["canonical_json", "expand", "flatten", "parse_grid", "run_id", "varying_fields"]
 
 _INT_RE = re.compile(r"[-+]?[0-9]+")
 _FLOAT_RE = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?")
@@ -256,12 +256,13 @@ def run_id(resolved_cfg: Mapping) -> str:
     return hashlib.sha256(canonical_json(resolved_cfg).encode("ascii")).hexdigest()[:16]
 
 
-def _flatten(cfg: Mapping, prefix: str = "") -> dict[str, Any]:
+def flatten(cfg: Mapping, prefix: str = "") -> dict[str, Any]:
+    """Leaves of a nested config by dotted name (empty mappings and lists are leaves)."""
     out: dict[str, Any] = {}
     for key, value in cfg.items():
         name = f"{prefix}{key}"
         if isinstance(value, Mapping) and value:
-            out.update(_flatten(value, name + "."))
+            out.update(flatten(value, name + "."))
         else:
             out[name] = value
     return out
@@ -284,7 +285,7 @@ def varying_fields(configs: Sequence[Mapping]) -> list[str]:
     list of str
         The varying fields.
     """
-    flats = [_flatten(c) for c in configs]
+    flats = [flatten(c) for c in configs]
     names: dict[str, None] = {}
     for flat in flats:
         names.update(dict.fromkeys(flat))

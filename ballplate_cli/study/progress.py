@@ -51,6 +51,10 @@ class Progress:
         self.done = done
         self.initial = done
         self.errors = 0
+        self.unfinished: dict[str, int] = {}
+        self.workers = 1
+        self._wall_sum = 0.0
+        self._wall_n = 0
         self.t0 = time.monotonic()
         self._last_log = self.t0
         self._last_decile = self._decile(done)
@@ -65,7 +69,13 @@ class Progress:
         elif self.mode != "off":
             print(text, file=sys.stderr, flush=True)
 
-    def start(self, n_todo: int, backend: str, jobs: str) -> None:
+    def note(self, text: str) -> None:
+        """Print one line (a lost worker, a stopped run) without breaking the bar."""
+        self._line(text)
+
+    def start(self, n_todo: int, backend: str, jobs: str, workers: int = 1) -> None:
+        """Print the first line; ``workers`` runs proceed at once (for the remaining time)."""
+        self.workers = max(1, workers)
         skipped = self.done
         msg = f"sweep: {self.total} runs"
         if skipped:
@@ -97,22 +107,43 @@ class Progress:
             self._bar.start()
             self._task = self._bar.add_task("sweep", total=self.total, completed=self.done)
 
+    def remaining_s(self) -> float:
+        """Estimated time left [s], from the wall times of the runs finished so far.
+
+        ``mean wall time x runs left / runs in parallel``: worker start-up and the first
+        compilation, which the elapsed time contains, do not inflate it. Infinite before the
+        first run finishes.
+        """
+        left = self.total - self.done
+        if not self._wall_n:
+            ran = self.done - self.initial
+            return (time.monotonic() - self.t0) / ran * left if ran else math.inf
+        return self._wall_sum / self._wall_n * left / max(1, min(self.workers, left))
+
     def _status(self) -> str:
         elapsed = time.monotonic() - self.t0
-        ran = self.done - self.initial
         left = self.total - self.done
-        remaining = elapsed / ran * left if ran else math.inf
         text = f"sweep: {self.done}/{self.total} runs done, {format_duration(elapsed)} elapsed"
         if left:
-            text += f", ~{format_duration(remaining)} remaining"
+            text += f", ~{format_duration(self.remaining_s())} remaining"
+        bad = []
         if self.errors:
-            text += f" ({self.errors} error{'s' if self.errors != 1 else ''})"
+            bad.append(f"{self.errors} error{'s' if self.errors != 1 else ''}")
+        bad += [f"{n} {status}" for status, n in self.unfinished.items()]
+        if bad:
+            text += f" ({', '.join(bad)})"
         return text
 
-    def advance(self, status: Any) -> None:
+    def advance(self, status: Any, wall_time: Any = None) -> None:
+        """Count one finished run (its status, and its wall time [s] for the estimate)."""
         self.done += 1
         if status == "error":
             self.errors += 1
+        elif status in ("crashed", "timeout"):
+            self.unfinished[status] = self.unfinished.get(status, 0) + 1
+        elif isinstance(wall_time, (int, float)) and math.isfinite(wall_time) and wall_time >= 0:
+            self._wall_sum += float(wall_time)
+            self._wall_n += 1
         if self._bar is not None:
             self._bar.advance(self._task)
             return

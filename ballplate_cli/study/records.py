@@ -66,6 +66,7 @@ def json_value(value: Any) -> Any:
 
 
 def fsync_dir(path: Path) -> None:
+    """fsync a directory so a new entry in it survives a crash (no-op where unsupported)."""
     try:
         fd = os.open(path, os.O_RDONLY)
     except OSError:  # pragma: no cover - e.g. Windows
@@ -169,6 +170,12 @@ class RecordLog:
 def build_table(
     runs: Sequence[tuple[int, str, dict]], records: Mapping[str, dict], swept_fields: Sequence[str]
 ) -> pd.DataFrame:
+    """The ``runs.csv`` table: one row per recorded run of ``runs``, in their order.
+
+    Columns: ``run_id``, ``swept_fields`` (read from each run's config), ``status``,
+    ``failure_time``, ``lsed_normalized``, other result keys, ``wall_time``. Dotted keys of a
+    record (fields recorded by another sweep that ran the same config) are not copied.
+    """
     rows = []
     extra: dict[str, None] = {}
     fixed = {"run_id", *swept_fields, *_LEADING_RESULT_COLUMNS, *_TRAILING_RESULT_COLUMNS}
@@ -180,7 +187,7 @@ def build_table(
         for field in swept_fields:
             row[field] = get_dotted(cfg, field, None)
         for key, value in rec.items():
-            if key not in row:
+            if key not in row and "." not in key:  # dotted keys: fields of another sweep
                 row[key] = value
                 if key not in fixed:
                     extra[key] = None
@@ -196,6 +203,7 @@ def build_table(
 
 
 def write_csv_atomic(df: pd.DataFrame, path: Path) -> None:
+    """Write ``df`` as CSV to ``path`` via a temporary file, fsync and ``os.replace``."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         with open(tmp, "w", newline="", encoding="utf-8") as fh:

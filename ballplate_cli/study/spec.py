@@ -25,6 +25,8 @@ Study YAML format
     claims: true                        # optional (default true); evaluate Chapter 4 claims
     refine_edges: 0.02                  # optional [s]; resample between a curve/controller's
                                         # last unstable period and its stability edge
+    run_timeout: 120                    # optional [s]; a run still running after this is
+                                        # stopped and recorded as ``timeout``
 
 ``periods`` takes every form of :func:`ballplate_cli.study.periods.parse_periods`:
 ``"start:stop"`` (step 0.25 s), ``"start:stop:step"`` (stop inclusive), a comma list ``"5,6"``,
@@ -53,7 +55,7 @@ from ballplate_cli.study.periods import parse_periods
 __all__ = ["Curve", "Study", "load_study", "study_from_dict"]
 
 _TOP_KEYS = {"name", "title", "description", "base", "periods", "controllers", "curves",
-             "setpoint_panels", "claims", "refine_edges"}
+             "setpoint_panels", "claims", "refine_edges", "run_timeout"}
 _CURVE_KEYS = {"label", "n", "d", "figure", "setpoint_panel"}
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")
 _KIND_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
@@ -88,6 +90,7 @@ class Study:
     description: str = ""
     path: Path | None = None
     refine_edges: float | None = None
+    run_timeout: float | None = None
     periods_spec: Any = None
     extra: dict = field(default_factory=dict)
 
@@ -187,6 +190,11 @@ def study_from_dict(raw: Any, *, source: str = "<study>") -> Study:
                                or not 0 < refine < 1):
         raise _err(src, "refine_edges", f"must be a step in seconds, 0 < step < 1, or null; got {refine!r}")
 
+    timeout = raw.get("run_timeout")
+    if timeout is not None and (isinstance(timeout, bool) or not isinstance(timeout, (int, float))
+                                or not 0 < timeout < float("inf")):
+        raise _err(src, "run_timeout", f"must be a positive number of seconds or null; got {timeout!r}")
+
     rc = raw.get("curves")
     if not isinstance(rc, list) or not rc:
         raise _err(src, "curves", "required non-empty list of {label, n, d[, figure]}")
@@ -226,5 +234,6 @@ def study_from_dict(raw: Any, *, source: str = "<study>") -> Study:
     return Study(name=name, title=title, base=copy.deepcopy(base), periods=periods,
                  controllers=list(ctrls), curves=curves, claims=claims, description=description,
                  periods_spec=raw.get("periods"),
-                 refine_edges=None if refine is None else float(refine))
+                 refine_edges=None if refine is None else float(refine),
+                 run_timeout=None if timeout is None else float(timeout))
 

@@ -74,9 +74,18 @@ def _lsed_at(sub: pd.DataFrame, period: float) -> float:
 
 
 def _extra_group_cols(df: pd.DataFrame) -> list[str]:
-    """Other dotted (swept) columns that vary; the summary keeps their values apart."""
-    base = {"controller.kind", "setpoint.n", "setpoint.d", "setpoint.period"}
-    return [c for c in df.columns if "." in c and c not in base and df[c].nunique(dropna=False) > 1]
+    """Other dotted (swept) columns that split a curve x controller's runs; the summary keeps
+    their values apart. Columns that follow from curve and controller (the per-kind default
+    ``controller.tau``) do not split anything and are left out."""
+    base = ["controller.kind", "setpoint.n", "setpoint.d", "setpoint.period"]
+    out = []
+    for c in df.columns:
+        if "." not in c or c in base or df[c].nunique(dropna=False) <= 1:
+            continue
+        per_group = df.groupby(base[:3], dropna=False)[c].nunique(dropna=False)
+        if (per_group > 1).any():
+            out.append(c)
+    return out
 
 
 def summarize(df: pd.DataFrame, *, ref_period: float = REFERENCE_PERIOD,

@@ -7,8 +7,14 @@ A sweep is a list of fully resolved configs (usually from
 recorded in ``out_dir/records.jsonl`` are skipped.
 
 Output files in ``out_dir``: ``records.jsonl`` and ``runs.csv``
-(:mod:`ballplate_cli.study.records`), and ``.sweep.lock`` (:mod:`ballplate_cli.study.lock`),
-which stops two sweeps writing into the same directory at the same time.
+(:mod:`ballplate_cli.study.records`); ``sweep.json`` and ``configs.jsonl``
+(:mod:`ballplate_cli.study.folder`); ``provenance.json`` (:mod:`ballplate_cli.provenance`);
+``.sweep.lock`` (:mod:`ballplate_cli.study.lock`), which stops two sweeps writing into the same
+directory at the same time.
+
+Run statuses: the simulator's ``stable``, ``diverged``, ``off_plate``, ``solver_failed``;
+``error`` (``run_fn`` raised), ``crashed`` (the run killed its worker process twice) and
+``timeout`` (stopped at ``run_timeout``). :data:`UNFINISHED` lists the last three.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +31,7 @@ import pandas as pd
 
 from ballplate_cli.study.backends import BACKENDS, iter_results
 from ballplate_cli.study.dotted import get_dotted
+from ballplate_cli.study.folder import check_identity, record_identity, write_configs
 from ballplate_cli.study.grid import run_id, varying_fields
 from ballplate_cli.study.lock import SweepLock
 from ballplate_cli.study.progress import Progress
@@ -37,7 +45,47 @@ from ballplate_cli.study.records import (
     write_csv_atomic,
 )
 
-__all__ = ["run_sweep"]
+__all__ = ["UNFINISHED", "SweepPlan", "plan_sweep", "run_sweep"]
+
+#: Statuses of runs that did not produce a simulation result.
+UNFINISHED = ("error", "crashed", "timeout")
+
+
+def _unique_runs(configs: Sequence[dict]) -> list[tuple[int, str, dict]]:
+    runs: list[tuple[int, str, dict]] = []
+    seen: set[str] = set()
+    for index, cfg in enumerate(configs):
+        rid = run_id(cfg)
+        if rid not in seen:
+            seen.add(rid)
+            runs.append((index, rid, cfg))
+    return runs
+
+
+def _table_fields(configs: Sequence[dict], swept_fields: Sequence[str] | None) -> list[str]:
+    """The swept fields, then every other field that varies among the runs."""
+    given = list(swept_fields) if swept_fields is not None else []
+    return list(dict.fromkeys([*given, *varying_fields(configs)]))
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """What a sweep would do: ``total`` unique runs, ``done`` already recorded, ``fields``
+    (the ``runs.csv`` columns that identify a run)."""
+
+    total: int
+    done: int
+    fields: list[str]
+
+
+def plan_sweep(configs: Iterable[Mapping], out_dir: str | os.PathLike,
+               swept_fields: Sequence[str] | None = None) -> SweepPlan:
+    """Count the runs of a sweep and those already recorded in ``out_dir``; write nothing."""
+    configs = [dict(c) for c in configs]
+    runs = _unique_runs(configs)
+    recorded = {rec["run_id"] for rec in read_records(Path(out_dir) / RECORDS_FILE)}
+    done = sum(1 for _, rid, _ in runs if rid in recorded)
+    return SweepPlan(total=len(runs), done=done, fields=_table_fields(configs, swept_fields))
 
 
 def run_sweep(
@@ -51,6 +99,10 @@ def run_sweep(
     progress: bool | str = "auto",
     csv_interval: float = 10.0,
     retry_errors: bool = False,
+    run_timeout: float | None = None,
+    identity: Mapping | None = None,
+    append: bool = False,
+    provenance_config: dict | None = None,
 ) -> pd.DataFrame:
     """Run one simulation per config, in parallel, recording results incrementally.
 
@@ -74,14 +126,17 @@ def run_sweep(
         cluster for ``dask`` (and as many single-threaded local workers when no ``scheduler``
         is given). Ignored by ``serial``.
     backend : {"loky", "serial", "dask"}
-        ``serial`` runs in this process; ``loky`` uses joblib worker processes; ``dask`` runs
-        joblib on a ``dask.distributed`` cluster.
+        ``serial`` runs in this process; ``loky`` uses our own pool of worker processes
+        (started with loky's process context); ``dask`` submits one future per run to a
+        ``dask.distributed`` cluster. See :mod:`ballplate_cli.study.backends` for what each
+        does when a worker dies.
     scheduler : str or dask.distributed.Client, optional
         For ``dask``: scheduler address such as ``"tcp://127.0.0.1:8786"``, or an existing
         client (left open). ``None`` starts a temporary local cluster.
     swept_fields : sequence of str, optional
-        Dotted fields copied into every record and table row after ``run_id``. Default:
-        :func:`varying_fields` of ``configs``.
+        Dotted fields copied into every record and table row after ``run_id``, followed by
+        every other field that varies among the runs (:func:`varying_fields`), so the table
+        always tells its runs apart.
     progress : bool or {"auto", "rich", "log", "off"}
         ``True``/``"auto"``: a rich progress bar when stderr is a terminal, else plain
         ``sweep: 12/40 runs done, 3.2 s elapsed, ~7.4 s remaining`` lines on stderr (every 10 %
@@ -90,7 +145,18 @@ def run_sweep(
         Minimum time between intermediate rewrites of ``runs.csv`` [s]; it is always written at
         the end and on interruption.
     retry_errors : bool, optional
-        If true, runs recorded with ``status="error"`` are run again instead of skipped.
+        If true, runs recorded with a status in :data:`UNFINISHED` (``error``, ``crashed``,
+        ``timeout``) are run again instead of skipped.
+    run_timeout : float, optional
+        Time limit of one run [s]; a run past it is stopped and recorded ``timeout``.
+    identity : Mapping, optional
+        What this sweep is (e.g. base config and axes). When given, a folder holding a
+        different sweep is refused (:class:`~ballplate_cli.study.folder.SweepMismatchError`)
+        unless ``append``; the identity is recorded in ``sweep.json``.
+    append : bool, optional
+        Allow adding this sweep's runs to a folder that holds another sweep.
+    provenance_config : dict, optional
+        When given, ``provenance.json`` is written with this (base) config.
 
     Returns
     -------
@@ -108,32 +174,30 @@ def run_sweep(
         with the same arguments resumes.
     SweepLockedError
         If another process is running a sweep into ``out_dir``.
+    SweepMismatchError
+        If ``out_dir`` holds a different sweep and ``append`` is false.
     ValueError
-        On an unknown backend or progress mode.
+        On an unknown backend or progress mode, or a non-positive ``run_timeout``.
 
     Notes
     -----
     Resume: records already in ``records.jsonl`` whose ``run_id`` belongs to ``configs`` are
     not run again; for duplicated ids the last record wins. Records of other configs are kept
-    in the log but not shown in the table. A crash of the infrastructure itself (a killed loky
-    worker, a lost dask scheduler) stops the sweep like an interruption; rerun to resume.
+    in the log but not shown in the table. A lost worker costs only its run (retried once, then
+    ``crashed``); a lost Dask scheduler stops the sweep like an interruption; rerun to resume.
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
     if jobs is not None and (not isinstance(jobs, int) or jobs == 0 or jobs < -1):
         raise ValueError(f"jobs must be a positive integer or -1, got {jobs!r}")
+    if run_timeout is not None and not (isinstance(run_timeout, (int, float))
+                                        and 0 < run_timeout < float("inf")):
+        raise ValueError(f"run_timeout must be a positive number of seconds, got {run_timeout!r}")
     configs = [dict(c) for c in configs]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fields = list(swept_fields) if swept_fields is not None else varying_fields(configs)
-
-    runs: list[tuple[int, str, dict]] = []
-    seen: set[str] = set()
-    for index, cfg in enumerate(configs):
-        rid = run_id(cfg)
-        if rid not in seen:
-            seen.add(rid)
-            runs.append((index, rid, cfg))
+    fields = _table_fields(configs, swept_fields)
+    runs = _unique_runs(configs)
 
     if backend == "serial":
         n_jobs, jobs_label = 1, "1"
@@ -147,17 +211,26 @@ def run_sweep(
     records_path = out_dir / RECORDS_FILE
     runs_path = out_dir / RUNS_FILE
     with SweepLock(out_dir):
+        if identity is not None:
+            check_identity(out_dir, identity, append)
+            record_identity(out_dir, identity)
+        if provenance_config is not None:
+            from ballplate_cli.provenance import write_provenance
+
+            write_provenance(out_dir, provenance_config)
+        write_configs(out_dir, runs)
         records: dict[str, dict] = {}
         for rec in read_records(records_path, repair=True):
             records[rec["run_id"]] = rec
         if retry_errors:
-            records = {k: v for k, v in records.items() if v.get("status") != "error"}
+            records = {k: v for k, v in records.items() if v.get("status") not in UNFINISHED}
         todo = [run for run in runs if run[1] not in records]
         reporter = Progress(progress, total=len(runs), done=len(runs) - len(todo))
-        reporter.start(len(todo), backend, jobs_label)
+        reporter.start(len(todo), backend, jobs_label, workers=n_jobs if n_jobs > 0 else 1)
         log = RecordLog(records_path)
         last_csv = time.monotonic()
-        results = iter_results(todo, run_fn, backend, n_jobs, scheduler)
+        results = iter_results(todo, run_fn, backend, n_jobs, scheduler, run_timeout,
+                               notify=reporter.note)
         try:
             for _index, rid, result in results:
                 cfg = configs[_index]
@@ -169,7 +242,7 @@ def run_sweep(
                         record[key] = value
                 log.append(record)
                 records[rid] = record
-                reporter.advance(record.get("status"))
+                reporter.advance(record.get("status"), record.get("wall_time"))
                 if time.monotonic() - last_csv >= csv_interval:
                     write_csv_atomic(build_table(runs, records, fields), runs_path)
                     last_csv = time.monotonic()

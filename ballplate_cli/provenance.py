@@ -1,0 +1,133 @@
+"""Provenance of an output folder: what produced it, when, with which code and environment.
+
+:func:`build_provenance` returns a plain JSON-serialisable dict; :func:`write_provenance` writes
+it as ``provenance.json`` into an output folder (atomically). ``simulate`` writes one per run
+folder and sweeps/studies one per sweep folder, so a folder can be traced back (and re-created)
+months later: the command line, the package version, the git commit of the checkout the code
+was run from, the UTC creation time, the Python and package versions, the machine, and the
+resolved configuration.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+#: Distributions whose versions are recorded (those installed; missing ones are omitted).
+PACKAGES = ("numpy", "scipy", "numba", "pandas", "sympy", "pydantic", "pyyaml", "typer",
+            "matplotlib", "joblib", "dask", "distributed", "control", "pyarrow")
+
+#: File name written by :func:`write_provenance`.
+PROVENANCE_FILE = "provenance.json"
+
+_PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+
+
+def package_versions(names: tuple[str, ...] = PACKAGES) -> dict[str, str]:
+    """Installed versions of ``names`` (distribution names), skipping missing ones."""
+    out = {}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
+
+
+def git_commit(root: str | os.PathLike = _PACKAGE_ROOT) -> dict[str, Any] | None:
+    """The git commit of the checkout holding the code, or ``None`` outside a checkout.
+
+    Returns
+    -------
+    dict or None
+        ``{"commit": <40 hex digits>, "dirty": bool}``; ``dirty`` is true when tracked files
+        differ from the commit (the results may then not be reproducible from the commit alone).
+    """
+    root = Path(root)
+    if not (root / ".git").exists():
+        return None
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=10)
+        if head.returncode != 0:
+            return None
+        status = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                                 "--untracked-files=no"], capture_output=True, text=True,
+                                timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"commit": head.stdout.strip(),
+            "dirty": bool(status.stdout.strip()) if status.returncode == 0 else None}
+
+
+def machine_info() -> dict[str, Any]:
+    """Operating system, architecture, processor, logical CPU count and host name."""
+    return {"system": platform.system(), "release": platform.release(),
+            "platform": platform.platform(), "machine": platform.machine(),
+            "processor": platform.processor() or None, "cpu_count": os.cpu_count(),
+            "hostname": platform.node() or None}
+
+
+def build_provenance(config: dict, command: list[str] | None = None) -> dict:
+    """Provenance record of an output folder.
+
+    Parameters
+    ----------
+    config : dict
+        The resolved configuration (for a sweep: the resolved base config), stored as is.
+    command : list of str or None
+        The command line; ``None`` = ``sys.argv`` with the program name reduced to
+        ``ballplate`` when it is the installed script or ``python -m ballplate_cli.cli``.
+
+    Returns
+    -------
+    dict
+        ``command`` (list of str), ``version`` (of ballplate), ``git_commit`` (40 hex digits or
+        ``None`` when not run from a git checkout), ``git_dirty`` (bool or None), ``created``
+        (UTC, ISO 8601 with ``Z``), ``python`` (version), ``python_executable``, ``packages``
+        (name -> version), ``machine`` (dict) and ``config``.
+    """
+    from ballplate_cli import __version__
+
+    if command is None:
+        command = _argv()
+    git = git_commit()
+    return {
+        "command": [str(c) for c in command],
+        "version": __version__,
+        "git_commit": None if git is None else git["commit"],
+        "git_dirty": None if git is None else git["dirty"],
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds").replace("+00:00", "Z"),
+        "python": platform.python_version(),
+        "python_executable": sys.executable,
+        "packages": package_versions(),
+        "machine": machine_info(),
+        "config": config,
+    }
+
+
+def write_provenance(out_dir: str | os.PathLike, config: dict,
+                     command: list[str] | None = None) -> Path:
+    """Write :func:`build_provenance` as ``out_dir/provenance.json`` atomically; return its path."""
+    from ballplate_cli.atomic import atomic_write_text
+
+    path = Path(out_dir) / PROVENANCE_FILE
+    atomic_write_text(path, json.dumps(build_provenance(config, command), indent=2) + "\n")
+    return path
+
+
+def _argv() -> list[str]:
+    argv = list(sys.argv)
+    if not argv:
+        return []
+    prog = Path(argv[0]).name
+    if prog in ("ballplate", "cli.py", "__main__.py") or prog.endswith("ballplate_cli/cli.py"):
+        argv[0] = "ballplate"
+    return argv

@@ -1,0 +1,259 @@
+"""The ``sweep``, ``study``, ``show`` and ``rerun`` commands, without the Typer layer.
+
+``ballplate_cli.cli`` declares the options and calls these functions. A usage error raises
+:class:`CommandError` (the CLI prints it in one line, exit status 2); a bad config raises
+:class:`~ballplate_cli.config.schema.ConfigError` (the same). Each command returns its exit
+status: 0 when every run finished, :data:`EXIT_UNFINISHED` when some run ended ``error``,
+``crashed`` or ``timeout`` (the table and report are still written), 130 on Ctrl-C (after one
+line saying what was kept).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import click
+
+__all__ = ["EXIT_UNFINISHED", "CommandError", "show_command", "study_command", "sweep_command"]
+
+#: Exit status of a sweep or study in which some run did not finish.
+EXIT_UNFINISHED = 4
+#: Exit status after Ctrl-C.
+EXIT_INTERRUPTED = 130
+
+
+class CommandError(Exception):
+    """A usage error: one line, exit status 2."""
+
+
+def _echo(text: str, err: bool = False) -> None:
+    click.echo(text, err=err)
+
+
+def _runs(n: int) -> str:
+    return f"{n} run" if n == 1 else f"{n} runs"
+
+
+def _check_common(backend: str, scheduler: str | None, jobs: int | None,
+                  run_timeout: float | None) -> None:
+    if backend not in ("serial", "loky", "dask"):
+        raise CommandError(f"--backend: unknown value {backend!r}; allowed: serial, loky, dask")
+    if backend == "dask" and not scheduler:
+        raise CommandError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
+    if jobs is not None and jobs < 1:
+        raise CommandError(f"--jobs: must be >= 1, got {jobs}")
+    if run_timeout is not None and not 0 < run_timeout < float("inf"):
+        raise CommandError(f"--run-timeout: must be a positive number of seconds, got {run_timeout}")
+
+
+def resolve_all(configs: Sequence[dict], source: str) -> list[dict]:
+    """Validate and resolve every run's config, then check its resources; one line on error."""
+    from ballplate_cli.config.schema import config_from_dict
+    from ballplate_cli.study.guard import ResourceLimits, check_resources
+
+    limits = ResourceLimits.from_env()
+    resolved = []
+    for c in configs:
+        r = config_from_dict(c, source=source).resolved()
+        check_resources(r, source=source, limits=limits)
+        resolved.append(r)
+    return resolved
+
+
+def _axes(periods: str | None, grid: Sequence[str]) -> list[tuple[str, list]]:
+    from ballplate_cli.study.grid import parse_grid
+    from ballplate_cli.study.periods import parse_periods
+
+    axes: list[tuple[str, list]] = []
+    for g in grid:
+        try:
+            axes.append(parse_grid(g))
+        except ValueError as exc:
+            raise CommandError(f"--grid: {exc}") from None
+    if periods is not None:
+        try:
+            axes.append(("setpoint.period", parse_periods(periods)))
+        except ValueError as exc:
+            raise CommandError(f"--periods: {exc}") from None
+    names = [name for name, _ in axes]
+    for name in dict.fromkeys(names):
+        if names.count(name) > 1:
+            also = " (--periods sweeps it too)" if name == "setpoint.period" and periods else ""
+            raise CommandError(f"--grid {name}: this field is swept more than once{also}; "
+                               "give each field one axis")
+    return axes
+
+
+def _finish(df: Any, out_dir: Path, what: str) -> int:
+    from ballplate_cli.study.sweep import UNFINISHED
+
+    bad = df[df["status"].isin(UNFINISHED)] if len(df) else df
+    if not len(bad):
+        return 0
+    counts = ", ".join(f"{n} {s}" for s, n in bad["status"].value_counts().items())
+    _echo(f"{what}: {_runs(len(bad))} of {len(df)} did not finish ({counts}); see the status "
+          f"and error columns of {out_dir / 'runs.csv'}", err=True)
+    return EXIT_UNFINISHED
+
+
+def _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity, append,
+         provenance_config):
+    from ballplate_cli.runner import run_config
+    from ballplate_cli.study.folder import SweepMismatchError
+    from ballplate_cli.study.lock import SweepLockedError
+    from ballplate_cli.study.sweep import run_sweep
+
+    try:
+        return run_sweep(resolved, run_config, out_dir, jobs=jobs, backend=backend,
+                         scheduler=scheduler, swept_fields=fields, progress="auto",
+                         run_timeout=run_timeout, identity=identity, append=append,
+                         provenance_config=provenance_config)
+    except (SweepLockedError, SweepMismatchError) as exc:
+        raise CommandError(str(exc)) from None
+
+
+def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: Sequence[str],
+                  jobs: int | None, backend: str, scheduler: str | None, out: Path | None,
+                  run_timeout: float | None = None, append: bool = False,
+                  dry_run: bool = False) -> int:
+    """``ballplate sweep``: validate, check resources, run (or with ``dry_run`` only count)."""
+    from ballplate_cli.config.schema import load_config, load_raw_config
+    from ballplate_cli.study.grid import expand
+    from ballplate_cli.study.paths import safe_name
+    from ballplate_cli.warmup import warm_up
+
+    base = load_config(config, set_)  # validates the base config (clear errors first)
+    raw = load_raw_config(config, set_)
+    raw.setdefault("name", base.name)
+    axes = _axes(periods, grid)
+    _check_common(backend, scheduler, jobs, run_timeout)
+    try:
+        configs = expand(raw, axes)
+    except (ValueError, TypeError) as exc:
+        raise CommandError(f"--grid: {exc}") from None
+    resolved = resolve_all(configs, str(config))
+    fields = [name for name, _ in axes]
+    out_dir = Path(out) if out else Path("results") / f"{safe_name(base.name_value)}_sweep"
+    base_resolved = base.resolved()
+    identity = {"kind": "sweep", "base": base_resolved,
+                "axes": [[name, list(values)] for name, values in axes]}
+    if dry_run:
+        return _dry_run(resolved, out_dir, fields, identity, append)
+    warm_up()
+    try:
+        df = _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity,
+                  append, base_resolved)
+    except KeyboardInterrupt:  # run_sweep printed what was kept
+        return EXIT_INTERRUPTED
+    n_stable = int((df["status"] == "stable").sum())
+    _echo(f"{_runs(len(df))} ({n_stable} stable) -> {out_dir / 'runs.csv'}")
+    return _finish(df, out_dir, "sweep")
+
+
+def _dry_run(resolved, out_dir: Path, fields, identity, append) -> int:
+    from ballplate_cli.study.folder import SweepMismatchError, check_identity
+    from ballplate_cli.study.sweep import plan_sweep
+
+    plan = plan_sweep(resolved, out_dir, fields)
+    line = (f"dry run: {_runs(plan.total)}; varying fields: {', '.join(plan.fields) or 'none'}; "
+            f"{plan.done} already done in {out_dir}, {plan.total - plan.done} to run")
+    try:
+        check_identity(out_dir, identity, append)
+    except SweepMismatchError as exc:
+        line += f"; would stop: {exc}"
+    _echo(line)
+    return 0
+
+
+def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: str | None,
+                  out: Path | None, run_timeout: float | None = None,
+                  append: bool = False) -> int:
+    """``ballplate study``: sweep (+ edge refinement), figures, tables and ``report.md``."""
+    from ballplate_cli.study.expansion import refinement_configs, study_configs
+    from ballplate_cli.study.paths import safe_name
+    from ballplate_cli.study.report import write_study_outputs
+    from ballplate_cli.study.spec import load_study
+    from ballplate_cli.warmup import warm_up
+
+    try:
+        st = load_study(study_file)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+    timeout = run_timeout if run_timeout is not None else st.run_timeout
+    _check_common(backend, None if backend != "dask" else (scheduler or "?"), jobs, timeout)
+    configs, fields = study_configs(st)
+    resolved = resolve_all(configs, str(study_file))
+    out_dir = Path(out) if out else Path("results") / safe_name(st.name)
+    identity = {"kind": "study", "base": st.base, "periods": st.periods,
+                "controllers": st.controllers, "curves": [[c.n, c.d] for c in st.curves],
+                "refine_edges": st.refine_edges}
+    prov = {"study_file": str(study_file), "base": st.base}
+    warm_up()
+    try:
+        df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity, append,
+                  prov)
+        extra = refinement_configs(st, df)
+        if extra:
+            _echo(f"refining stability edges: {len(extra)} more runs at {st.refine_edges:g} s "
+                  "steps", err=True)
+            resolved += resolve_all(extra, str(study_file))
+            df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity,
+                      append, prov)
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+    report = write_study_outputs(st, df, out_dir)
+    _echo(f"{_runs(len(df))} -> {out_dir / 'runs.csv'}; report: {report}")
+    return _finish(df, out_dir, "study")
+
+
+def show_command(run_dir: Path, run_id: str, as_json: bool = False) -> int:
+    """``ballplate show``: the resolved config of one run (valid YAML) and its recorded result."""
+    import yaml
+
+    from ballplate_cli.study.folder import find_run
+    from ballplate_cli.study.records import RECORDS_FILE, read_records
+
+    try:
+        rid, cfg = find_run(run_dir, run_id)
+    except KeyError as exc:
+        raise CommandError(exc.args[0]) from None
+    result = None
+    for rec in read_records(Path(run_dir) / RECORDS_FILE):
+        if rec["run_id"] == rid:
+            result = {k: v for k, v in rec.items() if k != "run_id" and "." not in k}
+    if as_json:
+        _echo(json.dumps({"run_id": rid, "config": cfg, "result": result}))
+        return 0
+    _echo(f"# run {rid} of {run_dir}: resolved config (use it with ballplate simulate)")
+    _echo(yaml.safe_dump(cfg, sort_keys=False, allow_unicode=True).rstrip())
+    if result is None:
+        _echo("# result: not recorded yet")
+    else:
+        _echo("# result:")
+        for k, v in result.items():
+            _echo(f"#   {k}: {v}")
+    return 0
+
+
+def write_rerun_config(run_dir: Path, run_id: str, out: Path) -> Path:
+    """Write the resolved config of a sweep run as ``out/rerun_config.yaml``; return its path."""
+    import yaml
+
+    from ballplate_cli.atomic import atomic_write_text
+    from ballplate_cli.study.folder import find_run
+
+    try:
+        rid, cfg = find_run(run_dir, run_id)
+    except KeyError as exc:
+        raise CommandError(exc.args[0]) from None
+    cfg = dict(cfg)
+    cfg["output"] = {"dir": str(out)}
+    path = Path(out) / "rerun_config.yaml"
+    text = f"# run {rid} of {run_dir}\n" + yaml.safe_dump(cfg, sort_keys=False, allow_unicode=True)
+    atomic_write_text(path, text)
+    print(f"rerun of {rid}: config in {path}", file=sys.stderr)
+    return path

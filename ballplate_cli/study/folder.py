@@ -1,0 +1,167 @@
+"""What a sweep folder holds besides its results: which sweep it is, and every run's config.
+
+``sweep.json``
+    The identity of the sweep(s) written into the folder: a digest of the base config and the
+    axes (or, for a study, of the study file's content). A sweep into a folder that holds a
+    different sweep is refused (:class:`SweepMismatchError`, exit status 2) unless it is
+    explicitly appended (``--append``); then both identities are listed.
+``configs.jsonl``
+    One line ``{"run_id": ..., "config": {...}}`` per run, the fully resolved config, written
+    before the runs start. ``ballplate show DIR RUN_ID`` prints it and ``ballplate rerun DIR
+    RUN_ID --out D`` re-simulates it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from ballplate_cli.atomic import atomic_write_text
+from ballplate_cli.study.grid import canonical_json, flatten
+from ballplate_cli.study.records import fsync_dir
+
+__all__ = [
+    "CONFIGS_FILE",
+    "SWEEP_FILE",
+    "SweepMismatchError",
+    "check_identity",
+    "find_run",
+    "read_configs",
+    "record_identity",
+    "write_configs",
+]
+
+#: Identity of the sweep(s) in a folder.
+SWEEP_FILE = "sweep.json"
+#: Every run's resolved config, one JSON object a line.
+CONFIGS_FILE = "configs.jsonl"
+
+
+class SweepMismatchError(ValueError):
+    """The output folder holds a different sweep (other base config or axes)."""
+
+
+def _digest(identity: Mapping) -> str:
+    return hashlib.sha256(canonical_json(identity).encode("ascii")).hexdigest()[:16]
+
+
+def _read_sweeps(out_dir: Path) -> list[dict]:
+    try:
+        data = json.loads((out_dir / SWEEP_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    sweeps = data.get("sweeps") if isinstance(data, dict) else None
+    return [s for s in sweeps if isinstance(s, dict)] if isinstance(sweeps, list) else []
+
+
+def _difference(old: Mapping, new: Mapping, limit: int = 3) -> str:
+    a, b = flatten(old), flatten(new)
+    keys = [k for k in dict.fromkeys([*a, *b]) if canonical_json({"v": a.get(k)})
+            != canonical_json({"v": b.get(k)})]
+    if not keys:
+        return "it differs"
+    shown = ", ".join(keys[:limit]) + (", ..." if len(keys) > limit else "")
+    return f"they differ in {shown}"
+
+
+def check_identity(out_dir: str | os.PathLike, identity: Mapping, append: bool = False) -> None:
+    """Refuse to mix sweeps: raise unless ``out_dir`` is new, holds this sweep, or ``append``.
+
+    Raises
+    ------
+    SweepMismatchError
+        One line naming the folder and the first differing fields.
+    """
+    out_dir = Path(out_dir)
+    sweeps = _read_sweeps(out_dir)
+    if not sweeps or append:
+        return
+    digest = _digest(identity)
+    if any(s.get("digest") == digest for s in sweeps):
+        return
+    why = _difference(sweeps[0].get("identity") or {}, identity)
+    raise SweepMismatchError(
+        f"{out_dir} holds a different sweep ({why}); use another --out, or --append to add "
+        "these runs to it")
+
+
+def record_identity(out_dir: str | os.PathLike, identity: Mapping) -> None:
+    """Add ``identity`` to ``out_dir/sweep.json`` (atomically) if it is not there yet."""
+    out_dir = Path(out_dir)
+    sweeps = _read_sweeps(out_dir)
+    digest = _digest(identity)
+    if any(s.get("digest") == digest for s in sweeps):
+        return
+    sweeps.append({"digest": digest, "identity": json.loads(canonical_json(identity))})
+    atomic_write_text(out_dir / SWEEP_FILE, json.dumps({"sweeps": sweeps}, indent=1) + "\n")
+
+
+def read_configs(out_dir: str | os.PathLike) -> dict[str, dict]:
+    """``run_id -> resolved config`` from ``out_dir/configs.jsonl`` (bad lines skipped)."""
+    out: dict[str, dict] = {}
+    try:
+        lines = (Path(out_dir) / CONFIGS_FILE).read_bytes().split(b"\n")
+    except OSError:
+        return out
+    for raw in lines:
+        try:
+            rec = json.loads(raw)
+        except (ValueError, UnicodeDecodeError):
+            continue
+        if isinstance(rec, dict) and isinstance(rec.get("run_id"), str) \
+                and isinstance(rec.get("config"), dict):
+            out[rec["run_id"]] = rec["config"]
+    return out
+
+
+def write_configs(out_dir: str | os.PathLike, runs: Sequence[tuple[int, str, dict]]) -> None:
+    """Append the configs of ``runs`` not yet in ``configs.jsonl``: one write, one fsync."""
+    path = Path(out_dir) / CONFIGS_FILE
+    have = read_configs(out_dir)
+    lines = [json.dumps({"run_id": rid, "config": json.loads(canonical_json(cfg))},
+                        separators=(",", ":"), allow_nan=True)
+             for _, rid, cfg in runs if rid not in have]
+    if not lines:
+        return
+    existed = path.exists()
+    data = ("\n".join(lines) + "\n").encode("utf-8")
+    if existed and path.stat().st_size:
+        with open(path, "rb") as fh:
+            fh.seek(-1, os.SEEK_END)
+            if fh.read(1) != b"\n":
+                data = b"\n" + data
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    if not existed:
+        fsync_dir(path.parent)
+
+
+def find_run(out_dir: str | os.PathLike, run_id: str) -> tuple[str, dict[str, Any]]:
+    """The full run id and config of ``run_id`` (or a unique prefix of it) in ``out_dir``.
+
+    Raises
+    ------
+    KeyError
+        One line: no such folder/file, no such run, or an ambiguous prefix.
+    """
+    out_dir = Path(out_dir)
+    if not (out_dir / CONFIGS_FILE).is_file():
+        raise KeyError(f"{out_dir}: no {CONFIGS_FILE} (not a sweep folder, or written by an "
+                       "older version)")
+    configs = read_configs(out_dir)
+    matches = [rid for rid in configs if rid.startswith(run_id.strip().lower())] if run_id else []
+    if len(matches) != 1:
+        what = "no run" if not matches else f"{len(matches)} runs"
+        raise KeyError(f"{out_dir}: {what} with id {run_id!r} in {CONFIGS_FILE} "
+                       f"({len(configs)} runs; ids are in runs.csv)")
+    return matches[0], configs[matches[0]]

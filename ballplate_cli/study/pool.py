@@ -1,0 +1,320 @@
+"""A pool of worker processes that survives its workers: crashes are retried, hangs are stopped.
+
+Each worker is its own process (started with loky's ``loky`` context: a fresh interpreter, no
+fork of the parent, no re-import of the parent's ``__main__``) connected to the parent by a
+pipe, and runs one run at a time. Because the parent knows which run each worker holds, it can
+tell exactly which run a dead worker was running and stop exactly the run that is too slow:
+
+* **worker loss** -- a worker that dies (``kill -9``, the OOM killer, a segfault in compiled
+  code, ``os._exit``) is replaced by a fresh one and its run is retried once on the fresh
+  worker; a run that kills a worker a second time is given up and reported ``crashed`` with the
+  exit signal (or exit code) in ``error``;
+* **time limit** -- a run still running ``run_timeout`` seconds after it was handed to a worker
+  is stopped by killing that worker (a compiled numba kernel cannot be interrupted any other
+  way) and reported ``timeout``; a fresh worker takes its place.
+
+The other runs never notice. Workers ignore SIGINT, so Ctrl-C in a terminal (which signals the
+whole process group) reaches only the parent, which stops the workers itself.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import signal
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from multiprocessing.connection import wait
+from typing import Any
+
+from ballplate_cli.study.records import json_value
+
+__all__ = ["MAX_ATTEMPTS", "IsolatedRunner", "execute", "run_pool", "signal_text"]
+
+#: Worker deaths a run may cause before it is recorded ``crashed`` (1 = retried once).
+MAX_ATTEMPTS = 2
+
+
+def execute(run_fn: Callable[[dict], Mapping], cfg: dict) -> dict:
+    """Call ``run_fn`` and turn its outcome into a JSON-safe result dict. Never raises Exception.
+
+    An exception of ``run_fn`` becomes ``{"status": "error", "error": "<Type>: <message>"}``;
+    a missing ``status`` defaults to ``"ok"`` and a missing ``wall_time`` is measured [s].
+    """
+    t0 = time.perf_counter()
+    try:
+        result = run_fn(cfg)
+        if not isinstance(result, Mapping):
+            raise TypeError(f"run_fn must return a dict, got {type(result).__name__}")
+        out = {str(k): json_value(v) for k, v in result.items()}
+        out.setdefault("status", "ok")
+    except Exception as exc:  # any failure of one run becomes an error row
+        message = str(exc).strip() or "(no message)"
+        out = {"status": "error", "error": f"{type(exc).__name__}: {message}"}
+    out.setdefault("wall_time", time.perf_counter() - t0)
+    return out
+
+
+def signal_text(exitcode: int | None) -> str:
+    """How a worker process ended: ``"signal SIGKILL (9)"`` or ``"exit code 3"``."""
+    if exitcode is None:
+        return "unknown exit"
+    if exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        return f"signal {name} ({-exitcode})"
+    return f"exit code {exitcode}"
+
+
+def _worker_main(conn, run_fn: Callable[[dict], Mapping]) -> None:
+    """Worker process: receive ``(index, run_id, config)``, send ``(index, run_id, result)``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):  # parent gone
+            return
+        if msg is None:
+            return
+        index, rid, cfg = msg
+        conn.send(("start", None))  # the time limit counts from here, not from start-up
+        conn.send(("done", (index, rid, execute(run_fn, cfg))))
+
+
+def _context() -> Any:
+    from joblib.externals.loky.backend import get_context
+
+    return get_context("loky")
+
+
+def _crashed(deaths: int, how: str, elapsed: float) -> dict:
+    return {"status": "crashed",
+            "error": f"worker process died {deaths} times running this run; last: {how}",
+            "wall_time": elapsed}
+
+
+def _timed_out(elapsed: float, run_timeout: float) -> dict:
+    return {"status": "timeout",
+            "error": f"stopped after {elapsed:.1f} s (run timeout {run_timeout:g} s)",
+            "wall_time": elapsed}
+
+
+class _Worker:
+    def __init__(self, ctx: Any, run_fn: Callable):
+        parent, child = ctx.Pipe(duplex=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child, run_fn), daemon=True)
+        self.proc.start()
+        child.close()
+        self.conn = parent
+        self.task: tuple[int, str, dict] | None = None
+        self.running = False
+        self.started = 0.0
+
+    def give(self, task: tuple[int, str, dict]) -> None:
+        self.task = task
+        self.running = False
+        self.started = time.monotonic()
+        self.conn.send(task)
+
+    def poll(self) -> tuple | None:
+        """Read what the worker sent: note when it began the run; return its result, if any."""
+        try:
+            while self.conn.poll():
+                kind, payload = self.conn.recv()
+                if kind == "start":
+                    self.running = True
+                    self.started = time.monotonic()
+                else:
+                    self.task = None
+                    self.running = False
+                    return payload
+        except (EOFError, OSError):
+            pass
+        return None
+
+    def overdue(self, run_timeout: float | None, now: float) -> bool:
+        return (run_timeout is not None and self.task is not None and self.running
+                and now - self.started >= run_timeout)
+
+    def kill(self) -> int | None:
+        if self.proc.is_alive():
+            try:  # loky's Popen has no kill(); SIGKILL cannot be ignored or delayed
+                os.kill(self.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        self.proc.join(timeout=10)
+        self.conn.close()
+        return self.proc.exitcode
+
+    def stop(self) -> None:
+        try:
+            self.conn.send(None)
+        except (OSError, ValueError):
+            pass
+        self.proc.join(timeout=2)
+        self.kill()
+
+
+def run_pool(
+    todo: Sequence[tuple[int, str, dict]],
+    run_fn: Callable[[dict], Mapping],
+    n_workers: int,
+    run_timeout: float | None = None,
+    notify: Callable[[str], None] | None = None,
+) -> Iterator[tuple[int, str, dict]]:
+    """Run ``run_fn`` on every ``(index, run_id, config)`` of ``todo`` in worker processes.
+
+    Parameters
+    ----------
+    todo : sequence of (int, str, dict)
+        The runs, in the order they are handed out.
+    run_fn : callable
+        Module-level (picklable by reference) ``run_fn(config) -> dict``.
+    n_workers : int
+        Worker processes (>= 1); never more than there are runs.
+    run_timeout : float, optional
+        Time limit of one run [s], from when a worker receives it. ``None``: no limit.
+    notify : callable, optional
+        Receives one line for every worker lost or run stopped (for the progress output).
+
+    Yields
+    ------
+    tuple of (int, str, dict)
+        ``(index, run_id, result)`` in completion order; every run of ``todo`` exactly once.
+        A run that killed :data:`MAX_ATTEMPTS` workers gives ``status="crashed"``, one past
+        ``run_timeout`` gives ``status="timeout"``, both with an ``error`` text.
+    """
+    if not todo:
+        return
+    ctx = _context()
+    pending = collections.deque(todo)
+    deaths: dict[str, int] = collections.Counter()
+    workers = [_Worker(ctx, run_fn) for _ in range(max(1, min(n_workers, len(todo))))]
+    say = notify or (lambda _line: None)
+    try:
+        while True:
+            for w in workers:
+                if w.task is None and pending:
+                    w.give(pending.popleft())
+            busy = [w for w in workers if w.task is not None]
+            if not busy:
+                return
+            wait_s = 1.0
+            if run_timeout is not None:
+                now = time.monotonic()
+                wait_s = max(0.0, min([wait_s] + [w.started + run_timeout - now
+                                                  for w in busy if w.running]))
+            handles = {}
+            for w in busy:
+                handles[w.conn] = w
+                handles[w.proc.sentinel] = w
+            ready = wait(list(handles), timeout=wait_s)
+            handled: set[int] = set()
+            for h in ready:
+                w = handles[h]
+                if id(w) in handled:
+                    continue
+                handled.add(id(w))
+                result = w.poll()
+                if result is not None:
+                    yield result
+                    continue
+                if w.proc.is_alive():  # it only said that it began the run
+                    continue
+                # the worker died while holding its run
+                index, rid, cfg = w.task
+                elapsed = time.monotonic() - w.started
+                how = signal_text(w.kill())
+                workers[workers.index(w)] = _Worker(ctx, run_fn)
+                deaths[rid] += 1
+                if deaths[rid] < MAX_ATTEMPTS:
+                    say(f"sweep: worker lost ({how}) running {rid}; retrying it on a fresh worker")
+                    pending.appendleft((index, rid, cfg))
+                    continue
+                say(f"sweep: run {rid} killed its worker {deaths[rid]} times ({how}); "
+                    "recorded as crashed")
+                yield index, rid, _crashed(deaths[rid], how, elapsed)
+            if run_timeout is not None:
+                now = time.monotonic()
+                for i, w in enumerate(workers):
+                    if not w.overdue(run_timeout, now):
+                        continue
+                    result = w.poll()
+                    if result is not None:  # finished just in time
+                        yield result
+                        continue
+                    index, rid, _cfg = w.task
+                    w.kill()
+                    workers[i] = _Worker(ctx, run_fn)
+                    say(f"sweep: run {rid} exceeded the time limit of {run_timeout:g} s; "
+                        "worker stopped and replaced")
+                    yield index, rid, _timed_out(now - w.started, run_timeout)
+    finally:
+        for w in workers:  # ask the idle ones to exit, all at once, then collect everyone
+            if w.task is None:
+                try:
+                    w.conn.send(None)
+                except (OSError, ValueError):
+                    pass
+        for w in workers:
+            if w.task is None:
+                w.proc.join(timeout=2)
+            w.kill()
+
+
+
+class IsolatedRunner:
+    """One persistent child process that runs one run at a time, with the pool's guarantees.
+
+    Used where the runs cannot be spread over our own pool: on a Dask worker with a time limit
+    (the Dask worker keeps one child; a hung or crashing run costs the child, not the Dask
+    worker) and for ``serial`` with a time limit. :meth:`run` retries a run whose child died
+    once on a fresh child, and stops a run past ``run_timeout`` by killing the child.
+
+    Parameters
+    ----------
+    run_fn : callable
+        Module-level ``run_fn(config) -> dict``.
+    """
+
+    def __init__(self, run_fn: Callable[[dict], Mapping]):
+        self.run_fn = run_fn
+        self._ctx = _context()
+        self._worker: _Worker | None = None
+
+    def run(self, index: int, rid: str, cfg: dict, run_timeout: float | None) -> dict:
+        """Result dict of one run (``crashed``/``timeout`` results as in :func:`run_pool`)."""
+        for attempt in range(1, MAX_ATTEMPTS + 1):
+            if self._worker is None:
+                self._worker = _Worker(self._ctx, self.run_fn)
+            w = self._worker
+            w.give((index, rid, cfg))
+            while True:
+                timeout = None
+                if run_timeout is not None and w.running:
+                    timeout = max(0.0, w.started + run_timeout - time.monotonic())
+                ready = wait([w.conn, w.proc.sentinel], timeout=timeout)
+                result = w.poll()
+                if result is not None:
+                    return result[2]
+                elapsed = time.monotonic() - w.started
+                if w.proc.is_alive():
+                    if ready:  # it only said that it began the run
+                        continue
+                    w.kill()
+                    self._worker = None
+                    return _timed_out(elapsed, run_timeout)
+                how = signal_text(w.kill())
+                self._worker = None
+                if attempt == MAX_ATTEMPTS:
+                    return _crashed(attempt, how, elapsed)
+                break
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def close(self) -> None:
+        """Stop the child process."""
+        if self._worker is not None:
+            self._worker.stop()
+            self._worker = None

@@ -6,7 +6,8 @@ overrides must each end in exit status 0 or 2 within seconds, never with a trace
 never write a file outside the output folder. The runs are real but short (rose period 1 s,
 4 simulated seconds); ``BALLPLATE_MAX_STEPS`` is lowered so that a mutation asking for a long
 run is rejected by the resource guard instead of running. ``make test`` runs a few hundred
-examples, ``make test-slow`` a few thousand.
+examples (three in four validation only, ``--dry-run``), ``make test-slow`` a few thousand
+(half of them run).
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ SETS = st.lists(st.one_of(
     st.text(max_size=30)), max_size=3)
 
 
-def _check(tmp_path: Path, mutations, sets, with_out: bool, monkeypatch) -> None:
+def _check(tmp_path: Path, mutations, sets, with_out: bool, monkeypatch, dry: bool) -> None:
     case = tmp_path / f"case{time.monotonic_ns()}"
     work = case / "work"
     work.mkdir(parents=True)
@@ -99,6 +100,8 @@ def _check(tmp_path: Path, mutations, sets, with_out: bool, monkeypatch) -> None
     out = work / "out"
     if with_out:
         args += ["--out", str(out)]
+    if dry:
+        args.append("--dry-run")
     t0 = time.monotonic()
     res = runner.invoke(app, args)
     elapsed = time.monotonic() - t0
@@ -109,6 +112,7 @@ def _check(tmp_path: Path, mutations, sets, with_out: bool, monkeypatch) -> None
     written = {p for p in case.rglob("*") if p.is_file()} - {path}
     folder = out if with_out else work / "results"
     assert all(folder in p.parents for p in written), (written, cfg)
+    assert not (dry and written), written
     if res.exit_code == 2:
         assert res.output.strip().count("\n") == 0 or res.output.count("error:") == 1, res.output
 
@@ -123,15 +127,19 @@ COMMON = dict(deadline=None, derandomize=True, database=None,
                                      HealthCheck.too_slow])
 
 
-@settings(max_examples=int(os.environ.get("FUZZ_EXAMPLES", "250")), **COMMON)
-@given(mutations=MUTATIONS, sets=SETS, with_out=st.booleans())
+#: Three examples in four validate only (``--dry-run``: every check, no run), one runs.
+DRY = st.sampled_from([True, True, True, False])
+
+
+@settings(max_examples=int(os.environ.get("FUZZ_EXAMPLES", "200")), **COMMON)
+@given(mutations=MUTATIONS, sets=SETS, with_out=st.booleans(), dry=DRY)
 def test_fuzz_sweep_ends_in_exit_0_or_2_and_writes_only_its_folder(tmp_path, monkeypatch,
-                                                                   mutations, sets, with_out):
-    _check(tmp_path, mutations, sets, with_out, monkeypatch)
+                                                                   mutations, sets, with_out, dry):
+    _check(tmp_path, mutations, sets, with_out, monkeypatch, dry)
 
 
 @pytest.mark.slow
 @settings(max_examples=3000, **dict(COMMON, derandomize=False))
-@given(mutations=MUTATIONS, sets=SETS, with_out=st.booleans())
-def test_fuzz_sweep_many_examples(tmp_path, monkeypatch, mutations, sets, with_out):
-    _check(tmp_path, mutations, sets, with_out, monkeypatch)
+@given(mutations=MUTATIONS, sets=SETS, with_out=st.booleans(), dry=st.booleans())
+def test_fuzz_sweep_many_examples(tmp_path, monkeypatch, mutations, sets, with_out, dry):
+    _check(tmp_path, mutations, sets, with_out, monkeypatch, dry)

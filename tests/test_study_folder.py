@@ -1,0 +1,76 @@
+"""Study folders: safe names, provenance and identity, run_timeout in study files; helpers."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from ballplate_cli import study as S
+from ballplate_cli.cli import app
+from ballplate_cli.study.folder import find_run, write_configs
+from ballplate_cli.study.paths import inside, safe_name
+
+runner = CliRunner()
+
+STUDY = """name: {name}
+base: {{plant: {{model: coupled}}, setpoint: {{kind: rose, r: 0.15}}}}
+periods: {periods}
+controllers: [feedforward]
+curves:
+  - {{n: 2, d: 1}}
+run_timeout: 120
+"""
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("../../../somewhere", "somewhere"), ("..", "unnamed"), ("/etc/passwd", "etc_passwd"),
+    ("Dürer folium", "Durer_folium"), ("a..b", "a.b"), ("", "unnamed"), ("ok-name_1", "ok-name_1"),
+    ("x" * 300, "x" * 100),
+])
+def test_safe_name(text, expected):
+    assert safe_name(text) == expected
+
+
+def test_inside(tmp_path):
+    assert inside(tmp_path / "a" / "b", tmp_path) and inside(tmp_path, tmp_path)
+    assert not inside(tmp_path / ".." / "x", tmp_path)
+
+
+def test_study_run_timeout_field(tmp_path):
+    p = tmp_path / "s.yaml"
+    p.write_text(STUDY.format(name="t", periods='"5,6"'))
+    assert S.load_study(p).run_timeout == 120.0
+    for bad in ("0", "-1", "true", "'x'", ".inf"):
+        p.write_text(STUDY.format(name="t", periods='"5,6"').replace("120", bad))
+        with pytest.raises(ValueError, match="'run_timeout'"):
+            S.load_study(p)
+
+
+def test_find_run_by_unique_prefix(tmp_path):
+    runs = [(0, "abc1230000000000", {"a": 1}), (1, "abc4560000000000", {"a": 2})]
+    write_configs(tmp_path, runs)
+    write_configs(tmp_path, runs)  # idempotent: no duplicate lines
+    assert len((tmp_path / "configs.jsonl").read_text().splitlines()) == 2
+    assert find_run(tmp_path, "abc4") == ("abc4560000000000", {"a": 2})
+    with pytest.raises(KeyError, match="2 runs with id"):
+        find_run(tmp_path, "abc")
+    with pytest.raises(KeyError, match="no configs.jsonl"):
+        find_run(tmp_path / "nope", "abc")
+
+
+def test_study_folder_name_provenance_and_identity(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    p = tmp_path / "s.yaml"
+    p.write_text(STUDY.format(name="..", periods='"1,1.25"'))
+    res = runner.invoke(app, ["study", str(p), "--backend", "serial"])
+    assert res.exit_code == 0, res.output
+    out = tmp_path / "results" / "unnamed"
+    assert (out / "report.md").exists() and (out / "runs.csv").exists()
+    prov = json.loads((out / "provenance.json").read_text())
+    assert prov["config"]["study_file"] == str(p) and prov["git_commit"] is not None
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["results", "s.yaml"]
+    p.write_text(STUDY.format(name="..", periods='"1,1.5"'))
+    res = runner.invoke(app, ["study", str(p), "--backend", "serial"])
+    assert res.exit_code == 2 and "holds a different sweep (they differ in periods" in res.output

@@ -315,8 +315,8 @@ def test_backends_give_identical_tables(tmp_path, dask_cluster):
             rec = json.loads(line)
             assert set(SWEPT) <= rec.keys() and "status" in rec and "wall_time" in rec
         assert sorted(p.name for p in (tmp_path / name).iterdir()) == [
-            ".sweep.lock", "records.jsonl", "runs.csv",
-        ]  # fmt: skip
+            ".sweep.lock", "configs.jsonl", "records.jsonl", "runs.csv",
+        ]  # fmt: skip  (configs.jsonl: every run's config, for `ballplate show` / `rerun`)
 
 
 def test_swept_fields_default_and_duplicate_configs(tmp_path):

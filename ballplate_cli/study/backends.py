@@ -26,6 +26,7 @@ turns every way a run can end into a result row (:func:`ballplate_cli.study.pool
 from __future__ import annotations
 
 import os
+import time
 import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
@@ -73,7 +74,7 @@ def _serial(todo, run_fn, run_timeout) -> Iterator[tuple[int, str, dict]]:
 
 def _dask(todo, run_fn, n_jobs, scheduler, run_timeout, notify) -> Iterator[tuple[int, str, dict]]:
     import dask
-    from dask.distributed import Client, wait
+    from dask.distributed import Client
     from distributed.scheduler import KilledWorker
 
     owned = None
@@ -100,10 +101,11 @@ def _dask(todo, run_fn, n_jobs, scheduler, run_timeout, notify) -> Iterator[tupl
         for index, rid, cfg in todo:
             submit(index, rid, cfg)
         while remaining:
-            try:
-                done, _ = wait([v[0] for v in remaining.values()], timeout=2.0,
-                               return_when="FIRST_COMPLETED")
-            except TimeoutError:
+            # poll the futures' states: distributed.wait needs a default client, which an
+            # explicitly passed or address-given client need not be
+            done = [v[0] for v in remaining.values() if v[0].done()]
+            if not done:
+                time.sleep(0.05)
                 continue
             for fut in done:
                 _, index, rid, cfg = remaining.pop(fut.key)

@@ -168,3 +168,14 @@ def test_records_are_plain_json(tmp_path):
     run_sweep(_configs("3"), fake.fake_run, tmp_path, backend="serial", progress=False)
     for line in (tmp_path / "records.jsonl").read_text().splitlines():
         json.loads(line)
+
+
+def test_dask_with_a_time_limit_stops_the_hung_run(tmp_path, monkeypatch):
+    """With a time limit each Dask worker runs its runs in a child of its own (a Dask worker
+    is a daemonic process; the child is started anyway) and a hung run is stopped there."""
+    monkeypatch.setenv("SWEEP_FAKE_HANG_ON", "3.5")
+    configs = expand(BASE, [("setpoint.period", [3.0, 3.5, 4.0])])
+    df = run_sweep(configs, fake.faulty_run, tmp_path / "out", backend="dask", jobs=2,
+                   progress=False, run_timeout=5.0)
+    assert list(df["status"]) == ["ok", "timeout", "ok"]
+    assert df["error"].iloc[1] == "stopped after 5.0 s (run timeout 5 s)"

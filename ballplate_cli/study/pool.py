@@ -101,11 +101,32 @@ def _timed_out(elapsed: float, run_timeout: float) -> dict:
             "wall_time": elapsed}
 
 
+def _start_even_from_a_daemon(proc: Any) -> None:
+    """Start ``proc``, also inside a daemonic process (a Dask worker by default is one).
+
+    ``multiprocessing`` refuses children of daemonic processes only so that they are not
+    orphaned when the daemon exits; our child exits by itself when its pipe closes (EOF), so the
+    flag is lifted for the moment of the start.
+    """
+    import multiprocessing
+
+    config = multiprocessing.current_process()._config
+    daemon = config.get("daemon")
+    config["daemon"] = False
+    try:
+        proc.start()
+    finally:
+        if daemon is not None:
+            config["daemon"] = daemon
+        else:
+            config.pop("daemon", None)
+
+
 class _Worker:
     def __init__(self, ctx: Any, run_fn: Callable):
         parent, child = ctx.Pipe(duplex=True)
         self.proc = ctx.Process(target=_worker_main, args=(child, run_fn), daemon=True)
-        self.proc.start()
+        _start_even_from_a_daemon(self.proc)
         child.close()
         self.conn = parent
         self.task: tuple[int, str, dict] | None = None

@@ -179,3 +179,21 @@ def test_dask_with_a_time_limit_stops_the_hung_run(tmp_path, monkeypatch):
                    progress=False, run_timeout=5.0)
     assert list(df["status"]) == ["ok", "timeout", "ok"]
     assert df["error"].iloc[1] == "stopped after 5.0 s (run timeout 5 s)"
+
+
+def test_remaining_time_comes_from_the_runs_that_finished():
+    """Worker start-up before the first result must not inflate the estimate (issue 13)."""
+    import math
+
+    from ballplate_cli.study.progress import Progress
+
+    p = Progress("off", total=10, done=0)
+    p.start(10, "loky", "2", workers=2)
+    assert math.isinf(p.remaining_s())
+    p.t0 -= 30.0  # 30 s of start-up and compilation before the first results
+    p.advance("stable", 1.0)
+    p.advance("diverged", 3.0)
+    assert p.remaining_s() == pytest.approx(2.0 * 8 / 2)  # mean 2 s x 8 left / 2 workers
+    p.advance("crashed", 100.0)  # a crashed run's time says nothing about the others
+    assert p.remaining_s() == pytest.approx(2.0 * 7 / 2)
+    assert "(1 crashed)" in p._status()

@@ -39,10 +39,10 @@ def _runs(n: int) -> str:
 
 
 def _check_common(backend: str, scheduler: str | None, jobs: int | None,
-                  run_timeout: float | None) -> None:
+                  run_timeout: float | None, need_scheduler: bool = True) -> None:
     if backend not in ("serial", "loky", "dask"):
         raise CommandError(f"--backend: unknown value {backend!r}; allowed: serial, loky, dask")
-    if backend == "dask" and not scheduler:
+    if backend == "dask" and not scheduler and need_scheduler:
         raise CommandError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
     if jobs is not None and jobs < 1:
         raise CommandError(f"--jobs: must be >= 1, got {jobs}")
@@ -184,7 +184,7 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
     except ValueError as exc:
         raise CommandError(str(exc)) from None
     timeout = run_timeout if run_timeout is not None else st.run_timeout
-    _check_common(backend, None if backend != "dask" else (scheduler or "?"), jobs, timeout)
+    _check_common(backend, scheduler, jobs, timeout, need_scheduler=False)  # local cluster ok
     configs, fields = study_configs(st)
     resolved = resolve_all(configs, str(study_file))
     out_dir = Path(out) if out else Path("results") / safe_name(st.name)

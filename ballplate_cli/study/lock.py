@@ -13,7 +13,10 @@ server arbitrates, so two machines sharing an NFSv4 (or NFSv3 with ``lockd``) ex
 each other. It does **not** hold on NFS mounts with ``nolock`` or ``local_lock=flock|all``
 (the lock is then local to each client), on most FUSE file systems (sshfs) and on some SMB/CIFS
 mounts; there two machines can run sweeps into one folder at once and their records interleave.
-Use one output folder per machine on such file systems.
+Use one output folder per machine on such file systems. Where ``flock`` is not supported at
+all, ``filelock`` falls back to a marker-file lock. This was checked on one machine only (two
+processes, local disk); the cross-machine statements are those of the Linux NFS client
+documentation, not a measurement.
 """
 
 from __future__ import annotations

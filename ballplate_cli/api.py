@@ -141,7 +141,9 @@ def sweep(config: Any = None, periods: str | Sequence[float] | None = None,
         ``lsed_normalized``, ... (the columns of ``runs.csv``).
     """
     from ballplate_cli.runner import run_config
-    from ballplate_cli.study.sweep import expand, parse_grid, parse_periods, run_sweep
+    from ballplate_cli.study.grid import expand, parse_grid
+    from ballplate_cli.study.periods import parse_periods
+    from ballplate_cli.study.sweep import run_sweep
 
     if backend not in ("serial", "loky", "dask"):
         raise ValueError(f"backend: unknown value {backend!r}; allowed: serial, loky, dask")

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from ballplate_cli.study import study as S
+from ballplate_cli.study import spec as S
 from ballplate_cli.study.report import write_study_outputs
 from ballplate_cli.study.report_html import lsed_svg, write_report_html
 

@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ballplate_cli.study.sweep import get_dotted, set_dotted
+from ballplate_cli.study.dotted import get_dotted, set_dotted
 
 OBJECTIVES = ("mean_lsed", "max_lsed", "fastest_stable_period")
 #: LSED [m] an unstable run counts as in mean_lsed / max_lsed.

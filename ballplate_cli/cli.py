@@ -138,6 +138,7 @@ def simulate(
     figures: bool = typer.Option(True, "--figures/--no-figures", help="Write the figures."),
     export: List[str] = typer.Option([], "--export", help="Also write the trajectory as trajectory.csv or trajectory.parquet (repeatable)."),
     strict: bool = typer.Option(False, "--strict", help="Exit with status 3 when the run is not stable."),
+    animate: bool = typer.Option(False, "--animate", help="Also render animation.mp4 and animation.gif of the run."),
 ):
     """Run one closed-loop simulation; print a summary, write the trajectory and figures."""
     def body():  # imports inside, so an interrupt while importing is reported too
@@ -153,9 +154,12 @@ def simulate(
         if out is not None:  # the real folder goes into config.resolved.yaml and the metadata
             cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"dir": str(out)})})
         out_dir = cfg.output_dir
+        from ballplate_cli.study.guard import check_resources
+
+        check_resources(cfg.resolved(), source=str(config))  # years of simulated time: refuse up front
         for field, why in ineffective_settings(cfg):
             typer.echo(f"warning: {config}: {field} {why}", err=True)
-        warm_up()
+        warm_up(kinds=[cfg.controller.kind], methods=[cfg.integrator.method])
         scn, traj, m = run_simulation_config(cfg)
         written = traj if cfg.output.rate is None else traj.resample(cfg.output.rate, scn.setpoint.desired_xy)
         summary = run_summary(cfg, m, out_dir)
@@ -164,6 +168,13 @@ def simulate(
             typer.echo(json.dumps(summary))
         else:
             typer.echo("\n".join(summary_lines(summary, scn.meta["tau"])))
+        if animate:
+            from ballplate_cli.analysis.animation import render_animation
+
+            for name in ("animation.mp4", "animation.gif"):
+                render_animation(traj, out_dir / name)
+                if not as_json:
+                    typer.echo(f"  wrote {out_dir / name}")
         if strict and m["status"] != "stable":
             typer.echo(f"error: --strict: the run is {m['status']}, not stable", err=True)
             raise typer.Exit(EXIT_UNSTABLE)

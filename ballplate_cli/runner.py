@@ -16,6 +16,8 @@ import time
 import numpy as np
 
 from ballplate_cli.analysis import metrics as M
+from ballplate_cli.analysis import similarity
+from ballplate_cli.analysis.smoothness import SMOOTHNESS_KEYS, smoothness
 from ballplate_cli.control.base import DesignFailed
 from ballplate_cli.loop.scenario import Scenario, scenario_from_config
 from ballplate_cli.loop.simulation import simulate
@@ -38,12 +40,15 @@ def steady_state_window(scn: Scenario, discard_periods: float) -> tuple[float, f
 
 
 def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.0,
-                       discard_periods: float = 2, reference: str = "desired") -> dict:
+                       discard_periods: float = 2, reference: str = "desired",
+                       measures: tuple = ("lsed",), threshold: float = 0.005) -> dict:
     """Steady-state tracking metrics of one run (see module docstring).
 
     Returns a dict with ``status``, ``failure_time`` [s], ``lsed_normalized`` (2.4) [m],
     ``lsed`` (1.25) [m], ``max_error`` [m] (all NaN unless the run is stable), and over the whole
-    run ``peak_torque`` [N m] and ``saturated_fraction``.
+    run ``peak_torque`` [N m] and ``saturated_fraction``; the further similarity ``measures``
+    (:mod:`ballplate_cli.analysis.similarity`) on the same samples, and for periodic setpoints
+    the plate's smoothness (:data:`SMOOTHNESS_KEYS`, :mod:`ballplate_cli.analysis.smoothness`).
     """
     T, start, end = steady_state_window(scn, discard_periods)
     out = {
@@ -65,16 +70,34 @@ def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.
             raise ValueError(f"unknown metrics reference {reference!r}; allowed: desired, smoothed")
         out.update(lsed_normalized=M.lsed_normalized(resp, ref), lsed=M.lsed(resp, ref),
                    max_error=M.max_error(resp, ref), n_samples=int(ts.size))
+        extra = [m for m in measures if m not in ("lsed", "max_error")]
+        if extra:
+            out.update(similarity.measures(resp, ref, extra, threshold=threshold))
+        if scn.period is not None:
+            out.update(smoothness(traj, scn.setpoint, start, min(end, float(traj.t[-1]))))
     else:
         out.update(lsed_normalized=math.nan, lsed=math.nan, max_error=math.nan, n_samples=0)
+        out.update({similarity.MEASURES[m]: math.nan for m in measures})
+    if scn.period is not None:
+        for k in SMOOTHNESS_KEYS:
+            out.setdefault(k, math.nan)
     return out
 
 
+def metric_keys(cfg) -> tuple[str, ...]:
+    """The metric columns of a run of ``cfg``: :data:`METRIC_KEYS`, the configured similarity
+    measures and, for a rose setpoint, the smoothness measures."""
+    extra = tuple(similarity.MEASURES[m] for m in cfg.metrics.measures if similarity.MEASURES[m] not in METRIC_KEYS)
+    smooth = SMOOTHNESS_KEYS if cfg.setpoint.kind in ("rose", "path") else ()
+    return METRIC_KEYS + extra + smooth
+
+
 def run_scenario(scn: Scenario, sample_rate: float = 30.0, discard_periods: float = 2,
-                 reference: str = "desired") -> tuple[Trajectory, dict]:
+                 reference: str = "desired", measures: tuple = ("lsed",),
+                 threshold: float = 0.005) -> tuple[Trajectory, dict]:
     t0 = time.perf_counter()
     traj = simulate(scn)
-    metrics = trajectory_metrics(traj, scn, sample_rate, discard_periods, reference)
+    metrics = trajectory_metrics(traj, scn, sample_rate, discard_periods, reference, measures, threshold)
     metrics["wall_time"] = time.perf_counter() - t0
     return traj, metrics
 
@@ -84,7 +107,7 @@ def run_simulation_config(cfg) -> tuple[Scenario, Trajectory, dict]:
     options; (scenario, trajectory at the integrator's samples, metrics)."""
     scn = scenario_from_config(cfg)
     traj, metrics = run_scenario(scn, cfg.metrics.sample_rate, cfg.metrics.discard_periods,
-                                 cfg.metrics.reference)
+                                 cfg.metrics.reference, tuple(cfg.metrics.measures), cfg.metrics.threshold)
     return scn, traj, {k: _plain(v) for k, v in metrics.items()}
 
 
@@ -100,7 +123,7 @@ def run_summary(cfg, metrics: dict, out_dir=None) -> dict:
     from ballplate_cli.config import effective_settings
 
     out = {"name": cfg.name_value}
-    for key in METRIC_KEYS:
+    for key in metric_keys(cfg):
         value = metrics.get(key)
         out[key] = None if isinstance(value, float) and math.isnan(value) else value
     out["metrics_reference"] = cfg.metrics.reference
@@ -122,11 +145,12 @@ def run_config(cfg_dict: dict) -> dict:
     try:
         scn = scenario_from_config(cfg)
     except DesignFailed as exc:  # e.g. the optimal-control solver gave up: a run status, not a crash
-        out = {k: math.nan for k in METRIC_KEYS}
+        out = {k: math.nan for k in metric_keys(cfg)}
         out.update(status="solver_failed", failure_time=0.0, error=str(exc))
         return out
-    _, metrics = run_scenario(scn, cfg.metrics.sample_rate, cfg.metrics.discard_periods, cfg.metrics.reference)
-    return {k: _plain(metrics.get(k)) for k in METRIC_KEYS}
+    _, metrics = run_scenario(scn, cfg.metrics.sample_rate, cfg.metrics.discard_periods, cfg.metrics.reference,
+                              tuple(cfg.metrics.measures), cfg.metrics.threshold)
+    return {k: _plain(metrics.get(k)) for k in metric_keys(cfg)}
 
 
 def _plain(v):

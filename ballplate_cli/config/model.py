@@ -220,8 +220,11 @@ class SimulationConfig(_Section):
 
     @property
     def output_dir(self) -> Path:
-        """Output directory: ``output.dir`` or ``results/<name>``."""
-        return Path(self.output.dir) if self.output.dir is not None else Path("results") / self.name_value
+        """Output directory: ``output.dir`` or ``results/<name>`` (the name made a safe file name,
+        so ``name: ../../x`` cannot write outside ``results/``)."""
+        from ballplate_cli.study.paths import safe_name
+
+        return Path(self.output.dir) if self.output.dir is not None else Path("results") / safe_name(self.name_value)
 
     def initial_state_vector(self) -> list[float]:
         """Initial state [x, x_dot, beta, beta_dot, y, y_dot, gamma, gamma_dot] (SI), 8 floats."""
@@ -297,6 +300,8 @@ class SimulationConfig(_Section):
                 "sample_rate": float(self.metrics.sample_rate),
                 "discard_periods": int(self.metrics.discard_periods),
                 "reference": self.metrics.reference,
+                **({} if self.metrics.measures == ["lsed"] else {"measures": list(self.metrics.measures)}),
+                **({} if self.metrics.threshold == 0.005 else {"threshold": float(self.metrics.threshold)}),
             },
             "output": {"dir": self.output_dir.as_posix(),
                        **({} if self.output.rate is None else {"rate": float(self.output.rate)})},

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
-from pydantic import Field
+from pydantic import BeforeValidator, Field
 
+from ballplate_cli.config.errors import _fail, _suggest
 from ballplate_cli.config.fields import Method, PosFloat, Reference, _Section
 
 
@@ -31,6 +32,20 @@ class IntegratorConfig(_Section):
     max_step: Annotated[float, Field(gt=0, le=1, strict=True, allow_inf_nan=False)] = 0.05
 
 
+def _check_measures(v: Any) -> Any:
+    from ballplate_cli.analysis.similarity import MEASURES
+
+    if isinstance(v, str):
+        v = [v]
+    if not isinstance(v, list) or not v:
+        raise _fail(f"must be a non-empty list of measure names; allowed: {', '.join(MEASURES)}")
+    for i, name in enumerate(v):
+        if name not in MEASURES:
+            raise _fail(f"unknown measure {name!r}; allowed: {', '.join(MEASURES)}"
+                        + _suggest(name, list(MEASURES)), f"[{i}]")
+    return v
+
+
 class MetricsConfig(_Section):
     """Tracking metrics (lock-step Euclidean distance, Section 2.2).
 
@@ -41,6 +56,10 @@ class MetricsConfig(_Section):
     discard_periods : int
         Setpoint periods discarded at the start of a rose run (transient) before measuring;
         ignored for step and regulation runs.
+    measures : list of str
+        Similarity measures of the steady state (Table 1.2) reported per run: ``lsed`` (always),
+        ``dtw``, ``frechet``, ``lcss``, ``edr`` (with ``threshold`` [m], default 0.005),
+        ``max_error``; columns ``dtw_normalized``, ``frechet``, ``lcss``, ``edr``.
     reference : {'desired', 'smoothed'}
         Compare against the un-smoothed desired setpoint or the smoothed one (3.3).
     """
@@ -48,6 +67,8 @@ class MetricsConfig(_Section):
     sample_rate: PosFloat = 30.0
     discard_periods: Annotated[int, Field(ge=0, strict=True)] = 2
     reference: Reference = "desired"
+    measures: Annotated[list[str], BeforeValidator(_check_measures)] = Field(default_factory=lambda: ["lsed"])
+    threshold: PosFloat = 0.005
 
 
 class OutputConfig(_Section):

@@ -340,6 +340,13 @@ def evaluate_claims(df: pd.DataFrame, *, tol: float = EDGE_TOLERANCE,
             ours = "Disagrees: " + ours
         add(f"{curve_name(*curve)} (n={curve[0]}, d={curve[1]}): feed-forward has the lowest LSED "
             "and is stable at the fastest periods", thesis, ours, verdict, None)
+
+    # Section 2.3 / 3.2: "qualitatively pleasing" -- sliding mode out of sync, the others in sync
+    from ballplate_cli.analysis.smoothness import SMOOTHNESS_KEYS, smoothness_claim_from_runs
+
+    if R.has_curve(*Q) and all(k in df.columns for k in SMOOTHNESS_KEYS):
+        c = smoothness_claim_from_runs(df)
+        add(c["claim"], c["thesis"], c["ours"], c["verdict"], Q)
     return out
 
 

@@ -333,4 +333,7 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
 
     report = out / "report.md"
     _atomic_write(report, "\n".join(L).rstrip() + "\n")
+    from ballplate_cli.study.report_html import write_report_html
+
+    write_report_html(study, df, out)  # the same content, browsable: sortable tables, hover figures
     return report

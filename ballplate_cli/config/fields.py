@@ -69,7 +69,7 @@ def _controller_kind(v: Any) -> Any:
 ControllerKind = Annotated[str, BeforeValidator(_controller_kind)]
 Smoothing = _choice(Literal["componentwise", "consistent", "none"])
 Measurement = _choice(Literal["global", "plate"])
-SetpointKind = _choice(Literal["rose", "step", "regulation"])
+SetpointKind = _choice(Literal["rose", "step", "regulation", "path"])
 Method = _choice(Literal["rk4", "rk2", "euler", "dopri5"])
 Reference = _choice(Literal["desired", "smoothed"])
 

@@ -147,7 +147,16 @@ class SimulationConfig(_Section):
         if duration < self.integrator.dt:
             raise _fail(f"must be at least one integrator step (dt = {_num(self.integrator.dt)} "
                         f"s), got {_num(duration)}", "duration")
-        if sp.kind == "rose":
+        if sp.kind == "path":
+            if not sp.file:
+                raise _fail("a path setpoint needs setpoint.file (a CSV with x, y columns in m)", "setpoint.file")
+            from ballplate_cli.setpoints.path import path_setpoint_from_csv
+
+            try:
+                path_setpoint_from_csv(sp.file, sp.period, half_width=hw)
+            except (OSError, ValueError) as exc:
+                raise _fail(str(exc), "setpoint.file") from None
+        if sp.kind in PERIODIC_SETPOINTS:
             k = self.metrics.discard_periods
             if not duration > k * sp.period:
                 if self.duration is not None:
@@ -202,14 +211,14 @@ class SimulationConfig(_Section):
         """Simulated time actually used [s]."""
         if self.duration is not None:
             return float(self.duration)
-        if self.setpoint.kind == "rose":
+        if self.setpoint.kind in PERIODIC_SETPOINTS:
             return DEFAULT_ROSE_PERIODS * float(self.setpoint.period)
         return DEFAULT_FIXED_DURATION
 
     @property
     def discard_time(self) -> float:
         """Start of the metrics window [s]: discard_periods * T_r for a rose, else 0."""
-        if self.setpoint.kind == "rose":
+        if self.setpoint.kind in PERIODIC_SETPOINTS:
             return self.metrics.discard_periods * float(self.setpoint.period)
         return 0.0
 
@@ -290,6 +299,7 @@ class SimulationConfig(_Section):
                 "period": float(sp.period),
                 "x": float(sp.x),
                 "y": float(sp.y),
+                **({"file": str(sp.file)} if sp.kind == "path" else {}),
             },
             "initial_state": self.initial_state_vector(),
             "duration": float(self.duration_value),
@@ -321,6 +331,10 @@ class SimulationConfig(_Section):
         if self.disturbances:
             out["disturbances"] = list(self.disturbances)
         return out
+
+
+#: Setpoint kinds with a period T_r (duration and metrics window in periods).
+PERIODIC_SETPOINTS = ("rose", "path")
 
 
 def _non_default(section, defaults: dict) -> dict:

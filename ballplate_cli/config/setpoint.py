@@ -35,8 +35,13 @@ class SetpointConfig(_Section):
 
     Parameters
     ----------
-    kind : {'rose', 'step', 'regulation'}
-        Rose curve r(theta) = r cos(n/d theta); constant target (x, y); or the origin.
+    kind : {'rose', 'step', 'regulation', 'path'}
+        Rose curve r(theta) = r cos(n/d theta); constant target (x, y); the origin; or a drawn
+        closed path from ``file`` traced once per ``period``.
+    file : str or None
+        ``path``: CSV with columns x, y [m] (and optionally t [s] within one period; else
+        constant speed), relative to the working directory; fitted by a periodic spline and
+        turned into a truncated Fourier series (:mod:`ballplate_cli.setpoints.path`).
     curve : {'quadrifolium', 'durer_folium', 'trifolium', 'circle', 'limacon_trisectrix'} or None
         A named rose, an alias for its (n, d) (:data:`ROSE_CURVES`); giving n or d that differ
         from the curve's is an error.
@@ -59,6 +64,7 @@ class SetpointConfig(_Section):
     period: PosFloat = 6.0
     x: FiniteFloat = 0.0
     y: FiniteFloat = 0.0
+    file: str | None = None
 
     @model_validator(mode="before")
     @classmethod

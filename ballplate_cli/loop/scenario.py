@@ -142,7 +142,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                   sample_rate: float | None = None, delay: int = 0,
                   hardware: HardwareSpec | None = None,
                   design_params: PlantParameters | None = None, recovery: str = "none",
-                  recovery_threshold: float = 0.02, optimal: dict | None = None) -> Scenario:
+                  recovery_threshold: float = 0.02, optimal: dict | None = None,
+                  path_file: str | None = None) -> Scenario:
     """Build a scenario from plain values (defaults: the thesis's quadrifolium at T_r = 6 s).
 
     ``sample_rate`` [Hz] makes the controller discrete-time: it samples the state every
@@ -179,8 +180,13 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     elif setpoint == "regulation":
         desired = regulation_setpoint()
         T = None
+    elif setpoint == "path":
+        from ballplate_cli.setpoints.path import path_setpoint_from_csv
+
+        desired = path_setpoint_from_csv(path_file, period, half_width=(params or PlantParameters()).half_width).desired
+        T = float(period)
     else:
-        raise ValueError(f"unknown setpoint kind {setpoint!r}; allowed: rose, step, regulation")
+        raise ValueError(f"unknown setpoint kind {setpoint!r}; allowed: rose, step, regulation, path")
     A1, B1, A2, B2 = axis_matrices(dparams, axle_order)
     filters = (AxisFilters.from_axis(A1, B1), AxisFilters.from_axis(A2, B2))
     sp = build_setpoint(desired, filters, smoothing, tau, x0)
@@ -256,6 +262,7 @@ def scenario_from_config(cfg) -> Scenario:
         rtol=cfg.integrator.rtol, atol=cfg.integrator.atol, max_step=cfg.integrator.max_step,
         sample_rate=c.sample_rate, delay=c.delay, hardware=hw, design_params=design,
         recovery=c.recovery, recovery_threshold=c.recovery_threshold, optimal=c.optimal,
+        path_file=sp.file,
     )
     if cfg.plant.randomize:
         scn.meta["params"] = params.as_dict()

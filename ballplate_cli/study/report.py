@@ -252,6 +252,10 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
     summary = summarize(df, labels=labels) if len(df) else summarize(df)
     _atomic_csv(out / "summary.csv", summary)
     claims = evaluate_claims(df, include_missing=False) if (study.claims and len(df)) else []
+    if len(df) and "optimal_tracking" in study.controllers:
+        from ballplate_cli.study.frontier import frontier_claims
+
+        claims = claims + frontier_claims(df)
     claims_df = pd.DataFrame(claims, columns=["claim", "thesis", "ours", "verdict"])
     if study.claims:
         _atomic_csv(out / "claims.csv", claims_df)

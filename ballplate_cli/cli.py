@@ -462,7 +462,7 @@ def tune(
                                                    for n, v in s.default_params().items()})],
                      str(config))
         out_dir = Path(out) if out else Path(f"results/{cfg.name_value}_tune")
-        warm_up()
+        warm_up(kinds=[cfg.controller.kind], methods=[cfg.integrator.method])
         try:
             st = T.run_tuning(raw, specs, grid, objective, trials, out_dir, jobs=jobs, seed=seed)
         except ValueError as exc:
@@ -497,7 +497,7 @@ def edge(
         from ballplate_cli.study.edge import find_edges
 
         raw = load_raw_config(config, set_)
-        warm_up()
+        warm_up(configs=[raw])
         res = find_edges(raw, lo, hi, tol=tol, step=step, jobs=jobs)
         if as_json:
             typer.echo(json.dumps(res.as_dict()))

@@ -10,6 +10,7 @@ the parent so the workers do not all compile at the same time.
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -20,11 +21,32 @@ def _default_echo(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def _tiny_run(kind: str, method: str) -> None:
+    from ballplate_cli.loop.scenario import make_scenario
+    from ballplate_cli.loop.simulation import simulate
+
+    simulate(make_scenario(kind=kind, period=1.0, duration=0.004, method=method))
+
+
+def kinds_and_methods(configs: Iterable[dict]) -> tuple[list[str], list[str]]:
+    """The controller kinds and integrator methods of resolved configs (for :func:`warm_up`)."""
+    kinds, methods = {}, {}
+    for c in configs:
+        kinds[c.get("controller", {}).get("kind", "feedforward")] = None
+        methods[c.get("integrator", {}).get("method", "dopri5")] = None
+    return list(kinds), list(methods)
+
+
 def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5,
-            kinds: Iterable[str] | None = None, methods: Iterable[str] = ("dopri5",)) -> float:
-    """Run a tiny simulation through the loops that ``kinds`` x ``methods`` use (default: every
-    registered controller with the default integrator); print a notice if that takes longer than
-    ``threshold`` s. Returns the time taken [s].
+            kinds: Iterable[str] | None = None, methods: Iterable[str] = ("dopri5",),
+            configs: Iterable[dict] | None = None) -> float:
+    """Run a tiny simulation through the loops that ``kinds`` x ``methods`` use (or those of
+    the resolved ``configs``; default: every registered controller with the default
+    integrator), compiling several loops in parallel processes when the cache is cold; print a
+    notice if that takes longer than ``threshold`` s. Returns the time taken [s].
+
+    ``optimal_tracking`` is left to its first run (a tiny run would solve an optimal-control
+    problem); its loop compiles there.
     """
     done = threading.Event()
 
@@ -37,12 +59,23 @@ def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5,
     th.start()
     t0 = time.perf_counter()
     from ballplate_cli.control import registry
-    from ballplate_cli.loop.scenario import make_scenario
-    from ballplate_cli.loop.simulation import simulate
 
-    for kind in (registry.kinds() if kinds is None else kinds):
-        for method in methods:
-            simulate(make_scenario(kind=kind, period=1.0, duration=0.004, method=method))
+    if configs is not None:
+        kinds, methods = kinds_and_methods(configs)
+    jobs = [(k, m) for k in (registry.kinds() if kinds is None else kinds) for m in methods
+            if k != "optimal_tracking"]
+    if jobs:
+        _tiny_run(*jobs[0])  # compiles the shared components once, in this process
+    rest = jobs[1:]
+    if rest and time.perf_counter() - t0 > 2.0 and (os.cpu_count() or 1) > 1:  # cold: in parallel
+        import concurrent.futures as cf
+        import multiprocessing as mp
+
+        with cf.ProcessPoolExecutor(max_workers=min(len(rest), os.cpu_count() or 1),
+                                    mp_context=mp.get_context("spawn")) as pool:
+            list(pool.map(_tiny_run, *zip(*rest)))
+    for job in rest:
+        _tiny_run(*job)
     done.set()
     th.join()
     dt = time.perf_counter() - t0

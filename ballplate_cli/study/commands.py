@@ -143,7 +143,7 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
                 "axes": [[name, list(values)] for name, values in axes]}
     if dry_run:
         return _dry_run(resolved, out_dir, fields, identity, append)
-    warm_up()
+    warm_up(configs=resolved)
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity,
                   append, base_resolved)
@@ -192,7 +192,7 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
                 "controllers": st.controllers, "curves": [[c.n, c.d] for c in st.curves],
                 "refine_edges": st.refine_edges}
     prov = {"study_file": str(study_file), "base": st.base}
-    warm_up()
+    warm_up(configs=resolved)
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity, append,
                   prov)

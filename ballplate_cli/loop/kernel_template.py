@@ -103,7 +103,7 @@ def _recover(t, x, sp, rec, ref, ws):
     return False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _stage(t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws, rec):
     """Closed-loop derivative dz/dt at (t, z)."""
     _setpoint(t, sp, rec, ref, ws)

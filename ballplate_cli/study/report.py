@@ -251,7 +251,9 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
     # tables
     summary = summarize(df, labels=labels) if len(df) else summarize(df)
     _atomic_csv(out / "summary.csv", summary)
-    claims = evaluate_claims(df, include_missing=False) if (study.claims and len(df)) else []
+    # the thesis's claims are about its own controllers; later ones get their own targets below
+    thesis_df = df[df["controller.kind"].isin(["integral", "sliding_mode", "feedforward", "feedforward_off"])]
+    claims = evaluate_claims(thesis_df, include_missing=False) if (study.claims and len(thesis_df)) else []
     if len(df) and "optimal_tracking" in study.controllers:
         from ballplate_cli.study.frontier import frontier_claims
 

@@ -81,7 +81,7 @@ def test_name_from_dict_and_explicit():
     assert config_from_dict({}).name == "unnamed"
     assert config_from_dict({}, "dir/abc.yaml").name == "abc"
     cfg = config_from_dict({"name": "Run A"}, "dir/abc.yaml")
-    assert cfg.name == "Run A" and cfg.output_dir == Path("results/Run A")
+    assert cfg.name == "Run A" and cfg.output_dir == Path("results/Run_A")  # a safe file name
     assert config_from_dict({"output": {"dir": "out/x"}}).output_dir == Path("out/x")
 
 

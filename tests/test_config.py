@@ -143,10 +143,10 @@ def test_initial_state_bad_entries():
 @pytest.mark.parametrize("path, allowed", [
     (("plant", "model"), "coupled, decoupled, linear"),
     (("plant", "axle_order"), "beta_outer, gamma_outer"),
-    (("controller", "kind"), "integral, sliding_mode, feedforward, feedforward_off"),
+    (("controller", "kind"), "integral, sliding_mode, feedforward, feedforward_off, optimal_tracking"),
     (("controller", "smoothing"), "componentwise, consistent, none"),
     (("controller", "sliding", "measurement"), "global, plate"),
-    (("setpoint", "kind"), "rose, step, regulation"),
+    (("setpoint", "kind"), "rose, step, regulation, path"),
     (("integrator", "method"), "rk4, rk2, euler, dopri5"),
     (("metrics", "reference"), "desired, smoothed"),
 ])
@@ -202,7 +202,7 @@ def test_enum_error_suggests_close_match():
     ({"controller": {"tau": "fast"}}, "controller.tau", "must be a number, got 'fast'"),
     ({"controller": {"tau": True}}, "controller.tau", "must be a number, got true"),
     ({"controller": {"tau": float("inf")}}, "controller.tau", "must be a finite number, got inf"),
-    ({"plant": {"plate_edge": "yes"}}, "plant.plate_edge", "must be true or false, got 'yes'"),
+    ({"plant": {"plate_edge": "yes"}}, "plant.plate_edge", "unknown value 'yes'; allowed: true (stop the run off the plate), false, barrier"),
     ({"controller": 5}, "controller", "must be a mapping, got 5"),
 ])
 def test_bad_values(data, field, message):
@@ -214,7 +214,8 @@ def test_bad_values(data, field, message):
 def test_unknown_fields():
     e = error_of({"controller": {"kind": "integral", "foo": 1}})
     assert e.field == "controller.foo"
-    assert e.message == "unknown field 'foo'; allowed: kind, sample_rate, tau, smoothing, gains, sliding"
+    assert e.message == ("unknown field 'foo'; allowed: kind, sample_rate, delay, recovery, recovery_threshold, "
+                         "model_params, optimal, tau, smoothing, gains, sliding")
     e = error_of({"plnat": {}})
     assert e.field == "plnat"
     assert e.message.startswith("unknown field 'plnat'; allowed: name, plant, controller, ")
@@ -548,7 +549,7 @@ def test_config_file_loads(path):
 
 def test_curve_names_are_aliases_of_the_study_rose_names():
     from ballplate_cli.config import ROSE_CURVES
-    from ballplate_cli.study.study import ROSE_NAMES
+    from ballplate_cli.study.curves import ROSE_NAMES
 
     slug = {v.lower().replace("ü", "u").replace("ç", "c").replace(" ", "_"): k
             for k, v in ROSE_NAMES.items()}

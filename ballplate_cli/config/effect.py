@@ -57,7 +57,11 @@ def ineffective_settings(cfg: Any) -> list[tuple[str, str]]:
         for name in _given(c.gains, "Q", "R"):
             out.append((f"controller.gains.{name}", "is ignored because explicit gains K1, K2 "
                         "replace the LQR design"))
-    if sp.kind != "rose":
+    if sp.kind == "path":
+        for name in _given(sp, "curve", "n", "d", "r"):
+            out.append((f"setpoint.{name}", "applies to a rose setpoint, not to path (the path comes "
+                        "from setpoint.file)"))
+    elif sp.kind != "rose":
         for name in _given(sp, "curve", "n", "d", "r", "period"):
             out.append((f"setpoint.{name}", f"applies to a rose setpoint, not to {sp.kind}"))
         if "discard_periods" in cfg.metrics.model_fields_set:

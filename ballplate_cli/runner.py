@@ -19,6 +19,7 @@ from ballplate_cli.analysis import metrics as M
 from ballplate_cli.analysis import similarity
 from ballplate_cli.analysis.smoothness import SMOOTHNESS_KEYS, smoothness
 from ballplate_cli.control.base import DesignFailed
+from ballplate_cli.hardware.recovery_metrics import RECOVERY_KEYS, recovery_metrics
 from ballplate_cli.loop.scenario import Scenario, scenario_from_config
 from ballplate_cli.loop.simulation import simulate
 from ballplate_cli.loop.trajectory import Trajectory
@@ -48,7 +49,9 @@ def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.
     ``lsed`` (1.25) [m], ``max_error`` [m] (all NaN unless the run is stable), and over the whole
     run ``peak_torque`` [N m] and ``saturated_fraction``; the further similarity ``measures``
     (:mod:`ballplate_cli.analysis.similarity`) on the same samples, and for periodic setpoints
-    the plate's smoothness (:data:`SMOOTHNESS_KEYS`, :mod:`ballplate_cli.analysis.smoothness`).
+    the plate's smoothness (:data:`SMOOTHNESS_KEYS`, :mod:`ballplate_cli.analysis.smoothness`);
+    with disturbances, ``peak_deviation`` [m] and ``recovery_time`` [s]
+    (:func:`ballplate_cli.hardware.recovery_metrics.recovery_metrics`).
     """
     T, start, end = steady_state_window(scn, discard_periods)
     out = {
@@ -81,15 +84,19 @@ def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.
     if scn.period is not None:
         for k in SMOOTHNESS_KEYS:
             out.setdefault(k, math.nan)
+    if scn.hardware.disturbances:  # issue 9: how far the disturbances threw the ball, how long back
+        out.update(recovery_metrics(traj, scn))
     return out
 
 
 def metric_keys(cfg) -> tuple[str, ...]:
     """The metric columns of a run of ``cfg``: :data:`METRIC_KEYS`, the configured similarity
-    measures and, for a rose setpoint, the smoothness measures."""
+    measures, for a rose setpoint the smoothness measures and, with disturbances,
+    :data:`RECOVERY_KEYS`."""
     extra = tuple(similarity.MEASURES[m] for m in cfg.metrics.measures if similarity.MEASURES[m] not in METRIC_KEYS)
     smooth = SMOOTHNESS_KEYS if cfg.setpoint.kind in ("rose", "path") else ()
-    return METRIC_KEYS + extra + smooth
+    recovery = RECOVERY_KEYS if cfg.disturbances else ()
+    return METRIC_KEYS + extra + smooth + recovery
 
 
 def run_scenario(scn: Scenario, sample_rate: float = 30.0, discard_periods: float = 2,

@@ -191,6 +191,8 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
     identity = {"kind": "study", "base": st.base, "periods": st.periods,
                 "controllers": st.controllers, "curves": [[c.n, c.d] for c in st.curves],
                 "refine_edges": st.refine_edges}
+    if st.grid:  # only then, so the identity of existing study folders is unchanged
+        identity["grid"] = st.grid
     prov = {"study_file": str(study_file), "base": st.base}
     warm_up()
     try:

@@ -27,6 +27,19 @@ Study YAML format
                                         # last unstable period and its stability edge
     run_timeout: 120                    # optional [s]; a run still running after this is
                                         # stopped and recorded as ``timeout``
+    grid:                               # optional; extra sweep axes, dotted config field ->
+      controller.sample_rate: [25, 50, 100]   # non-empty list of distinct scalar values
+      seed: [0, 1, 2]
+
+``grid`` adds sweep axes beyond curves x controllers x periods: the runs are the cartesian
+product curves x controllers x periods x grid[field 1] x grid[field 2] x ... (the grid fields in
+the order written). Each field is a dotted path into a simulate config (``seed``,
+``sensors.position.noise``, ``controller.recovery``, ...); its values are scalars (numbers,
+strings, true/false, null). A grid field may not be ``name``, ``controller.kind`` or a
+``setpoint`` field (those are the study's own axes), and must not also be set in ``base``. Every
+grid field becomes a ``runs.csv`` column and a grouping column of ``summary.csv``; the run name
+gets ``-<field>_<value>`` per grid field. Without ``grid`` the runs (and their ids) are exactly
+those of a study without the key.
 
 ``periods`` takes every form of :func:`ballplate_cli.study.periods.parse_periods`:
 ``"start:stop"`` (step 0.25 s), ``"start:stop:step"`` (stop inclusive), a comma list ``"5,6"``,
@@ -55,7 +68,7 @@ from ballplate_cli.study.periods import parse_periods
 __all__ = ["Curve", "Study", "load_study", "study_from_dict"]
 
 _TOP_KEYS = {"name", "title", "description", "base", "periods", "controllers", "curves",
-             "setpoint_panels", "claims", "refine_edges", "run_timeout"}
+             "setpoint_panels", "claims", "refine_edges", "run_timeout", "grid"}
 _CURVE_KEYS = {"label", "n", "d", "figure", "setpoint_panel"}
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")
 _KIND_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
@@ -93,6 +106,8 @@ class Study:
     run_timeout: float | None = None
     periods_spec: Any = None
     extra: dict = field(default_factory=dict)
+    #: Extra sweep axes: dotted config field -> list of values (see the module docstring).
+    grid: dict[str, list] = field(default_factory=dict)
 
     @property
     def r(self) -> float | None:
@@ -109,6 +124,40 @@ def _int_field(src: str, fieldname: str, v: Any) -> int:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or float(v) != int(v) or int(v) <= 0:
         raise _err(src, fieldname, f"must be a positive integer, got {v!r}")
     return int(v)
+
+
+_GRID_FIELD_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
+
+
+def _grid_field(src: str, raw: Any, base: dict) -> dict[str, list]:
+    """Validate the optional ``grid`` mapping (dotted field -> non-empty list of scalars)."""
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict) or not raw:
+        raise _err(src, "grid", "must be a non-empty mapping of dotted config field -> list of "
+                                f"values, got {raw!r}")
+    out: dict[str, list] = {}
+    for key, values in raw.items():
+        f = f"grid.{key}"
+        if not isinstance(key, str) or not _GRID_FIELD_RE.match(key):
+            raise _err(src, f, "not a dotted config field name (e.g. controller.sample_rate)")
+        if key in ("name", "controller.kind") or key == "setpoint" or key.startswith("setpoint."):
+            raise _err(src, f, "name, controller.kind and setpoint fields are the study's own "
+                               "axes (controllers, curves, periods), not grid fields")
+        node: Any = base
+        for part in key.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        if node is not None:
+            raise _err(src, f, "also set in base; set it in one place only")
+        if not isinstance(values, list) or not values:
+            raise _err(src, f, f"must be a non-empty list of values, got {values!r}")
+        for j, v in enumerate(values):
+            if v is not None and not isinstance(v, (bool, int, float, str)):
+                raise _err(src, f"{f}[{j}]", f"must be a scalar (number, string, bool, null), got {v!r}")
+        if len({repr(v) for v in values}) != len(values):
+            raise _err(src, f, f"duplicate values in {values}")
+        out[key] = list(values)
+    return out
 
 
 def load_study(path: str | Path) -> Study:
@@ -231,7 +280,9 @@ def study_from_dict(raw: Any, *, source: str = "<study>") -> Study:
         slugs.add(curve.slug)
         curves.append(curve)
 
-    return Study(name=name, title=title, base=copy.deepcopy(base), periods=periods,
+    grid = _grid_field(src, raw.get("grid"), base)
+
+    return Study(name=name, title=title, base=copy.deepcopy(base), periods=periods, grid=grid,
                  controllers=list(ctrls), curves=curves, claims=claims, description=description,
                  periods_spec=raw.get("periods"),
                  refine_edges=None if refine is None else float(refine),

@@ -228,7 +228,12 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
 
     # figures
     fig_lines: list[str] = []
-    for c in study.curves:
+    grid_lines: list[str] = []
+    if study.grid:  # a figure and a table per grid setting instead of the per-curve LSED figure
+        from ballplate_cli.study.grid_report import grid_outputs
+
+        fig_lines, grid_lines = grid_outputs(study, df, out, labels)
+    for c in ([] if study.grid else study.curves):
         sub = _curve_runs(df, c.n, c.d)
         name = f"lsed_{c.slug}.png"
         fig = F.lsed_study_figure(sub, f"{c.label} rose curve, n = {c.n}, d = {c.d}",
@@ -266,7 +271,9 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
     n_runs = len(df)
     n_stable = int((df["status"] == "stable").sum()) if n_runs else 0
     L += [f"Study {src}: {len(study.curves)} curve(s) x {len(study.controllers)} controller(s) x "
-          f"{len(study.periods)} period(s); {n_runs} runs, {n_stable} stable, "
+          f"{len(study.periods)} period(s)"
+          + "".join(f" x {len(v)} {k}" for k, v in study.grid.items())
+          + f"; {n_runs} runs, {n_stable} stable, "
           f"{n_runs - n_stable} not stable.", ""]
     if study.description:
         L += [study.description.strip(), ""]
@@ -297,6 +304,7 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
                      f"{_VERDICT_MARK.get(c['verdict'], c['verdict'])} |")
         L.append("")
 
+    L += grid_lines
     L += ["## Summary", ""]
     tag = f"{REFERENCE_PERIOD:g}s"
     cols = ["curve", "n", "d", "controller", "runs", "stable", "unstable",

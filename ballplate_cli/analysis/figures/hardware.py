@@ -1,0 +1,188 @@
+"""Figures of studies with a ``grid`` (issue 9 hardware studies): metrics against a grid field.
+
+:func:`grid_study_figure` takes a study's runs table and its grid summary
+(:func:`ballplate_cli.study.grid_summary.grid_summary`) and picks the layout from the grid:
+
+* a draw field (``seed``) in the grid: the spread of the normalized LSED over the draws per
+  controller (every stable draw a dot, its median a bar) and the share of stable draws;
+* a numeric grid field with several values (``controller.sample_rate``,
+  ``sensors.position.noise``): each metric against it, one line per controller and value of the
+  other grid fields; panels for the fastest stable T_r (when several periods are swept), the LSED
+  at the reference period and, when present, peak deviation and recovery time. Settings without
+  a value (unstable, not recovered) are red ``x`` marks along the top of the panel;
+* otherwise (categorical grid fields, e.g. ``controller.recovery``): grouped bars per
+  controller, one bar per grid setting, "unstable" / "not recovered" written where a bar is
+  missing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.transforms import blended_transform_factory
+
+from ballplate_cli.analysis.figures.style import (
+    _UNSTABLE_COLOR,
+    _new_figure,
+    _style,
+    controller_label,
+)
+
+__all__ = ["grid_study_figure", "numeric_axis"]
+
+_LINESTYLES = ["-", "--", ":", "-."]
+_PANELS = {"fastest_stable_period": ("fastest stable T_r [s]", False),
+           "lsed": ("normalized LSED at T_r = {ref:g} s [m]", True),
+           "peak_deviation": ("peak deviation [m]", False),
+           "recovery_time": ("recovery time [s]", False)}
+_UNITS = {"controller.sample_rate": "controller sample rate [Hz]",
+          "sensors.position.noise": "position noise std [m]"}
+
+
+def numeric_axis(table: pd.DataFrame, fields: list[str]) -> str | None:
+    """The first of ``fields`` whose values in ``table`` are all numbers and take >1 values."""
+    for f in fields:
+        if f not in table.columns:
+            continue
+        v = pd.to_numeric(table[f], errors="coerce")
+        if v.notna().all() and v.nunique() > 1 and table[f].map(lambda x: not isinstance(x, bool)).all():
+            return f
+    return None
+
+
+def _kinds(table: pd.DataFrame) -> list[str]:
+    return list(dict.fromkeys(table["controller"]))
+
+
+def _panels(table: pd.DataFrame) -> list[str]:
+    return [p for p in _PANELS if p in table.columns]
+
+
+def grid_study_figure(runs: pd.DataFrame, table: pd.DataFrame, grid_fields: list[str],
+                      title: str, ref_period: float) -> Figure:
+    """Figure of a grid study (layouts: module docstring)."""
+    setting = [f for f in grid_fields if f != "seed"]
+    if "seed" in grid_fields:
+        return _draws_figure(runs, table, setting, title, ref_period)
+    x = numeric_axis(table, setting)
+    if x is not None:
+        return _lines_figure(table, x, [f for f in setting if f != x], title, ref_period)
+    return _bars_figure(table, setting, title, ref_period)
+
+
+def _label(kind: str, combo: dict) -> str:
+    extra = ", ".join(f"{k.split('.')[-1]} = {v}" for k, v in combo.items())
+    return controller_label(kind) + (f" ({extra})" if extra else "")
+
+
+def _lines_figure(table, x, others, title, ref) -> Figure:
+    panels = _panels(table)
+    fig = _new_figure((5.0 * len(panels), 4.6))
+    axes = [fig.add_subplot(1, len(panels), i + 1) for i in range(len(panels))]
+    xs_all = pd.to_numeric(table[x]).to_numpy(float)
+    logx = xs_all.min() > 0 and xs_all.max() / xs_all.min() >= 10
+    combos = [dict(zip(others, k)) for k in
+              (table[others].drop_duplicates().itertuples(index=False) if others else [()])]
+    for ax, p in zip(axes, panels):
+        label, logy = _PANELS[p]
+        top = blended_transform_factory(ax.transData, ax.transAxes)
+        for i, kind in enumerate(_kinds(table)):
+            st = _style(kind, i)
+            for j, combo in enumerate(combos):
+                sub = table[table["controller"] == kind]
+                for k, v in combo.items():
+                    sub = sub[sub[k] == v]
+                sub = sub.sort_values(x, key=lambda s: pd.to_numeric(s))
+                xv = pd.to_numeric(sub[x]).to_numpy(float)
+                yv = pd.to_numeric(sub[p], errors="coerce").to_numpy(float)
+                ax.plot(xv, yv, color=st["color"], marker=st["marker"],
+                        linestyle=_LINESTYLES[j % len(_LINESTYLES)], label=_label(kind, combo))
+                miss = ~np.isfinite(yv)
+                if miss.any():
+                    ax.plot(xv[miss], np.full(miss.sum(), 0.97 - 0.04 * (i * len(combos) + j)),
+                            "x", color=_UNSTABLE_COLOR, transform=top, clip_on=False)
+        if logx:
+            ax.set_xscale("log")
+        if logy and np.isfinite(pd.to_numeric(table[p], errors="coerce")).any():
+            ax.set_yscale("log")
+        ax.set_xlabel(_UNITS.get(x, x))
+        ax.set_ylabel(label.format(ref=ref))
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].plot([], [], "x", color=_UNSTABLE_COLOR, label="no value (unstable / not recovered)")
+    axes[0].legend(fontsize=7, loc="best")
+    fig.suptitle(title)
+    return fig
+
+
+def _bars_figure(table, setting, title, ref) -> Figure:
+    panels = [p for p in _panels(table) if p != "fastest_stable_period"]
+    fig = _new_figure((4.8 * len(panels), 4.6))
+    kinds = _kinds(table)
+    combos = table[setting].drop_duplicates().to_dict("records") if setting else [{}]
+    width = 0.8 / max(len(combos), 1)
+    for pi, p in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), pi + 1)
+        for j, combo in enumerate(combos):
+            for i, kind in enumerate(kinds):
+                sub = table[table["controller"] == kind]
+                for k, v in combo.items():
+                    sub = sub[sub[k] == v]
+                y = float(pd.to_numeric(sub[p], errors="coerce").iloc[0]) if len(sub) else np.nan
+                xpos = i - 0.4 + width * (j + 0.5)
+                lab = ", ".join(f"{k.split('.')[-1]} = {v}" for k, v in combo.items())
+                if np.isfinite(y):
+                    ax.bar(xpos, y, width, color=f"C{j}", label=lab if i == 0 else None)
+                else:
+                    ax.text(xpos, 0.02, "unstable" if p == "lsed" else "not recovered",
+                            rotation=90, ha="center", va="bottom", color=_UNSTABLE_COLOR,
+                            transform=blended_transform_factory(ax.transData, ax.transAxes),
+                            fontsize=8)
+                    ax.bar(xpos, 0, width, color=f"C{j}", label=lab if i == 0 else None)
+        ax.set_xticks(range(len(kinds)), [controller_label(k).replace(" with ", "\nwith ")
+                                          for k in kinds], fontsize=7)
+        ax.set_ylabel(_PANELS[p][0].format(ref=ref))
+        ax.grid(True, axis="y", alpha=0.3)
+        if pi == 0:
+            ax.legend(fontsize=8)
+    fig.suptitle(title)
+    return fig
+
+
+def _draws_figure(runs, table, setting, title, ref) -> Figure:
+    fig = _new_figure((11.0, 4.6))
+    ax, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    rows = table.to_dict("records")
+    at = runs[np.isclose(runs["setpoint.period"].astype(float), ref, atol=1e-6)]
+    rng = np.random.default_rng(0)  # jitter only
+    names = []
+    for i, row in enumerate(rows):
+        kind = row["controller"]
+        st = _style(kind, i)
+        sub = at[at["controller.kind"] == kind]
+        for f in setting:
+            sub = sub[sub[f] == row[f]]
+        ok = pd.to_numeric(sub.loc[sub["status"] == "stable", "lsed_normalized"],
+                           errors="coerce").dropna().to_numpy(float)
+        ax.plot(i + rng.uniform(-0.15, 0.15, ok.size), ok, st["marker"], color=st["color"],
+                alpha=0.6, markersize=4)
+        if ok.size:
+            ax.plot([i - 0.3, i + 0.3], [np.median(ok)] * 2, color="black", lw=2)
+        n_bad = int((sub["status"] != "stable").sum())
+        if n_bad:
+            ax.text(i, 0.97, f"{n_bad} unstable", ha="center", va="top", color=_UNSTABLE_COLOR,
+                    transform=blended_transform_factory(ax.transData, ax.transAxes), fontsize=8)
+        share = row.get("stable_share_at_ref", row["stable_share"])
+        ax2.bar(i, 100 * share, color=st["color"])
+        ax2.text(i, 100 * share + 1, f"{100 * share:.0f} %", ha="center", fontsize=8)
+        extra = ", ".join(f"{f.split('.')[-1]} = {row[f]}" for f in setting)
+        names.append(controller_label(kind).replace(" with ", "\nwith ") + (f"\n{extra}" if extra else ""))
+    for a in (ax, ax2):
+        a.set_xticks(range(len(rows)), names, fontsize=7)
+        a.grid(True, axis="y", alpha=0.3)
+    ax.set_yscale("log")
+    ax.set_ylabel(f"normalized LSED at T_r = {ref:g} s [m] (stable draws; bar = median)")
+    ax2.set_ylabel("stable draws [%]")
+    ax2.set_ylim(0, 110)
+    fig.suptitle(title)
+    return fig

@@ -84,13 +84,15 @@ def test_hardware_study_files_expand():
         assert set(st.grid) <= set(fields)
         counts[st.name] = len(cfgs)
     assert counts == {"hardware_mismatch": 150, "hardware_noise": 30, "hardware_poke": 6,
+                      "hardware_poke_steady": 6,
                       "hardware_rate": 270}
 
 
+# feed forward, quadrifolium T_r = 6 s, a 0.1 m/s poke in the second period: the ball is lost
+# without recovery and recovered with resmooth (tests/test_loop_hardware.py)
 _POKE = {"controller": {"kind": "feedforward", "tau": None},
-         "setpoint": {"kind": "rose", "n": 2, "d": 1, "r": 0.15, "period": 4.0},
-         "duration": 8.0, "metrics": {"discard_periods": 1},
-         "disturbances": [{"kind": "poke", "time": 1.5, "velocity": [0.2, 0.0]}]}
+         "setpoint": {"kind": "rose", "n": 2, "d": 1, "r": 0.15, "period": 6.0},
+         "disturbances": [{"kind": "poke", "time": 7.0, "velocity": [0.1, 0.0]}]}
 
 
 def test_recovery_columns_of_a_poked_run():
@@ -107,40 +109,46 @@ def test_recovery_columns_of_a_poked_run():
     assert {"peak_deviation", "recovery_time"} <= set(rec)
     scn, traj, _ = run_simulation_config(config_from_dict(cfg))
     want = recovery_per_event(traj.t, traj.state[:, [0, 4]], scn.setpoint.desired_xy(traj.t),
-                              np.array([1.5]))[0]
+                              np.array([7.0]))[0]
     assert rec["peak_deviation"] == pytest.approx(want["peak_deviation"], rel=1e-9)
-    # a 0.2 m/s poke moves the ball by centimetres, it is recovered within the run
+    assert rec["recovery_time"] == pytest.approx(want["recovery_time"], rel=1e-9)
+    # a 0.1 m/s poke moves the ball by centimetres; it is back within the run
     assert 0.01 < rec["peak_deviation"] < 0.3
-    assert rec["status"] == "stable" and 0 < rec["recovery_time"] < 6.5
-    pre = np.linalg.norm(traj.state[:, [0, 4]] - scn.setpoint.desired_xy(traj.t), axis=1)
-    assert rec["peak_deviation"] >= pre[(traj.t >= 1.5)].max() - 1e-12
+    assert rec["status"] == "stable" and 0 < rec["recovery_time"] < 24.0 - 7.0
+    err = np.linalg.norm(traj.state[:, [0, 4]] - scn.setpoint.desired_xy(traj.t), axis=1)
+    assert rec["peak_deviation"] == pytest.approx(err[traj.t >= 7.0].max())
+    back = traj.t >= 7.0 + rec["recovery_time"]
+    assert err[back].max() < max(2 * err[(traj.t >= 6.5) & (traj.t < 7.0)].max(), 0.005)
+    lost = run_config(_POKE)  # no recovery law: the ball is lost, never recovered
+    assert lost["status"] != "stable" and math.isnan(lost["recovery_time"])
+    assert lost["peak_deviation"] > 0.01
 
 
 def test_a_tiny_grid_study_runs_end_to_end(tmp_path):
-    text = json.dumps({"name": "tiny_poke", "base": {k: v for k, v in _POKE.items()
-                                                     if k not in ("setpoint",)}
-                       | {"setpoint": {"kind": "rose", "r": 0.15}},
-                       "periods": [4], "controllers": ["feedforward"],
+    text = json.dumps({"name": "tiny_poke", "periods": [6], "controllers": ["feedforward"],
+                       "base": {"controller": {"tau": None}, "setpoint": {"kind": "rose", "r": 0.15},
+                                "disturbances": _POKE["disturbances"]},
                        "curves": [{"n": 2, "d": 1}], "claims": False,
                        "grid": {"controller.recovery": ["none", "resmooth"]}})
-    text = text.replace('"controller": {"kind": "feedforward", "tau": null}',
-                        '"controller": {"tau": null}')
     f = tmp_path / "tiny.yaml"
     f.write_text(text)  # JSON is YAML
     out = tmp_path / "out"
     res = CliRunner().invoke(app, ["study", str(f), "--out", str(out), "--backend", "serial"])
     assert res.exit_code in (0, 4), res.output
     runs = pd.read_csv(out / "runs.csv")
-    assert len(runs) == 2 and set(runs["controller.recovery"]) == {"none", "resmooth"}
+    assert len(runs) == 2  # recovery: none is a default, left out of the resolved config
+    assert sorted(runs["controller.recovery"].fillna("(default)")) == ["(default)", "resmooth"]
     assert {"peak_deviation", "recovery_time"} <= set(runs.columns)
     grid = pd.read_csv(out / "grid_summary.csv")
     assert list(grid["controller.recovery"]) == ["none", "resmooth"]
     assert (grid["runs"] == 1).all()
-    ok = runs[runs["status"] == "stable"]
-    for _, r in ok.iterrows():  # the table carries the run's numbers
-        g = grid[grid["controller.recovery"] == r["controller.recovery"]].iloc[0]
-        assert g["lsed"] == pytest.approx(r["lsed_normalized"])
-        assert g["peak_deviation"] == pytest.approx(r["peak_deviation"])
+    r = runs[runs["controller.recovery"] == "resmooth"].iloc[0]
+    g = grid[grid["controller.recovery"] == "resmooth"].iloc[0]
+    assert r["status"] == "stable" and g["stable"] == 1  # the table carries the run's numbers
+    assert g["lsed"] == pytest.approx(r["lsed_normalized"])
+    assert g["peak_deviation"] == pytest.approx(r["peak_deviation"])
+    assert g["recovery_time"] == pytest.approx(r["recovery_time"])
+    assert grid[grid["controller.recovery"] == "none"].iloc[0]["stable"] == 0
     png = out / "grid_quadrifolium.png"
     assert png.stat().st_size > 10_000
     report = (out / "report.md").read_text()

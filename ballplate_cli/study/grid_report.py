@@ -18,12 +18,34 @@ from ballplate_cli.analysis.figures.hardware import grid_study_figure
 from ballplate_cli.atomic import atomic_write_text
 from ballplate_cli.study.grid_summary import grid_summary, reference_period, setting_fields
 
-__all__ = ["grid_outputs"]
+__all__ = ["fill_default_grid_values", "grid_outputs"]
 
 _HEADS = {"fastest_stable_period": "fastest stable T_r [s]", "stable_edge": "stable for all T_r >= [s]",
           "stable_share": "stable share", "stable_share_at_ref": "stable share at ref",
           "runs_at_ref": "runs at ref", "peak_deviation": "peak deviation [m]",
           "recovery_time": "recovery time [s]"}
+
+
+def fill_default_grid_values(df: pd.DataFrame, grid: dict) -> pd.DataFrame:
+    """Put back grid values that ``runs.csv`` leaves empty.
+
+    A run's resolved config omits some fields at their default (``controller.recovery: none``,
+    ``controller.delay: 0``), so their column is empty for those runs. When exactly one of the
+    grid's values of a field never appears in the column, the empty cells are that value.
+    """
+    df = df.copy()
+    for f, values in grid.items():
+        if f not in df.columns:
+            df[f] = pd.NA
+        empty = df[f].isna()
+        if not empty.any():
+            continue
+        seen = {str(v) for v in df.loc[~empty, f]}
+        missing = [v for v in values if str(v) not in seen and v is not None]
+        if len(missing) == 1:
+            df[f] = df[f].astype(object)
+            df.loc[empty, f] = missing[0]
+    return df
 
 
 def grid_outputs(study, df: pd.DataFrame, out: Path,
@@ -32,6 +54,7 @@ def grid_outputs(study, df: pd.DataFrame, out: Path,
     from ballplate_cli.study.report import markdown_table
 
     fields = list(study.grid)
+    df = fill_default_grid_values(df, study.grid)
     table = grid_summary(df, fields, labels=labels)
     atomic_write_text(out / "grid_summary.csv", table.to_csv(index=False))
     ref = reference_period(df["setpoint.period"]) if len(df) else reference_period(study.periods)

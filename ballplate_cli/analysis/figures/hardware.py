@@ -72,7 +72,7 @@ def grid_study_figure(runs: pd.DataFrame, table: pd.DataFrame, grid_fields: list
 
 
 def _label(kind: str, combo: dict) -> str:
-    extra = ", ".join(f"{k.split('.')[-1]} = {v}" for k, v in combo.items())
+    extra = ", ".join(f"{k} = {v}" for k, v in combo.items())
     return controller_label(kind) + (f" ({extra})" if extra else "")
 
 
@@ -169,14 +169,12 @@ def _draws_figure(runs, table, setting, title, ref) -> Figure:
         if ok.size:
             ax.plot([i - 0.3, i + 0.3], [np.median(ok)] * 2, color="black", lw=2)
         n_bad = int((sub["status"] != "stable").sum())
-        if n_bad:
-            ax.text(i, 0.97, f"{n_bad} unstable", ha="center", va="top", color=_UNSTABLE_COLOR,
-                    transform=blended_transform_factory(ax.transData, ax.transAxes), fontsize=8)
         share = row.get("stable_share_at_ref", row["stable_share"])
         ax2.bar(i, 100 * share, color=st["color"])
         ax2.text(i, 100 * share + 1, f"{100 * share:.0f} %", ha="center", fontsize=8)
         extra = ", ".join(f"{f.split('.')[-1]} = {row[f]}" for f in setting)
-        names.append(controller_label(kind).replace(" with ", "\nwith ") + (f"\n{extra}" if extra else ""))
+        names.append(controller_label(kind).replace(" with ", "\nwith ") + (f"\n{extra}" if extra else "")
+                     + f"\n{n_bad} of {len(sub)} unstable")
     for a in (ax, ax2):
         a.set_xticks(range(len(rows)), names, fontsize=7)
         a.grid(True, axis="y", alpha=0.3)

@@ -1,0 +1,23 @@
+# Issue 9, study 3b: the same poke in the steady state. The ball's velocity jumps by 0.2 m/s (x) at
+# t = 7 s (the tracking is settled); with and without the re-smoothing recovery law (controller.recovery: resmooth
+# re-applies the setpoint smoothing (3.3) from the disturbed state when the position error
+# exceeds 2 cm). runs.csv gets peak_deviation [m] and recovery_time [s] per run.
+# Run with:  ballplate study studies/hardware_poke_steady.yaml --out results/hardware_poke_steady
+name: hardware_poke_steady
+title: "Hardware realism (issue 9): a 0.2 m/s poke at t = 7 s (steady state), with and without recovery"
+description: >
+  Continuous-time controllers, ideal sensors, quadrifolium T_r = 6 s (24 s simulated, the
+  steady-state LSED over the last 12 s); one poke of 0.2 m/s along x at t = 7 s (second period).
+base:
+  plant: {model: coupled}
+  controller: {tau: null}
+  setpoint: {kind: rose, r: 0.15}
+  disturbances:
+    - {kind: poke, time: 7.0, velocity: [0.2, 0.0]}
+periods: [6]
+controllers: [integral, sliding_mode, feedforward]
+curves:
+  - {label: "Quadrifolium", n: 2, d: 1}
+claims: false
+grid:
+  controller.recovery: [none, resmooth]

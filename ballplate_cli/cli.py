@@ -324,6 +324,67 @@ def animate(
 # --- end of commands added by h3 --------------------------------------------------------
 
 
+# --- commands added by h6 (plot, compare) -------------------------------------------------
+def _png_out(out: Optional[Path], default: Path) -> Path:
+    target = Path(out) if out is not None else default
+    if target.suffix.lower() != ".png":
+        raise UsageFailure(f"--out: {str(target)!r} must end in .png")
+    return target
+
+
+@app.command()
+def plot(
+    runs_csv: Path = typer.Argument(..., help="A sweep's or study's runs.csv."),
+    x: str = typer.Option("setpoint.period", "--x", help="Column on the x axis."),
+    y: str = typer.Option("lsed_normalized", "--y", help="Column on the y axis."),
+    hue: Optional[str] = typer.Option(None, "--hue", help="Column with one colour per value, e.g. controller.kind."),
+    log: bool = typer.Option(False, "--log", help="Logarithmic y axis."),
+    out: Optional[Path] = typer.Option(None, "--out", help="PNG to write (default: Y_vs_X.png beside RUNS_CSV)."),
+):
+    """Plot one column of a runs.csv against another; runs that are not stable marked in red."""
+    def body():
+        import pandas as pd
+
+        from ballplate_cli.analysis.figures import save_figure
+        from ballplate_cli.analysis.figures.compare import ComparisonInputError, runs_plot_figure
+
+        if not runs_csv.is_file():
+            raise UsageFailure(f"RUNS_CSV: {str(runs_csv)!r} is not a file")
+        target = _png_out(out, runs_csv.parent / f"{y}_vs_{x}.png")
+        try:
+            df = pd.read_csv(runs_csv)
+        except (OSError, ValueError) as exc:
+            raise UsageFailure(f"RUNS_CSV: {runs_csv}: cannot be read as CSV: {exc}") from None
+        try:
+            fig = runs_plot_figure(df, x, y, hue=hue, log=log)
+        except ComparisonInputError as exc:
+            raise UsageFailure(f"--{exc.option}: {exc} ({runs_csv})") from None
+        typer.echo(f"wrote {save_figure(fig, target)}")
+
+    _guard(body, INTERRUPTED)
+
+
+@app.command()
+def compare(
+    run_dirs: List[Path] = typer.Argument(..., help="`ballplate simulate` output folders."),
+    out: Path = typer.Option(Path("compare.png"), "--out", help="PNG to write."),
+):
+    """Overlay the trajectories (x, y, ball path, torques) of several simulate folders."""
+    def body():
+        from ballplate_cli.analysis.figures import save_figure
+        from ballplate_cli.analysis.figures.compare import ComparisonInputError, compare_figure
+
+        target = _png_out(out, Path("compare.png"))
+        try:
+            fig = compare_figure(run_dirs)
+        except ComparisonInputError as exc:
+            raise UsageFailure(f"{exc.option}: {exc}") from None
+        typer.echo(f"wrote {save_figure(fig, target)}")
+
+    _guard(body, INTERRUPTED)
+# --- end of commands added by h6 ----------------------------------------------------------
+
+
 def main() -> None:
     """The ``ballplate`` entry point: ``app()``, plus one line for a Ctrl-C that arrives while
     Typer builds the command (before any command runs)."""

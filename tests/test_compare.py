@@ -110,6 +110,14 @@ def test_plot_unknown_column_is_one_line_exit_2_naming_the_option(tmp_path, opti
     assert not (tmp_path / "p.png").exists()
 
 
+def test_plot_y_must_be_numeric(tmp_path):
+    csv = tmp_path / "runs.csv"
+    _runs_table().to_csv(csv, index=False)
+    res = runner.invoke(app, ["plot", str(csv), "--y", "controller.kind"])
+    assert res.exit_code == 2
+    assert res.stderr.startswith("error: --y: column 'controller.kind' is not numeric")
+
+
 def test_plot_out_must_be_png(tmp_path):
     csv = tmp_path / "runs.csv"
     _runs_table().to_csv(csv, index=False)

@@ -93,24 +93,25 @@ def runs_plot_figure(runs: pd.DataFrame | str | os.PathLike, x: str, y: str,
         Stable runs (status ``stable`` and a finite ``y``) are one connected line per series.
         Every other dotted config column that varies (e.g. ``setpoint.n`` in a study over several
         curves) splits a hue's runs further, drawn with another line style, so a line never
-        joins runs of different configs. Runs without a finite ``y`` (unstable runs, whose LSED
-        does not exist) are red ``x`` markers in a band along the bottom of the axes, at their
-        ``x``; runs that are not stable but have a finite ``y`` are red ``x`` at their value.
+        joins runs of different configs. Runs that are not stable are ``x`` marks in their
+        series' colour: at their ``y`` when it is finite, otherwise (an unstable run has no LSED)
+        in a strip below the axes, one row per series, at their ``x``; one legend entry explains
+        the marks. Lines have ``gid`` ``"series"``, the marks ``"unstable"``.
         The legend sits to the right of the axes.
 
     Raises
     ------
     ComparisonInputError
         ``option`` ``x`` / ``y`` / ``hue`` for a column that is not in the table (message with
-        "did you mean" and the columns), ``y`` for a column with no numeric values.
+        "did you mean" and the columns), ``y`` for a column without a number in it.
     """
     df = pd.read_csv(runs) if isinstance(runs, (str, os.PathLike)) else runs.copy()
     for option, name in (("x", x), ("y", y), ("hue", hue)):
         if name is not None:
             _check_column(df, option, name)
     yv = pd.to_numeric(df[y], errors="coerce")
-    if len(df) and yv.notna().sum() == 0 and "status" not in df:
-        raise ComparisonInputError("y", f"column {y!r} has no numeric values")
+    if df[y].notna().any() and not yv.notna().any():
+        raise ComparisonInputError("y", f"column {y!r} is not numeric")
     stable = df["status"].astype(str).eq("stable") if "status" in df else pd.Series(True, df.index)
     df = df.assign(_y=yv, _stable=stable)
     split = _varying_config_fields(df, [x, y] + ([hue] if hue else []))

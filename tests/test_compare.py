@@ -77,8 +77,10 @@ def test_plot_splits_a_hue_by_the_other_varying_config_field():
     fig = runs_plot_figure(pd.concat([a, b]), "setpoint.period", "lsed_normalized",
                            hue="controller.kind")
     labels = sorted(ln.get_label() for ln in _lines(fig, "series"))
-    assert labels == ["feedforward, setpoint.n=2", "feedforward, setpoint.n=3",
-                      "integral, setpoint.n=2", "integral, setpoint.n=3"]
+    assert labels == ["controller.kind=feedforward, setpoint.n=2",
+                      "controller.kind=feedforward, setpoint.n=3",
+                      "controller.kind=integral, setpoint.n=2",
+                      "controller.kind=integral, setpoint.n=3"]
     for ln in _lines(fig, "series"):  # a line never joins two curves: x strictly increasing
         assert np.all(np.diff(ln.get_xdata()) > 0)
 
@@ -162,6 +164,11 @@ def test_compare_legend_names_the_differing_field_and_draws_each_run(two_runs):
         assert run.config["controller"]["kind"] == folder.name
     # same desired curve for both runs: drawn once
     assert sum(ln.get_label() == "desired curve" for ln in path_ax.get_lines()) == 1
+    torque_axes = [ax for ax in fig.axes if ax.get_title().startswith("applied torque")]
+    tmax = Trajectory.load(two_runs[0] / "trajectory.npz").meta["torque_max"]
+    for ax in torque_axes:  # the shared torque limit, dashed at +-T_max
+        levels = sorted(ln.get_ydata()[0] for ln in ax.get_lines() if ln.get_linestyle() == "--")
+        assert levels == pytest.approx([-tmax, tmax])
 
 
 def test_compare_command_writes_a_png(two_runs, tmp_path):

@@ -137,7 +137,8 @@ def runs_plot_figure(runs: pd.DataFrame | str | os.PathLike, x: str, y: str,
             sub = df[sel].sort_values(x)
             if sub.empty:
                 continue
-            parts = ([str(hv)] if hue else []) + [f"{c}={v}" for c, v in zip(split, sv)]
+            head = (str(hv) if not split else f"{hue}={hv}") if hue else None
+            parts = ([head] if hue else []) + [f"{c}={v}" for c, v in zip(split, sv)]
             good = sub[sub["_stable"] & np.isfinite(sub["_y"])]
             if log:
                 good = good[good["_y"] > 0]
@@ -276,12 +277,22 @@ def _plate_half_width(runs: Sequence[RunFolder]) -> float | None:
     return None
 
 
+def _torque_limit(runs: Sequence[RunFolder]) -> float | None:
+    """The torque limit [N m] when every run has the same finite one, else None."""
+    limits = {r.trajectory.meta.get("torque_max") for r in runs}
+    if len(limits) != 1:
+        return None
+    (tmax,) = limits
+    return float(tmax) if tmax is not None and np.isfinite(float(tmax)) else None
+
+
 def compare_figure(folders: Sequence[str | os.PathLike] | Sequence[RunFolder]) -> Figure:
     """Trajectories of several ``simulate`` folders overlaid on one figure.
 
     Panels: the ball path y [m] against x [m] on the plate (the plate's edge as a grey square,
     every distinct desired curve dashed black, each run's start as a dot), x(t) and y(t) [m]
-    with the desired x_d, y_d dashed, and the applied torques T_beta(t), T_gamma(t) [N m]. One
+    with the desired x_d, y_d dashed, and the applied torques T_beta(t), T_gamma(t) [N m] (the
+    torque limit dashed when all runs share it). One
     colour per folder; the legend (below the panels) names each folder by the config fields
     that differ between the folders (e.g. ``controller.kind=integral``; ``output.*`` left out),
     by its folder name when the configs are equal, and gives the status of a run that is not
@@ -326,6 +337,11 @@ def compare_figure(folders: Sequence[str | os.PathLike] | Sequence[RunFolder]) -
         if tr.status != "stable" and tr.failure_time is not None:
             for ax in (ax_x, ax_y, ax_tb, ax_tg):
                 ax.axvline(float(tr.failure_time), color=color, ls=":", lw=1.2)
+    tmax = _torque_limit(runs)
+    if tmax is not None:
+        for ax in (ax_tb, ax_tg):
+            for sgn in (1.0, -1.0):
+                ax.axhline(sgn * tmax, color="0.4", ls="--", lw=0.8)
     if hw is not None:
         ax_path.plot([-hw, hw, hw, -hw, -hw], [-hw, -hw, hw, hw, -hw], color="0.6", lw=1.0,
                      label="plate edge")
@@ -347,8 +363,9 @@ def compare_figure(folders: Sequence[str | os.PathLike] | Sequence[RunFolder]) -
         ax.grid(True, alpha=0.3)
     ax_x.set_title("x(t), desired dashed", fontsize=10)
     ax_y.set_title("y(t), desired dashed", fontsize=10)
-    ax_tb.set_title("applied torque (x axis)", fontsize=10)
-    ax_tg.set_title("applied torque (y axis)", fontsize=10)
+    limit = "" if tmax is None else f", limits ±{tmax:g} N m dashed"
+    ax_tb.set_title(f"applied torque (x axis){limit}", fontsize=10)
+    ax_tg.set_title(f"applied torque (y axis){limit}", fontsize=10)
     ax_tb.set_xlabel("t [s]")
     ax_tg.set_xlabel("t [s]")
     ax_path.grid(True, alpha=0.3)
@@ -357,5 +374,6 @@ def compare_figure(folders: Sequence[str | os.PathLike] | Sequence[RunFolder]) -
     handles, labs = ax_path.get_legend_handles_labels()
     order = sorted(range(len(labs)), key=lambda k: labs[k] in ("desired curve", "plate edge"))
     fig.legend([handles[k] for k in order], [labs[k] for k in order], loc="outside lower center",
-               ncols=min(2, len(labs)), fontsize=8, frameon=False)
+               ncols=min(2 if max(map(len, labs)) < 70 else 1, len(labs)), fontsize=8,
+               frameon=False)
     return fig

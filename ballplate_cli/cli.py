@@ -355,6 +355,8 @@ def plot(
             df = pd.read_csv(runs_csv)
         except (OSError, ValueError) as exc:
             raise UsageFailure(f"RUNS_CSV: {runs_csv}: cannot be read as CSV: {exc}") from None
+        if df.empty:
+            raise UsageFailure(f"RUNS_CSV: {runs_csv} has no runs")
         try:
             fig = runs_plot_figure(df, x, y, hue=hue, log=log)
         except ComparisonInputError as exc:

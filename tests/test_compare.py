@@ -120,6 +120,13 @@ def test_plot_y_must_be_numeric(tmp_path):
     assert res.stderr.startswith("error: --y: column 'controller.kind' is not numeric")
 
 
+def test_plot_runs_csv_without_runs_is_an_error(tmp_path):
+    csv = tmp_path / "runs.csv"
+    _runs_table().head(0).to_csv(csv, index=False)
+    res = runner.invoke(app, ["plot", str(csv)])
+    assert res.exit_code == 2 and res.stderr.strip() == f"error: RUNS_CSV: {csv} has no runs"
+
+
 def test_plot_out_must_be_png(tmp_path):
     csv = tmp_path / "runs.csv"
     _runs_table().to_csv(csv, index=False)

@@ -212,10 +212,16 @@ def _command(fn, *args, **kwargs) -> None:
     from ballplate_cli.study.commands import CommandError
 
     def body():
+        from ballplate_cli.study import sweep as sweep_module
+
         try:
             code = fn(*args, **kwargs)
         except CommandError as exc:
             raise UsageFailure(str(exc)) from None
+        except KeyboardInterrupt:
+            if not sweep_module.INTERRUPT_REPORTED:
+                raise
+            code = EXIT_INTERRUPTED  # the sweep already said what it kept and how to resume
         if code:
             raise typer.Exit(code)
 
@@ -393,7 +399,9 @@ def main() -> None:
     try:
         app()
     except KeyboardInterrupt:
-        print(INTERRUPTED, file=sys.stderr, flush=True)
+        sweep_module = sys.modules.get("ballplate_cli.study.sweep")
+        if not getattr(sweep_module, "INTERRUPT_REPORTED", False):  # a sweep already said what it kept
+            print(INTERRUPTED, file=sys.stderr, flush=True)
         sys.exit(EXIT_INTERRUPTED)
 
 

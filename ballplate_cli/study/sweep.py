@@ -51,6 +51,11 @@ __all__ = ["UNFINISHED", "SweepPlan", "plan_sweep", "run_sweep"]
 UNFINISHED = ("error", "crashed", "timeout")
 
 
+#: Set once a sweep has printed its interruption line (what is kept, how to resume), so the CLI
+#: does not print a second one if the interrupt surfaces again while shutting down.
+INTERRUPT_REPORTED = False
+
+
 def _unique_runs(configs: Sequence[dict]) -> list[tuple[int, str, dict]]:
     runs: list[tuple[int, str, dict]] = []
     seen: set[str] = set()
@@ -255,6 +260,8 @@ def run_sweep(
             write_csv_atomic(build_table(runs, records, fields), runs_path)
             n_done = sum(1 for _, rid, _ in runs if rid in records)
             what = "interrupted" if isinstance(exc, KeyboardInterrupt) else "aborted"
+            global INTERRUPT_REPORTED
+            INTERRUPT_REPORTED = True
             print(
                 f"sweep {what}: {n_done}/{len(runs)} runs recorded in {records_path}. "
                 "Run the same command again to resume; recorded runs are skipped.",

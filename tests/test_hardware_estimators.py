@@ -228,3 +228,41 @@ def test_finite_difference_position_low_pass_is_a_first_order_step_response():
     expected = 0.01 * (1 - (1 - beta) ** np.arange(1, 30))
     np.testing.assert_allclose(pos, expected, rtol=1e-12)
     np.testing.assert_allclose(vel, np.diff(np.concatenate([[0.0], expected])) / TS, rtol=1e-9)
+
+
+def _filter_problem(ts, std):
+    Ad, _ = est.discretize_zoh(A, B, ts)
+    Q = est.process_noise(ts, 0.1, 1.0)
+    C = np.eye(8)[[0, 2, 4, 6]]
+    return Ad, C, Q, np.diag(np.square(std))
+
+
+def test_riccati_doubling_agrees_with_scipy_where_scipy_solves_it():
+    Ad, C, Q, R = _filter_problem(TS, [1e-3, 1e-4, 1e-3, 1e-4])
+    P_scipy = scipy.linalg.solve_discrete_are(Ad.T, C.T, Q, R)
+    P = est.riccati_doubling(Ad.T, C.T, Q, R)
+    np.testing.assert_allclose(P, P_scipy, rtol=1e-8, atol=1e-10 * np.abs(P_scipy).max())
+
+
+def test_badly_scaled_filter_falls_back_to_doubling_and_solves_the_riccati_equation():
+    """Exact encoders (the 1e-6 rad floor) beside a 1 mm camera at 500 Hz: SciPy's QZ solver
+    gives up ("too far from generalized Schur form"); the design must still succeed, and its P
+    must satisfy the Riccati equation and be the fixed point of the filter recursion."""
+    ts = 1.0 / 500.0
+    Ad, C, Q, R = _filter_problem(ts, [1e-3, 1e-6, 1e-3, 1e-6])
+    with pytest.raises((ValueError, np.linalg.LinAlgError)):
+        scipy.linalg.solve_discrete_are(Ad.T, C.T, Q, R)
+    P, K = est.steady_state_gain(Ad, C, Q, R)
+    S = C @ P @ C.T + R
+    residual = Ad @ P @ Ad.T - P - Ad @ P @ C.T @ np.linalg.solve(S, C @ P @ Ad.T) + Q
+    assert np.abs(residual).max() <= 1e-12 * np.abs(P).max()
+    Pi = np.eye(8) * 1e-2  # iterate the filter's covariance recursion (no solver at all)
+    for _ in range(20000):
+        Pm = Ad @ Pi @ Ad.T + Q
+        Kk = Pm @ C.T @ np.linalg.inv(C @ Pm @ C.T + R)
+        Pi = (np.eye(8) - Kk @ C) @ Pm
+    np.testing.assert_allclose(Ad @ Pi @ Ad.T + Q, P, rtol=1e-6, atol=1e-9 * np.abs(P).max())
+    np.testing.assert_allclose(K, P @ C.T @ np.linalg.inv(S), rtol=1e-12)
+    std = np.array([1e-3, np.inf, 0.0, np.inf] * 2)  # and through the designer, as a config does
+    ep = est.design_estimator({"kind": "kalman"}, A, B, ts, std)
+    assert np.isfinite(ep).all()

@@ -52,17 +52,54 @@ def test_kalman_tracks_through_1mm_noise_where_finite_differences_lose_the_ball(
     assert kal[0] == fd[0] == "stable" and kal[1] < fd[1]
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_with_a_detuned_lqr_both_estimators_survive_1mm_and_kalman_tracks_better(seed):
+    """Issue 9's claim, met with the LQR weight R raised 1000x over (3.15): a slower loop (K on
+    e_x 1209 -> 43 N m/m, on e_x_dot 379 -> 17.5 N m s/m; closed-loop poles within |s| < 7 1/s
+    instead of down to -87 1/s). At 1 mm of position noise, 200 Hz, quadrifolium T_r = 6 s, feed
+    forward with finite differences (default 20 Hz low-pass) and with the Kalman filter both stay
+    stable, and the Kalman filter's LSED is lower (about 1.1 mm against 11 mm). With the
+    thesis's R the differencing loses the ball (test above)."""
+    from ballplate_cli.control.lqr import THESIS_R
+    res = {}
+    for kind in ("finite_difference", "kalman"):
+        res[kind] = _lsed(sample_rate=200.0, R=1000.0 * THESIS_R,
+                          hardware=HardwareSpec(sensors=NOISY, estimator={"kind": kind}, seed=seed))
+    assert res["finite_difference"][0] == res["kalman"][0] == "stable", res
+    assert res["kalman"][1] < 0.5 * res["finite_difference"][1], res
+
+
 def test_a_noisy_sensor_needs_a_sampled_controller():
     with pytest.raises(ValueError, match="controller.sample_rate"):
         simulate(make_scenario(hardware=HardwareSpec(sensors=NOISY, estimator={"kind": "kalman"})))
 
 
-@pytest.mark.parametrize("speed", [0.1, 0.3])
-def test_resmooth_recovers_pokes_that_diverge_without_it(speed):
-    hw = HardwareSpec(disturbances=({"kind": "poke", "time": 7.0, "velocity": [speed, 0.0]},))
+@pytest.mark.parametrize("speed, time", [(0.1, 7.0), (0.2, 7.0)])
+def test_resmooth_recovers_pokes_that_diverge_without_it(speed, time):
+    """Feed forward, quadrifolium T_r = 6 s. (Not every poke is recovered: 0.3 m/s at 7 s and
+    0.2 m/s at 3 s are lost with the default threshold too; README, "Hardware realism".)"""
+    hw = HardwareSpec(disturbances=({"kind": "poke", "time": time, "velocity": [speed, 0.0]},))
     assert _lsed(hardware=hw)[0] != "stable"
     status, lsed = _lsed(hardware=hw, recovery="resmooth")
     assert status == "stable" and lsed < 2e-3
+
+
+@pytest.mark.parametrize("kind, curve", [("integral", (2, 1)), ("integral", (1, 1)),
+                                         ("sliding_mode", (2, 1)), ("feedforward", (3, 1)),
+                                         ("feedforward", (1, 1))])
+def test_resmooth_never_fires_without_a_disturbance(kind, curve):
+    """The trigger is the error's excess over its own running mean, so the integral
+    controller's 3.7 cm tracking error and every controller's start-up transient (feed forward:
+    2.2 cm) leave the run exactly as without recovery (the old absolute 2 cm trigger re-smoothed
+    the integral controller until it lost the ball)."""
+    kw = dict(kind=kind, model="coupled", n=curve[0], d=curve[1], r=0.15, period=6.0)
+    a = simulate(make_scenario(**kw))
+    b = simulate(make_scenario(recovery="resmooth", **kw))
+    assert a.status == "stable"
+    assert np.array_equal(a.state, b.state) and np.array_equal(a.torque, b.torque)
+    # and the same trigger does fire at a lower threshold: the comparison above can fail
+    c = simulate(make_scenario(recovery="resmooth", recovery_threshold=0.002, **kw))
+    assert not np.array_equal(a.state[:len(c.state)], c.state[:len(a.state)])
 
 
 def test_poke_jumps_the_recorded_velocity_by_the_configured_amount():

@@ -179,7 +179,12 @@ class ControllerConfig(_Section):
         Computation delay [samples] between sampling and applying the torques (0..16).
     recovery : {'none', 'resmooth'}
         ``resmooth`` re-applies the smoothing (3.3) from the disturbed state when the position
-        error exceeds ``recovery_threshold`` [m] (default 0.02).
+        error exceeds its own running mean by ``recovery_threshold`` [m] (default 0.02).
+    recovery_window : float
+        Time constant [s] of that running mean of the position error (default 0.5): the
+        controller's normal tracking error (3.7 cm for the integral controller) and its start-up
+        transient do not trigger the recovery, a sudden deviation does. The mean is frozen while
+        a recovery is in progress.
     model_params : dict or None
         The plant parameters the controller is designed on (gains, feed-forward, Kalman model);
         ``None`` = ``plant.params``. Keys as ``plant.params``.
@@ -193,6 +198,7 @@ class ControllerConfig(_Section):
     delay: Delay = 0
     recovery: Recovery = "none"
     recovery_threshold: PosFloat = 0.02
+    recovery_window: PosFloat = 0.25
     model_params: dict[str, float] | None = None
     optimal: dict[str, Any] | None = None
     tau: PosFloat | None = None

@@ -79,10 +79,37 @@ def process_noise(ts: float, ball: float, plate: float) -> np.ndarray:
     return Q
 
 
+def riccati_doubling(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray,
+                     rtol: float = 1e-13, max_iter: int = 200) -> np.ndarray:
+    """Stabilizing solution X of the discrete algebraic Riccati equation
+    a^T X a - X - a^T X b (r + b^T X b)^-1 b^T X a + q = 0 (the convention of
+    ``scipy.linalg.solve_discrete_are``) by the structure-preserving doubling algorithm
+    (Chu, Fan, Lin & Wang 2004): quadratic convergence, no Schur reordering, so it also solves
+    the badly scaled filters (exact encoders next to a noisy camera at 500 Hz) where the QZ-based
+    solver fails."""
+    n = a.shape[0]
+    eye = np.eye(n)
+    ak, gk, hk = a.copy(), b @ np.linalg.solve(r, b.T), q.copy()
+    for _ in range(max_iter):
+        w = np.linalg.solve(eye + gk @ hk, np.hstack([ak, gk]))
+        h_next = hk + ak.T @ hk @ w[:, :n]
+        gk = gk + ak @ w[:, n:] @ ak.T
+        ak = ak @ w[:, :n]
+        if np.linalg.norm(h_next - hk, 1) <= rtol * np.linalg.norm(h_next, 1):
+            return 0.5 * (h_next + h_next.T)
+        hk = h_next
+    raise ValueError("estimator: the Kalman filter's Riccati equation did not converge; check "
+                     "estimator.process_noise and estimator.measurement_noise")
+
+
 def steady_state_gain(Ad, C, Q, R) -> tuple[np.ndarray, np.ndarray]:
     """Steady-state a-priori covariance P (discrete Riccati equation) and gain
-    K = P C^T (C P C^T + R)^-1 of the filter x = x- + K (y - C x-)."""
-    P = scipy.linalg.solve_discrete_are(Ad.T, C.T, Q, R)
+    K = P C^T (C P C^T + R)^-1 of the filter x = x- + K (y - C x-). SciPy's solver first;
+    :func:`riccati_doubling` when it fails on a badly scaled problem."""
+    try:
+        P = scipy.linalg.solve_discrete_are(Ad.T, C.T, Q, R)
+    except (ValueError, np.linalg.LinAlgError):
+        P = riccati_doubling(Ad.T, C.T, Q, R)
     K = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
     return P, K
 

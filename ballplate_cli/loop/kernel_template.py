@@ -69,7 +69,7 @@ _E1, _E3, _E4, _E5, _E6, _E7 = 71 / 57600, -71 / 16695, 71 / 1920, -17253 / 3392
 def _setpoint(t, sp, rec, ref, ws):
     """The setpoint at t, plus the decaying offset of the last recovery re-smoothing (if any):
     ref_j(t) += delta_j exp(-(t - t_r) / tau) (rec = [mode, threshold, tau, active, t_r, armed,
-    delta (12)])."""
+    delta (12), window, mean error, its time])."""
     setpoint_eval(t, sp, ref, ws)
     if rec[3] > 0.0:
         e = math.exp(-(t - rec[4]) / rec[2])
@@ -80,26 +80,36 @@ def _setpoint(t, sp, rec, ref, ws):
 @njit(cache=True)
 def _recover(t, x, sp, rec, ref, ws):
     """Recovery law ``resmooth`` (thesis Section 5.5: re-apply the smoothing (3.3) from the
-    disturbed state): when the position error |p_s - p| exceeds rec[1] [m], the position,
-    velocity, angle and angle-rate setpoints of both axes restart from the state x (seen by the
-    controller) and decay onto the desired ones with time constant rec[2]; re-armed once the
-    error is below half the threshold. Returns True when it re-smoothed."""
+    disturbed state): when the position error e = |p_s - p| exceeds its running mean e_m by
+    rec[1] [m], the position, velocity, angle and angle-rate setpoints of both axes restart from
+    the state x (seen by the controller) and decay onto the desired ones with time constant
+    rec[2]; re-armed once e < e_m + rec[1] / 2. e_m (rec[19], at time rec[20]) follows e with
+    time constant rec[18] [s] while armed and is frozen during a recovery, so the controller's
+    normal tracking error and its start-up transient do not trigger it. Returns True when it
+    re-smoothed."""
     if rec[0] == 0.0:
         return False
     _setpoint(t, sp, rec, ref, ws)
     err = math.sqrt((ref[0] - x[0]) ** 2 + (ref[6] - x[4]) ** 2)
-    if rec[5] > 0.0 and err > rec[1]:
-        setpoint_eval(t, sp, ref, ws)
-        for i in range(2):
-            for c in range(4):  # pos, vel (components 0, 1) and ang, ang_rate (3, 4)
-                j = 6 * i + (c if c < 2 else c + 1)
-                rec[6 + j] = x[4 * i + c] - ref[j]
-        rec[3] = 1.0
-        rec[4] = t
-        rec[5] = 0.0
-        return True
-    if rec[5] == 0.0 and err < 0.5 * rec[1]:
+    mean = rec[19]
+    if rec[5] > 0.0:
+        if t > rec[20]:
+            rec[19] += (1.0 - math.exp(-(t - rec[20]) / rec[18])) * (err - mean)
+            rec[20] = t
+        if err > mean + rec[1]:
+            setpoint_eval(t, sp, ref, ws)
+            for i in range(2):
+                for c in range(4):  # pos, vel (components 0, 1) and ang, ang_rate (3, 4)
+                    j = 6 * i + (c if c < 2 else c + 1)
+                    rec[6 + j] = x[4 * i + c] - ref[j]
+            rec[3] = 1.0
+            rec[4] = t
+            rec[5] = 0.0
+            rec[19] = mean
+            return True
+    elif err < mean + 0.5 * rec[1]:
         rec[5] = 1.0
+        rec[20] = t
     return False
 
 

@@ -70,9 +70,11 @@ class Scenario:
     #: The model the controller is designed on (None: ``params``, the simulated plant).
     design_params: PlantParameters | None = None
     #: Recovery law: ``none`` or ``resmooth`` (re-apply (3.3) when the position error exceeds
-    #: ``recovery_threshold`` [m]), with the smoothing time constant ``tau`` [s].
+    #: its running mean (time constant ``recovery_window`` [s]) by ``recovery_threshold`` [m]),
+    #: with the smoothing time constant ``tau`` [s].
     recovery: str = "none"
     recovery_threshold: float = 0.02
+    recovery_window: float = 0.25
     tau: float = 1.0
 
     def __post_init__(self):
@@ -101,15 +103,19 @@ class Scenario:
         return plant_vector(self.model, self.params, self.axle_order)
 
     def recovery_vector(self) -> np.ndarray:
-        """``rec`` of the loop: [mode, threshold [m], tau [s], active, t_r, armed, offsets (12)]."""
+        """``rec`` of the loop: [mode, threshold [m], tau [s], active, t_r, armed, offsets (12),
+        window [s], mean error [m], time of the mean [s]]."""
         if self.recovery not in RECOVERY_LAWS:
             raise ValueError(f"controller.recovery: unknown value {self.recovery!r}; allowed: "
                              f"{', '.join(RECOVERY_LAWS)}")
-        rec = np.zeros(18)
+        if not self.recovery_window > 0:
+            raise ValueError(f"controller.recovery_window must be > 0 s, got {self.recovery_window}")
+        rec = np.zeros(21)
         rec[0] = RECOVERY_LAWS.index(self.recovery)
         rec[1] = self.recovery_threshold
         rec[2] = self.tau
         rec[5] = 1.0
+        rec[18] = self.recovery_window
         return rec
 
     def setpoint_vector(self) -> np.ndarray:
@@ -142,7 +148,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                   sample_rate: float | None = None, delay: int = 0,
                   hardware: HardwareSpec | None = None,
                   design_params: PlantParameters | None = None, recovery: str = "none",
-                  recovery_threshold: float = 0.02, optimal: dict | None = None,
+                  recovery_threshold: float = 0.02, recovery_window: float = 0.25,
+                  optimal: dict | None = None,
                   path_file: str | None = None) -> Scenario:
     """Build a scenario from plain values (defaults: the thesis's quadrifolium at T_r = 6 s).
 
@@ -154,7 +161,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     disturbances and edge modes (:mod:`ballplate_cli.loop.hardware`); ``design_params`` is the
     model the controller (gains, feed-forward setpoint, estimator) is designed on when it differs
     from the simulated plant ``params``. ``recovery='resmooth'`` re-applies the smoothing (3.3)
-    from the disturbed state when the position error exceeds ``recovery_threshold`` [m].
+    from the disturbed state when the position error exceeds its running mean (time constant
+    ``recovery_window`` [s]) by ``recovery_threshold`` [m].
     ``optimal`` holds the ``optimal_tracking`` controller's design options
     (:data:`ballplate_cli.control.optimal_tracking.controller.DEFAULTS`).
     """
@@ -215,7 +223,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                     smc=smc, period=T, meta=info, rtol=float(rtol), atol=float(atol), max_step=float(max_step),
                     sample_rate=None if sample_rate is None else float(sample_rate), delay=int(delay),
                     hardware=hardware or HardwareSpec(), design_params=design_params, recovery=recovery,
-                    recovery_threshold=float(recovery_threshold), tau=float(tau))
+                    recovery_threshold=float(recovery_threshold),
+                    recovery_window=float(recovery_window), tau=float(tau))
 
 
 def scenario_from_config(cfg) -> Scenario:
@@ -261,7 +270,8 @@ def scenario_from_config(cfg) -> Scenario:
         meta={"name": cfg.name, "config": resolved, "run_key": run_key},
         rtol=cfg.integrator.rtol, atol=cfg.integrator.atol, max_step=cfg.integrator.max_step,
         sample_rate=c.sample_rate, delay=c.delay, hardware=hw, design_params=design,
-        recovery=c.recovery, recovery_threshold=c.recovery_threshold, optimal=c.optimal,
+        recovery=c.recovery, recovery_threshold=c.recovery_threshold,
+        recovery_window=c.recovery_window, optimal=c.optimal,
         path_file=sp.file,
     )
     if cfg.plant.randomize:

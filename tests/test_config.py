@@ -214,8 +214,9 @@ def test_bad_values(data, field, message):
 def test_unknown_fields():
     e = error_of({"controller": {"kind": "integral", "foo": 1}})
     assert e.field == "controller.foo"
-    assert e.message == ("unknown field 'foo'; allowed: kind, sample_rate, delay, recovery, recovery_threshold, "
-                         "model_params, optimal, tau, smoothing, gains, sliding")
+    assert e.message == ("unknown field 'foo'; allowed: kind, sample_rate, delay, recovery, "
+                         "recovery_threshold, recovery_window, model_params, optimal, tau, "
+                         "smoothing, gains, sliding")
     e = error_of({"plnat": {}})
     assert e.field == "plnat"
     assert e.message.startswith("unknown field 'plnat'; allowed: name, plant, controller, ")

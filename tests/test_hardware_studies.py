@@ -83,7 +83,7 @@ def test_hardware_study_files_expand():
         resolve_all(cfgs, str(f))  # every run config is valid
         assert set(st.grid) <= set(fields)
         counts[st.name] = len(cfgs)
-    assert counts == {"hardware_mismatch": 150, "hardware_noise": 30, "hardware_poke": 6,
+    assert counts == {"hardware_mismatch": 150, "hardware_noise": 180, "hardware_poke": 6,
                       "hardware_poke_steady": 6,
                       "hardware_rate": 270}
 

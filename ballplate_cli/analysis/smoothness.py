@@ -64,19 +64,28 @@ def _window_grid(t: np.ndarray, start: float, end: float, fs: float) -> np.ndarr
     return start + np.arange(n) * ((end - start) / n)  # end excluded: whole periods, no repeat
 
 
+def _angle_splines(traj: Any) -> tuple[np.ndarray, CubicSpline]:
+    """One cubic spline through the angles and angle rates (columns beta, beta_dot, gamma,
+    gamma_dot; a single banded solve for all four, the same values as four separate splines)."""
+    t = np.asarray(traj.t, dtype=float)
+    cols = [c + k for c in _ANGLES.values() for k in (0, 1)]
+    return t, CubicSpline(t, np.asarray(traj.state, dtype=float)[:, cols])
+
+
+def _jerk_rms(spline: CubicSpline, tu: np.ndarray) -> dict:
+    jerk = spline(tu, 2)  # second derivative of the rate splines (columns 1, 3)
+    return {f"rms_jerk_{name}": float(np.sqrt(np.mean(jerk[:, 2 * i + 1] ** 2)))
+            for i, name in enumerate(_ANGLES)}
+
+
 def rms_angular_jerk(traj: Any, start: float, end: float, fs: float = 1000.0) -> dict:
-    """RMS third derivative of beta and gamma over ``[start, end]`` [rad/s^3].
+    """RMS third derivative of beta and gamma over ``[start, end]`` [rad/s^3] (the second
+    derivative of the cubic spline through the recorded angle rates, sampled at ``fs``).
 
     Returns ``{"rms_jerk_beta": ..., "rms_jerk_gamma": ...}``.
     """
-    t = np.asarray(traj.t, dtype=float)
-    st = np.asarray(traj.state, dtype=float)
-    tu = _window_grid(t, start, end, fs)
-    out = {}
-    for name, col in _ANGLES.items():
-        jerk = CubicSpline(t, st[:, col + 1]).derivative(2)(tu)
-        out[f"rms_jerk_{name}"] = float(np.sqrt(np.mean(jerk**2)))
-    return out
+    t, spline = _angle_splines(traj)
+    return _jerk_rms(spline, _window_grid(t, start, end, fs))
 
 
 def offband_energy_share(signal: np.ndarray, fs: float, frequencies: np.ndarray,
@@ -140,13 +149,13 @@ def smoothness(traj: Any, frequencies, start: float, end: float, fs: float = 100
     """
     if hasattr(frequencies, "coefficients"):
         frequencies = setpoint_frequencies(frequencies)
-    t = np.asarray(traj.t, dtype=float)
-    st = np.asarray(traj.state, dtype=float)
+    t, spline = _angle_splines(traj)
     tu = _window_grid(t, start, end, fs)
-    out = rms_angular_jerk(traj, start, end, fs)
+    out = _jerk_rms(spline, tu)
+    angles = spline(tu)
     pooled_off = pooled_total = 0.0
-    for name, col in _ANGLES.items():
-        ang = CubicSpline(t, st[:, col])(tu)
+    for i, name in enumerate(_ANGLES):
+        ang = angles[:, 2 * i]
         share = offband_energy_share(ang, fs, frequencies, bins)
         out[f"offband_energy_{name}"] = share
         energy = float(np.sum((ang - ang.mean()) ** 2))

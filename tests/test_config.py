@@ -215,8 +215,8 @@ def test_unknown_fields():
     e = error_of({"controller": {"kind": "integral", "foo": 1}})
     assert e.field == "controller.foo"
     assert e.message == ("unknown field 'foo'; allowed: kind, sample_rate, delay, recovery, "
-                         "recovery_threshold, recovery_window, model_params, optimal, tau, "
-                         "smoothing, gains, sliding")
+                         "recovery_threshold, recovery_window, recovery_horizon, model_params, optimal, "
+                         "tau, smoothing, gains, sliding")
     e = error_of({"plnat": {}})
     assert e.field == "plnat"
     assert e.message.startswith("unknown field 'plnat'; allowed: name, plant, controller, ")

@@ -74,14 +74,23 @@ def test_a_noisy_sensor_needs_a_sampled_controller():
         simulate(make_scenario(hardware=HardwareSpec(sensors=NOISY, estimator={"kind": "kalman"})))
 
 
-@pytest.mark.parametrize("speed, time", [(0.1, 7.0), (0.2, 7.0)])
-def test_resmooth_recovers_pokes_that_diverge_without_it(speed, time):
-    """Feed forward, quadrifolium T_r = 6 s. (Not every poke is recovered: 0.3 m/s at 7 s and
-    0.2 m/s at 3 s are lost with the default threshold too; README, "Hardware realism".)"""
-    hw = HardwareSpec(disturbances=({"kind": "poke", "time": time, "velocity": [speed, 0.0]},))
+@pytest.mark.parametrize("velocity, time", [((0.1, 0.0), 7.0), ((0.3, 0.0), 3.0),
+                                            ((0.0, 0.3), 3.0), ((-0.2, 0.2), 7.0)])
+def test_resmooth_recovers_pokes_that_diverge_without_it(velocity, time):
+    """Feed forward, quadrifolium T_r = 6 s: pokes up to 0.3 m/s in any direction, in the
+    transient or in steady state, are lost without recovery and recovered with it (0.5 m/s is
+    lost either way; README, "Hardware realism")."""
+    hw = HardwareSpec(disturbances=({"kind": "poke", "time": time, "velocity": list(velocity)},))
     assert _lsed(hardware=hw)[0] != "stable"
     status, lsed = _lsed(hardware=hw, recovery="resmooth")
     assert status == "stable" and lsed < 2e-3
+
+
+def test_the_velocity_term_of_the_trigger_catches_a_poke_before_the_ball_has_moved():
+    """With recovery_horizon 0 (position error alone) the 0.3 m/s poke at 3 s is detected too
+    late and the ball is lost; with the default 0.2 s it is recovered (test above)."""
+    hw = HardwareSpec(disturbances=({"kind": "poke", "time": 3.0, "velocity": [0.3, 0.0]},))
+    assert _lsed(hardware=hw, recovery="resmooth", recovery_horizon=0.0)[0] != "stable"
 
 
 @pytest.mark.parametrize("kind, curve", [("integral", (2, 1)), ("integral", (1, 1)),

@@ -12,6 +12,7 @@ from ballplate_cli.config.fields import (
     THESIS_R,
     ControllerKind,
     Measurement,
+    NonNegFloat,
     PosFloat,
     Smoothing,
     _as_number,
@@ -178,13 +179,18 @@ class ControllerConfig(_Section):
     delay : int
         Computation delay [samples] between sampling and applying the torques (0..16).
     recovery : {'none', 'resmooth'}
-        ``resmooth`` re-applies the smoothing (3.3) from the disturbed state when the position
-        error exceeds its own running mean by ``recovery_threshold`` [m] (default 0.02).
+        ``resmooth`` re-applies the smoothing (3.3) from the disturbed state when the tracking
+        error e = |e_p + h e_v| (position error e_p extrapolated ``recovery_horizon`` h ahead by
+        the velocity error e_v) exceeds its own running mean by ``recovery_threshold`` [m]
+        (default 0.02).
     recovery_window : float
         Time constant [s] of that running mean of the position error (default 0.5): the
         controller's normal tracking error (3.7 cm for the integral controller) and its start-up
         transient do not trigger the recovery, a sudden deviation does. The mean is frozen while
         a recovery is in progress.
+    recovery_horizon : float
+        h [s] of that error (default 0.2; 0 = the position error alone): a poke changes the
+        velocity at once, so the velocity term detects it before the ball has moved.
     model_params : dict or None
         The plant parameters the controller is designed on (gains, feed-forward, Kalman model);
         ``None`` = ``plant.params``. Keys as ``plant.params``.
@@ -199,6 +205,7 @@ class ControllerConfig(_Section):
     recovery: Recovery = "none"
     recovery_threshold: PosFloat = 0.02
     recovery_window: PosFloat = 0.25
+    recovery_horizon: NonNegFloat = 0.2
     model_params: dict[str, float] | None = None
     optimal: dict[str, Any] | None = None
     tau: PosFloat | None = None

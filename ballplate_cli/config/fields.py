@@ -75,6 +75,8 @@ Reference = _choice(Literal["desired", "smoothed"])
 
 #: A positive finite number (ints accepted, bools and strings rejected).
 PosFloat = Annotated[float, Field(gt=0, strict=True, allow_inf_nan=False)]
+#: A non-negative finite number.
+NonNegFloat = Annotated[float, Field(ge=0, strict=True, allow_inf_nan=False)]
 #: A finite number.
 FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 #: A positive integer.

@@ -289,7 +289,7 @@ class SimulationConfig(_Section):
                     "measurement": c.sliding.measurement,
                 },
                 **_non_default(c, {"delay": 0, "recovery": "none", "recovery_threshold": 0.02,
-                                   "recovery_window": 0.25,
+                                   "recovery_window": 0.25, "recovery_horizon": 0.2,
                                    "model_params": None, "optimal": None}),
             },
             "setpoint": {

@@ -69,7 +69,7 @@ _E1, _E3, _E4, _E5, _E6, _E7 = 71 / 57600, -71 / 16695, 71 / 1920, -17253 / 3392
 def _setpoint(t, sp, rec, ref, ws):
     """The setpoint at t, plus the decaying offset of the last recovery re-smoothing (if any):
     ref_j(t) += delta_j exp(-(t - t_r) / tau) (rec = [mode, threshold, tau, active, t_r, armed,
-    delta (12), window, mean error, its time])."""
+    delta (12), window, mean error, its time, horizon])."""
     setpoint_eval(t, sp, ref, ws)
     if rec[3] > 0.0:
         e = math.exp(-(t - rec[4]) / rec[2])
@@ -80,7 +80,8 @@ def _setpoint(t, sp, rec, ref, ws):
 @njit(cache=True)
 def _recover(t, x, sp, rec, ref, ws):
     """Recovery law ``resmooth`` (thesis Section 5.5: re-apply the smoothing (3.3) from the
-    disturbed state): when the position error e = |p_s - p| exceeds its running mean e_m by
+    disturbed state): when the tracking error e = |p_s - p + h (v_s - v)| (the position error
+    extrapolated h = rec[21] [s] ahead by the velocity error) exceeds its running mean e_m by
     rec[1] [m], the position, velocity, angle and angle-rate setpoints of both axes restart from
     the state x (seen by the controller) and decay onto the desired ones with time constant
     rec[2]; re-armed once e < e_m + rec[1] / 2. e_m (rec[19], at time rec[20]) follows e with
@@ -90,7 +91,9 @@ def _recover(t, x, sp, rec, ref, ws):
     if rec[0] == 0.0:
         return False
     _setpoint(t, sp, rec, ref, ws)
-    err = math.sqrt((ref[0] - x[0]) ** 2 + (ref[6] - x[4]) ** 2)
+    h = rec[21]
+    err = math.sqrt((ref[0] - x[0] + h * (ref[1] - x[1])) ** 2
+                    + (ref[6] - x[4] + h * (ref[7] - x[5])) ** 2)
     mean = rec[19]
     if rec[5] > 0.0:
         if t > rec[20]:

@@ -69,12 +69,14 @@ class Scenario:
     hardware: HardwareSpec = field(default_factory=HardwareSpec)
     #: The model the controller is designed on (None: ``params``, the simulated plant).
     design_params: PlantParameters | None = None
-    #: Recovery law: ``none`` or ``resmooth`` (re-apply (3.3) when the position error exceeds
-    #: its running mean (time constant ``recovery_window`` [s]) by ``recovery_threshold`` [m]),
-    #: with the smoothing time constant ``tau`` [s].
+    #: Recovery law: ``none`` or ``resmooth`` (re-apply (3.3) when the position error
+    #: extrapolated ``recovery_horizon`` [s] ahead by the velocity error exceeds its running mean
+    #: (time constant ``recovery_window`` [s]) by ``recovery_threshold`` [m]), with the smoothing
+    #: time constant ``tau`` [s].
     recovery: str = "none"
     recovery_threshold: float = 0.02
     recovery_window: float = 0.25
+    recovery_horizon: float = 0.2
     tau: float = 1.0
 
     def __post_init__(self):
@@ -104,18 +106,22 @@ class Scenario:
 
     def recovery_vector(self) -> np.ndarray:
         """``rec`` of the loop: [mode, threshold [m], tau [s], active, t_r, armed, offsets (12),
-        window [s], mean error [m], time of the mean [s]]."""
+        window [s], mean error [m], time of the mean [s], horizon [s]]."""
         if self.recovery not in RECOVERY_LAWS:
             raise ValueError(f"controller.recovery: unknown value {self.recovery!r}; allowed: "
                              f"{', '.join(RECOVERY_LAWS)}")
         if not self.recovery_window > 0:
             raise ValueError(f"controller.recovery_window must be > 0 s, got {self.recovery_window}")
-        rec = np.zeros(21)
+        if not self.recovery_horizon >= 0:
+            raise ValueError(f"controller.recovery_horizon must be >= 0 s, got "
+                             f"{self.recovery_horizon}")
+        rec = np.zeros(22)
         rec[0] = RECOVERY_LAWS.index(self.recovery)
         rec[1] = self.recovery_threshold
         rec[2] = self.tau
         rec[5] = 1.0
         rec[18] = self.recovery_window
+        rec[21] = self.recovery_horizon
         return rec
 
     def setpoint_vector(self) -> np.ndarray:
@@ -149,7 +155,7 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                   hardware: HardwareSpec | None = None,
                   design_params: PlantParameters | None = None, recovery: str = "none",
                   recovery_threshold: float = 0.02, recovery_window: float = 0.25,
-                  optimal: dict | None = None,
+                  recovery_horizon: float = 0.2, optimal: dict | None = None,
                   path_file: str | None = None) -> Scenario:
     """Build a scenario from plain values (defaults: the thesis's quadrifolium at T_r = 6 s).
 
@@ -161,8 +167,9 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     disturbances and edge modes (:mod:`ballplate_cli.loop.hardware`); ``design_params`` is the
     model the controller (gains, feed-forward setpoint, estimator) is designed on when it differs
     from the simulated plant ``params``. ``recovery='resmooth'`` re-applies the smoothing (3.3)
-    from the disturbed state when the position error exceeds its running mean (time constant
-    ``recovery_window`` [s]) by ``recovery_threshold`` [m].
+    from the disturbed state when the position error extrapolated ``recovery_horizon`` [s] ahead
+    by the velocity error exceeds its running mean (time constant ``recovery_window`` [s]) by
+    ``recovery_threshold`` [m].
     ``optimal`` holds the ``optimal_tracking`` controller's design options
     (:data:`ballplate_cli.control.optimal_tracking.controller.DEFAULTS`).
     """
@@ -224,7 +231,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                     sample_rate=None if sample_rate is None else float(sample_rate), delay=int(delay),
                     hardware=hardware or HardwareSpec(), design_params=design_params, recovery=recovery,
                     recovery_threshold=float(recovery_threshold),
-                    recovery_window=float(recovery_window), tau=float(tau))
+                    recovery_window=float(recovery_window),
+                    recovery_horizon=float(recovery_horizon), tau=float(tau))
 
 
 def scenario_from_config(cfg) -> Scenario:
@@ -271,7 +279,8 @@ def scenario_from_config(cfg) -> Scenario:
         rtol=cfg.integrator.rtol, atol=cfg.integrator.atol, max_step=cfg.integrator.max_step,
         sample_rate=c.sample_rate, delay=c.delay, hardware=hw, design_params=design,
         recovery=c.recovery, recovery_threshold=c.recovery_threshold,
-        recovery_window=c.recovery_window, optimal=c.optimal,
+        recovery_window=c.recovery_window, recovery_horizon=c.recovery_horizon,
+        optimal=c.optimal,
         path_file=sp.file,
     )
     if cfg.plant.randomize:

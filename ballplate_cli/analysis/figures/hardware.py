@@ -3,13 +3,17 @@
 :func:`grid_study_figure` takes a study's runs table and its grid summary
 (:func:`ballplate_cli.study.grid_summary.grid_summary`) and picks the layout from the grid:
 
-* a draw field (``seed``) in the grid: the spread of the normalized LSED over the draws per
+* a draw field (``seed``) and no numeric setting next to other fields: the spread of the normalized LSED over the draws per
   controller (every stable draw a dot, its median a bar) and the share of stable draws;
 * a numeric grid field with several values (``controller.sample_rate``,
   ``sensors.position.noise``): each metric against it, one line per controller and value of the
   other grid fields; panels for the fastest stable T_r (when several periods are swept), the LSED
   at the reference period and, when present, peak deviation and recovery time. Settings without
   a value (unstable, not recovered) are red ``x`` marks along the top of the panel;
+* a numeric grid field and further setting fields (``sensors.position.noise`` x
+  ``estimator.kind`` x ``controller.gains.R``, with or without ``seed``): one column of panels
+  per controller, rows LSED (median over the draws, 10-90 % band) and share of stable runs
+  against the numeric field, one line per combination of the other fields;
 * otherwise (categorical grid fields, e.g. ``controller.recovery``): grouped bars per
   controller, one bar per grid setting, "unstable" / "not recovered" written where a bar is
   missing.
@@ -63,9 +67,11 @@ def grid_study_figure(runs: pd.DataFrame, table: pd.DataFrame, grid_fields: list
                       title: str, ref_period: float) -> Figure:
     """Figure of a grid study (layouts: module docstring)."""
     setting = [f for f in grid_fields if f != "seed"]
+    x = numeric_axis(table, setting)
+    if x is not None and len(setting) > 1:
+        return _facets_figure(table, x, [f for f in setting if f != x], title, ref_period)
     if "seed" in grid_fields:
         return _draws_figure(runs, table, setting, title, ref_period)
-    x = numeric_axis(table, setting)
     if x is not None:
         return _lines_figure(table, x, [f for f in setting if f != x], title, ref_period)
     return _bars_figure(table, setting, title, ref_period)
@@ -111,6 +117,65 @@ def _lines_figure(table, x, others, title, ref) -> Figure:
         ax.grid(True, which="both", alpha=0.3)
     axes[0].plot([], [], "x", color=_UNSTABLE_COLOR, label="no value (unstable / not recovered)")
     axes[0].legend(fontsize=7, loc="best")
+    fig.suptitle(title)
+    return fig
+
+
+def _short(field: str, value) -> str:
+    return f"{field.split('.')[-1]} = {value:g}" if isinstance(value, float) else \
+        f"{field.split('.')[-1]} = {value}"
+
+
+def _facets_figure(table, x, others, title, ref) -> Figure:
+    kinds = _kinds(table)
+    share = "stable_share_at_ref" if "stable_share_at_ref" in table.columns else "stable_share"
+    rows = [p for p in ("lsed", "peak_deviation", "recovery_time") if p in table.columns] + [share]
+    fig = _new_figure((4.2 * len(kinds), 3.2 * len(rows) + 0.8))
+    xs_all = pd.to_numeric(table[x]).to_numpy(float)
+    combos = table[others].drop_duplicates().to_dict("records")
+    handles = {}
+    for c, kind in enumerate(kinds):
+        for r, p in enumerate(rows):
+            ax = fig.add_subplot(len(rows), len(kinds), r * len(kinds) + c + 1)
+            top = blended_transform_factory(ax.transData, ax.transAxes)
+            for j, combo in enumerate(combos):
+                sub = table[table["controller"] == kind]
+                for k, v in combo.items():
+                    sub = sub[sub[k] == v]
+                sub = sub.sort_values(x, key=lambda s: pd.to_numeric(s))
+                xv = pd.to_numeric(sub[x]).to_numpy(float)
+                yv = pd.to_numeric(sub[p], errors="coerce").to_numpy(float)
+                if p == share:
+                    yv = 100 * yv
+                lab = ", ".join(_short(k, v) for k, v in combo.items())
+                (h,) = ax.plot(xv, yv, color=f"C{j}", marker="os^Dv"[j % 5],
+                               linestyle=_LINESTYLES[j % len(_LINESTYLES)], label=lab)
+                handles.setdefault(lab, h)
+                lo, hi = f"{p}_p10", f"{p}_p90"
+                if lo in sub.columns and hi in sub.columns:
+                    ax.fill_between(xv, pd.to_numeric(sub[lo], errors="coerce").to_numpy(float),
+                                    pd.to_numeric(sub[hi], errors="coerce").to_numpy(float),
+                                    color=f"C{j}", alpha=0.15, linewidth=0)
+                miss = ~np.isfinite(yv)
+                if miss.any():
+                    ax.plot(xv[miss], np.full(miss.sum(), 0.96 - 0.05 * j), "x", color=f"C{j}",
+                            transform=top, clip_on=False)
+            if xs_all.min() > 0 and xs_all.max() / xs_all.min() >= 10:
+                ax.set_xscale("log")
+            if p == "lsed" and np.isfinite(pd.to_numeric(table[p], errors="coerce")).any():
+                ax.set_yscale("log")
+            if p == share:
+                ax.set_ylim(-5, 105)
+            if r == 0:
+                ax.set_title(controller_label(kind), fontsize=9)
+            if r == len(rows) - 1:
+                ax.set_xlabel(_UNITS.get(x, x))
+            if c == 0:
+                ax.set_ylabel("stable runs [%]" if p == share else _PANELS[p][0].format(ref=ref))
+            ax.grid(True, which="both", alpha=0.3)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+               ncol=min(len(handles), 4), fontsize=8,
+               title="x marks: no stable run (its height says which line)", title_fontsize=7)
     fig.suptitle(title)
     return fig
 

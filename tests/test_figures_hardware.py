@@ -1,0 +1,55 @@
+"""Grid-study figures (:mod:`ballplate_cli.analysis.figures.hardware`): the layout follows the grid."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pandas as pd
+
+from ballplate_cli.analysis.figures.hardware import grid_study_figure
+from ballplate_cli.study.grid_summary import grid_summary
+
+
+def _runs(fields: dict) -> pd.DataFrame:
+    """A synthetic runs table: LSED grows with the noise, kalman < finite_difference; the
+    finite-difference runs are unstable above 1 mm."""
+    rows = []
+    for kind, *vals in itertools.product(["integral", "feedforward"], *fields.values()):
+        row = dict(zip(fields, vals), **{"controller.kind": kind, "setpoint.period": 6.0,
+                                         "setpoint.n": 2, "setpoint.d": 1})
+        noise = row.get("sensors.position.noise", 0.0)
+        fd = row.get("estimator.kind") == "finite_difference"
+        stable = not (fd and noise > 0.001)
+        row["status"] = "stable" if stable else "off_plate"
+        row["lsed_normalized"] = (1e-3 + noise * (10 if fd else 1) + 1e-5 * row.get("seed", 0)
+                                  if stable else np.nan)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def test_numeric_axis_with_other_settings_and_seeds_gives_one_column_per_controller():
+    fields = {"sensors.position.noise": [0.0, 0.001, 0.002],
+              "estimator.kind": ["finite_difference", "kalman"], "seed": [0, 1, 2]}
+    runs = _runs(fields)
+    table = grid_summary(runs, list(fields))
+    fig = grid_study_figure(runs, table, list(fields), "t", 6.0)
+    axes = fig.get_axes()
+    assert len(axes) == 4  # rows LSED and stable share x 2 controllers
+    assert axes[0].get_title() and axes[2].get_title() and not axes[1].get_title()
+    legend = fig.legends[0]
+    assert sorted(t.get_text() for t in legend.get_texts()) == [
+        "kind = finite_difference", "kind = kalman"]
+    share_ax = axes[3]  # feed forward, stable share: 100, 100, 0 for finite differences
+    fd_line = next(line for line in share_ax.get_lines() if line.get_label() == "kind = finite_difference")
+    assert list(fd_line.get_ydata()) == [100.0, 100.0, 0.0]
+    lsed_ax = axes[2]  # feed forward, LSED (axes are made column by column)
+    kal = next(line for line in lsed_ax.get_lines() if line.get_label() == "kind = kalman")
+    np.testing.assert_allclose(kal.get_ydata(), [1e-3 + 1e-5, 2e-3 + 1e-5, 3e-3 + 1e-5])  # medians
+
+
+def test_seeds_alone_still_give_the_draws_layout():
+    fields = {"seed": [0, 1, 2]}
+    runs = _runs(fields)
+    fig = grid_study_figure(runs, grid_summary(runs, list(fields)), list(fields), "t", 6.0)
+    assert len(fig.get_axes()) == 2 and fig.get_axes()[1].get_ylabel() == "stable draws [%]"

@@ -92,6 +92,10 @@ def test_bad_paths_are_refused_with_a_reason(tmp_path):
         path_setpoint(np.concatenate([out, out[-2:0:-1]]), np.zeros(18), 5.0)
     with pytest.raises(ValueError, match="within one period"):
         path_setpoint(x, y, 5.0, t=np.linspace(0, 6, 40))
+    with pytest.raises(ValueError, match=r"column t spans 2 s of the 5 s period, so the path "
+                                         r"would take 3 s .* setpoint.period to about 2.05"):
+        path_setpoint(x, y, 5.0, t=np.linspace(0, 2, 40))
+    path_setpoint(x, y, 5.0, t=np.linspace(0, 4.6, 40))  # closing step 0.4 s = 3.4 x 0.118 s
     with pytest.raises(ValueError, match="strictly increasing"):
         path_setpoint(x, y, 5.0, t=np.r_[np.linspace(0, 4, 39), 1.0])
     with pytest.raises(ValueError, match="period must be > 0"):

@@ -15,7 +15,9 @@ number of harmonics whose series stays within ``tol`` of the spline (at most ``m
 
 Rejected with a :class:`ValueError` naming the problem: too few points, non-finite values, an
 open path (the last point far from the first), a path that retraces itself (overlapping
-segments), a point off the plate, a ``t`` column that is not increasing within one period.
+segments), a point off the plate, a ``t`` column that is not increasing within one period or
+that covers only part of it (the closing step from the last point back to the first longer than
+:data:`CLOSING_FACTOR` times the longest other step).
 """
 
 from __future__ import annotations
@@ -37,6 +39,9 @@ __all__ = ["MIN_POINTS", "PathFit", "read_path_csv", "path_setpoint", "path_setp
 MIN_POINTS = 8
 #: The last point may be at most this many median segment lengths from the first ("closed").
 CLOSE_FACTOR = 3.0
+#: Largest allowed time from the last point back to the first, in units of the longest step
+#: between the given instants ``t`` (a ``t`` column that covers only part of the period).
+CLOSING_FACTOR = 4.0
 #: Samples of the spline per period for the Fourier transform.
 N_FFT = 4096
 #: Two segments closer in direction than this (or its supplement) and overlapping are "retraced".
@@ -217,6 +222,13 @@ def path_setpoint(x, y, period: float, t=None, *, tol: float = 5e-4, max_harmoni
         if t[-1] >= period:
             raise ValueError(f"{source}: column t must lie within one period: the last point is at "
                              f"t = {t[-1]:g} s after the first, the period is {period:g} s")
+        closing, longest = period - t[-1], float(np.diff(t).max())
+        if closing > CLOSING_FACTOR * longest:
+            raise ValueError(
+                f"{source}: column t spans {t[-1]:g} s of the {period:g} s period, so the path "
+                f"would take {closing:g} s from its last point back to the first (the longest "
+                f"other step takes {longest:.3g} s); give t over the whole period or set "
+                f"setpoint.period to about {t[-1] + np.diff(t).mean():.4g} s")
         knots = np.concatenate([t, [period]])
     spline = CubicSpline(knots, np.vstack([p, p[:1]]), bc_type="periodic")
     tu = np.arange(N_FFT) * (period / N_FFT)

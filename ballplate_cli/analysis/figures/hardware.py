@@ -82,6 +82,16 @@ def _label(kind: str, combo: dict) -> str:
     return controller_label(kind) + (f" ({extra})" if extra else "")
 
 
+def _series(table, kind, combo, x, p):
+    """Rows of one controller and setting sorted by the numeric field x; (rows, x, metric p)."""
+    sub = table[table["controller"] == kind]
+    for k, v in combo.items():
+        sub = sub[sub[k] == v]
+    sub = sub.sort_values(x, key=lambda s: pd.to_numeric(s))
+    return (sub, pd.to_numeric(sub[x]).to_numpy(float),
+            pd.to_numeric(sub[p], errors="coerce").to_numpy(float))
+
+
 def _lines_figure(table, x, others, title, ref) -> Figure:
     panels = _panels(table)
     fig = _new_figure((5.0 * len(panels), 4.6))
@@ -96,12 +106,7 @@ def _lines_figure(table, x, others, title, ref) -> Figure:
         for i, kind in enumerate(_kinds(table)):
             st = _style(kind, i)
             for j, combo in enumerate(combos):
-                sub = table[table["controller"] == kind]
-                for k, v in combo.items():
-                    sub = sub[sub[k] == v]
-                sub = sub.sort_values(x, key=lambda s: pd.to_numeric(s))
-                xv = pd.to_numeric(sub[x]).to_numpy(float)
-                yv = pd.to_numeric(sub[p], errors="coerce").to_numpy(float)
+                sub, xv, yv = _series(table, kind, combo, x, p)
                 ax.plot(xv, yv, color=st["color"], marker=st["marker"],
                         linestyle=_LINESTYLES[j % len(_LINESTYLES)], label=_label(kind, combo))
                 miss = ~np.isfinite(yv)
@@ -139,12 +144,7 @@ def _facets_figure(table, x, others, title, ref) -> Figure:
             ax = fig.add_subplot(len(rows), len(kinds), r * len(kinds) + c + 1)
             top = blended_transform_factory(ax.transData, ax.transAxes)
             for j, combo in enumerate(combos):
-                sub = table[table["controller"] == kind]
-                for k, v in combo.items():
-                    sub = sub[sub[k] == v]
-                sub = sub.sort_values(x, key=lambda s: pd.to_numeric(s))
-                xv = pd.to_numeric(sub[x]).to_numpy(float)
-                yv = pd.to_numeric(sub[p], errors="coerce").to_numpy(float)
+                sub, xv, yv = _series(table, kind, combo, x, p)
                 if p == share:
                     yv = 100 * yv
                 lab = ", ".join(_short(k, v) for k, v in combo.items())

@@ -32,6 +32,30 @@ def reference_table(result: OptimalReference) -> np.ndarray:
 
 
 @njit(cache=True)
+def interpolate_rows(src_a, a, src_b, b, s, h, out_x, out_u):
+    """Between the table rows at offsets ``a`` (in ``src_a``) and ``b`` (in ``src_b``), at the
+    fraction ``s`` of an interval of ``h`` [s]: cubic Hermite positions (x, beta, y, gamma) from
+    the stored positions and rates, the rates as its derivative; linear torques."""
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    d00 = (6 * s**2 - 6 * s) / h
+    d10 = 3 * s**2 - 4 * s + 1
+    d01 = (-6 * s**2 + 6 * s) / h
+    d11 = 3 * s**2 - 2 * s
+    for j in range(0, 8, 2):
+        p0 = src_a[a + 1 + j]
+        v0 = src_a[a + 2 + j]
+        p1 = src_b[b + 1 + j]
+        v1 = src_b[b + 2 + j]
+        out_x[j] = h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1
+        out_x[j + 1] = d00 * p0 + d10 * v0 + d01 * p1 + d11 * v1
+    for j in range(2):
+        out_u[j] = (1 - s) * src_a[a + 9 + j] + s * src_b[b + 9 + j]
+
+
+@njit(cache=True)
 def reference_at(t, cp, out_x, out_u):
     """Reference state and torque at time ``t`` [s] (periodic in T_r).
 
@@ -59,22 +83,4 @@ def reference_at(t, cp, out_x, out_u):
         k = n - 1
     s = (tau - k * h) / h
     k1 = k + 1 if k + 1 < n else 0
-    a = HEADER + ROW * k
-    b = HEADER + ROW * k1
-    h00 = 2 * s**3 - 3 * s**2 + 1
-    h10 = s**3 - 2 * s**2 + s
-    h01 = -2 * s**3 + 3 * s**2
-    h11 = s**3 - s**2
-    d00 = (6 * s**2 - 6 * s) / h
-    d10 = 3 * s**2 - 4 * s + 1
-    d01 = (-6 * s**2 + 6 * s) / h
-    d11 = 3 * s**2 - 2 * s
-    for j in range(0, 8, 2):
-        p0 = cp[a + 1 + j]
-        v0 = cp[a + 2 + j]
-        p1 = cp[b + 1 + j]
-        v1 = cp[b + 2 + j]
-        out_x[j] = h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1
-        out_x[j + 1] = d00 * p0 + d10 * v0 + d01 * p1 + d11 * v1
-    for j in range(2):
-        out_u[j] = (1 - s) * cp[a + 9 + j] + s * cp[b + 9 + j]
+    interpolate_rows(cp, HEADER + ROW * k, cp, HEADER + ROW * k1, s, h, out_x, out_u)

@@ -28,7 +28,12 @@ from ballplate_cli.control.optimal_tracking.solver import (
     _split,
     cache_dir,
 )
-from ballplate_cli.control.optimal_tracking.table import HEADER, ROW, reference_at
+from ballplate_cli.control.optimal_tracking.table import (
+    HEADER,
+    ROW,
+    interpolate_rows,
+    reference_at,
+)
 
 
 @functools.lru_cache(maxsize=4)
@@ -160,20 +165,4 @@ def transition_at(t, cp_orbit, cp_transition, out_x, out_u):
     else:
         src = cp_orbit
         b = HEADER
-    h00 = 2 * s**3 - 3 * s**2 + 1
-    h10 = s**3 - 2 * s**2 + s
-    h01 = -2 * s**3 + 3 * s**2
-    h11 = s**3 - s**2
-    d00 = (6 * s**2 - 6 * s) / h
-    d10 = 3 * s**2 - 4 * s + 1
-    d01 = (-6 * s**2 + 6 * s) / h
-    d11 = 3 * s**2 - 2 * s
-    for j in range(0, 8, 2):
-        p0 = cp_transition[a + 1 + j]
-        v0 = cp_transition[a + 2 + j]
-        p1 = src[b + 1 + j]
-        v1 = src[b + 2 + j]
-        out_x[j] = h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1
-        out_x[j + 1] = d00 * p0 + d10 * v0 + d01 * p1 + d11 * v1
-    for j in range(2):
-        out_u[j] = (1 - s) * cp_transition[a + 9 + j] + s * src[b + 9 + j]
+    interpolate_rows(cp_transition, a, src, b, s, h, out_x, out_u)

@@ -78,7 +78,7 @@ def _yaml_load(text: str) -> Any:
     return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
 
 
-_PATH_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*$")
+_PATH_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(?:\.(?:[A-Za-z_][A-Za-z0-9_]*|[0-9]+))*$")
 
 
 def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
@@ -89,7 +89,8 @@ def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
     text : str
         ``"dotted.path=value"``; the value is parsed as a YAML scalar or flow collection, so
         ``controller.tau=2``, ``setpoint.kind=step``, ``initial_state=[0,0,0,0,0,0,0,0]``,
-        ``initial_state={x: 0.1}`` and ``controller.tau=null`` all work.
+        ``initial_state={x: 0.1}`` and ``controller.tau=null`` all work; a whole-number
+        component indexes an existing list (``disturbances.0.velocity=[0.3, 0]``).
 
     Returns
     -------
@@ -148,16 +149,23 @@ def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str] = (),
     for text in overrides:
         path, value = parse_override(text)
         node = out
-        for i, key in enumerate(path[:-1]):
-            child = node.get(key)
-            if child is None:
-                child = node[key] = {}
-            elif not isinstance(child, dict):
-                where = ".".join(path[: i + 1])
-                raise ConfigError(source, where, f"cannot apply --set {text}: {where} is "
-                                  f"{_num(child)}, not a mapping")
-            node = child
-        node[path[-1]] = value
+        for i, key in enumerate(path):
+            where = ".".join(path[: i + 1])
+            if isinstance(node, list):  # a whole number indexes an existing element
+                if not (key.isdigit() and int(key) < len(node)):
+                    raise ConfigError(source, where, f"cannot apply --set {text}: "
+                                      f"{'.'.join(path[:i])} is a list of {len(node)}, "
+                                      f"{key!r} is not an index in it (0..{len(node) - 1})")
+                key = int(key)
+            elif not isinstance(node, dict):
+                raise ConfigError(source, ".".join(path[:i]), f"cannot apply --set {text}: "
+                                  f"{'.'.join(path[:i])} is {_num(node)}, not a mapping")
+            if i == len(path) - 1:
+                node[key] = value
+            else:
+                if isinstance(node, dict) and node.get(key) is None:
+                    node[key] = {}
+                node = node[key]
     return out
 
 

@@ -1,7 +1,8 @@
 """Dotted access to nested configs: ``get_dotted``, ``set_dotted`` and ``deep_merge``.
 
 A config is a nested dict (as loaded from YAML); a *dotted path* such as
-``"controller.gains.kp"`` names one leaf. Only mappings are traversed (no list indices).
+``"controller.gains.kp"`` names one leaf. A component that is a whole number indexes an existing
+list: ``"disturbances.0.velocity.1"`` is the y velocity of the first disturbance.
 """
 
 from __future__ import annotations
@@ -33,8 +34,8 @@ def get_dotted(cfg: Mapping, path: str, default: Any = _MISSING) -> Any:
     cfg : Mapping
         Nested config.
     path : str
-        Dotted path, e.g. ``"controller.gains.kp"``. Only mappings are traversed (no list
-        indices).
+        Dotted path, e.g. ``"controller.gains.kp"`` or ``"disturbances.0.time"`` (a whole
+        number indexes a list).
     default : object, optional
         Returned when the path does not exist. Without it a missing path raises.
 
@@ -51,19 +52,28 @@ def get_dotted(cfg: Mapping, path: str, default: Any = _MISSING) -> Any:
     node: Any = cfg
     parts = split_path(path)
     for i, key in enumerate(parts):
-        if not isinstance(node, Mapping) or key not in node:
+        if isinstance(node, Mapping) and key in node:
+            node = node[key]
+        elif _is_index(node, key):
+            node = node[int(key)]
+        else:
             if default is not _MISSING:
                 return default
             where = ".".join(parts[:i]) or "<root>"
             raise KeyError(f"config has no field {path!r} (no key {key!r} under {where})")
-        node = node[key]
     return node
+
+
+def _is_index(node: Any, key: str) -> bool:
+    """True when ``key`` is a whole number indexing an element of the list ``node``."""
+    return isinstance(node, list) and key.isdigit() and int(key) < len(node)
 
 
 def set_dotted(cfg: Mapping, path: str, value: Any) -> dict:
     """Return a deep copy of ``cfg`` with the value at a dotted path replaced.
 
-    Missing intermediate mappings are created. ``cfg`` itself is never modified.
+    Missing intermediate mappings are created; a whole-number component replaces an element of
+    an existing list (it does not grow the list). ``cfg`` itself is never modified.
 
     Parameters
     ----------
@@ -82,16 +92,23 @@ def set_dotted(cfg: Mapping, path: str, value: Any) -> dict:
     Raises
     ------
     TypeError
-        If an intermediate component exists but is not a mapping.
+        If an intermediate component exists but is not a mapping (or a list indexed within its
+        length).
     """
     parts = split_path(path)
     out = copy.deepcopy(dict(cfg))
     node = out
     for i, key in enumerate(parts[:-1]):
+        if isinstance(node, list):
+            if not _is_index(node, key):
+                raise TypeError(f"cannot set {path!r}: {'.'.join(parts[:i]) or '<root>'!r} is a "
+                                f"list of {len(node)}; {key!r} is not an index in it")
+            node = node[int(key)]
+            continue
         child = node.get(key, _MISSING)
         if child is _MISSING:
             child = node[key] = {}
-        elif not isinstance(child, dict):
+        elif not isinstance(child, (dict, list)):
             if isinstance(child, Mapping):
                 child = node[key] = dict(child)
             else:
@@ -100,7 +117,13 @@ def set_dotted(cfg: Mapping, path: str, value: Any) -> dict:
                     f"cannot set {path!r}: {where!r} is a {type(child).__name__}, not a mapping"
                 )
         node = child
-    node[parts[-1]] = copy.deepcopy(value)
+    if isinstance(node, list):
+        if not _is_index(node, parts[-1]):
+            raise TypeError(f"cannot set {path!r}: {'.'.join(parts[:-1])!r} is a list of "
+                            f"{len(node)}; {parts[-1]!r} is not an index in it")
+        node[int(parts[-1])] = copy.deepcopy(value)
+    else:
+        node[parts[-1]] = copy.deepcopy(value)
     return out
 
 

@@ -34,6 +34,7 @@ class OneLineErrorGroup(TyperGroup):
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         from typer import _click
 
+        errors.reset_interrupt_reported()
         try:
             rv = super().main(args=args, prog_name=prog_name, complete_var=complete_var,
                               standalone_mode=False, **extra)
@@ -212,16 +213,10 @@ def _command(fn, *args, **kwargs) -> None:
     from ballplate_cli.study.commands import CommandError
 
     def body():
-        from ballplate_cli.study import sweep as sweep_module
-
         try:
             code = fn(*args, **kwargs)
         except CommandError as exc:
             raise UsageFailure(str(exc)) from None
-        except KeyboardInterrupt:
-            if not sweep_module.INTERRUPT_REPORTED:
-                raise
-            code = EXIT_INTERRUPTED  # the sweep already said what it kept and how to resume
         if code:
             raise typer.Exit(code)
 
@@ -399,8 +394,7 @@ def main() -> None:
     try:
         app()
     except KeyboardInterrupt:
-        sweep_module = sys.modules.get("ballplate_cli.study.sweep")
-        if not getattr(sweep_module, "INTERRUPT_REPORTED", False):  # a sweep already said what it kept
+        if not errors.interrupt_reported():  # a sweep may already have said what it kept
             print(INTERRUPTED, file=sys.stderr, flush=True)
         sys.exit(EXIT_INTERRUPTED)
 

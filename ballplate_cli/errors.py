@@ -115,8 +115,9 @@ def run_guarded(body: Callable[[], Any], interrupted: str = INTERRUPTED) -> Any:
         _echo_err(f"error: {_one_line(str(exc))}")
         raise typer.Exit(EXIT_USAGE) from None
     except KeyboardInterrupt:
-        _echo_err(interrupted)
-        _INTERRUPT_REPORTED[0] = True
+        if not interrupt_reported():  # a sweep may already have said what it kept
+            _echo_err(interrupted)
+            mark_interrupt_reported()
         raise typer.Exit(EXIT_INTERRUPTED) from None
     except (typer.Exit, typer.Abort, click.exceptions.Exit, click.ClickException, SystemExit):
         raise
@@ -127,12 +128,25 @@ def run_guarded(body: Callable[[], Any], interrupted: str = INTERRUPTED) -> Any:
         raise typer.Exit(EXIT_INTERNAL) from None
 
 
+#: Whether the line for the current interruption has been printed (one flag for the process,
+#: shared by :func:`run_guarded`, the sweep and the command group, so exactly one line appears).
 _INTERRUPT_REPORTED = [False]
 
 
 def interrupt_reported() -> bool:
-    """True once :func:`run_guarded` has printed its line for a KeyboardInterrupt."""
+    """True once the line for a KeyboardInterrupt has been printed (by :func:`run_guarded` or by
+    a sweep, which says what it kept and how to resume)."""
     return _INTERRUPT_REPORTED[0]
+
+
+def mark_interrupt_reported() -> None:
+    """Note that the interruption has been reported, so no later handler prints another line."""
+    _INTERRUPT_REPORTED[0] = True
+
+
+def reset_interrupt_reported() -> None:
+    """Forget an earlier interruption (the command group calls it when a command starts)."""
+    _INTERRUPT_REPORTED[0] = False
 
 
 def _one_line(text: str) -> str:

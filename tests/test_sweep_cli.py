@@ -179,26 +179,45 @@ def test_exit_status_says_whether_every_run_finished(tmp_path, monkeypatch):
     assert list(df["status"]) == ["ok", "crashed", "ok"]
 
 
-@pytest.mark.xfail(reason="known bug since the CLI and sweep reworks were merged: after the sweep's own "
-                   "'sweep interrupted: ...' line a second 'interrupted; nothing more was written' "
-                   "line is printed (exit status 130 and the kept runs are right)", strict=False)
-def test_sigint_to_the_parent_prints_one_clean_line(tmp_path):
+@pytest.mark.parametrize("target", ["parent", "group", "group_while_workers_start"])
+def test_sigint_prints_one_clean_line_and_keeps_every_finished_run(tmp_path, target):
+    """SIGINT to the parent only (``kill -INT PID``) or to the whole process group (Ctrl-C in a
+    terminal), also while the worker interpreters are still importing: exactly one line after
+    the progress output, exit 130, no traceback of any process, and every run the line counts
+    is in records.jsonl, so the rerun skips them."""
     out = tmp_path / "s"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-m", "ballplate_cli.cli", "sweep", str(CFG),
-                             "--periods", "1:12:0.25", "--jobs", "2", "--out", str(out)],
+    args = ["sweep", str(CFG), "--periods", "1:12:0.25", "--jobs", "2", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "ballplate_cli.cli", *args],
                             cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline and proc.poll() is None:
-        rec = out / "records.jsonl"
-        if rec.exists() and rec.read_bytes().count(b"\n") >= 2:
-            break
-        time.sleep(0.1)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    err = ""
+    if target == "group_while_workers_start":
+        while "sweep: 45 runs" not in err and proc.poll() is None:
+            err += proc.stderr.readline()
+        time.sleep(0.3)  # the workers are importing numpy, joblib and the kernels now
+    else:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            rec = out / "records.jsonl"
+            if rec.exists() and rec.read_bytes().count(b"\n") >= 2:
+                break
+            time.sleep(0.1)
     assert proc.poll() is None, proc.communicate()
-    os.kill(proc.pid, signal.SIGINT)  # the parent only, as `kill -INT PID` does
-    _, err = proc.communicate(timeout=60)
+    if target == "parent":
+        os.kill(proc.pid, signal.SIGINT)
+    else:  # the session leader's group: the parent, its workers and loky's helpers
+        os.killpg(proc.pid, signal.SIGINT)
+    err += proc.communicate(timeout=60)[1]
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "joblib" not in err and "site-packages" not in err, err
     after = err.split("sweep interrupted:")
     assert len(after) == 2 and after[1].strip().count("\n") == 0, err
+    n_said = int(after[1].split("/")[0])
+    records = out / "records.jsonl"
+    lines = records.read_text().splitlines() if records.exists() else []
+    assert len({json.loads(line)["run_id"] for line in lines}) == n_said
+    assert n_said >= (0 if target == "group_while_workers_start" else 2)
+    assert len(pd.read_csv(out / "runs.csv").dropna(subset=["status"])) == n_said
+    dry = _cli(*args, "--dry-run", cwd=tmp_path)
+    assert dry.returncode == 0 and f"{n_said} already done" in dry.stdout, dry.stdout + dry.stderr

@@ -18,6 +18,8 @@ from typing import Any
 
 import click
 
+from ballplate_cli.errors import interrupt_reported
+
 __all__ = ["EXIT_UNFINISHED", "CommandError", "show_command", "study_command", "sweep_command"]
 
 #: Exit status of a sweep or study in which some run did not finish.
@@ -147,7 +149,9 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity,
                   append, base_resolved)
-    except KeyboardInterrupt:  # run_sweep printed what was kept
+    except KeyboardInterrupt:
+        if not interrupt_reported():  # stopped before run_sweep could say what it kept
+            raise
         return EXIT_INTERRUPTED
     n_stable = int((df["status"] == "stable").sum())
     _echo(f"{_runs(len(df))} ({n_stable} stable) -> {out_dir / 'runs.csv'}")
@@ -206,6 +210,8 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
             df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity,
                       append, prov)
     except KeyboardInterrupt:
+        if not interrupt_reported():  # stopped before run_sweep could say what it kept
+            raise
         return EXIT_INTERRUPTED
     report = write_study_outputs(st, df, out_dir)
     _echo(f"{_runs(len(df))} -> {out_dir / 'runs.csv'}; report: {report}")

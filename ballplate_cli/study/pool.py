@@ -13,13 +13,15 @@ tell exactly which run a dead worker was running and stop exactly the run that i
   is stopped by killing that worker (a compiled numba kernel cannot be interrupted any other
   way) and reported ``timeout``; a fresh worker takes its place.
 
-The other runs never notice. Workers ignore SIGINT, so Ctrl-C in a terminal (which signals the
-whole process group) reaches only the parent, which stops the workers itself.
+The other runs never notice. Workers are started with SIGINT blocked and then ignore it, so
+Ctrl-C in a terminal (which signals the whole process group) reaches only the parent, which
+stops the workers itself, even when it arrives while a worker is still starting up.
 """
 
 from __future__ import annotations
 
 import collections
+import contextlib
 import os
 import signal
 import time
@@ -101,6 +103,33 @@ def _timed_out(elapsed: float, run_timeout: float) -> dict:
             "wall_time": elapsed}
 
 
+@contextlib.contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """Block SIGINT in this thread while a worker is started, so the worker inherits the block.
+
+    The signal mask survives fork and exec, so a Ctrl-C that reaches the process group while a
+    worker interpreter is still importing (before :func:`_worker_main` ignores SIGINT) does not
+    kill it with a traceback on the terminal. A SIGINT meant for the parent in that moment stays
+    pending and is delivered when the block is lifted.
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # not POSIX
+        yield
+        return
+    # start the resource trackers first: the standard library's unblocks SIGINT after it has
+    # started its own process (SIG_UNBLOCK, not a restore), which would lift our block
+    from multiprocessing import resource_tracker as mp_tracker
+
+    from joblib.externals.loky.backend import resource_tracker as loky_tracker
+
+    mp_tracker.ensure_running()
+    loky_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _start_even_from_a_daemon(proc: Any) -> None:
     """Start ``proc``, also inside a daemonic process (a Dask worker by default is one).
 
@@ -114,7 +143,8 @@ def _start_even_from_a_daemon(proc: Any) -> None:
     daemon = config.get("daemon")
     config["daemon"] = False
     try:
-        proc.start()
+        with _sigint_blocked():
+            proc.start()
     finally:
         if daemon is not None:
             config["daemon"] = daemon

@@ -29,6 +29,7 @@ from typing import Any
 
 import pandas as pd
 
+from ballplate_cli.errors import mark_interrupt_reported
 from ballplate_cli.study.backends import BACKENDS, iter_results
 from ballplate_cli.study.dotted import get_dotted
 from ballplate_cli.study.folder import check_identity, record_identity, write_configs
@@ -49,11 +50,6 @@ __all__ = ["UNFINISHED", "SweepPlan", "plan_sweep", "run_sweep"]
 
 #: Statuses of runs that did not produce a simulation result.
 UNFINISHED = ("error", "crashed", "timeout")
-
-
-#: Set once a sweep has printed its interruption line (what is kept, how to resume), so the CLI
-#: does not print a second one if the interrupt surfaces again while shutting down.
-INTERRUPT_REPORTED = False
 
 
 def _unique_runs(configs: Sequence[dict]) -> list[tuple[int, str, dict]]:
@@ -260,8 +256,7 @@ def run_sweep(
             write_csv_atomic(build_table(runs, records, fields), runs_path)
             n_done = sum(1 for _, rid, _ in runs if rid in records)
             what = "interrupted" if isinstance(exc, KeyboardInterrupt) else "aborted"
-            global INTERRUPT_REPORTED
-            INTERRUPT_REPORTED = True
+            mark_interrupt_reported()  # the CLI prints no second line for this interrupt
             print(
                 f"sweep {what}: {n_done}/{len(runs)} runs recorded in {records_path}. "
                 "Run the same command again to resume; recorded runs are skipped.",

@@ -80,11 +80,82 @@ def _num(v: Any) -> str:
     return repr(v)
 
 
-def _suggest(word: Any, allowed: Sequence[str]) -> str:
+#: Similarity (difflib ratio) a name must reach to be suggested; 0.6 still catches a swapped
+#: pair of letters in a short name ('tua' -> 'tau').
+SUGGEST_CUTOFF = 0.6
+
+
+def close_match(word: Any, allowed: Sequence[str]) -> str | None:
+    """The allowed name closest to a misspelt ``word`` (difflib), or ``None``.
+
+    The one "did you mean" rule of the package: config files (:func:`_suggest`), study files
+    (:func:`unknown_name`) and option values all use it.
+    """
     if not isinstance(word, str):
-        return ""
-    close = difflib.get_close_matches(word, list(allowed), n=1, cutoff=0.7)
-    return f" (did you mean '{close[0]}'?)" if close else ""
+        return None
+    close = difflib.get_close_matches(word, [str(a) for a in allowed], n=1, cutoff=SUGGEST_CUTOFF)
+    return close[0] if close else None
+
+
+def _suggest(word: Any, allowed: Sequence[str]) -> str:
+    """``" (did you mean 'x'?)"`` or ``""`` (the suffix of config-file messages)."""
+    close = close_match(word, allowed)
+    return f" (did you mean '{close}'?)" if close else ""
+
+
+def unknown_name(word: Any, allowed: Sequence[str], what: str = "key",
+                 suggestion: str | None = None) -> str:
+    """Message for a name that is not allowed, as study files word it.
+
+    ``"unknown key; did you mean 'periods'? (allowed: base, claims, ...)"``; ``what`` replaces
+    ``key`` (e.g. ``"controller kind 'pid'"``), ``suggestion`` replaces the closest allowed
+    name (e.g. by a dotted path built from it).
+    """
+    close = close_match(word, allowed)
+    if close is not None and suggestion is None:
+        suggestion = close
+    hint = f"; did you mean '{suggestion}'?" if close is not None else ""
+    return f"unknown {what}{hint} (allowed: {', '.join(str(a) for a in allowed)})"
+
+
+def first_unknown_key(data: Any, root: type[BaseModel],
+                      prefix: Sequence[str] = ()) -> tuple[list[str], list[str]] | None:
+    """The first key of the nested mapping ``data`` that the config model ``root`` lacks.
+
+    Walks the keys only (values are not validated), section by section, into every field that
+    is itself a config section; fields of other types (mappings such as ``sensors``, lists) are
+    not entered. Returns ``(path, allowed)``: the dotted path of the key as a list of parts and
+    the field names allowed where it stands; ``None`` if every key is known.
+    """
+    if not isinstance(data, dict):
+        return None
+    fields = root.model_fields
+    for key, value in data.items():
+        if key not in fields:
+            return [*prefix, str(key)], list(fields)
+        section = _model_class(fields[key].annotation)
+        if section is not None:
+            found = first_unknown_key(value, section, [*prefix, key])
+            if found is not None:
+                return found
+    return None
+
+
+def unknown_dotted_field(name: str, root: type[BaseModel]) -> tuple[int, list[str]] | None:
+    """Check a dotted config field name such as ``controller.sample_rate`` against ``root``.
+
+    Returns ``(i, allowed)`` when part ``i`` of the name is not a field of the section that the
+    parts before it name (``allowed``: that section's fields); ``None`` when the name is known
+    or leads into a field that is not a section (e.g. ``sensors.position.noise``).
+    """
+    cls: type[BaseModel] | None = root
+    for i, part in enumerate(name.split(".")):
+        if cls is None:
+            return None
+        if part not in cls.model_fields:
+            return i, list(cls.model_fields)
+        cls = _model_class(cls.model_fields[part].annotation)
+    return None
 
 
 def _model_class(annotation: Any) -> type[BaseModel] | None:

@@ -71,11 +71,16 @@ def _axes(periods: str | None, grid: Sequence[str]) -> list[tuple[str, list]]:
     from ballplate_cli.study.periods import parse_periods
 
     axes: list[tuple[str, list]] = []
+    from ballplate_cli.study.spec import dotted_field_error
+
     for g in grid:
         try:
             axes.append(parse_grid(g))
         except ValueError as exc:
             raise CommandError(f"--grid: {exc}") from None
+        bad = dotted_field_error(axes[-1][0])
+        if bad:
+            raise CommandError(f"--grid {axes[-1][0]}: {bad}")
     if periods is not None:
         try:
             axes.append(("setpoint.period", parse_periods(periods)))

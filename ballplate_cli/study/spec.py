@@ -62,6 +62,12 @@ from typing import Any
 
 import yaml
 
+from ballplate_cli.config.errors import (
+    close_match,
+    first_unknown_key,
+    unknown_dotted_field,
+    unknown_name,
+)
 from ballplate_cli.study.curves import curve_name, slugify
 from ballplate_cli.study.periods import parse_periods
 
@@ -120,6 +126,42 @@ def _err(src: str, fieldname: str, msg: str) -> ValueError:
     return ValueError(f"{src}: field '{fieldname}': {msg}")
 
 
+def _controller_kinds() -> list[str]:
+    from ballplate_cli.control import registry
+
+    return list(registry.kinds())
+
+
+def _check_base_keys(src: str, base: dict) -> None:
+    """An unknown key anywhere in ``base`` (a simulate config) is an error naming ``base.*``."""
+    from ballplate_cli.config.model import SimulationConfig
+
+    found = first_unknown_key(base, SimulationConfig)
+    if found is not None:
+        path, allowed = found
+        raise _err(src, ".".join(["base", *path]), unknown_name(path[-1], allowed))
+
+
+def dotted_field_error(name: str) -> str | None:
+    """Why the dotted name is not a config field (with "did you mean"), or ``None`` if it is.
+
+    Used for ``grid`` axis names of study files and the ``--grid`` option of ``sweep``; fields
+    inside free-form mappings (``sensors.position.noise``) are checked later, with the runs.
+    """
+    from ballplate_cli.config.model import SimulationConfig
+
+    found = unknown_dotted_field(name, SimulationConfig)
+    if found is None:
+        return None
+    i, allowed = found
+    parts = name.split(".")
+    section = ".".join(parts[:i])
+    where = f" in {section}" if section else ""
+    close = close_match(parts[i], allowed)
+    return unknown_name(parts[i], allowed, what=f"config field{where}",
+                        suggestion=".".join([*parts[:i], str(close)]))
+
+
 def _int_field(src: str, fieldname: str, v: Any) -> int:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or float(v) != int(v) or int(v) <= 0:
         raise _err(src, fieldname, f"must be a positive integer, got {v!r}")
@@ -144,6 +186,9 @@ def _grid_field(src: str, raw: Any, base: dict) -> dict[str, list]:
         if key in ("name", "controller.kind") or key == "setpoint" or key.startswith("setpoint."):
             raise _err(src, f, "name, controller.kind and setpoint fields are the study's own "
                                "axes (controllers, curves, periods), not grid fields")
+        bad = dotted_field_error(key)
+        if bad:
+            raise _err(src, f, bad)
         node: Any = base
         for part in key.split("."):
             node = node.get(part) if isinstance(node, dict) else None
@@ -182,9 +227,9 @@ def study_from_dict(raw: Any, *, source: str = "<study>") -> Study:
     src = source
     if not isinstance(raw, dict):
         raise ValueError(f"{src}: a study file must be a mapping, got {type(raw).__name__}")
-    unknown = sorted(set(raw) - _TOP_KEYS)
+    unknown = [k for k in raw if k not in _TOP_KEYS]
     if unknown:
-        raise _err(src, unknown[0], f"unknown key (allowed: {', '.join(sorted(_TOP_KEYS))})")
+        raise _err(src, unknown[0], unknown_name(unknown[0], sorted(_TOP_KEYS)))
 
     name = raw.get("name")
     if not isinstance(name, str) or not _NAME_RE.match(name):
@@ -202,6 +247,7 @@ def study_from_dict(raw: Any, *, source: str = "<study>") -> Study:
     for sec in ("controller", "plant", "setpoint", "integrator"):
         if sec in base and base[sec] is not None and not isinstance(base[sec], dict):
             raise _err(src, f"base.{sec}", f"must be a mapping, got {base[sec]!r}")
+    _check_base_keys(src, base)
     sp = base.get("setpoint") or {}
     if sp.get("kind", "rose") != "rose":
         raise _err(src, "base.setpoint.kind", f"an LSED study sweeps rose curves, got {sp['kind']!r}")
@@ -222,9 +268,12 @@ def study_from_dict(raw: Any, *, source: str = "<study>") -> Study:
         ctrls = [ctrls]
     if not isinstance(ctrls, list) or not ctrls:
         raise _err(src, "controllers", f"required non-empty list of controller kinds, got {ctrls!r}")
+    kinds = _controller_kinds()
     for i, c in enumerate(ctrls):
         if not isinstance(c, str) or not _KIND_RE.match(c):
             raise _err(src, f"controllers[{i}]", f"not a controller kind: {c!r}")
+        if c not in kinds:
+            raise _err(src, f"controllers[{i}]", unknown_name(c, kinds, f"controller kind {c!r}"))
     if len(set(ctrls)) != len(ctrls):
         raise _err(src, "controllers", f"duplicate entries in {ctrls}")
 
@@ -254,9 +303,9 @@ def study_from_dict(raw: Any, *, source: str = "<study>") -> Study:
         f = f"curves[{i}]"
         if not isinstance(c, dict):
             raise _err(src, f, f"must be a mapping with n and d, got {c!r}")
-        unk = sorted(set(c) - _CURVE_KEYS)
+        unk = [k for k in c if k not in _CURVE_KEYS]
         if unk:
-            raise _err(src, f"{f}.{unk[0]}", f"unknown key (allowed: {', '.join(sorted(_CURVE_KEYS))})")
+            raise _err(src, f"{f}.{unk[0]}", unknown_name(unk[0], sorted(_CURVE_KEYS)))
         for k in ("n", "d"):
             if k not in c:
                 raise _err(src, f"{f}.{k}", "required")

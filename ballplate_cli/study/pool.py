@@ -2,16 +2,23 @@
 
 Each worker is its own process (started with loky's ``loky`` context: a fresh interpreter, no
 fork of the parent, no re-import of the parent's ``__main__``) connected to the parent by a
-pipe, and runs one run at a time. Because the parent knows which run each worker holds, it can
-tell exactly which run a dead worker was running and stop exactly the run that is too slow:
+pipe. It receives a *batch* of runs, runs them one after the other and sends each result as
+soon as that run has finished, so the parent records every run at once and always knows which
+run of the batch is running (the one after the last result). Batches are sized from the
+measured run times (:func:`batch_size`, about :data:`BATCH_SECONDS` of work), so a worker does
+not sit idle while the parent writes a record and hands out the next run. Because the parent
+knows which run each worker holds, it can tell exactly which run a dead worker was running and
+stop exactly the run that is too slow:
 
 * **worker loss** -- a worker that dies (``kill -9``, the OOM killer, a segfault in compiled
   code, ``os._exit``) is replaced by a fresh one and its run is retried once on the fresh
   worker; a run that kills a worker a second time is given up and reported ``crashed`` with the
-  exit signal (or exit code) in ``error``;
-* **time limit** -- a run still running ``run_timeout`` seconds after it was handed to a worker
-  is stopped by killing that worker (a compiled numba kernel cannot be interrupted any other
-  way) and reported ``timeout``; a fresh worker takes its place.
+  exit signal (or exit code) in ``error``. The runs of its batch that had finished are already
+  recorded; those it had not started are handed out again (they are not blamed);
+* **time limit** -- a run still running ``run_timeout`` seconds after its worker began it is
+  stopped by killing that worker (a compiled numba kernel cannot be interrupted any other
+  way) and reported ``timeout``; a fresh worker takes its place and the unstarted runs of the
+  batch are handed out again.
 
 The other runs never notice. Workers are started with SIGINT blocked and then ignore it, so
 Ctrl-C in a terminal (which signals the whole process group) reaches only the parent, which
@@ -24,6 +31,7 @@ import collections
 import contextlib
 import os
 import signal
+import statistics
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from multiprocessing.connection import wait
@@ -31,10 +39,44 @@ from typing import Any
 
 from ballplate_cli.study.records import json_value
 
-__all__ = ["MAX_ATTEMPTS", "IsolatedRunner", "execute", "run_pool", "signal_text"]
+__all__ = ["BATCH_SECONDS", "MAX_ATTEMPTS", "IsolatedRunner", "batch_size", "execute",
+           "run_pool", "signal_text"]
 
 #: Worker deaths a run may cause before it is recorded ``crashed`` (1 = retried once).
 MAX_ATTEMPTS = 2
+
+#: Work per batch handed to a worker [s of measured run time].
+BATCH_SECONDS = 0.5
+
+#: Most runs in one batch.
+MAX_BATCH = 32
+
+
+def batch_size(run_times: Sequence[float], n_pending: int, n_workers: int) -> int:
+    """How many runs to hand to a worker at once.
+
+    Parameters
+    ----------
+    run_times : sequence of float
+        Wall times of recently finished runs [s]; empty before the first result (then 1).
+    n_pending : int
+        Runs not yet handed out.
+    n_workers : int
+        Worker processes.
+
+    Returns
+    -------
+    int
+        About :data:`BATCH_SECONDS` of work (from the median run time), at most
+        :data:`MAX_BATCH`, and at most an even share of a quarter of the pending runs per
+        worker so that the last batches end together; at least 1.
+    """
+    if not run_times or n_pending <= 0:
+        return 1
+    typical = statistics.median(run_times)
+    by_time = int(BATCH_SECONDS / typical) if typical > 0 else MAX_BATCH
+    fair = n_pending // (4 * max(1, n_workers))
+    return max(1, min(by_time, fair, MAX_BATCH))
 
 
 def execute(run_fn: Callable[[dict], Mapping], cfg: dict) -> dict:
@@ -71,18 +113,19 @@ def signal_text(exitcode: int | None) -> str:
 
 
 def _worker_main(conn, run_fn: Callable[[dict], Mapping]) -> None:
-    """Worker process: receive ``(index, run_id, config)``, send ``(index, run_id, result)``."""
+    """Worker process: receive a batch ``[(index, run_id, config), ...]``; send ``("start",)``
+    and then ``(index, run_id, result)`` for each run as soon as it has finished."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business
     while True:
         try:
-            msg = conn.recv()
+            batch = conn.recv()
         except (EOFError, OSError):  # parent gone
             return
-        if msg is None:
+        if batch is None:
             return
-        index, rid, cfg = msg
         conn.send(("start", None))  # the time limit counts from here, not from start-up
-        conn.send(("done", (index, rid, execute(run_fn, cfg))))
+        for index, rid, cfg in batch:  # each run begins when the one before has been sent
+            conn.send(("done", (index, rid, execute(run_fn, cfg))))
 
 
 def _context() -> Any:
@@ -159,18 +202,32 @@ class _Worker:
         _start_even_from_a_daemon(self.proc)
         child.close()
         self.conn = parent
-        self.task: tuple[int, str, dict] | None = None
+        #: The runs handed to the worker and not finished yet; the first is running.
+        self.batch: collections.deque[tuple[int, str, dict]] = collections.deque()
         self.running = False
         self.started = 0.0
 
-    def give(self, task: tuple[int, str, dict]) -> None:
-        self.task = task
+    @property
+    def task(self) -> tuple[int, str, dict] | None:
+        """The run the worker is on (or about to begin), ``None`` when it is idle."""
+        return self.batch[0] if self.batch else None
+
+    def give(self, batch: Sequence[tuple[int, str, dict]]) -> None:
+        self.batch = collections.deque(batch)
         self.running = False
         self.started = time.monotonic()
-        self.conn.send(task)
+        self.conn.send(list(batch))
 
-    def poll(self) -> tuple | None:
-        """Read what the worker sent: note when it began the run; return its result, if any."""
+    def unstarted(self) -> list[tuple[int, str, dict]]:
+        """The runs of the batch after the current one (never begun), removed from it."""
+        rest = list(self.batch)[1:]
+        while len(self.batch) > 1:
+            self.batch.pop()
+        return rest
+
+    def poll(self) -> list[tuple[int, str, dict]]:
+        """Read what the worker sent: note when it began a run; return the finished results."""
+        results = []
         try:
             while self.conn.poll():
                 kind, payload = self.conn.recv()
@@ -178,12 +235,13 @@ class _Worker:
                     self.running = True
                     self.started = time.monotonic()
                 else:
-                    self.task = None
-                    self.running = False
-                    return payload
+                    self.batch.popleft()
+                    results.append(payload)
+                    self.started = time.monotonic()  # the next run of the batch begins now
+                    self.running = bool(self.batch)
         except (EOFError, OSError):
             pass
-        return None
+        return results
 
     def overdue(self, run_timeout: float | None, now: float) -> bool:
         return (run_timeout is not None and self.task is not None and self.running
@@ -242,13 +300,31 @@ def run_pool(
     ctx = _context()
     pending = collections.deque(todo)
     deaths: dict[str, int] = collections.Counter()
+    run_times: collections.deque[float] = collections.deque(maxlen=20)
     workers = [_Worker(ctx, run_fn) for _ in range(max(1, min(n_workers, len(todo))))]
     say = notify or (lambda _line: None)
+
+    def finished(results):
+        for result in results:
+            wall = result[2].get("wall_time")
+            if isinstance(wall, (int, float)) and wall == wall:
+                run_times.append(float(wall))
+        return results
+
+    def hand_back(w):  # the runs of a lost worker's batch that it never began
+        rest = w.unstarted()
+        pending.extendleft(reversed(rest))
+        return f"; {len(rest)} unstarted runs of its batch handed out again" if rest else ""
+
     try:
         while True:
-            for w in workers:
+            for i, w in enumerate(workers):
                 if w.task is None and pending:
-                    w.give(pending.popleft())
+                    if not w.proc.is_alive():  # died while idle (no run to blame): replace
+                        w.kill()
+                        w = workers[i] = _Worker(ctx, run_fn)
+                    size = batch_size(run_times, len(pending), len(workers))
+                    w.give([pending.popleft() for _ in range(min(size, len(pending)))])
             busy = [w for w in workers if w.task is not None]
             if not busy:
                 return
@@ -268,39 +344,39 @@ def run_pool(
                 if id(w) in handled:
                     continue
                 handled.add(id(w))
-                result = w.poll()
-                if result is not None:
-                    yield result
+                dead = not w.proc.is_alive()  # first: then all it sent is in the pipe
+                yield from finished(w.poll())
+                if not dead or w.task is None:
                     continue
-                if w.proc.is_alive():  # it only said that it began the run
-                    continue
-                # the worker died while holding its run
+                # the worker died while holding a run: the first of what is left of its batch
                 index, rid, cfg = w.task
                 elapsed = time.monotonic() - w.started
+                again = hand_back(w)
                 how = signal_text(w.kill())
                 workers[workers.index(w)] = _Worker(ctx, run_fn)
                 deaths[rid] += 1
                 if deaths[rid] < MAX_ATTEMPTS:
-                    say(f"sweep: worker lost ({how}) running {rid}; retrying it on a fresh worker")
+                    say(f"sweep: worker lost ({how}) running {rid}; retrying it on a fresh "
+                        f"worker{again}")
                     pending.appendleft((index, rid, cfg))
                     continue
                 say(f"sweep: run {rid} killed its worker {deaths[rid]} times ({how}); "
-                    "recorded as crashed")
+                    f"recorded as crashed{again}")
                 yield index, rid, _crashed(deaths[rid], how, elapsed)
             if run_timeout is not None:
                 now = time.monotonic()
                 for i, w in enumerate(workers):
                     if not w.overdue(run_timeout, now):
                         continue
-                    result = w.poll()
-                    if result is not None:  # finished just in time
-                        yield result
+                    yield from finished(w.poll())  # what finished just in time
+                    if not w.overdue(run_timeout, now):
                         continue
                     index, rid, _cfg = w.task
+                    again = hand_back(w)
                     w.kill()
                     workers[i] = _Worker(ctx, run_fn)
                     say(f"sweep: run {rid} exceeded the time limit of {run_timeout:g} s; "
-                        "worker stopped and replaced")
+                        f"worker stopped and replaced{again}")
                     yield index, rid, _timed_out(now - w.started, run_timeout)
     finally:
         for w in workers:  # ask the idle ones to exit, all at once, then collect everyone
@@ -313,7 +389,6 @@ def run_pool(
             if w.task is None:
                 w.proc.join(timeout=2)
             w.kill()
-
 
 
 class IsolatedRunner:
@@ -341,15 +416,15 @@ class IsolatedRunner:
             if self._worker is None:
                 self._worker = _Worker(self._ctx, self.run_fn)
             w = self._worker
-            w.give((index, rid, cfg))
+            w.give([(index, rid, cfg)])
             while True:
                 timeout = None
                 if run_timeout is not None and w.running:
                     timeout = max(0.0, w.started + run_timeout - time.monotonic())
                 ready = wait([w.conn, w.proc.sentinel], timeout=timeout)
-                result = w.poll()
-                if result is not None:
-                    return result[2]
+                results = w.poll()
+                if results:
+                    return results[0][2]
                 elapsed = time.monotonic() - w.started
                 if w.proc.is_alive():
                     if ready:  # it only said that it began the run

@@ -1,0 +1,94 @@
+"""Batches of runs per worker task (ballplate_cli.study.pool): results still arrive run by run,
+a crash or a hang inside a batch costs only that run, and every other run is done exactly once.
+
+The batch size is fixed by monkeypatching :func:`pool.batch_size` in the parent (it is only
+called there), so the batches are known: with one worker and batches of 4, runs 0-3 are the
+first batch and so on.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+
+import pytest
+import sweep_fake_runner as fake
+
+from ballplate_cli.study import pool, run_id
+
+
+def _todo(n: int) -> list[tuple[int, str, dict]]:
+    cfgs = [{"controller": {"kind": "integral"}, "setpoint": {"period": 3.0 + 0.5 * i}}
+            for i in range(n)]
+    return [(i, run_id(c), c) for i, c in enumerate(cfgs)]
+
+
+@pytest.fixture
+def batches_of_4(monkeypatch):
+    monkeypatch.setattr(pool, "batch_size", lambda *_args: 4)
+
+
+def test_batch_size_follows_the_measured_run_time():
+    assert pool.batch_size([], 100, 2) == 1  # nothing measured yet
+    assert pool.batch_size([0.05] * 5, 1000, 2) == int(pool.BATCH_SECONDS / 0.05)
+    assert pool.batch_size([2.0, 3.0], 1000, 2) == 1  # long runs: one at a time
+    assert pool.batch_size([1e-4], 1000, 2) == pool.MAX_BATCH
+    assert pool.batch_size([0.01] * 3, 16, 2) == 2  # the tail is shared out evenly
+
+
+def test_results_arrive_run_by_run_not_per_batch(batches_of_4, monkeypatch):
+    monkeypatch.setenv("SWEEP_FAKE_SLEEP", "0.4")
+    arrivals = []
+    for index, _rid, result in pool.run_pool(_todo(4), fake.fake_run, 1):
+        arrivals.append((index, time.monotonic()))
+        assert result["status"] == "ok"
+    assert [i for i, _ in arrivals] == [0, 1, 2, 3]
+    gaps = [b - a for (_, a), (_, b) in zip(arrivals, arrivals[1:])]
+    assert min(gaps) > 0.25, gaps  # each run is reported when it ends, not with its batch
+
+
+def test_a_crash_inside_a_batch_loses_no_finished_run(batches_of_4, monkeypatch, tmp_path):
+    """Run 2 kills its worker every time; it sits in the middle of the first batch (0-3)."""
+    todo = _todo(10)
+    monkeypatch.setenv("SWEEP_FAKE_KILL_ON", str(todo[2][2]["setpoint"]["period"]))
+    calls = tmp_path / "calls.txt"
+    monkeypatch.setenv("SWEEP_FAKE_CALLS", str(calls))
+    notes: list[str] = []
+    got = list(pool.run_pool(todo, fake.faulty_run, 1, notify=notes.append))
+    order = [index for index, _, _ in got]
+    assert sorted(order) == list(range(10))  # every run once
+    assert order[:2] == [0, 1]  # the runs before the crash were kept, not run again
+    status = {index: result["status"] for index, _, result in got}
+    assert status.pop(2) == "crashed" and set(status.values()) == {"ok"}
+    per_run = Counter(calls.read_text().split())
+    assert per_run[todo[2][1]] == pool.MAX_ATTEMPTS
+    assert all(per_run[rid] == 1 for i, rid, _ in todo if i != 2)
+    assert "unstarted runs of its batch handed out again" in notes[0]
+
+
+def test_a_hang_inside_a_batch_is_stopped_and_the_rest_of_the_batch_runs(batches_of_4,
+                                                                          monkeypatch, tmp_path):
+    todo = _todo(6)
+    monkeypatch.setenv("SWEEP_FAKE_HANG_ON", str(todo[1][2]["setpoint"]["period"]))
+    calls = tmp_path / "calls.txt"
+    monkeypatch.setenv("SWEEP_FAKE_CALLS", str(calls))
+    t0 = time.monotonic()
+    got = {index: result for index, _, result in pool.run_pool(todo, fake.faulty_run, 2,
+                                                                run_timeout=3.0)}
+    assert time.monotonic() - t0 < 60
+    assert sorted(got) == list(range(6))
+    assert got[1]["status"] == "timeout" and 3.0 <= got[1]["wall_time"] < 30
+    assert all(got[i]["status"] == "ok" for i in got if i != 1)
+    per_run = Counter(calls.read_text().split())  # the hung run never got to count itself
+    assert per_run == {rid: 1 for i, rid, _ in todo if i != 1}
+
+
+def test_interrupting_mid_batch_keeps_what_was_reported(batches_of_4, monkeypatch):
+    """Closing the generator (what Ctrl-C does to the sweep) stops the workers promptly."""
+    monkeypatch.setenv("SWEEP_FAKE_SLEEP", "0.3")
+    gen = pool.run_pool(_todo(8), fake.fake_run, 2)
+    first = next(gen)
+    t0 = time.monotonic()
+    gen.close()
+    assert time.monotonic() - t0 < 15
+    assert first[2]["status"] == "ok"

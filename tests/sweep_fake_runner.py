@@ -101,3 +101,8 @@ def faulty_run(cfg: dict) -> dict:
     """``fake_run`` with the fault injection of :func:`_kill_self_if_asked`."""
     _kill_self_if_asked(cfg)
     return fake_run(cfg)
+
+
+def pid_run(cfg: dict) -> dict:
+    """``fake_run`` that also reports the worker's process id (for the worker-reuse tests)."""
+    return {**fake_run(cfg), "pid": os.getpid()}

@@ -92,3 +92,48 @@ def test_interrupting_mid_batch_keeps_what_was_reported(batches_of_4, monkeypatc
     gen.close()
     assert time.monotonic() - t0 < 15
     assert first[2]["status"] == "ok"
+
+
+# ------------------------------------------------------------------ workers kept between sweeps
+
+def _pids(todo, jobs=2, **kw) -> set[int]:
+    return {result["pid"] for _, _, result in pool.run_pool(todo, fake.pid_run, jobs, **kw)}
+
+
+def test_a_finished_sweep_leaves_its_workers_to_the_next_one(monkeypatch):
+    monkeypatch.setenv("SWEEP_FAKE_SLEEP", "0.05")
+    pool.stop_idle_workers()
+    try:
+        first = _pids(_todo(8))
+        again = _pids(_todo(8))
+        assert again and again <= first  # the same processes: no start-up cost again
+        monkeypatch.setenv("SWEEP_FAKE_REUSE_TEST", "1")  # another environment: fresh ones
+        fresh = _pids(_todo(8))
+        assert not fresh & first
+        gen = pool.run_pool(_todo(8), fake.pid_run, 2)
+        next(gen)
+        gen.close()  # an interrupted sweep keeps nothing
+        assert not _pids(_todo(8)) & fresh
+    finally:
+        pool.stop_idle_workers()
+
+
+def test_idle_workers_are_stopped(monkeypatch):
+    import os
+
+    pool.stop_idle_workers()
+    monkeypatch.setattr(pool, "KEEP_IDLE_S", 0.5)
+    pids = _pids(_todo(4))
+    deadline = time.monotonic() + 20
+    alive = set(pids)
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.2)
+        for pid in list(alive):
+            try:
+                os.kill(pid, 0)
+                with open(f"/proc/{pid}/stat") as fh:  # a zombie is gone too
+                    if fh.read().split(")")[1].split()[0] == "Z":
+                        alive.discard(pid)
+            except (ProcessLookupError, FileNotFoundError):
+                alive.discard(pid)
+    assert not alive, "idle workers still running after KEEP_IDLE_S"

@@ -23,24 +23,32 @@ stop exactly the run that is too slow:
 The other runs never notice. Workers are started with SIGINT blocked and then ignore it, so
 Ctrl-C in a terminal (which signals the whole process group) reaches only the parent, which
 stops the workers itself, even when it arrives while a worker is still starting up.
+
+**Reuse.** Starting a worker costs seconds (a fresh interpreter imports numpy, scipy and numba
+and loads the compiled kernels), more than a short sweep's work. After a sweep that ran to the
+end, its workers are kept idle for the next sweep of this process with the same ``run_fn``,
+environment and ``sys.path`` (a changed environment gets fresh workers, which see it), for at
+most :data:`KEEP_IDLE_S` seconds; then they are stopped, as at exit. After an interruption or an
+error the workers are stopped at once. The worker processes are in :mod:`.worker`.
 """
 
 from __future__ import annotations
 
+import atexit
 import collections
-import contextlib
 import os
-import signal
 import statistics
+import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from multiprocessing.connection import wait
 from typing import Any
 
-from ballplate_cli.study.records import json_value
+from ballplate_cli.study.worker import Worker, execute, new_context, signal_text
 
-__all__ = ["BATCH_SECONDS", "MAX_ATTEMPTS", "IsolatedRunner", "batch_size", "execute",
-           "run_pool", "signal_text"]
+__all__ = ["BATCH_SECONDS", "KEEP_IDLE_S", "MAX_ATTEMPTS", "IsolatedRunner", "batch_size",
+           "execute", "run_pool", "signal_text", "stop_idle_workers"]
 
 #: Worker deaths a run may cause before it is recorded ``crashed`` (1 = retried once).
 MAX_ATTEMPTS = 2
@@ -50,6 +58,77 @@ BATCH_SECONDS = 0.5
 
 #: Most runs in one batch.
 MAX_BATCH = 32
+
+#: How long the workers of a finished sweep are kept for the next sweep [s].
+KEEP_IDLE_S = 300.0
+
+_parked: dict[tuple, list[Worker]] = {}
+_parked_lock = threading.Lock()
+_timers: dict[tuple, threading.Timer] = {}
+
+
+def _reuse_key(run_fn: Callable) -> tuple:
+    """What reused workers must share with a new sweep: run_fn, environment, import path."""
+    return (run_fn, tuple(sorted(os.environ.items())), tuple(sys.path))
+
+
+def _stop_all(workers: Sequence[Worker]) -> None:
+    for w in workers:  # ask everyone at once, then collect
+        try:
+            w.conn.send(None)
+        except (OSError, ValueError):
+            pass
+    for w in workers:
+        w.proc.join(timeout=2)
+        w.kill()
+
+
+def stop_idle_workers(key: tuple | None = None) -> None:
+    """Stop the workers kept from earlier sweeps (those of ``key``, or all)."""
+    with _parked_lock:
+        keys = [key] if key is not None else list(_parked)
+        stopped = [w for k in keys for w in _parked.pop(k, [])]
+        for k in keys:
+            timer = _timers.pop(k, None)
+            if timer is not None:
+                timer.cancel()
+    _stop_all(stopped)
+
+
+atexit.register(stop_idle_workers)
+
+
+def _take_workers(ctx: Any, run_fn: Callable, n: int) -> list[Worker]:
+    """``n`` workers: the idle ones of an earlier sweep with the same key, then fresh ones."""
+    key = _reuse_key(run_fn)
+    with _parked_lock:
+        kept = _parked.pop(key, [])
+        timer = _timers.pop(key, None)
+        if timer is not None:
+            timer.cancel()
+        others = [k for k in _parked if k != key]
+    for k in others:  # kept for another function or environment: not needed any more
+        stop_idle_workers(k)
+    alive = [w for w in kept if w.proc.is_alive()]
+    _stop_all([w for w in kept if w not in alive[:n]])
+    return alive[:n] + [Worker(ctx, run_fn) for _ in range(n - len(alive[:n]))]
+
+
+def _park(run_fn: Callable, workers: Sequence[Worker]) -> None:
+    """Keep idle, live workers for the next sweep; stop them after :data:`KEEP_IDLE_S`."""
+    key = _reuse_key(run_fn)
+    keep = [w for w in workers if w.task is None and w.proc.is_alive()]
+    _stop_all([w for w in workers if w not in keep])
+    if not keep:
+        return
+    timer = threading.Timer(KEEP_IDLE_S, stop_idle_workers, args=(key,))
+    timer.daemon = True
+    with _parked_lock:
+        old = _parked.pop(key, [])
+        _parked[key] = keep
+        _timers[key] = timer
+    _stop_all(old)
+    timer.start()
 
 
 def batch_size(run_times: Sequence[float], n_pending: int, n_workers: int) -> int:
@@ -79,60 +158,6 @@ def batch_size(run_times: Sequence[float], n_pending: int, n_workers: int) -> in
     return max(1, min(by_time, fair, MAX_BATCH))
 
 
-def execute(run_fn: Callable[[dict], Mapping], cfg: dict) -> dict:
-    """Call ``run_fn`` and turn its outcome into a JSON-safe result dict. Never raises Exception.
-
-    An exception of ``run_fn`` becomes ``{"status": "error", "error": "<Type>: <message>"}``;
-    a missing ``status`` defaults to ``"ok"`` and a missing ``wall_time`` is measured [s].
-    """
-    t0 = time.perf_counter()
-    try:
-        result = run_fn(cfg)
-        if not isinstance(result, Mapping):
-            raise TypeError(f"run_fn must return a dict, got {type(result).__name__}")
-        out = {str(k): json_value(v) for k, v in result.items()}
-        out.setdefault("status", "ok")
-    except Exception as exc:  # any failure of one run becomes an error row
-        message = str(exc).strip() or "(no message)"
-        out = {"status": "error", "error": f"{type(exc).__name__}: {message}"}
-    out.setdefault("wall_time", time.perf_counter() - t0)
-    return out
-
-
-def signal_text(exitcode: int | None) -> str:
-    """How a worker process ended: ``"signal SIGKILL (9)"`` or ``"exit code 3"``."""
-    if exitcode is None:
-        return "unknown exit"
-    if exitcode < 0:
-        try:
-            name = signal.Signals(-exitcode).name
-        except ValueError:
-            name = f"signal {-exitcode}"
-        return f"signal {name} ({-exitcode})"
-    return f"exit code {exitcode}"
-
-
-def _worker_main(conn, run_fn: Callable[[dict], Mapping]) -> None:
-    """Worker process: receive a batch ``[(index, run_id, config), ...]``; send ``("start",)``
-    and then ``(index, run_id, result)`` for each run as soon as it has finished."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business
-    while True:
-        try:
-            batch = conn.recv()
-        except (EOFError, OSError):  # parent gone
-            return
-        if batch is None:
-            return
-        conn.send(("start", None))  # the time limit counts from here, not from start-up
-        for index, rid, cfg in batch:  # each run begins when the one before has been sent
-            conn.send(("done", (index, rid, execute(run_fn, cfg))))
-
-
-def _context() -> Any:
-    from joblib.externals.loky.backend import get_context
-
-    return get_context("loky")
-
 
 def _crashed(deaths: int, how: str, elapsed: float) -> dict:
     return {"status": "crashed",
@@ -145,125 +170,6 @@ def _timed_out(elapsed: float, run_timeout: float) -> dict:
             "error": f"stopped after {elapsed:.1f} s (run timeout {run_timeout:g} s)",
             "wall_time": elapsed}
 
-
-@contextlib.contextmanager
-def _sigint_blocked() -> Iterator[None]:
-    """Block SIGINT in this thread while a worker is started, so the worker inherits the block.
-
-    The signal mask survives fork and exec, so a Ctrl-C that reaches the process group while a
-    worker interpreter is still importing (before :func:`_worker_main` ignores SIGINT) does not
-    kill it with a traceback on the terminal. A SIGINT meant for the parent in that moment stays
-    pending and is delivered when the block is lifted.
-    """
-    if not hasattr(signal, "pthread_sigmask"):  # not POSIX
-        yield
-        return
-    # start the resource trackers first: the standard library's unblocks SIGINT after it has
-    # started its own process (SIG_UNBLOCK, not a restore), which would lift our block
-    from multiprocessing import resource_tracker as mp_tracker
-
-    from joblib.externals.loky.backend import resource_tracker as loky_tracker
-
-    mp_tracker.ensure_running()
-    loky_tracker.ensure_running()
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
-def _start_even_from_a_daemon(proc: Any) -> None:
-    """Start ``proc``, also inside a daemonic process (a Dask worker by default is one).
-
-    ``multiprocessing`` refuses children of daemonic processes only so that they are not
-    orphaned when the daemon exits; our child exits by itself when its pipe closes (EOF), so the
-    flag is lifted for the moment of the start.
-    """
-    import multiprocessing
-
-    config = multiprocessing.current_process()._config
-    daemon = config.get("daemon")
-    config["daemon"] = False
-    try:
-        with _sigint_blocked():
-            proc.start()
-    finally:
-        if daemon is not None:
-            config["daemon"] = daemon
-        else:
-            config.pop("daemon", None)
-
-
-class _Worker:
-    def __init__(self, ctx: Any, run_fn: Callable):
-        parent, child = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=_worker_main, args=(child, run_fn), daemon=True)
-        _start_even_from_a_daemon(self.proc)
-        child.close()
-        self.conn = parent
-        #: The runs handed to the worker and not finished yet; the first is running.
-        self.batch: collections.deque[tuple[int, str, dict]] = collections.deque()
-        self.running = False
-        self.started = 0.0
-
-    @property
-    def task(self) -> tuple[int, str, dict] | None:
-        """The run the worker is on (or about to begin), ``None`` when it is idle."""
-        return self.batch[0] if self.batch else None
-
-    def give(self, batch: Sequence[tuple[int, str, dict]]) -> None:
-        self.batch = collections.deque(batch)
-        self.running = False
-        self.started = time.monotonic()
-        self.conn.send(list(batch))
-
-    def unstarted(self) -> list[tuple[int, str, dict]]:
-        """The runs of the batch after the current one (never begun), removed from it."""
-        rest = list(self.batch)[1:]
-        while len(self.batch) > 1:
-            self.batch.pop()
-        return rest
-
-    def poll(self) -> list[tuple[int, str, dict]]:
-        """Read what the worker sent: note when it began a run; return the finished results."""
-        results = []
-        try:
-            while self.conn.poll():
-                kind, payload = self.conn.recv()
-                if kind == "start":
-                    self.running = True
-                    self.started = time.monotonic()
-                else:
-                    self.batch.popleft()
-                    results.append(payload)
-                    self.started = time.monotonic()  # the next run of the batch begins now
-                    self.running = bool(self.batch)
-        except (EOFError, OSError):
-            pass
-        return results
-
-    def overdue(self, run_timeout: float | None, now: float) -> bool:
-        return (run_timeout is not None and self.task is not None and self.running
-                and now - self.started >= run_timeout)
-
-    def kill(self) -> int | None:
-        if self.proc.is_alive():
-            try:  # loky's Popen has no kill(); SIGKILL cannot be ignored or delayed
-                os.kill(self.proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        self.proc.join(timeout=10)
-        self.conn.close()
-        return self.proc.exitcode
-
-    def stop(self) -> None:
-        try:
-            self.conn.send(None)
-        except (OSError, ValueError):
-            pass
-        self.proc.join(timeout=2)
-        self.kill()
 
 
 def run_pool(
@@ -297,12 +203,13 @@ def run_pool(
     """
     if not todo:
         return
-    ctx = _context()
+    ctx = new_context()
     pending = collections.deque(todo)
     deaths: dict[str, int] = collections.Counter()
     run_times: collections.deque[float] = collections.deque(maxlen=20)
-    workers = [_Worker(ctx, run_fn) for _ in range(max(1, min(n_workers, len(todo))))]
+    workers = _take_workers(ctx, run_fn, max(1, min(n_workers, len(todo))))
     say = notify or (lambda _line: None)
+    complete = False
 
     def finished(results):
         for result in results:
@@ -322,11 +229,12 @@ def run_pool(
                 if w.task is None and pending:
                     if not w.proc.is_alive():  # died while idle (no run to blame): replace
                         w.kill()
-                        w = workers[i] = _Worker(ctx, run_fn)
+                        w = workers[i] = Worker(ctx, run_fn)
                     size = batch_size(run_times, len(pending), len(workers))
                     w.give([pending.popleft() for _ in range(min(size, len(pending)))])
             busy = [w for w in workers if w.task is not None]
             if not busy:
+                complete = True
                 return
             wait_s = 1.0
             if run_timeout is not None:
@@ -353,7 +261,7 @@ def run_pool(
                 elapsed = time.monotonic() - w.started
                 again = hand_back(w)
                 how = signal_text(w.kill())
-                workers[workers.index(w)] = _Worker(ctx, run_fn)
+                workers[workers.index(w)] = Worker(ctx, run_fn)
                 deaths[rid] += 1
                 if deaths[rid] < MAX_ATTEMPTS:
                     say(f"sweep: worker lost ({how}) running {rid}; retrying it on a fresh "
@@ -374,21 +282,18 @@ def run_pool(
                     index, rid, _cfg = w.task
                     again = hand_back(w)
                     w.kill()
-                    workers[i] = _Worker(ctx, run_fn)
+                    workers[i] = Worker(ctx, run_fn)
                     say(f"sweep: run {rid} exceeded the time limit of {run_timeout:g} s; "
                         f"worker stopped and replaced{again}")
                     yield index, rid, _timed_out(now - w.started, run_timeout)
     finally:
-        for w in workers:  # ask the idle ones to exit, all at once, then collect everyone
-            if w.task is None:
-                try:
-                    w.conn.send(None)
-                except (OSError, ValueError):
-                    pass
-        for w in workers:
-            if w.task is None:
-                w.proc.join(timeout=2)
-            w.kill()
+        if complete:  # every run done: keep the workers for the next sweep
+            _park(run_fn, workers)
+        else:  # interrupted or failed: stop them now (a busy one is killed)
+            for w in workers:
+                if w.task is not None:
+                    w.kill()
+            _stop_all([w for w in workers if w.task is None])
 
 
 class IsolatedRunner:
@@ -407,14 +312,14 @@ class IsolatedRunner:
 
     def __init__(self, run_fn: Callable[[dict], Mapping]):
         self.run_fn = run_fn
-        self._ctx = _context()
-        self._worker: _Worker | None = None
+        self._ctx = new_context()
+        self._worker: Worker | None = None
 
     def run(self, index: int, rid: str, cfg: dict, run_timeout: float | None) -> dict:
         """Result dict of one run (``crashed``/``timeout`` results as in :func:`run_pool`)."""
         for attempt in range(1, MAX_ATTEMPTS + 1):
             if self._worker is None:
-                self._worker = _Worker(self._ctx, self.run_fn)
+                self._worker = Worker(self._ctx, self.run_fn)
             w = self._worker
             w.give([(index, rid, cfg)])
             while True:

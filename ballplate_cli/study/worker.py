@@ -1,0 +1,200 @@
+"""The worker processes of the sweep pool (:mod:`ballplate_cli.study.pool`) and what they run.
+
+A :class:`Worker` is one process started with loky's ``loky`` context (a fresh interpreter, no
+fork of the parent, no re-import of the parent's ``__main__``), connected to the parent by a
+pipe. It receives a batch ``[(index, run_id, config), ...]``, sends ``("start", None)`` when it
+begins and ``("done", (index, run_id, result))`` after each run, and exits on ``None`` or
+when the pipe closes (the parent is gone). Workers are started with SIGINT blocked and then
+ignore it: Ctrl-C is the parent's business, also while a worker is still importing.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import os
+import signal
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from typing import Any
+
+from ballplate_cli.study.records import json_value
+
+__all__ = ["Worker", "execute", "new_context", "signal_text"]
+
+
+def execute(run_fn: Callable[[dict], Mapping], cfg: dict) -> dict:
+    """Call ``run_fn`` and turn its outcome into a JSON-safe result dict. Never raises Exception.
+
+    An exception of ``run_fn`` becomes ``{"status": "error", "error": "<Type>: <message>"}``;
+    a missing ``status`` defaults to ``"ok"`` and a missing ``wall_time`` is measured [s].
+    """
+    t0 = time.perf_counter()
+    try:
+        result = run_fn(cfg)
+        if not isinstance(result, Mapping):
+            raise TypeError(f"run_fn must return a dict, got {type(result).__name__}")
+        out = {str(k): json_value(v) for k, v in result.items()}
+        out.setdefault("status", "ok")
+    except Exception as exc:  # any failure of one run becomes an error row
+        message = str(exc).strip() or "(no message)"
+        out = {"status": "error", "error": f"{type(exc).__name__}: {message}"}
+    out.setdefault("wall_time", time.perf_counter() - t0)
+    return out
+
+
+def signal_text(exitcode: int | None) -> str:
+    """How a worker process ended: ``"signal SIGKILL (9)"`` or ``"exit code 3"``."""
+    if exitcode is None:
+        return "unknown exit"
+    if exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        return f"signal {name} ({-exitcode})"
+    return f"exit code {exitcode}"
+
+
+def _worker_main(conn, run_fn: Callable[[dict], Mapping]) -> None:
+    """Worker process: receive a batch ``[(index, run_id, config), ...]``; send ``("start",)``
+    and then ``(index, run_id, result)`` for each run as soon as it has finished."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business
+    while True:
+        try:
+            batch = conn.recv()
+        except (EOFError, OSError):  # parent gone
+            return
+        if batch is None:
+            return
+        conn.send(("start", None))  # the time limit counts from here, not from start-up
+        for index, rid, cfg in batch:  # each run begins when the one before has been sent
+            conn.send(("done", (index, rid, execute(run_fn, cfg))))
+
+
+def new_context() -> Any:
+    from joblib.externals.loky.backend import get_context
+
+    return get_context("loky")
+
+
+@contextlib.contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """Block SIGINT in this thread while a worker is started, so the worker inherits the block.
+
+    The signal mask survives fork and exec, so a Ctrl-C that reaches the process group while a
+    worker interpreter is still importing (before :func:`_worker_main` ignores SIGINT) does not
+    kill it with a traceback on the terminal. A SIGINT meant for the parent in that moment stays
+    pending and is delivered when the block is lifted.
+    """
+    if not hasattr(signal, "pthread_sigmask"):  # not POSIX
+        yield
+        return
+    # start the resource trackers first: the standard library's unblocks SIGINT after it has
+    # started its own process (SIG_UNBLOCK, not a restore), which would lift our block
+    from multiprocessing import resource_tracker as mp_tracker
+
+    from joblib.externals.loky.backend import resource_tracker as loky_tracker
+
+    mp_tracker.ensure_running()
+    loky_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _start_even_from_a_daemon(proc: Any) -> None:
+    """Start ``proc``, also inside a daemonic process (a Dask worker by default is one).
+
+    ``multiprocessing`` refuses children of daemonic processes only so that they are not
+    orphaned when the daemon exits; our child exits by itself when its pipe closes (EOF), so the
+    flag is lifted for the moment of the start.
+    """
+    import multiprocessing
+
+    config = multiprocessing.current_process()._config
+    daemon = config.get("daemon")
+    config["daemon"] = False
+    try:
+        with _sigint_blocked():
+            proc.start()
+    finally:
+        if daemon is not None:
+            config["daemon"] = daemon
+        else:
+            config.pop("daemon", None)
+
+
+class Worker:
+    """One worker process and the batch of runs it holds (see the module docstring)."""
+
+    def __init__(self, ctx: Any, run_fn: Callable):
+        parent, child = ctx.Pipe(duplex=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child, run_fn), daemon=True)
+        _start_even_from_a_daemon(self.proc)
+        child.close()
+        self.conn = parent
+        #: The runs handed to the worker and not finished yet; the first is running.
+        self.batch: collections.deque[tuple[int, str, dict]] = collections.deque()
+        self.running = False
+        self.started = 0.0
+
+    @property
+    def task(self) -> tuple[int, str, dict] | None:
+        """The run the worker is on (or about to begin), ``None`` when it is idle."""
+        return self.batch[0] if self.batch else None
+
+    def give(self, batch: Sequence[tuple[int, str, dict]]) -> None:
+        self.batch = collections.deque(batch)
+        self.running = False
+        self.started = time.monotonic()
+        self.conn.send(list(batch))
+
+    def unstarted(self) -> list[tuple[int, str, dict]]:
+        """The runs of the batch after the current one (never begun), removed from it."""
+        rest = list(self.batch)[1:]
+        while len(self.batch) > 1:
+            self.batch.pop()
+        return rest
+
+    def poll(self) -> list[tuple[int, str, dict]]:
+        """Read what the worker sent: note when it began a run; return the finished results."""
+        results = []
+        try:
+            while self.conn.poll():
+                kind, payload = self.conn.recv()
+                if kind == "start":
+                    self.running = True
+                    self.started = time.monotonic()
+                else:
+                    self.batch.popleft()
+                    results.append(payload)
+                    self.started = time.monotonic()  # the next run of the batch begins now
+                    self.running = bool(self.batch)
+        except (EOFError, OSError):
+            pass
+        return results
+
+    def overdue(self, run_timeout: float | None, now: float) -> bool:
+        return (run_timeout is not None and self.task is not None and self.running
+                and now - self.started >= run_timeout)
+
+    def kill(self) -> int | None:
+        if self.proc.is_alive():
+            try:  # loky's Popen has no kill(); SIGKILL cannot be ignored or delayed
+                os.kill(self.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        self.proc.join(timeout=10)
+        self.conn.close()
+        return self.proc.exitcode
+
+    def stop(self) -> None:
+        try:
+            self.conn.send(None)
+        except (OSError, ValueError):
+            pass
+        self.proc.join(timeout=2)
+        self.kill()

@@ -431,6 +431,8 @@ def test_progress_log_lines(tmp_path, capsys):
     assert capsys.readouterr().err == ""
     run_sweep(cfgs, fake.fake_run, tmp_path / "c", backend="serial", progress="rich")
     assert "20/20" in capsys.readouterr().err
+    run_sweep(cfgs[:1], fake.fake_run, tmp_path / "d", backend="serial", progress=True)
+    assert capsys.readouterr().err.splitlines()[0] == "sweep: 1 run, backend serial, jobs 1"
 
 
 # ------------------------------------------------------------------------------ interruption

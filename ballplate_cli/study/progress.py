@@ -77,7 +77,7 @@ class Progress:
         """Print the first line; ``workers`` runs proceed at once (for the remaining time)."""
         self.workers = max(1, workers)
         skipped = self.done
-        msg = f"sweep: {self.total} runs"
+        msg = f"sweep: {self.total} run{'' if self.total == 1 else 's'}"
         if skipped:
             msg += f" ({skipped} already done, {n_todo} to run)"
         msg += f", backend {backend}, jobs {jobs}"

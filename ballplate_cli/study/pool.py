@@ -158,7 +158,6 @@ def batch_size(run_times: Sequence[float], n_pending: int, n_workers: int) -> in
     return max(1, min(by_time, fair, MAX_BATCH))
 
 
-
 def _crashed(deaths: int, how: str, elapsed: float) -> dict:
     return {"status": "crashed",
             "error": f"worker process died {deaths} times running this run; last: {how}",
@@ -169,7 +168,6 @@ def _timed_out(elapsed: float, run_timeout: float) -> dict:
     return {"status": "timeout",
             "error": f"stopped after {elapsed:.1f} s (run timeout {run_timeout:g} s)",
             "wall_time": elapsed}
-
 
 
 def run_pool(
@@ -190,7 +188,9 @@ def run_pool(
     n_workers : int
         Worker processes (>= 1); never more than there are runs.
     run_timeout : float, optional
-        Time limit of one run [s], from when a worker receives it. ``None``: no limit.
+        Time limit of one run [s], from when its worker begins it (the first run of a batch:
+        when the worker says it started; a later one: when the run before it was reported).
+        ``None``: no limit.
     notify : callable, optional
         Receives one line for every worker lost or run stopped (for the progress output).
 

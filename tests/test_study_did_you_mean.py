@@ -10,7 +10,13 @@ import yaml
 from typer.testing import CliRunner
 
 from ballplate_cli.cli import app
-from ballplate_cli.config import ConfigError, config_from_dict
+from ballplate_cli.config import (
+    ConfigError,
+    ControllerConfig,
+    SetpointConfig,
+    SimulationConfig,
+    config_from_dict,
+)
 from ballplate_cli.config.errors import close_match
 from ballplate_cli.study import spec
 
@@ -21,10 +27,9 @@ runner = CliRunner()
 GOOD = {"name": "s", "periods": [5], "controllers": ["integral"], "curves": [{"n": 2, "d": 1}]}
 TOP = "base, claims, controllers, curves, description, grid, name, periods, refine_edges, " \
       "run_timeout, setpoint_panels, title"
-CONFIG_TOP = "name, plant, controller, setpoint, initial_state, duration, integrator, metrics, " \
-             "output, seed, sensors, estimator, actuator, disturbances"
-CONTROLLER = "kind, sample_rate, delay, recovery, recovery_threshold, model_params, optimal, " \
-             "tau, smoothing, gains, sliding"
+#: The allowed names are the schema's fields, in the schema's order.
+CONFIG_TOP = ", ".join(SimulationConfig.model_fields)
+CONTROLLER = ", ".join(ControllerConfig.model_fields)
 
 
 def _renamed(key: str, new: str) -> dict:
@@ -73,6 +78,11 @@ def test_a_misspelt_study_field_is_one_line_with_did_you_mean(tmp_path, study, m
     assert not out.exists()
 
 
+def test_the_allowed_lists_are_the_schema():
+    assert CONFIG_TOP.startswith("name, plant, controller, setpoint, ")
+    assert "sample_rate" in CONTROLLER and "tau" in CONTROLLER and "sliding" in CONTROLLER
+
+
 def test_known_names_pass_including_fields_inside_free_form_sections():
     st = spec.study_from_dict({**GOOD, "base": {"controller": {"kind": "integral", "tau": 2,
                                                                "sliding": {"lam": 2}},
@@ -93,7 +103,7 @@ def test_sweep_grid_option_is_checked_the_same_way(tmp_path):
     assert res.exit_code == 2, res.output
     lines = res.output.strip().splitlines()
     assert lines == ["error: --grid setpoint.perod: unknown config field in setpoint; did you "
-                     "mean 'setpoint.period'? (allowed: kind, curve, n, d, r, period, x, y, file)"]
+                     "mean 'setpoint.period'? (allowed: " + ", ".join(SetpointConfig.model_fields) + ")"]
     assert not out.exists()
 
 

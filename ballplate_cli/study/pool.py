@@ -2,91 +2,160 @@
 
 Each worker is its own process (started with loky's ``loky`` context: a fresh interpreter, no
 fork of the parent, no re-import of the parent's ``__main__``) connected to the parent by a
-pipe, and runs one run at a time. Because the parent knows which run each worker holds, it can
-tell exactly which run a dead worker was running and stop exactly the run that is too slow:
+pipe. It receives a *batch* of runs, runs them one after the other and sends each result as
+soon as that run has finished, so the parent records every run at once and always knows which
+run of the batch is running (the one after the last result). Batches are sized from the
+measured run times (:func:`batch_size`, about :data:`BATCH_SECONDS` of work), so a worker does
+not sit idle while the parent writes a record and hands out the next run. Because the parent
+knows which run each worker holds, it can tell exactly which run a dead worker was running and
+stop exactly the run that is too slow:
 
 * **worker loss** -- a worker that dies (``kill -9``, the OOM killer, a segfault in compiled
   code, ``os._exit``) is replaced by a fresh one and its run is retried once on the fresh
   worker; a run that kills a worker a second time is given up and reported ``crashed`` with the
-  exit signal (or exit code) in ``error``;
-* **time limit** -- a run still running ``run_timeout`` seconds after it was handed to a worker
-  is stopped by killing that worker (a compiled numba kernel cannot be interrupted any other
-  way) and reported ``timeout``; a fresh worker takes its place.
+  exit signal (or exit code) in ``error``. The runs of its batch that had finished are already
+  recorded; those it had not started are handed out again (they are not blamed);
+* **time limit** -- a run still running ``run_timeout`` seconds after its worker began it is
+  stopped by killing that worker (a compiled numba kernel cannot be interrupted any other
+  way) and reported ``timeout``; a fresh worker takes its place and the unstarted runs of the
+  batch are handed out again.
 
-The other runs never notice. Workers ignore SIGINT, so Ctrl-C in a terminal (which signals the
-whole process group) reaches only the parent, which stops the workers itself.
+The other runs never notice. Workers are started with SIGINT blocked and then ignore it, so
+Ctrl-C in a terminal (which signals the whole process group) reaches only the parent, which
+stops the workers itself, even when it arrives while a worker is still starting up.
+
+**Reuse.** Starting a worker costs seconds (a fresh interpreter imports numpy, scipy and numba
+and loads the compiled kernels), more than a short sweep's work. After a sweep that ran to the
+end, its workers are kept idle for the next sweep of this process with the same ``run_fn``,
+environment and ``sys.path`` (a changed environment gets fresh workers, which see it), for at
+most :data:`KEEP_IDLE_S` seconds; then they are stopped, as at exit. After an interruption or an
+error the workers are stopped at once. The worker processes are in :mod:`.worker`.
 """
 
 from __future__ import annotations
 
+import atexit
 import collections
 import os
-import signal
+import statistics
+import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from multiprocessing.connection import wait
 from typing import Any
 
-from ballplate_cli.study.records import json_value
+from ballplate_cli.study.worker import Worker, execute, new_context, signal_text
 
-__all__ = ["MAX_ATTEMPTS", "IsolatedRunner", "execute", "run_pool", "signal_text"]
+__all__ = ["BATCH_SECONDS", "KEEP_IDLE_S", "MAX_ATTEMPTS", "IsolatedRunner", "batch_size",
+           "execute", "run_pool", "signal_text", "stop_idle_workers"]
 
 #: Worker deaths a run may cause before it is recorded ``crashed`` (1 = retried once).
 MAX_ATTEMPTS = 2
 
+#: Work per batch handed to a worker [s of measured run time].
+BATCH_SECONDS = 0.5
 
-def execute(run_fn: Callable[[dict], Mapping], cfg: dict) -> dict:
-    """Call ``run_fn`` and turn its outcome into a JSON-safe result dict. Never raises Exception.
+#: Most runs in one batch.
+MAX_BATCH = 32
 
-    An exception of ``run_fn`` becomes ``{"status": "error", "error": "<Type>: <message>"}``;
-    a missing ``status`` defaults to ``"ok"`` and a missing ``wall_time`` is measured [s].
+#: How long the workers of a finished sweep are kept for the next sweep [s].
+KEEP_IDLE_S = 300.0
+
+_parked: dict[tuple, list[Worker]] = {}
+_parked_lock = threading.Lock()
+_timers: dict[tuple, threading.Timer] = {}
+
+
+def _reuse_key(run_fn: Callable) -> tuple:
+    """What reused workers must share with a new sweep: run_fn, environment, import path."""
+    return (run_fn, tuple(sorted(os.environ.items())), tuple(sys.path))
+
+
+def _stop_all(workers: Sequence[Worker]) -> None:
+    for w in workers:  # ask everyone at once, then collect
+        try:
+            w.conn.send(None)
+        except (OSError, ValueError):
+            pass
+    for w in workers:
+        w.proc.join(timeout=2)
+        w.kill()
+
+
+def stop_idle_workers(key: tuple | None = None) -> None:
+    """Stop the workers kept from earlier sweeps (those of ``key``, or all)."""
+    with _parked_lock:
+        keys = [key] if key is not None else list(_parked)
+        stopped = [w for k in keys for w in _parked.pop(k, [])]
+        for k in keys:
+            timer = _timers.pop(k, None)
+            if timer is not None:
+                timer.cancel()
+    _stop_all(stopped)
+
+
+atexit.register(stop_idle_workers)
+
+
+def _take_workers(ctx: Any, run_fn: Callable, n: int) -> list[Worker]:
+    """``n`` workers: the idle ones of an earlier sweep with the same key, then fresh ones."""
+    key = _reuse_key(run_fn)
+    with _parked_lock:
+        kept = _parked.pop(key, [])
+        timer = _timers.pop(key, None)
+        if timer is not None:
+            timer.cancel()
+        others = [k for k in _parked if k != key]
+    for k in others:  # kept for another function or environment: not needed any more
+        stop_idle_workers(k)
+    alive = [w for w in kept if w.proc.is_alive()]
+    _stop_all([w for w in kept if w not in alive[:n]])
+    return alive[:n] + [Worker(ctx, run_fn) for _ in range(n - len(alive[:n]))]
+
+
+def _park(run_fn: Callable, workers: Sequence[Worker]) -> None:
+    """Keep idle, live workers for the next sweep; stop them after :data:`KEEP_IDLE_S`."""
+    key = _reuse_key(run_fn)
+    keep = [w for w in workers if w.task is None and w.proc.is_alive()]
+    _stop_all([w for w in workers if w not in keep])
+    if not keep:
+        return
+    timer = threading.Timer(KEEP_IDLE_S, stop_idle_workers, args=(key,))
+    timer.daemon = True
+    with _parked_lock:
+        old = _parked.pop(key, [])
+        _parked[key] = keep
+        _timers[key] = timer
+    _stop_all(old)
+    timer.start()
+
+
+def batch_size(run_times: Sequence[float], n_pending: int, n_workers: int) -> int:
+    """How many runs to hand to a worker at once.
+
+    Parameters
+    ----------
+    run_times : sequence of float
+        Wall times of recently finished runs [s]; empty before the first result (then 1).
+    n_pending : int
+        Runs not yet handed out.
+    n_workers : int
+        Worker processes.
+
+    Returns
+    -------
+    int
+        About :data:`BATCH_SECONDS` of work (from the median run time), at most
+        :data:`MAX_BATCH`, and at most an even share of a quarter of the pending runs per
+        worker so that the last batches end together; at least 1.
     """
-    t0 = time.perf_counter()
-    try:
-        result = run_fn(cfg)
-        if not isinstance(result, Mapping):
-            raise TypeError(f"run_fn must return a dict, got {type(result).__name__}")
-        out = {str(k): json_value(v) for k, v in result.items()}
-        out.setdefault("status", "ok")
-    except Exception as exc:  # any failure of one run becomes an error row
-        message = str(exc).strip() or "(no message)"
-        out = {"status": "error", "error": f"{type(exc).__name__}: {message}"}
-    out.setdefault("wall_time", time.perf_counter() - t0)
-    return out
-
-
-def signal_text(exitcode: int | None) -> str:
-    """How a worker process ended: ``"signal SIGKILL (9)"`` or ``"exit code 3"``."""
-    if exitcode is None:
-        return "unknown exit"
-    if exitcode < 0:
-        try:
-            name = signal.Signals(-exitcode).name
-        except ValueError:
-            name = f"signal {-exitcode}"
-        return f"signal {name} ({-exitcode})"
-    return f"exit code {exitcode}"
-
-
-def _worker_main(conn, run_fn: Callable[[dict], Mapping]) -> None:
-    """Worker process: receive ``(index, run_id, config)``, send ``(index, run_id, result)``."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business
-    while True:
-        try:
-            msg = conn.recv()
-        except (EOFError, OSError):  # parent gone
-            return
-        if msg is None:
-            return
-        index, rid, cfg = msg
-        conn.send(("start", None))  # the time limit counts from here, not from start-up
-        conn.send(("done", (index, rid, execute(run_fn, cfg))))
-
-
-def _context() -> Any:
-    from joblib.externals.loky.backend import get_context
-
-    return get_context("loky")
+    if not run_times or n_pending <= 0:
+        return 1
+    typical = statistics.median(run_times)
+    by_time = int(BATCH_SECONDS / typical) if typical > 0 else MAX_BATCH
+    fair = n_pending // (4 * max(1, n_workers))
+    return max(1, min(by_time, fair, MAX_BATCH))
 
 
 def _crashed(deaths: int, how: str, elapsed: float) -> dict:
@@ -99,83 +168,6 @@ def _timed_out(elapsed: float, run_timeout: float) -> dict:
     return {"status": "timeout",
             "error": f"stopped after {elapsed:.1f} s (run timeout {run_timeout:g} s)",
             "wall_time": elapsed}
-
-
-def _start_even_from_a_daemon(proc: Any) -> None:
-    """Start ``proc``, also inside a daemonic process (a Dask worker by default is one).
-
-    ``multiprocessing`` refuses children of daemonic processes only so that they are not
-    orphaned when the daemon exits; our child exits by itself when its pipe closes (EOF), so the
-    flag is lifted for the moment of the start.
-    """
-    import multiprocessing
-
-    config = multiprocessing.current_process()._config
-    daemon = config.get("daemon")
-    config["daemon"] = False
-    try:
-        proc.start()
-    finally:
-        if daemon is not None:
-            config["daemon"] = daemon
-        else:
-            config.pop("daemon", None)
-
-
-class _Worker:
-    def __init__(self, ctx: Any, run_fn: Callable):
-        parent, child = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=_worker_main, args=(child, run_fn), daemon=True)
-        _start_even_from_a_daemon(self.proc)
-        child.close()
-        self.conn = parent
-        self.task: tuple[int, str, dict] | None = None
-        self.running = False
-        self.started = 0.0
-
-    def give(self, task: tuple[int, str, dict]) -> None:
-        self.task = task
-        self.running = False
-        self.started = time.monotonic()
-        self.conn.send(task)
-
-    def poll(self) -> tuple | None:
-        """Read what the worker sent: note when it began the run; return its result, if any."""
-        try:
-            while self.conn.poll():
-                kind, payload = self.conn.recv()
-                if kind == "start":
-                    self.running = True
-                    self.started = time.monotonic()
-                else:
-                    self.task = None
-                    self.running = False
-                    return payload
-        except (EOFError, OSError):
-            pass
-        return None
-
-    def overdue(self, run_timeout: float | None, now: float) -> bool:
-        return (run_timeout is not None and self.task is not None and self.running
-                and now - self.started >= run_timeout)
-
-    def kill(self) -> int | None:
-        if self.proc.is_alive():
-            try:  # loky's Popen has no kill(); SIGKILL cannot be ignored or delayed
-                os.kill(self.proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        self.proc.join(timeout=10)
-        self.conn.close()
-        return self.proc.exitcode
-
-    def stop(self) -> None:
-        try:
-            self.conn.send(None)
-        except (OSError, ValueError):
-            pass
-        self.proc.join(timeout=2)
-        self.kill()
 
 
 def run_pool(
@@ -196,7 +188,9 @@ def run_pool(
     n_workers : int
         Worker processes (>= 1); never more than there are runs.
     run_timeout : float, optional
-        Time limit of one run [s], from when a worker receives it. ``None``: no limit.
+        Time limit of one run [s], from when its worker begins it (the first run of a batch:
+        when the worker says it started; a later one: when the run before it was reported).
+        ``None``: no limit.
     notify : callable, optional
         Receives one line for every worker lost or run stopped (for the progress output).
 
@@ -209,18 +203,38 @@ def run_pool(
     """
     if not todo:
         return
-    ctx = _context()
+    ctx = new_context()
     pending = collections.deque(todo)
     deaths: dict[str, int] = collections.Counter()
-    workers = [_Worker(ctx, run_fn) for _ in range(max(1, min(n_workers, len(todo))))]
+    run_times: collections.deque[float] = collections.deque(maxlen=20)
+    workers = _take_workers(ctx, run_fn, max(1, min(n_workers, len(todo))))
     say = notify or (lambda _line: None)
+    complete = False
+
+    def finished(results):
+        for result in results:
+            wall = result[2].get("wall_time")
+            if isinstance(wall, (int, float)) and wall == wall:
+                run_times.append(float(wall))
+        return results
+
+    def hand_back(w):  # the runs of a lost worker's batch that it never began
+        rest = w.unstarted()
+        pending.extendleft(reversed(rest))
+        return f"; {len(rest)} unstarted runs of its batch handed out again" if rest else ""
+
     try:
         while True:
-            for w in workers:
+            for i, w in enumerate(workers):
                 if w.task is None and pending:
-                    w.give(pending.popleft())
+                    if not w.proc.is_alive():  # died while idle (no run to blame): replace
+                        w.kill()
+                        w = workers[i] = Worker(ctx, run_fn)
+                    size = batch_size(run_times, len(pending), len(workers))
+                    w.give([pending.popleft() for _ in range(min(size, len(pending)))])
             busy = [w for w in workers if w.task is not None]
             if not busy:
+                complete = True
                 return
             wait_s = 1.0
             if run_timeout is not None:
@@ -238,52 +252,48 @@ def run_pool(
                 if id(w) in handled:
                     continue
                 handled.add(id(w))
-                result = w.poll()
-                if result is not None:
-                    yield result
+                dead = not w.proc.is_alive()  # first: then all it sent is in the pipe
+                yield from finished(w.poll())
+                if not dead or w.task is None:
                     continue
-                if w.proc.is_alive():  # it only said that it began the run
-                    continue
-                # the worker died while holding its run
+                # the worker died while holding a run: the first of what is left of its batch
                 index, rid, cfg = w.task
                 elapsed = time.monotonic() - w.started
+                again = hand_back(w)
                 how = signal_text(w.kill())
-                workers[workers.index(w)] = _Worker(ctx, run_fn)
+                workers[workers.index(w)] = Worker(ctx, run_fn)
                 deaths[rid] += 1
                 if deaths[rid] < MAX_ATTEMPTS:
-                    say(f"sweep: worker lost ({how}) running {rid}; retrying it on a fresh worker")
+                    say(f"sweep: worker lost ({how}) running {rid}; retrying it on a fresh "
+                        f"worker{again}")
                     pending.appendleft((index, rid, cfg))
                     continue
                 say(f"sweep: run {rid} killed its worker {deaths[rid]} times ({how}); "
-                    "recorded as crashed")
+                    f"recorded as crashed{again}")
                 yield index, rid, _crashed(deaths[rid], how, elapsed)
             if run_timeout is not None:
                 now = time.monotonic()
                 for i, w in enumerate(workers):
                     if not w.overdue(run_timeout, now):
                         continue
-                    result = w.poll()
-                    if result is not None:  # finished just in time
-                        yield result
+                    yield from finished(w.poll())  # what finished just in time
+                    if not w.overdue(run_timeout, now):
                         continue
                     index, rid, _cfg = w.task
+                    again = hand_back(w)
                     w.kill()
-                    workers[i] = _Worker(ctx, run_fn)
+                    workers[i] = Worker(ctx, run_fn)
                     say(f"sweep: run {rid} exceeded the time limit of {run_timeout:g} s; "
-                        "worker stopped and replaced")
+                        f"worker stopped and replaced{again}")
                     yield index, rid, _timed_out(now - w.started, run_timeout)
     finally:
-        for w in workers:  # ask the idle ones to exit, all at once, then collect everyone
-            if w.task is None:
-                try:
-                    w.conn.send(None)
-                except (OSError, ValueError):
-                    pass
-        for w in workers:
-            if w.task is None:
-                w.proc.join(timeout=2)
-            w.kill()
-
+        if complete:  # every run done: keep the workers for the next sweep
+            _park(run_fn, workers)
+        else:  # interrupted or failed: stop them now (a busy one is killed)
+            for w in workers:
+                if w.task is not None:
+                    w.kill()
+            _stop_all([w for w in workers if w.task is None])
 
 
 class IsolatedRunner:
@@ -302,24 +312,24 @@ class IsolatedRunner:
 
     def __init__(self, run_fn: Callable[[dict], Mapping]):
         self.run_fn = run_fn
-        self._ctx = _context()
-        self._worker: _Worker | None = None
+        self._ctx = new_context()
+        self._worker: Worker | None = None
 
     def run(self, index: int, rid: str, cfg: dict, run_timeout: float | None) -> dict:
         """Result dict of one run (``crashed``/``timeout`` results as in :func:`run_pool`)."""
         for attempt in range(1, MAX_ATTEMPTS + 1):
             if self._worker is None:
-                self._worker = _Worker(self._ctx, self.run_fn)
+                self._worker = Worker(self._ctx, self.run_fn)
             w = self._worker
-            w.give((index, rid, cfg))
+            w.give([(index, rid, cfg)])
             while True:
                 timeout = None
                 if run_timeout is not None and w.running:
                     timeout = max(0.0, w.started + run_timeout - time.monotonic())
                 ready = wait([w.conn, w.proc.sentinel], timeout=timeout)
-                result = w.poll()
-                if result is not None:
-                    return result[2]
+                results = w.poll()
+                if results:
+                    return results[0][2]
                 elapsed = time.monotonic() - w.started
                 if w.proc.is_alive():
                     if ready:  # it only said that it began the run

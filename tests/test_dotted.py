@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from ballplate_cli.config import ConfigError, apply_overrides
 from ballplate_cli.study.dotted import get_dotted, set_dotted
 
+ROOT = Path(__file__).resolve().parents[1]
 CFG = {"controller": {"kind": "feedforward"},
        "disturbances": [{"kind": "poke", "time": 3.0, "velocity": [0.2, 0.0]}]}
 
@@ -35,3 +38,35 @@ def test_set_override_with_an_index():
         apply_overrides(CFG, ["disturbances.3.time=1"])
     with pytest.raises(ConfigError, match="controller.kind is 'feedforward', not a mapping"):
         apply_overrides(CFG, ["controller.kind.0=1"])
+
+
+def _study(tmp_path, axis: str):
+    from ballplate_cli.study.spec import load_study
+
+    text = (ROOT / "studies" / "hardware_poke_strength.yaml").read_text()
+    f = tmp_path / "s.yaml"
+    f.write_text(text.replace("disturbances.0.time:", f"{axis}:"))
+    return load_study(f)
+
+
+def test_a_study_grid_can_vary_one_element_of_a_base_list(tmp_path):
+    from ballplate_cli.study.expansion import study_configs
+
+    st = _study(tmp_path, "disturbances.0.time")
+    cfgs, fields = study_configs(st)
+    assert "disturbances.0.velocity.0" in fields and len(cfgs) == 60
+    pokes = {(c["disturbances"][0]["velocity"][0], c["disturbances"][0]["time"]) for c in cfgs}
+    assert pokes == {(v, t) for v in (0.1, 0.2, 0.3, 0.4, 0.5) for t in (3.0, 7.0)}
+
+
+@pytest.mark.parametrize("axis, message", [
+    ("disturbances.2.time", r"'grid.disturbances.2.time': base.disturbances has 1 entry; "
+                            r"index 2 is outside it \(0..0\)"),
+    ("controller.0.time", r"'grid.controller.0.time': unknown config field in controller "),
+    ("disturbances.0.time.0", r"'grid.disturbances.0.time.0': base.disturbances.0.time is not "
+                              r"a list"),
+    ("disturbances.0.velocity.2", r"base.disturbances.0.velocity has 2 entries; index 2"),
+])
+def test_bad_list_indices_in_a_study_grid_are_one_line_errors(tmp_path, axis, message):
+    with pytest.raises(ValueError, match=message):
+        _study(tmp_path, axis)

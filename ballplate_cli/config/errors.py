@@ -146,16 +146,31 @@ def unknown_dotted_field(name: str, root: type[BaseModel]) -> tuple[int, list[st
 
     Returns ``(i, allowed)`` when part ``i`` of the name is not a field of the section that the
     parts before it name (``allowed``: that section's fields); ``None`` when the name is known
-    or leads into a field that is not a section (e.g. ``sensors.position.noise``).
+    or leads into a field that is not a section (e.g. ``sensors.position.noise``). A
+    whole-number part indexes a list (``disturbances.0.time``).
     """
     cls: type[BaseModel] | None = root
+    in_list = False
     for i, part in enumerate(name.split(".")):
+        if part.isdigit() and in_list:  # a list index: the element's section (if any) follows
+            in_list = False
+            continue
         if cls is None:
             return None
         if part not in cls.model_fields:
             return i, list(cls.model_fields)
-        cls = _model_class(cls.model_fields[part].annotation)
+        annotation = cls.model_fields[part].annotation
+        in_list = _is_list(annotation)
+        cls = _model_class(annotation)
     return None
+
+
+def _is_list(annotation: Any) -> bool:
+    """True for ``list[...]`` / ``tuple[...]`` annotations (also inside ``Optional``/unions)."""
+    origin = get_origin(annotation)
+    if origin in (list, tuple):
+        return True
+    return origin is not None and any(_is_list(a) for a in get_args(annotation))
 
 
 def _model_class(annotation: Any) -> type[BaseModel] | None:

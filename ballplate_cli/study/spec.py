@@ -168,7 +168,7 @@ def _int_field(src: str, fieldname: str, v: Any) -> int:
     return int(v)
 
 
-_GRID_FIELD_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
+_GRID_FIELD_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.([A-Za-z_][A-Za-z0-9_]*|[0-9]+))*$")
 
 
 def _grid_field(src: str, raw: Any, base: dict) -> dict[str, list]:
@@ -190,9 +190,21 @@ def _grid_field(src: str, raw: Any, base: dict) -> dict[str, list]:
         if bad:
             raise _err(src, f, bad)
         node: Any = base
-        for part in key.split("."):
-            node = node.get(part) if isinstance(node, dict) else None
-        if node is not None:
+        parts, indexed = key.split("."), False
+        for i, part in enumerate(parts):
+            if part.isdigit():  # an element of a list the base sets (e.g. disturbances.0.time)
+                where = "base." + ".".join(parts[:i])
+                if not isinstance(node, list):
+                    raise _err(src, f, f"{where} is not a list in this study; a list index "
+                                       "varies an element of a list that base sets")
+                if int(part) >= len(node):
+                    raise _err(src, f, f"{where} has {len(node)} "
+                                       f"entr{'y' if len(node) == 1 else 'ies'}; index {part} is "
+                                       f"outside it (0..{len(node) - 1})")
+                node, indexed = node[int(part)], True
+            else:
+                node = node.get(part) if isinstance(node, dict) else None
+        if node is not None and not indexed:
             raise _err(src, f, "also set in base; set it in one place only")
         if not isinstance(values, list) or not values:
             raise _err(src, f, f"must be a non-empty list of values, got {values!r}")

@@ -41,7 +41,9 @@ _PANELS = {"fastest_stable_period": ("fastest stable T_r [s]", False),
            "peak_deviation": ("peak deviation [m]", False),
            "recovery_time": ("recovery time [s]", False)}
 _UNITS = {"controller.sample_rate": "controller sample rate [Hz]",
-          "sensors.position.noise": "position noise std [m]"}
+          "sensors.position.noise": "position noise std [m]",
+          "disturbances.0.velocity.0": "poke: ball velocity change along x [m/s]",
+          "controller.gains.R": "LQR torque weight R [1/(N m)^2]"}
 
 
 def numeric_axis(table: pd.DataFrame, fields: list[str]) -> str | None:

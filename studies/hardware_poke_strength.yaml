@@ -1,4 +1,4 @@
-# Issue 9, study 3b: how hard a poke each controller survives. The ball's velocity jumps by
+# Issue 9, study 3c: how hard a poke each controller survives. The ball's velocity jumps by
 # 0.1-0.5 m/s along x at t = 3 s (transient) or 7 s (steady state), with and without the
 # re-smoothing recovery law (controller.recovery: resmooth, its default trigger: the error
 # |e_p + 0.2 s e_v| 2 cm above its 0.25 s running mean). runs.csv gets peak_deviation [m] and

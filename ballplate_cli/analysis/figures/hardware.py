@@ -137,7 +137,7 @@ def _facets_figure(table, x, others, title, ref) -> Figure:
     kinds = _kinds(table)
     share = "stable_share_at_ref" if "stable_share_at_ref" in table.columns else "stable_share"
     rows = [p for p in ("lsed", "peak_deviation", "recovery_time") if p in table.columns] + [share]
-    fig = _new_figure((4.2 * len(kinds), 3.2 * len(rows) + 0.8))
+    fig = _new_figure((max(4.2 * len(kinds), 8.0), 3.2 * len(rows) + 0.8))  # title fits
     xs_all = pd.to_numeric(table[x]).to_numpy(float)
     combos = table[others].drop_duplicates().to_dict("records")
     handles = {}

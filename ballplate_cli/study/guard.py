@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from ballplate_cli.config import ConfigError
+from ballplate_cli.study.dotted import get_dotted
 
 __all__ = [
     "ADAPTIVE_MAX_STEPS",
@@ -102,12 +103,7 @@ class ResourceEstimate:
 
 
 def _get(cfg: Mapping, dotted: str, default: Any = None) -> Any:
-    node: Any = cfg
-    for key in dotted.split("."):
-        if not isinstance(node, Mapping) or key not in node:
-            return default
-        node = node[key]
-    return node
+    return get_dotted(cfg, dotted, default)
 
 
 def _num(value: Any, default: float) -> float:

@@ -35,6 +35,18 @@ DEFAULT_ROSE_PERIODS = 4
 #: Default duration of a step or regulation run [s].
 DEFAULT_FIXED_DURATION = 20.0
 
+#: Dotted config fields that only say what a run is called and where its files go, not what is
+#: simulated. They are never a sweep axis or a grouping column of a table: two runs that differ
+#: only here are the same experiment (every run of a study has its own ``name`` and so its own
+#: default ``output.dir``).
+LABEL_FIELDS = ("name", "output.dir")
+
+
+def is_label_field(dotted: str) -> bool:
+    """True for a dotted field of :data:`LABEL_FIELDS` (a run's name or folder, not an axis)."""
+    return str(dotted) in LABEL_FIELDS
+
+
 #: Controller kinds whose feedback is a linear gain row per axis (K1, K2).
 LINEAR_GAIN_KINDS = ("integral", "feedforward", "feedforward_off")
 

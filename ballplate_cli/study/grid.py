@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from ballplate_cli.config.fields import is_label_field
 from ballplate_cli.study.dotted import set_dotted, split_path
 
 __all__ = ["canonical_json", "expand", "flatten", "parse_grid", "run_id", "varying_fields"]
@@ -273,7 +274,9 @@ def varying_fields(configs: Sequence[Mapping]) -> list[str]:
 
     Used as the default ``swept_fields`` of :func:`run_sweep`. Order is first appearance in the
     configs. Lists are leaves. A field swept over a single value is not detected; pass
-    ``swept_fields`` explicitly in that case.
+    ``swept_fields`` explicitly in that case. The fields that only name a run or its folder
+    (:data:`~ballplate_cli.config.fields.LABEL_FIELDS`: ``name``, ``output.dir``) differ
+    between every two runs of a study but are never an axis, so they are not reported.
 
     Parameters
     ----------
@@ -291,6 +294,8 @@ def varying_fields(configs: Sequence[Mapping]) -> list[str]:
         names.update(dict.fromkeys(flat))
     varying = []
     for name in names:
+        if is_label_field(name):
+            continue
         seen = {json.dumps(_canonical(f.get(name, "<missing>")), sort_keys=True) for f in flats}
         if len(seen) > 1:
             varying.append(name)

@@ -28,6 +28,7 @@ from ballplate_cli.atomic import atomic_write_text
 from ballplate_cli.study.claims import evaluate_claims
 from ballplate_cli.study.curves import curve_name
 from ballplate_cli.study.dotted import deep_merge, get_dotted
+from ballplate_cli.study.expansion import swept_fields
 from ballplate_cli.study.spec import Study
 from ballplate_cli.study.summary import REFERENCE_PERIOD, summarize
 
@@ -254,7 +255,7 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
             fig_lines.append("_No runs for this curve._\n")
 
     # tables
-    summary = summarize(df, labels=labels) if len(df) else summarize(df)
+    summary = summarize(df, labels=labels, axes=swept_fields(study))
     _atomic_csv(out / "summary.csv", summary)
     # the thesis's claims are about its own controllers; later ones get their own targets below
     thesis_df = df[df["controller.kind"].isin(["integral", "sliding_mode", "feedforward", "feedforward_off"])]
@@ -316,7 +317,7 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
              "fastest stable T_r [s]", "stable for all T_r >= [s]", "last unstable T_r [s]",
              f"LSED at {REFERENCE_PERIOD:g} s [m]", f"ratio to feedforward at {REFERENCE_PERIOD:g} s",
              f"ratio to sliding_mode at {REFERENCE_PERIOD:g} s"]
-    extra = [c for c in summary.columns if "." in c]
+    extra = list(summary.attrs.get("axes", []))
     if len(summary):
         cols = cols[:4] + extra + cols[4:]
         heads = heads[:4] + extra + heads[4:]

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ballplate_cli.config.fields import is_label_field
 from ballplate_cli.study.curves import curve_name, curve_rank, kind_rank
 
 __all__ = ["REFERENCE_PERIOD", "require_columns", "stability_edges", "summarize"]
@@ -76,11 +77,12 @@ def _lsed_at(sub: pd.DataFrame, period: float) -> float:
 def _extra_group_cols(df: pd.DataFrame) -> list[str]:
     """Other dotted (swept) columns that split a curve x controller's runs; the summary keeps
     their values apart. Columns that follow from curve and controller (the per-kind default
-    ``controller.tau``) do not split anything and are left out."""
+    ``controller.tau``) do not split anything and are left out, and so are the fields that only
+    name a run's folder (``output.dir``, in tables written before it stopped being a column)."""
     base = ["controller.kind", "setpoint.n", "setpoint.d", "setpoint.period"]
     out = []
     for c in df.columns:
-        if "." not in c or c in base or df[c].nunique(dropna=False) <= 1:
+        if "." not in c or c in base or is_label_field(c) or df[c].nunique(dropna=False) <= 1:
             continue
         per_group = df.groupby(base[:3], dropna=False)[c].nunique(dropna=False)
         if (per_group > 1).any():
@@ -88,11 +90,29 @@ def _extra_group_cols(df: pd.DataFrame) -> list[str]:
     return out
 
 
+def _axis_cols(df: pd.DataFrame, axes: list[str] | None) -> list[str]:
+    """The columns besides curve, controller and period that split the summary's groups: the
+    given ``axes`` (a study's swept fields) that the table has, else those detected by
+    :func:`_extra_group_cols`. A run's name or folder is never one."""
+    if axes is None:
+        return _extra_group_cols(df)
+    base = {"controller.kind", "setpoint.n", "setpoint.d", "setpoint.period"}
+    return [a for a in dict.fromkeys(axes)
+            if a not in base and a in df.columns and not is_label_field(a)]
+
+
 def summarize(df: pd.DataFrame, *, ref_period: float = REFERENCE_PERIOD,
-              labels: dict[tuple[int, int], str] | None = None) -> pd.DataFrame:
+              labels: dict[tuple[int, int], str] | None = None,
+              axes: list[str] | None = None) -> pd.DataFrame:
     """Per curve (n, d) and controller: stability edges, LSED at ``ref_period`` and LSED ratios.
 
-    Columns: ``curve``, ``n``, ``d``, ``controller``, (any other varying swept column),
+    ``axes`` are the study's swept fields (:func:`ballplate_cli.study.expansion.swept_fields`):
+    each one the table has besides curve, controller and period splits the groups, so there is
+    one row per curve x controller x grid setting. Without ``axes`` the splitting columns are
+    detected from the table (dotted columns that vary within a curve x controller). The columns
+    used are in ``attrs["axes"]`` of the result.
+
+    Columns: ``curve``, ``n``, ``d``, ``controller``, (the axes besides these),
     ``runs``, ``stable``, ``unstable``, ``fastest_stable_period``, ``stable_edge`` (stable for
     every T_r >= this), ``last_unstable_period``, ``monotone_stability``, ``lsed_at_<ref>s``,
     ``ratio_to_feedforward_<ref>s`` and ``ratio_to_sliding_mode_<ref>s`` (this controller's LSED
@@ -103,14 +123,16 @@ def summarize(df: pd.DataFrame, *, ref_period: float = REFERENCE_PERIOD,
                   "lsed_normalized"])
     tag = f"{ref_period:g}s"
     lsed_col = f"lsed_at_{tag}"
-    extra = _extra_group_cols(df)
+    extra = _axis_cols(df, axes)
     keys = ["setpoint.n", "setpoint.d", *extra, "controller.kind"]
     rows = []
     if len(df) == 0:
-        return pd.DataFrame(columns=["curve", "n", "d", *extra, "controller", "runs", "stable",
-                                     "unstable", "fastest_stable_period", "stable_edge",
-                                     "last_unstable_period", "monotone_stability", lsed_col,
-                                     f"ratio_to_feedforward_{tag}", f"ratio_to_sliding_mode_{tag}"])
+        empty = pd.DataFrame(columns=["curve", "n", "d", *extra, "controller", "runs", "stable",
+                                      "unstable", "fastest_stable_period", "stable_edge",
+                                      "last_unstable_period", "monotone_stability", lsed_col,
+                                      f"ratio_to_feedforward_{tag}", f"ratio_to_sliding_mode_{tag}"])
+        empty.attrs["axes"] = extra
+        return empty
     for key, sub in df.groupby(keys, sort=True, dropna=False):
         n, d = int(key[0]), int(key[1])
         kind = key[-1]
@@ -143,7 +165,7 @@ def summarize(df: pd.DataFrame, *, ref_period: float = REFERENCE_PERIOD,
         for _, r in out.iterrows():
             mask = (out["controller"] == other)
             for g in grp:
-                mask &= out[g] == r[g]
+                mask &= (out[g] == r[g]) | (out[g].isna() & pd.isna(r[g]))
             ref = out.loc[mask, lsed_col]
             if r["controller"] == other or ref.empty or not np.isfinite(ref.iloc[0]) \
                     or not np.isfinite(r[lsed_col]) or ref.iloc[0] <= 0:
@@ -151,5 +173,6 @@ def summarize(df: pd.DataFrame, *, ref_period: float = REFERENCE_PERIOD,
             else:
                 vals.append(float(r[lsed_col] / ref.iloc[0]))
         out[col] = vals
+    out.attrs["axes"] = extra
     return out
 

@@ -21,6 +21,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from ballplate_cli.analysis.figures.style import _UNSTABLE_COLOR, _new_figure, _style
+from ballplate_cli.config.fields import is_label_field
 from ballplate_cli.errors import plural
 
 __all__ = ["ComparisonInputError", "RunFolder", "runs_plot_figure", "load_run_folders",
@@ -56,8 +57,9 @@ def _check_column(df: pd.DataFrame, option: str, name: str) -> None:
 
 
 def _varying_config_fields(df: pd.DataFrame, exclude: Sequence[str]) -> list[str]:
-    """Dotted config columns (``controller.kind``, ...) that take more than one value."""
-    return [c for c in df.columns if "." in str(c) and c not in exclude
+    """Dotted config columns (``controller.kind``, ...) that take more than one value; a run's
+    folder (``output.dir``) is not one of them."""
+    return [c for c in df.columns if "." in str(c) and c not in exclude and not is_label_field(c)
             and df[c].astype(str).nunique(dropna=False) > 1]
 
 

@@ -246,12 +246,11 @@ def test_riccati_doubling_agrees_with_scipy_where_scipy_solves_it():
 
 def test_badly_scaled_filter_falls_back_to_doubling_and_solves_the_riccati_equation():
     """Exact encoders (the 1e-6 rad floor) beside a 1 mm camera at 500 Hz: SciPy's QZ solver
-    gives up ("too far from generalized Schur form"); the design must still succeed, and its P
-    must satisfy the Riccati equation and be the fixed point of the filter recursion."""
+    gives up on some machines ("too far from generalized Schur form") and returns a P with a
+    Riccati residual of ~1e-8 on others; either way the design must succeed, and its P must
+    satisfy the Riccati equation and be the fixed point of the filter recursion."""
     ts = 1.0 / 500.0
     Ad, C, Q, R = _filter_problem(ts, [1e-3, 1e-6, 1e-3, 1e-6])
-    with pytest.raises((ValueError, np.linalg.LinAlgError)):
-        scipy.linalg.solve_discrete_are(Ad.T, C.T, Q, R)
     P, K = est.steady_state_gain(Ad, C, Q, R)
     S = C @ P @ C.T + R
     residual = Ad @ P @ Ad.T - P - Ad @ P @ C.T @ np.linalg.solve(S, C @ P @ Ad.T) + Q
@@ -266,3 +265,34 @@ def test_badly_scaled_filter_falls_back_to_doubling_and_solves_the_riccati_equat
     std = np.array([1e-3, np.inf, 0.0, np.inf] * 2)  # and through the designer, as a config does
     ep = est.design_estimator({"kind": "kalman"}, A, B, ts, std)
     assert np.isfinite(ep).all()
+
+
+def _poor_scipy(factor):
+    """SciPy's solver with its answer spoiled by ``factor`` (what it returns on some machines
+    for badly scaled filters), or raising (what it does on others) when ``factor`` is None."""
+    real = scipy.linalg.solve_discrete_are
+
+    def solve(a, b, q, r):
+        if factor is None:
+            raise ValueError("too far from generalized Schur form")
+        return real(a, b, q, r) * factor
+    return solve
+
+
+@pytest.mark.parametrize("factor", [None, 1.0 + 1e-6])
+def test_the_fallback_is_chosen_by_the_residual_not_by_an_exception(monkeypatch, factor):
+    Ad, C, Q, R = _filter_problem(TS, [1e-3, 1e-4, 1e-3, 1e-4])
+    exact = est.riccati_doubling(Ad.T, C.T, Q, R)
+    monkeypatch.setattr(est.scipy.linalg, "solve_discrete_are", _poor_scipy(factor))
+    P, _ = est.steady_state_gain(Ad, C, Q, R)
+    assert est.riccati_residual(Ad.T, C.T, Q, R, P) <= est.RICCATI_RTOL
+    np.testing.assert_array_equal(P, exact)
+
+
+def test_an_accurate_scipy_solution_is_kept():
+    Ad, C, Q, R = _filter_problem(TS, [1e-3, 1e-4, 1e-3, 1e-4])
+    P_scipy = scipy.linalg.solve_discrete_are(Ad.T, C.T, Q, R)
+    if est.riccati_residual(Ad.T, C.T, Q, R, P_scipy) > est.RICCATI_RTOL:
+        pytest.skip("SciPy's solver is not accurate on this problem on this machine")
+    P, _ = est.steady_state_gain(Ad, C, Q, R)
+    np.testing.assert_array_equal(P, P_scipy)

@@ -102,14 +102,45 @@ def riccati_doubling(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray,
                      "estimator.process_noise and estimator.measurement_noise")
 
 
+#: Largest relative Riccati residual (:func:`riccati_residual`) accepted from SciPy's solver;
+#: above it the doubling solution (~1e-16 on every filter the studies use) is used. SciPy's
+#: QZ solver leaves 1e-13 to 7e-10 on the camera/encoder filters of the studies and, on the
+#: badly scaled ones (exact encoders beside a 1 mm camera at 500 Hz), either raises or returns
+#: ~2e-8 depending on the machine's LAPACK code path.
+RICCATI_RTOL = 1e-9
+
+
+def riccati_residual(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray,
+                     x: np.ndarray) -> float:
+    """Largest entry of the residual of the discrete Riccati equation of
+    :func:`riccati_doubling` at ``x``, relative to the largest entry of ``x`` (inf when ``x`` is
+    not finite)."""
+    if not np.all(np.isfinite(x)):
+        return float("inf")
+    bx = b.T @ x
+    res = a.T @ x @ a - x - a.T @ bx.T @ np.linalg.solve(r + bx @ b, bx @ a) + q
+    scale = np.abs(x).max()
+    return float(np.abs(res).max() / scale) if scale > 0 else float(np.abs(res).max())
+
+
 def steady_state_gain(Ad, C, Q, R) -> tuple[np.ndarray, np.ndarray]:
     """Steady-state a-priori covariance P (discrete Riccati equation) and gain
-    K = P C^T (C P C^T + R)^-1 of the filter x = x- + K (y - C x-). SciPy's solver first;
-    :func:`riccati_doubling` when it fails on a badly scaled problem."""
+    K = P C^T (C P C^T + R)^-1 of the filter x = x- + K (y - C x-).
+
+    SciPy's solver first; its answer is kept when its relative Riccati residual is at most
+    :data:`RICCATI_RTOL`. Otherwise (it raised, or on some machines it returns an inaccurate P
+    without raising on the badly scaled filters) :func:`riccati_doubling` solves it, and the
+    more accurate of the two is used."""
+    a, b = Ad.T, C.T
     try:
-        P = scipy.linalg.solve_discrete_are(Ad.T, C.T, Q, R)
+        P = scipy.linalg.solve_discrete_are(a, b, Q, R)
+        residual = riccati_residual(a, b, Q, R, P)
     except (ValueError, np.linalg.LinAlgError):
-        P = riccati_doubling(Ad.T, C.T, Q, R)
+        P, residual = None, float("inf")
+    if residual > RICCATI_RTOL:
+        P2 = riccati_doubling(a, b, Q, R)
+        if P is None or riccati_residual(a, b, Q, R, P2) < residual:
+            P = P2
     K = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
     return P, K
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from child_signals import default_sigint
 from typer.testing import CliRunner
 
 from ballplate_cli.cli import app
@@ -301,7 +302,8 @@ def test_a_real_sigint_is_one_line_exit_130(tmp_path, delay):
               "from ballplate_cli.cli import main; print('ready', flush=True); main()")
     p = subprocess.Popen([sys.executable, "-c", script, "simulate", str(FF6), "--out",
                           str(tmp_path / "o"), "--set", "duration=300"], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+                         stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                         preexec_fn=default_sigint)
     assert p.stdout.readline().strip() == "ready"
     time.sleep(delay)
     p.send_signal(signal.SIGINT)

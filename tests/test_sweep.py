@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import sweep_fake_runner as fake
+from child_signals import default_sigint
 
 from ballplate_cli.study import (
     canonical_json,
@@ -472,6 +473,7 @@ def _start_script(tmp_path, out, calls, sleep):
         stdout=subprocess.DEVNULL,
         stderr=err,
         start_new_session=True,  # own process group: we can signal/clean it like a terminal job
+        preexec_fn=default_sigint,
     )
     return proc, err
 

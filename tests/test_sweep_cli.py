@@ -16,6 +16,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import sweep_fake_runner as fake
+from child_signals import default_sigint
 from typer.testing import CliRunner
 
 from ballplate_cli.cli import app
@@ -190,7 +191,8 @@ def test_sigint_prints_one_clean_line_and_keeps_every_finished_run(tmp_path, tar
     args = ["sweep", str(CFG), "--periods", "1:12:0.25", "--jobs", "2", "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "ballplate_cli.cli", *args],
                             cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=default_sigint)
     err = ""
     if target == "group_while_workers_start":
         while "sweep: 45 runs" not in err and proc.poll() is None:

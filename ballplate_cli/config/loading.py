@@ -1,4 +1,7 @@
-"""Reading configurations: YAML with duplicate-key detection, ``--set`` overrides, validation.
+"""Reading configurations: YAML files, ``--set`` overrides, validation.
+
+YAML is read with :mod:`ballplate_cli.config.values` (YAML 1.2 core scalars, duplicate keys
+rejected), the same reader as study files and ``--grid`` values.
 
 Public API
 ----------
@@ -27,35 +30,7 @@ from pydantic import ValidationError
 
 from ballplate_cli.config.errors import _CLI, _ROOT, ConfigError, _convert, _num
 from ballplate_cli.config.model import SimulationConfig
-
-
-class _Loader(yaml.SafeLoader):
-    """Safe YAML loader that reads ``1e-3`` as a float (YAML 1.2) and rejects duplicate keys."""
-
-    def construct_mapping(self, node: Any, deep: bool = False) -> dict[Any, Any]:
-        seen: dict[Any, Any] = {}
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            try:
-                duplicate = key in seen
-            except TypeError:
-                duplicate = False
-            if duplicate:
-                raise yaml.constructor.ConstructorError(
-                    "while constructing a mapping", node.start_mark,
-                    f"found duplicate key {key!r}", key_node.start_mark)
-            try:
-                seen[key] = True
-            except TypeError:
-                pass
-        return super().construct_mapping(node, deep=deep)
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"),
-)
+from ballplate_cli.config.values import load_yaml, parse_value
 
 
 def _yaml_error(exc: yaml.YAMLError, source: str) -> ConfigError:
@@ -74,10 +49,6 @@ def _yaml_error(exc: yaml.YAMLError, source: str) -> ConfigError:
     return ConfigError(source, "<yaml>", msg, line=line)
 
 
-def _yaml_load(text: str) -> Any:
-    return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
-
-
 _PATH_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(?:\.(?:[A-Za-z_][A-Za-z0-9_]*|[0-9]+))*$")
 
 
@@ -87,7 +58,8 @@ def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
     Parameters
     ----------
     text : str
-        ``"dotted.path=value"``; the value is parsed as a YAML scalar or flow collection, so
+        ``"dotted.path=value"``; the value is parsed by
+        :func:`ballplate_cli.config.values.parse_value` (as a YAML file reads it), so
         ``controller.tau=2``, ``setpoint.kind=step``, ``initial_state=[0,0,0,0,0,0,0,0]``,
         ``initial_state={x: 0.1}`` and ``controller.tau=null`` all work; a whole-number
         component indexes an existing list (``disturbances.0.velocity=[0.3, 0]``).
@@ -112,11 +84,9 @@ def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
         raise ConfigError(_CLI, "--set", f"bad field path {path_text!r} in {text!r}; expected "
                           "dotted names like controller.gains.R")
     try:
-        value = _yaml_load(value_text.strip()) if value_text.strip() else None
-    except yaml.YAMLError as exc:
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(_CLI, "--set", f"cannot parse the value of {text!r} as YAML: "
-                          f"{problem}") from None
+        value = parse_value(value_text)
+    except ValueError as exc:
+        raise ConfigError(_CLI, "--set", f"{text!r}: {exc}") from None
     return tuple(path_text.split(".")), value
 
 
@@ -233,7 +203,7 @@ def load_raw_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
     except OSError as exc:
         raise ConfigError(source, "<file>", f"cannot read: {exc.strerror or exc}") from None
     try:
-        data = _yaml_load(text)
+        data = load_yaml(text)
     except yaml.YAMLError as exc:
         raise _yaml_error(exc, source) from None
     if data is None:

@@ -20,23 +20,11 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-import yaml
 
+from ballplate_cli.config.values import parse_value
 from ballplate_cli.study.dotted import set_dotted, split_path
 
 __all__ = ["canonical_json", "expand", "flatten", "parse_grid", "run_id", "varying_fields"]
-
-_INT_RE = re.compile(r"[-+]?[0-9]+")
-_FLOAT_RE = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?")
-_SPECIAL_FLOATS = {
-    ".inf": math.inf, ".Inf": math.inf, ".INF": math.inf,
-    "+.inf": math.inf, "+.Inf": math.inf, "+.INF": math.inf,
-    "-.inf": -math.inf, "-.Inf": -math.inf, "-.INF": -math.inf,
-    ".nan": math.nan, ".NaN": math.nan, ".NAN": math.nan,
-}  # fmt: skip
-_BOOLS = {"true": True, "True": True, "TRUE": True, "false": False, "False": False, "FALSE": False}
-_NULLS = {"null", "Null", "NULL", "~"}
-
 
 def _split_top_level(text: str, spec: str) -> list[str]:
     """Split on commas that are not inside quotes or ``[]``/``{}``."""
@@ -70,37 +58,24 @@ def _split_top_level(text: str, spec: str) -> list[str]:
 
 
 def _parse_scalar(token: str, spec: str) -> Any:
-    tok = token.strip()
-    if not tok:
+    """One ``--grid`` value, read by :func:`~ballplate_cli.config.values.parse_value`."""
+    if not token.strip():
         raise ValueError(f"invalid grid spec {spec!r}: empty value")
-    if tok[0] in "'\"[{":
-        try:
-            return yaml.safe_load(tok)
-        except yaml.YAMLError as exc:
-            raise ValueError(
-                f"invalid grid spec {spec!r}: cannot parse value {tok!r}: {exc}"
-            ) from None
-    if _INT_RE.fullmatch(tok):
-        return int(tok, 10)
-    if _FLOAT_RE.fullmatch(tok):
-        return float(tok)
-    if tok in _SPECIAL_FLOATS:
-        return _SPECIAL_FLOATS[tok]
-    if tok in _BOOLS:
-        return _BOOLS[tok]
-    if tok in _NULLS:
-        return None
-    return tok
+    try:
+        return parse_value(token)
+    except ValueError as exc:
+        raise ValueError(f"invalid grid spec {spec!r}: {exc}") from None
 
 
 def parse_grid(spec: str) -> tuple[str, list]:
     """Parse a ``--grid`` specification ``"dotted.field=v1,v2,..."``.
 
-    Values are YAML scalars resolved with the YAML 1.2 core schema: decimal integers
-    (``10``, ``010`` is ten), floats (``0.5``, ``1e-3``, ``.inf``, ``.nan``), booleans
-    (``true``/``false``), null (``null``, ``~``), and strings otherwise. Unlike YAML 1.1 (PyYAML),
-    ``yes``/``no``/``on``/``off`` stay strings. Quoted values (``'1'``, ``"a,b"``) are strings and
-    may contain commas; flow collections (``[1, 2]``, ``{a: 1}``) are parsed with YAML.
+    Each value is read by :func:`ballplate_cli.config.values.parse_value`, exactly as ``--set``
+    and a YAML file read it (YAML 1.2 core schema): integers (``10``, ``010`` is ten), floats
+    (``0.5``, ``1e-3``, ``1e7``, ``.inf``, ``.nan``), booleans (``true``/``false``), null
+    (``null``, ``~``), and strings otherwise (``yes``/``no``/``on``/``off`` stay strings). Quoted
+    values (``'1'``, ``"a,b"``) are strings and may contain commas; flow collections
+    (``[1e7, 1e8]``, ``{a: 1}``) may too, and their items follow the same rules.
 
     Parameters
     ----------

@@ -35,7 +35,11 @@ Study YAML format
 product curves x controllers x periods x grid[field 1] x grid[field 2] x ... (the grid fields in
 the order written). Each field is a dotted path into a simulate config (``seed``,
 ``sensors.position.noise``, ``controller.recovery``, ...); its values are scalars (numbers,
-strings, true/false, null). A grid field may not be ``name``, ``controller.kind`` or a
+strings, true/false, null).
+
+A study file is read like a config file and like ``--set``/``--grid`` values
+(:mod:`ballplate_cli.config.values`): ``1e7`` is a number, ``yes``/``no`` are strings, a key
+given twice is an error. A grid field may not be ``name``, ``controller.kind`` or a
 ``setpoint`` field (those are the study's own axes), and must not also be set in ``base``. Every
 grid field becomes a ``runs.csv`` column and a grouping column of ``summary.csv``; the run name
 gets ``-<field>_<value>`` per grid field. Without ``grid`` the runs (and their ids) are exactly
@@ -68,6 +72,7 @@ from ballplate_cli.config.errors import (
     unknown_dotted_field,
     unknown_name,
 )
+from ballplate_cli.config.values import load_yaml
 from ballplate_cli.study.curves import curve_name, slugify
 from ballplate_cli.study.periods import parse_periods
 
@@ -226,7 +231,7 @@ def load_study(path: str | Path) -> Study:
     except OSError as exc:
         raise ValueError(f"{src}: cannot read study file: {exc}") from exc
     try:
-        raw = yaml.safe_load(text)
+        raw = load_yaml(text)
     except yaml.YAMLError as exc:
         raise ValueError(f"{src}: not valid YAML: {exc}") from exc
     study = study_from_dict(raw, source=src)

@@ -109,3 +109,17 @@ def test_registered_controller_through_the_cli(tmp_path):
     res = runner.invoke(app, ["study", str(sp), "--backend", "serial", "--out", str(tmp_path / "study")])
     assert res.exit_code == 0, res.output
     assert (tmp_path / "study" / "lsed_quadrifolium.png").exists()
+
+
+def test_report_labels_a_registered_controllers_gains_as_its_own():
+    from ballplate_cli.study.report import config_facts
+    from ballplate_cli.study.spec import study_from_dict
+
+    study = study_from_dict({"name": "own", "periods": [6], "controllers": [KIND, "integral"],
+                             "curves": [{"n": 2, "d": 1}]})
+    facts = {setting: value for setting, value, _ in config_facts(study)}
+    gains = facts["controller gains"]
+    assert f"{KIND}: its own design, not from the thesis (test LQR regulator)" in gains
+    assert "integral: thesis gains" in gains and f"{KIND}: thesis" not in gains
+    assert facts["smoothing time constant tau [s]"].endswith(
+        "(per-kind default; the thesis's for its controllers)")

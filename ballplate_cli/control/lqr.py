@@ -26,6 +26,7 @@ import scipy.linalg
 from ballplate_cli.model.params import PlantParameters
 from ballplate_cli.model.plant import axis_matrices
 
+#: The thesis's controller kinds (more can be registered in :mod:`.registry`).
 CONTROLLER_KINDS = ("integral", "sliding_mode", "feedforward", "feedforward_off")
 KIND_CODES = {"integral": 0, "sliding_mode": 1, "feedforward": 2, "feedforward_off": 3}
 #: Thesis smoothing time constants tau [s] (Sections 3.1.2, Table 3.2, 3.3.2).

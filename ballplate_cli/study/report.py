@@ -25,6 +25,7 @@ import pandas as pd
 
 from ballplate_cli.analysis import figures as F
 from ballplate_cli.atomic import atomic_write_text
+from ballplate_cli.control.lqr import CONTROLLER_KINDS as THESIS_KINDS
 from ballplate_cli.study.claims import evaluate_claims
 from ballplate_cli.study.curves import curve_name
 from ballplate_cli.study.dotted import deep_merge, get_dotted
@@ -88,6 +89,26 @@ def _resolve(base: dict, kind: str) -> dict | None:
         return None
 
 
+def _gains_text(kinds: list[str]) -> str:
+    """Where each controller's default gains come from: the thesis's, or the controller's own."""
+    from ballplate_cli.control import registry
+
+    parts = []
+    thesis = [k for k in kinds if k in THESIS_KINDS]
+    if thesis:
+        parts.append(", ".join(thesis) + ": thesis gains (LQR with Q (3.14), R (3.15); "
+                     "sliding mode Table 3.2)")
+    for k in kinds:
+        if k not in THESIS_KINDS:
+            try:
+                summary = registry.get(k).summary
+            except ValueError:
+                summary = ""
+            parts.append(f"{k}: its own design, not from the thesis"
+                         + (f" ({summary})" if summary else ""))
+    return "; ".join(parts)
+
+
 def config_facts(study: Study, df: pd.DataFrame | None = None) -> list[tuple[str, str, str]]:
     """(setting, value, source) rows describing the configuration used by a study.
 
@@ -146,12 +167,13 @@ def config_facts(study: Study, df: pd.DataFrame | None = None) -> list[tuple[str
             r = resolved.get(k)
             t = _get(r, "controller.tau") if r else None
             parts.append(f"{k} {_cell(t) if t is not None else 'per-kind default'}")
-        rows.append(("smoothing time constant tau [s]",
-                     ", ".join(parts) + " (per-kind thesis default)", "default"))
+        own = [k for k in kinds if k not in THESIS_KINDS]
+        rows.append(("smoothing time constant tau [s]", ", ".join(parts) + (
+            " (per-kind default; the thesis's for its controllers)" if own
+            else " (per-kind thesis default)"), "default"))
     gains = _get(base, "controller.gains")
     rows.append(("controller gains",
-                 "overridden in study file: " + _cell(gains) if gains else
-                 "thesis gains (LQR with Q (3.14), R (3.15); sliding mode Table 3.2)",
+                 "overridden in study file: " + _cell(gains) if gains else _gains_text(kinds),
                  "study file" if gains else "default"))
     if "sliding_mode" in kinds:
         rows.append(("sliding-mode output measurement", *value("controller.sliding.measurement",
@@ -257,7 +279,7 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
     summary = summarize(df, labels=labels) if len(df) else summarize(df)
     _atomic_csv(out / "summary.csv", summary)
     # the thesis's claims are about its own controllers; later ones get their own targets below
-    thesis_df = df[df["controller.kind"].isin(["integral", "sliding_mode", "feedforward", "feedforward_off"])]
+    thesis_df = df[df["controller.kind"].isin(THESIS_KINDS)]
     claims = evaluate_claims(thesis_df, include_missing=False) if (study.claims and len(thesis_df)) else []
     if len(df) and "optimal_tracking" in study.controllers:
         from ballplate_cli.study.frontier import frontier_claims

@@ -7,8 +7,9 @@ run as tests).
 
 Every function takes ``config`` as a path to a YAML file, a mapping in the config schema, or an
 already loaded :class:`~ballplate_cli.config.SimulationConfig`; ``overrides`` are ``--set``
-strings (``"controller.kind=integral"``). Invalid input raises
-:class:`~ballplate_cli.config.ConfigError` (one-line message naming the field).
+strings (``"controller.kind=integral"``). Invalid input, and a run over the resource limits of
+:mod:`ballplate_cli.study.guard`, raises :class:`~ballplate_cli.config.ConfigError` (one-line
+message naming the field), before anything runs.
 """
 
 from __future__ import annotations
@@ -97,8 +98,10 @@ def simulate(config: Any = None, overrides: Sequence[str] = ()) -> RunResult:
     RunResult
     """
     from ballplate_cli.runner import run_simulation_config, run_summary
+    from ballplate_cli.study.guard import resolve_all
 
     cfg = load(config, overrides)
+    resolve_all([cfg], cfg.source)  # refuse a run that would exhaust the machine
     scn, traj, metrics = run_simulation_config(cfg)
     if cfg.output.rate is not None:
         traj = traj.resample(cfg.output.rate, scn.setpoint.desired_xy)
@@ -142,6 +145,7 @@ def sweep(config: Any = None, periods: str | Sequence[float] | None = None,
     """
     from ballplate_cli.runner import run_config
     from ballplate_cli.study.grid import expand, parse_grid
+    from ballplate_cli.study.guard import resolve_all
     from ballplate_cli.study.periods import parse_periods
     from ballplate_cli.study.sweep import run_sweep
 
@@ -165,7 +169,7 @@ def sweep(config: Any = None, periods: str | Sequence[float] | None = None,
     if periods is not None:
         values = parse_periods(periods) if isinstance(periods, str) else [float(p) for p in periods]
         axes.append(("setpoint.period", values))
-    resolved = [config_from_dict(c, source).resolved() for c in expand(raw, axes)]
+    resolved = resolve_all(expand(raw, axes), source)
     fields = [a for a, _ in axes]
     if out is not None:
         return run_sweep(resolved, run_config, Path(out), jobs=jobs, backend=backend,

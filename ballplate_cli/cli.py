@@ -155,9 +155,9 @@ def simulate(
         if out is not None:  # the real folder goes into config.resolved.yaml and the metadata
             cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"dir": str(out)})})
         out_dir = cfg.output_dir
-        from ballplate_cli.study.guard import check_resources
+        from ballplate_cli.study.guard import resolve_all
 
-        check_resources(cfg.resolved(), source=str(config))  # years of simulated time: refuse up front
+        resolve_all([cfg], str(config))  # years of simulated time: refuse up front
         for field, why in ineffective_settings(cfg):
             typer.echo(f"warning: {config}: {field} {why}", err=True)
         warm_up(kinds=[cfg.controller.kind], methods=[cfg.integrator.method])
@@ -184,30 +184,6 @@ def simulate(
 
 
 # ------------------------------------------------------------------------------------------
-def _expand_validated(base_raw: dict, axes, source: str):
-    """Expand a sweep, validate every run's config, return (resolved dicts, swept fields)."""
-    from ballplate_cli.study.grid import expand
-
-    try:
-        configs = expand(base_raw, axes)
-    except (ValueError, TypeError) as exc:
-        raise UsageFailure(f"--grid: {exc}") from None
-    return _resolve_all(configs, source), [a for a, _ in axes]
-
-
-def _resolve_all(configs, source: str) -> list[dict]:
-    """Validate every run's config (one-line error on the first bad one) and resolve it."""
-    from ballplate_cli.config import ConfigError, config_from_dict
-
-    resolved = []
-    for c in configs:
-        try:
-            resolved.append(config_from_dict(c, source=source).resolved())
-        except ConfigError as exc:
-            raise UsageFailure(str(exc)) from None
-    return resolved
-
-
 def _command(fn, *args, **kwargs) -> None:
     """Run a study/sweep command function; its usage errors become one-line exit-2 failures."""
     from ballplate_cli.study.commands import CommandError
@@ -523,9 +499,10 @@ def tune(
             specs = [T.parse_param(p, resolved) for p in param]
         except ValueError as exc:
             raise UsageFailure(f"{config}: {exc}") from None
-        _resolve_all([T.apply_params(raw, specs, {n: v for s in specs
-                                                   for n, v in s.default_params().items()})],
-                     str(config))
+        from ballplate_cli.study.guard import resolve_all
+
+        first = T.apply_params(raw, specs, {n: v for s in specs for n, v in s.default_params().items()})
+        resolve_all(T.period_configs(first, grid), str(config))  # the first trial's runs
         out_dir = Path(out) if out else Path(f"results/{cfg.name_value}_tune")
         warm_up(kinds=[cfg.controller.kind], methods=[cfg.integrator.method])
         try:
@@ -559,9 +536,12 @@ def edge(
         lo, hi = _h4_range(between, "--between")
         if not tol > 0 or not step > 0 or jobs < 1:
             raise UsageFailure("--tol and --step must be > 0 and --jobs >= 1")
-        from ballplate_cli.study.edge import find_edges
+        from ballplate_cli.study.edge import coarse_grid, find_edges, with_period
+        from ballplate_cli.study.guard import resolve_all
 
         raw = load_raw_config(config, set_)
+        # every run lies in [lo, hi], and a run's cost grows with its period
+        resolve_all([with_period(raw, p) for p in coarse_grid(lo, hi, step)], str(config))
         warm_up(configs=[raw])
         res = find_edges(raw, lo, hi, tol=tol, step=step, jobs=jobs)
         if as_json:

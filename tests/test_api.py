@@ -188,3 +188,12 @@ def test_closed_loop_response_predicts_the_simulated_linear_plant():
     H = closed_loop_response("integral", A1, B1, design_gains("integral").K1, np.array([W]))[0]
     assert abs(H) > 1.2  # a resonant frequency: the test can tell 1 from H
     assert abs(measured - H) < 2e-3 * abs(H)
+
+
+def test_api_refuses_a_run_over_the_resource_limits(monkeypatch):
+    """simulate and sweep go through the commands' validate-and-resolve step and its guard."""
+    monkeypatch.setenv("BALLPLATE_MAX_STEPS", "10")
+    with pytest.raises(ConfigError, match="BALLPLATE_MAX_STEPS"):
+        bp.simulate(FF6)
+    with pytest.raises(ConfigError, match="BALLPLATE_MAX_STEPS"):
+        bp.sweep(FF6, periods=[6.0])

@@ -57,3 +57,23 @@ def test_bad_input_is_one_line_exit_2(args, needle):
     assert res.exit_code == 2, res.output
     lines = [ln for ln in res.output.splitlines() if ln.strip()]
     assert len(lines) == 1 and needle in lines[0] and "Traceback" not in res.output
+
+
+# ------------------------------------------------------------------------------ resource guard
+@pytest.mark.parametrize("args", [
+    ["sweep", QUAD, "--periods", "6", "--backend", "serial"],
+    ["simulate", QUAD, "--no-figures"],
+    ["tune", QUAD, "--param", "controller.gains.R", "--periods", "6", "--trials", "1"],
+    ["edge", QUAD, "--between", "5.5:6", "--step", "0.5", "--tol", "0.5"],
+])
+def test_every_command_refuses_a_run_over_the_resource_limits(args, tmp_path, monkeypatch):
+    """The same guard, through the same validate-and-resolve step, for every command."""
+    monkeypatch.setenv("BALLPLATE_MAX_STEPS", "10")  # every real run is larger
+    monkeypatch.chdir(tmp_path)
+    res = runner.invoke(app, args + (["--out", str(tmp_path / "o")] if args[0] in
+                                     ("sweep", "simulate", "tune") else []))
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in res.output, res.output
+    assert lines[0].startswith(f"error: {QUAD}: duration: ") and "BALLPLATE_MAX_STEPS" in lines[0]
+    assert not (tmp_path / "o").exists()

@@ -19,6 +19,7 @@ from typing import Any
 import click
 
 from ballplate_cli.errors import interrupt_reported
+from ballplate_cli.study.guard import resolve_all
 
 __all__ = ["EXIT_UNFINISHED", "CommandError", "show_command", "study_command", "sweep_command"]
 
@@ -50,20 +51,6 @@ def _check_common(backend: str, scheduler: str | None, jobs: int | None,
         raise CommandError(f"--jobs: must be >= 1, got {jobs}")
     if run_timeout is not None and not 0 < run_timeout < float("inf"):
         raise CommandError(f"--run-timeout: must be a positive number of seconds, got {run_timeout}")
-
-
-def resolve_all(configs: Sequence[dict], source: str) -> list[dict]:
-    """Validate and resolve every run's config, then check its resources; one line on error."""
-    from ballplate_cli.config import config_from_dict
-    from ballplate_cli.study.guard import ResourceLimits, check_resources
-
-    limits = ResourceLimits.from_env()
-    resolved = []
-    for c in configs:
-        r = config_from_dict(c, source=source).resolved()
-        check_resources(r, source=source, limits=limits)
-        resolved.append(r)
-    return resolved
 
 
 def _axes(periods: str | None, grid: Sequence[str]) -> list[tuple[str, list]]:

@@ -52,7 +52,8 @@ def _nan_none(v: float):
     return None if v is None or (isinstance(v, float) and math.isnan(v)) else v
 
 
-def _with_period(raw: dict, period: float) -> dict:
+def with_period(raw: dict, period: float) -> dict:
+    """A copy of ``raw`` at T_r = ``period`` [s] (``duration`` follows the period)."""
     cfg = copy.deepcopy(raw)
     cfg.setdefault("setpoint", {})["period"] = float(period)
     if cfg.get("duration") is not None:
@@ -62,7 +63,7 @@ def _with_period(raw: dict, period: float) -> dict:
 
 def _evaluate(raw: dict, periods: Sequence[float], run: Callable[[dict], dict], jobs: int
               ) -> list[str]:
-    cfgs = [_with_period(raw, p) for p in periods]
+    cfgs = [with_period(raw, p) for p in periods]
     if jobs <= 1 or len(cfgs) <= 1:
         return [run(c)["status"] for c in cfgs]
     from joblib import Parallel, delayed

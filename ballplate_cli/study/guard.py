@@ -3,8 +3,9 @@
 :func:`check_resources` estimates, from a fully resolved config, how many integrator steps a
 run takes and how much memory it holds at its peak, and raises
 :class:`~ballplate_cli.config.ConfigError` (one line, exit status 2 in the CLI) naming
-the fields and the estimate when a limit is exceeded. ``sweep`` and ``study`` check every run
-before starting any; ``simulate`` calls the same function.
+the fields and the estimate when a limit is exceeded. :func:`resolve_all` is the one
+validate-resolve-check step of every command (``simulate``, ``sweep``, ``study``, ``tune``,
+``edge``) and of the Python API: each checks every run before starting any.
 
 Estimates (``T`` = ``duration`` [s])
 ------------------------------------
@@ -34,10 +35,11 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from ballplate_cli.config import ConfigError
+from ballplate_cli.config import ConfigError, SimulationConfig
 from ballplate_cli.study.dotted import get_dotted
 
 __all__ = [
@@ -48,6 +50,7 @@ __all__ = [
     "ResourceLimits",
     "check_resources",
     "estimate_resources",
+    "resolve_all",
 ]
 
 #: Accepted-step cap of the adaptive kernel (``loop.simulation._simulate_adaptive``).
@@ -204,3 +207,42 @@ def check_resources(resolved_config: dict, *, source: str = "<config>",
         source, field,
         f"{' '.join(est.fields)}: {about} {_g(est.steps)} integrator steps and {_g(est.gib)} GiB "
         f"of memory; {why} (raise them with BALLPLATE_MAX_STEPS, BALLPLATE_MAX_RUN_GIB)")
+
+
+def resolve_all(configs: Sequence[Mapping | SimulationConfig], source: str,
+                limits: ResourceLimits | None = None) -> list[dict]:
+    """Validate and resolve every run's config, then check its resources.
+
+    The one validate-and-resolve step of every command and of the Python API: nothing runs
+    before every config has passed.
+
+    Parameters
+    ----------
+    configs : sequence of mapping or SimulationConfig
+        Raw config mappings (validated here) or already validated configs.
+    source : str
+        File name for the error message.
+    limits : ResourceLimits, optional
+        Default: :meth:`ResourceLimits.from_env` (read once for all configs).
+
+    Returns
+    -------
+    list of dict
+        The fully resolved configs, in order.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file and field, for the first config that is invalid or exceeds
+        the limits (see :func:`check_resources`).
+    """
+    from ballplate_cli.config import config_from_dict
+
+    limits = limits or ResourceLimits.from_env()
+    resolved = []
+    for c in configs:
+        cfg = c if isinstance(c, SimulationConfig) else config_from_dict(c, source=source)
+        r = cfg.resolved()
+        check_resources(r, source=source, limits=limits)
+        resolved.append(r)
+    return resolved

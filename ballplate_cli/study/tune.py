@@ -136,16 +136,35 @@ def apply_params(raw: dict, specs: Sequence[ParamSpec], params: dict) -> dict:
     return cfg
 
 
-def evaluate(cfg: dict, periods: Sequence[float], run: Callable[[dict], dict] | None = None,
-             parallel=None) -> dict:
-    """Run ``cfg`` at every period; return mean/max LSED (penalized) and the stability edge."""
-    if run is None:
-        from ballplate_cli.runner import run_config as run
+def period_configs(cfg: dict, periods: Sequence[float]) -> list[dict]:
+    """The run configs of one trial: ``cfg`` at every period.
+
+    Parameters
+    ----------
+    cfg : dict
+        Config with the tuned fields set.
+    periods : sequence of float
+        Setpoint periods T_r [s]; ``duration`` follows each (4 periods).
+
+    Returns
+    -------
+    list of dict
+        One config per period (copies; ``cfg`` is not modified).
+    """
     cfgs = []
     for T in periods:
         c = set_dotted(cfg, "setpoint.period", float(T))
         c["duration"] = None
         cfgs.append(c)
+    return cfgs
+
+
+def evaluate(cfg: dict, periods: Sequence[float], run: Callable[[dict], dict] | None = None,
+             parallel=None) -> dict:
+    """Run ``cfg`` at every period; return mean/max LSED (penalized) and the stability edge."""
+    if run is None:
+        from ballplate_cli.runner import run_config as run
+    cfgs = period_configs(cfg, periods)
     if parallel is None:
         metrics = [run(c) for c in cfgs]
     else:

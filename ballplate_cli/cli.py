@@ -523,11 +523,13 @@ def edge(
     between: str = typer.Option("2:10", "--between", help="T_r range lo:hi [s]."),
     tol: float = typer.Option(0.01, "--tol", help="Final bracket width [s]."),
     step: float = typer.Option(0.25, "--step", help="Coarse grid step [s]."),
+    scan_below: Optional[float] = typer.Option(None, "--scan-below", help="Also run every period below the edge at this step [s] and report the stable islands found there."),
     jobs: int = typer.Option(1, "--jobs", help="Parallel runs (joblib)."),
     set_: List[str] = typer.Option([], "--set", help="Override a config field."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
 ):
-    """Bisect every stability change in T_r; report the fastest stable period."""
+    """Bisect every stability change in T_r; report the stability edge (every period searched
+    above it is stable) and the stable islands seen below it."""
     from ballplate_cli.config import load_config, load_raw_config
 
     def body():
@@ -536,6 +538,8 @@ def edge(
         lo, hi = _h4_range(between, "--between")
         if not tol > 0 or not step > 0 or jobs < 1:
             raise UsageFailure("--tol and --step must be > 0 and --jobs >= 1")
+        if scan_below is not None and not 0 < scan_below < float("inf"):
+            raise UsageFailure(f"--scan-below: must be a step > 0 in seconds, got {scan_below:g}")
         from ballplate_cli.study.edge import coarse_grid, find_edges, with_period
         from ballplate_cli.study.guard import resolve_all
 
@@ -543,18 +547,56 @@ def edge(
         # every run lies in [lo, hi], and a run's cost grows with its period
         resolve_all([with_period(raw, p) for p in coarse_grid(lo, hi, step)], str(config))
         warm_up(configs=[raw])
-        res = find_edges(raw, lo, hi, tol=tol, step=step, jobs=jobs)
+        res = find_edges(raw, lo, hi, tol=tol, step=step, jobs=jobs, scan_below=scan_below)
         if as_json:
             typer.echo(json.dumps(res.as_dict()))
             return
-        for tr in res.transitions:
-            a, b = ("stable", "unstable") if tr["stable_below"] else ("unstable", "stable")
-            typer.echo(f"  {a} -> {b} between T_r = {tr['lower']:.4f} and {tr['upper']:.4f} s "
-                       f"({tr['status_below']} / {tr['status_above']})")
-        typer.echo(f"fastest stable T_r {res.fastest_stable:.4f} s; stable for every T_r >= "
-                   f"{res.edge:.4f} s ({len(res.runs)} runs)")
+        typer.echo("\n".join(_edge_lines(res, lo, hi)))
 
     _guard(body)
+
+
+def _edge_lines(res, lo: float, hi: float) -> list[str]:
+    """Text report of ``ballplate edge`` (periods [s])."""
+    import math
+
+    lines = []
+    for tr in res.transitions:
+        a, b = ("stable", "unstable") if tr["stable_below"] else ("unstable", "stable")
+        lines.append(f"  {a} -> {b} between T_r = {tr['lower']:.4f} and {tr['upper']:.4f} s "
+                     f"({tr['status_below']} / {tr['status_above']})")
+    slowest = res.runs[max(res.runs)]
+    if math.isnan(res.edge):
+        lines.append(f"no stability edge: the slowest period, {hi:.4f} s, is {slowest}")
+    elif math.isnan(res.last_unstable):
+        lines.append(f"stable at every period searched, {lo:.4f} to {hi:.4f} s; periods below "
+                     f"{lo:.4f} s were not searched")
+    else:
+        lines.append(f"stability edge T_r = {res.edge:.4f} s: every period searched from "
+                     f"{res.edge:.4f} to {hi:.4f} s is stable; the edge lies in "
+                     f"({res.last_unstable:.4f}, {res.edge:.4f}] s")
+    if not math.isnan(res.last_unstable):
+        where = "below the edge" if not math.isnan(res.edge) else "in the range"
+        if res.scan_step is None:
+            lines.append(f"{where}: searched only on the {res.step:g} s grid and the bisections, "
+                         "not exhaustively, so stable islands may exist there unseen "
+                         "(scan them with --scan-below STEP)")
+        else:
+            top = hi if math.isnan(res.edge) else res.last_unstable
+            lines.append(f"{where}: scanned every {res.scan_step:g} s from {lo:.4f} to "
+                         f"{top:.4f} s; stable islands narrower than that may still be missed")
+        if res.islands:
+            found = ", ".join(f"{i['lower']:.4f}-{i['upper']:.4f} s ({i['runs']} stable)"
+                              for i in res.islands)
+            lines.append(f"stable islands {where}: {found}")
+        else:
+            lines.append(f"stable islands {where}: none found")
+    if not math.isnan(res.fastest_stable_found):
+        lines.append(f"fastest stable T_r found: {res.fastest_stable_found:.4f} s "
+                     f"({len(res.runs)} runs)")
+    else:
+        lines.append(f"no stable run found ({len(res.runs)} runs)")
+    return lines
 
 
 # (moved below the h4 block so `python -m ballplate_cli.cli` sees every command)

@@ -30,7 +30,8 @@ def test_limits_json(tmp_path):
 def test_edge_text(tmp_path):
     res = runner.invoke(app, ["edge", QUAD, "--between", "5.5:6", "--step", "0.5", "--tol", "0.1"])
     assert res.exit_code == 0, res.output
-    assert "fastest stable T_r 5.5000 s" in res.stdout
+    assert "stable at every period searched, 5.5000 to 6.0000 s" in res.stdout
+    assert "fastest stable T_r found: 5.5000 s" in res.stdout
 
 
 def test_tune_writes_outputs(tmp_path):

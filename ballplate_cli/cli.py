@@ -449,7 +449,10 @@ def limits(
                                        f"r={sp.r:g} m"), out_dir / "limits.png")
         atomic_write_text(out_dir / "limits.json", json.dumps(_h4_json_safe(res), indent=2))
         if as_json:
-            obj = {k: res[k] for k in ("rows", "limit_period_linear", "limit_period_nonlinear")}
+            obj = {k: res[k] for k in ("rows", "limit_period_linear", "limit_period_nonlinear",
+                                       "torque_max", "min_peak_torque_linear",
+                                       "min_peak_torque_nonlinear", "limit_reason_linear",
+                                       "limit_reason_nonlinear")}
             typer.echo(json.dumps(_h4_json_safe(obj)))
             return
         typer.echo(f"{'T_r [s]':>8} {'T lin [N m]':>12} {'T coupled':>10} {'angle lin [deg]':>16} "
@@ -461,9 +464,19 @@ def limits(
                        f"{row['peak_torque_nonlinear']:10.4f} "
                        f"{math.degrees(row['peak_angle_linear']):16.3f} "
                        f"{math.degrees(row['peak_angle_nonlinear']):14.3f}")
-        typer.echo(f"torque_max {res['torque_max']:g} N m is exceeded below T_r = "
-                   f"{res['limit_period_linear']:.3f} s (linear), "
-                   f"{res['limit_period_nonlinear']:.3f} s (coupled); figure {fig}")
+        if res["limit_reason_linear"] is None and res["limit_reason_nonlinear"] is None:
+            typer.echo(f"torque_max {res['torque_max']:g} N m is exceeded below T_r = "
+                       f"{res['limit_period_linear']:.3f} s (linear), "
+                       f"{res['limit_period_nonlinear']:.3f} s (coupled); figure {fig}")
+            return
+        from ballplate_cli.control.limits import MODEL_NAMES
+
+        for key, model in MODEL_NAMES.items():
+            why = res[f"limit_reason_{key}"]
+            typer.echo(why if why is not None else
+                       f"torque_max {res['torque_max']:g} N m is exceeded below T_r = "
+                       f"{res[f'limit_period_{key}']:.3f} s ({model})")
+        typer.echo(f"figure {fig}")
 
     _guard(body)
 

@@ -7,6 +7,7 @@ import pytest
 from typer.testing import CliRunner
 
 from ballplate_cli.cli import app
+from ballplate_cli.model.params import PlantParameters
 
 ROOT = Path(__file__).resolve().parents[1]
 QUAD = str(ROOT / "configs" / "fig3_28_feedforward_quadrifolium_6s.yaml")
@@ -19,12 +20,38 @@ def test_limits_json(tmp_path):
                               "--out", str(tmp_path), "--json"])
     assert res.exit_code == 0, res.output
     obj = json.loads(res.stdout)
-    assert set(obj) == {"rows", "limit_period_linear", "limit_period_nonlinear"}
+    assert set(obj) == {"rows", "limit_period_linear", "limit_period_nonlinear", "torque_max",
+                        "min_peak_torque_linear", "min_peak_torque_nonlinear",
+                        "limit_reason_linear", "limit_reason_nonlinear"}
+    assert obj["torque_max"] == PlantParameters().torque_max
+    assert obj["limit_reason_linear"] is None and obj["limit_reason_nonlinear"] is None
     assert [r["period"] for r in obj["rows"]] == [3.0, 3.5, 4.0]
     assert set(obj["rows"][0]) == {"period", "peak_torque_linear", "peak_torque_nonlinear",
                                    "peak_angle_linear", "peak_angle_nonlinear"}
     assert 3.4 < obj["limit_period_linear"] < 3.6
     assert (tmp_path / "limits.png").stat().st_size > 10_000
+
+
+def test_limits_says_why_there_is_no_limit_period(tmp_path):
+    """A curve that needs more than torque_max at every period: null, the limit and why."""
+    args = ["limits", QUAD, "--set", "setpoint.d=3", "--periods", "2:5:1", "--points", "64",
+            "--out", str(tmp_path)]
+    res = runner.invoke(app, args + ["--json"])
+    assert res.exit_code == 0, res.output
+    obj = json.loads(res.stdout)
+    tm = PlantParameters().torque_max
+    assert obj["torque_max"] == tm
+    for key, model in (("linear", "linear"), ("nonlinear", "coupled")):
+        peaks = [r[f"peak_torque_{key}"] for r in obj["rows"]]
+        assert min(peaks) > tm and obj[f"limit_period_{key}"] is None
+        assert obj[f"min_peak_torque_{key}"] == min(peaks)
+        why = obj[f"limit_reason_{key}"]
+        assert f"({model} model) is above torque_max = {tm:g} N m at every period" in why
+        assert f"least needed: {min(peaks):.4g} N m, at T_r = 5 s" in why
+    text = runner.invoke(app, args)
+    assert text.exit_code == 0, text.output
+    assert obj["limit_reason_linear"] in text.stdout and obj["limit_reason_nonlinear"] in text.stdout
+    assert "exceeded below T_r = nan" not in text.stdout
 
 
 def test_edge_text(tmp_path):

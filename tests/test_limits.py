@@ -72,3 +72,17 @@ def test_limit_period_bisection():
     assert lim == pytest.approx(np.sqrt(10 / 1.33), abs=1e-3)
     assert L.limit_period(fun, periods, [fun(T) for T in periods], 100.0) == 1.0
     assert np.isnan(L.limit_period(fun, periods, [fun(T) for T in periods], 0.1))
+
+
+def test_limit_reason_says_why_no_crossing_was_found():
+    periods = np.array([2.0, 3.0, 4.0])
+    assert L.limit_reason(periods, [3.0, 1.5, 1.0], 1.33) is None  # a crossing: no reason
+    why = L.limit_reason(periods, [9.0, 4.0, 2.5], 1.33, "linear")
+    assert "above torque_max = 1.33 N m at every period of T_r = 2 to 4 s" in why
+    assert "least needed: 2.5 N m, at T_r = 4 s" in why and "lies above 4 s" in why
+    why = L.limit_reason(periods, [1.2, 1.0, 0.5], 1.33)
+    assert "below torque_max" in why and "most needed: 1.2 N m, at T_r = 2 s" in why
+    assert "at or below 2 s" in why
+    why = L.limit_reason(periods, [np.nan, 4.0, 2.5], 1.33, "coupled")
+    assert "least needed: 2.5 N m" in why and "no periodic solution at 1 of the periods" in why
+    assert "no periodic exact-tracking solution" in L.limit_reason(periods, [np.nan] * 3, 1.33)

@@ -259,9 +259,69 @@ def limit_period(fun, periods: np.ndarray, values: np.ndarray, torque_max: float
         return float(periods[k + 1])
 
 
+#: Name of each model in the ``limits`` result keys and text.
+MODEL_NAMES = {"linear": "linear", "nonlinear": "coupled"}
+
+
+def limit_reason(periods, values, torque_max: float, model: str = "linear") -> str | None:
+    """Why :func:`limit_period` found no crossing of ``torque_max`` in the range, in one sentence.
+
+    Parameters
+    ----------
+    periods : array_like
+        Sorted T_r grid [s].
+    values : array_like
+        Peak torque of exact tracking at each period [N m] (NaN: no periodic solution).
+    torque_max : float
+        Torque limit [N m].
+    model : str
+        ``"linear"`` or ``"coupled"`` (for the sentence).
+
+    Returns
+    -------
+    str or None
+        ``None`` when the peak torque crosses ``torque_max`` inside the range (the limit
+        period is that crossing). Otherwise the sentence says that the torque needed stays above
+        the limit at every period (the limit period is ``NaN``), with the least torque needed
+        and where, or below it at every period (the limit period is the range's lower end), or
+        that there is no periodic solution.
+    """
+    p = np.asarray(periods, dtype=float)
+    v = np.asarray(values, dtype=float)
+    solved = ~np.isnan(v)
+    span = f"T_r = {p[0]:g} to {p[-1]:g} s"
+    if not solved.any():
+        return f"the {model} model has no periodic exact-tracking solution at any period of {span}"
+    over = v[solved] > torque_max
+    missing = "" if solved.all() else (f"; no periodic solution at {int((~solved).sum())} "
+                                       "of the periods")
+    if over.all():
+        k = int(np.nanargmin(v))
+        return (f"the torque that exact tracking needs ({model} model) is above torque_max = "
+                f"{torque_max:g} N m at every period of {span} (least needed: {v[k]:.4g} N m, at "
+                f"T_r = {p[k]:g} s){missing}; the limit period lies above {p[-1]:g} s")
+    if not over.any() and solved[0]:
+        k = int(np.nanargmax(v))
+        return (f"the torque that exact tracking needs ({model} model) is below torque_max = "
+                f"{torque_max:g} N m at every period of {span} (most needed: {v[k]:.4g} N m, at "
+                f"T_r = {p[k]:g} s){missing}; the limit period lies at or below {p[0]:g} s")
+    return None
+
+
 def limits_table(n: int, d: int, r: float, periods, params: PlantParameters | None = None,
                  axle_order: str = "beta_outer", n_points: int = DEFAULT_POINTS) -> dict:
-    """The ``ballplate limits`` result: rows of :func:`peaks` and both limit periods [s]."""
+    """The ``ballplate limits`` result.
+
+    Returns
+    -------
+    dict
+        ``rows`` (:func:`peaks` per period), ``limit_period_linear`` and
+        ``limit_period_nonlinear`` [s] (see :func:`limit_period`), ``torque_max`` (the limit
+        compared against [N m]), ``min_peak_torque_linear`` and ``min_peak_torque_nonlinear``
+        (the least peak torque needed over the range [N m], NaN without a solution) and
+        ``limit_reason_linear`` / ``limit_reason_nonlinear`` (:func:`limit_reason`: ``None``
+        when the limit period is a crossing inside the range).
+    """
     params = params or PlantParameters()
     periods = np.array(sorted(float(p) for p in periods))
     rows = [peaks(n, d, r, T, params, axle_order, n_points) for T in periods]
@@ -276,8 +336,14 @@ def limits_table(n: int, d: int, r: float, periods, params: PlantParameters | No
     lim_lin = limit_period(lin_fun, periods, [row["peak_torque_linear"] for row in rows], tm)
     nl_vals = np.array([row["peak_torque_nonlinear"] for row in rows])
     lim_nl = limit_period(nl_fun, periods, np.where(np.isnan(nl_vals), np.inf, nl_vals), tm)
-    return {"rows": rows, "limit_period_linear": lim_lin, "limit_period_nonlinear": lim_nl,
-            "torque_max": tm}
+    out = {"rows": rows, "limit_period_linear": lim_lin, "limit_period_nonlinear": lim_nl,
+           "torque_max": tm}
+    for key, model in MODEL_NAMES.items():
+        vals = np.array([row[f"peak_torque_{key}"] for row in rows])
+        out[f"min_peak_torque_{key}"] = (float(np.nanmin(vals)) if not np.isnan(vals).all()
+                                         else math.nan)
+        out[f"limit_reason_{key}"] = limit_reason(periods, vals, tm, model)
+    return out
 
 
 def limits_figure(result: dict, title: str = ""):

@@ -155,9 +155,9 @@ def simulate(
         if out is not None:  # the real folder goes into config.resolved.yaml and the metadata
             cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"dir": str(out)})})
         out_dir = cfg.output_dir
-        from ballplate_cli.study.guard import check_resources
+        from ballplate_cli.study.guard import resolve_all
 
-        check_resources(cfg.resolved(), source=str(config))  # years of simulated time: refuse up front
+        resolve_all([cfg], str(config))  # years of simulated time: refuse up front
         for field, why in ineffective_settings(cfg):
             typer.echo(f"warning: {config}: {field} {why}", err=True)
         warm_up(kinds=[cfg.controller.kind], methods=[cfg.integrator.method])
@@ -184,30 +184,6 @@ def simulate(
 
 
 # ------------------------------------------------------------------------------------------
-def _expand_validated(base_raw: dict, axes, source: str):
-    """Expand a sweep, validate every run's config, return (resolved dicts, swept fields)."""
-    from ballplate_cli.study.grid import expand
-
-    try:
-        configs = expand(base_raw, axes)
-    except (ValueError, TypeError) as exc:
-        raise UsageFailure(f"--grid: {exc}") from None
-    return _resolve_all(configs, source), [a for a, _ in axes]
-
-
-def _resolve_all(configs, source: str) -> list[dict]:
-    """Validate every run's config (one-line error on the first bad one) and resolve it."""
-    from ballplate_cli.config import ConfigError, config_from_dict
-
-    resolved = []
-    for c in configs:
-        try:
-            resolved.append(config_from_dict(c, source=source).resolved())
-        except ConfigError as exc:
-            raise UsageFailure(str(exc)) from None
-    return resolved
-
-
 def _command(fn, *args, **kwargs) -> None:
     """Run a study/sweep command function; its usage errors become one-line exit-2 failures."""
     from ballplate_cli.study.commands import CommandError
@@ -473,7 +449,10 @@ def limits(
                                        f"r={sp.r:g} m"), out_dir / "limits.png")
         atomic_write_text(out_dir / "limits.json", json.dumps(_h4_json_safe(res), indent=2))
         if as_json:
-            obj = {k: res[k] for k in ("rows", "limit_period_linear", "limit_period_nonlinear")}
+            obj = {k: res[k] for k in ("rows", "limit_period_linear", "limit_period_nonlinear",
+                                       "torque_max", "min_peak_torque_linear",
+                                       "min_peak_torque_nonlinear", "limit_reason_linear",
+                                       "limit_reason_nonlinear")}
             typer.echo(json.dumps(_h4_json_safe(obj)))
             return
         typer.echo(f"{'T_r [s]':>8} {'T lin [N m]':>12} {'T coupled':>10} {'angle lin [deg]':>16} "
@@ -485,9 +464,19 @@ def limits(
                        f"{row['peak_torque_nonlinear']:10.4f} "
                        f"{math.degrees(row['peak_angle_linear']):16.3f} "
                        f"{math.degrees(row['peak_angle_nonlinear']):14.3f}")
-        typer.echo(f"torque_max {res['torque_max']:g} N m is exceeded below T_r = "
-                   f"{res['limit_period_linear']:.3f} s (linear), "
-                   f"{res['limit_period_nonlinear']:.3f} s (coupled); figure {fig}")
+        if res["limit_reason_linear"] is None and res["limit_reason_nonlinear"] is None:
+            typer.echo(f"torque_max {res['torque_max']:g} N m is exceeded below T_r = "
+                       f"{res['limit_period_linear']:.3f} s (linear), "
+                       f"{res['limit_period_nonlinear']:.3f} s (coupled); figure {fig}")
+            return
+        from ballplate_cli.control.limits import MODEL_NAMES
+
+        for key, model in MODEL_NAMES.items():
+            why = res[f"limit_reason_{key}"]
+            typer.echo(why if why is not None else
+                       f"torque_max {res['torque_max']:g} N m is exceeded below T_r = "
+                       f"{res[f'limit_period_{key}']:.3f} s ({model})")
+        typer.echo(f"figure {fig}")
 
     _guard(body)
 
@@ -523,9 +512,10 @@ def tune(
             specs = [T.parse_param(p, resolved) for p in param]
         except ValueError as exc:
             raise UsageFailure(f"{config}: {exc}") from None
-        _resolve_all([T.apply_params(raw, specs, {n: v for s in specs
-                                                   for n, v in s.default_params().items()})],
-                     str(config))
+        from ballplate_cli.study.guard import resolve_all
+
+        first = T.apply_params(raw, specs, {n: v for s in specs for n, v in s.default_params().items()})
+        resolve_all(T.period_configs(first, grid), str(config))  # the first trial's runs
         out_dir = Path(out) if out else Path(f"results/{cfg.name_value}_tune")
         warm_up(kinds=[cfg.controller.kind], methods=[cfg.integrator.method])
         try:
@@ -546,11 +536,13 @@ def edge(
     between: str = typer.Option("2:10", "--between", help="T_r range lo:hi [s]."),
     tol: float = typer.Option(0.01, "--tol", help="Final bracket width [s]."),
     step: float = typer.Option(0.25, "--step", help="Coarse grid step [s]."),
+    scan_below: Optional[float] = typer.Option(None, "--scan-below", help="Also run every period below the edge at this step [s] and report the stable islands found there."),
     jobs: int = typer.Option(1, "--jobs", help="Parallel runs (joblib)."),
     set_: List[str] = typer.Option([], "--set", help="Override a config field."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
 ):
-    """Bisect every stability change in T_r; report the fastest stable period."""
+    """Bisect every stability change in T_r; report the stability edge (every period searched
+    above it is stable) and the stable islands seen below it."""
     from ballplate_cli.config import load_config, load_raw_config
 
     def body():
@@ -559,22 +551,65 @@ def edge(
         lo, hi = _h4_range(between, "--between")
         if not tol > 0 or not step > 0 or jobs < 1:
             raise UsageFailure("--tol and --step must be > 0 and --jobs >= 1")
-        from ballplate_cli.study.edge import find_edges
+        if scan_below is not None and not 0 < scan_below < float("inf"):
+            raise UsageFailure(f"--scan-below: must be a step > 0 in seconds, got {scan_below:g}")
+        from ballplate_cli.study.edge import coarse_grid, find_edges, with_period
+        from ballplate_cli.study.guard import resolve_all
 
         raw = load_raw_config(config, set_)
+        # every run lies in [lo, hi], and a run's cost grows with its period
+        resolve_all([with_period(raw, p) for p in coarse_grid(lo, hi, step)], str(config))
         warm_up(configs=[raw])
-        res = find_edges(raw, lo, hi, tol=tol, step=step, jobs=jobs)
+        res = find_edges(raw, lo, hi, tol=tol, step=step, jobs=jobs, scan_below=scan_below)
         if as_json:
             typer.echo(json.dumps(res.as_dict()))
             return
-        for tr in res.transitions:
-            a, b = ("stable", "unstable") if tr["stable_below"] else ("unstable", "stable")
-            typer.echo(f"  {a} -> {b} between T_r = {tr['lower']:.4f} and {tr['upper']:.4f} s "
-                       f"({tr['status_below']} / {tr['status_above']})")
-        typer.echo(f"fastest stable T_r {res.fastest_stable:.4f} s; stable for every T_r >= "
-                   f"{res.edge:.4f} s ({len(res.runs)} runs)")
+        typer.echo("\n".join(_edge_lines(res, lo, hi)))
 
     _guard(body)
+
+
+def _edge_lines(res, lo: float, hi: float) -> list[str]:
+    """Text report of ``ballplate edge`` (periods [s])."""
+    import math
+
+    lines = []
+    for tr in res.transitions:
+        a, b = ("stable", "unstable") if tr["stable_below"] else ("unstable", "stable")
+        lines.append(f"  {a} -> {b} between T_r = {tr['lower']:.4f} and {tr['upper']:.4f} s "
+                     f"({tr['status_below']} / {tr['status_above']})")
+    slowest = res.runs[max(res.runs)]
+    if math.isnan(res.edge):
+        lines.append(f"no stability edge: the slowest period, {hi:.4f} s, is {slowest}")
+    elif math.isnan(res.last_unstable):
+        lines.append(f"stable at every period searched, {lo:.4f} to {hi:.4f} s; periods below "
+                     f"{lo:.4f} s were not searched")
+    else:
+        lines.append(f"stability edge T_r = {res.edge:.4f} s: every period searched from "
+                     f"{res.edge:.4f} to {hi:.4f} s is stable; the edge lies in "
+                     f"({res.last_unstable:.4f}, {res.edge:.4f}] s")
+    if not math.isnan(res.last_unstable):
+        where = "below the edge" if not math.isnan(res.edge) else "in the range"
+        if res.scan_step is None:
+            lines.append(f"{where}: searched only on the {res.step:g} s grid and the bisections, "
+                         "not exhaustively, so stable islands may exist there unseen "
+                         "(scan them with --scan-below STEP)")
+        else:
+            top = hi if math.isnan(res.edge) else res.last_unstable
+            lines.append(f"{where}: scanned every {res.scan_step:g} s from {lo:.4f} to "
+                         f"{top:.4f} s; stable islands narrower than that may still be missed")
+        if res.islands:
+            found = ", ".join(f"{i['lower']:.4f}-{i['upper']:.4f} s ({i['runs']} stable)"
+                              for i in res.islands)
+            lines.append(f"stable islands {where}: {found}")
+        else:
+            lines.append(f"stable islands {where}: none found")
+    if not math.isnan(res.fastest_stable_found):
+        lines.append(f"fastest stable T_r found: {res.fastest_stable_found:.4f} s "
+                     f"({len(res.runs)} runs)")
+    else:
+        lines.append(f"no stable run found ({len(res.runs)} runs)")
+    return lines
 
 
 # (moved below the h4 block so `python -m ballplate_cli.cli` sees every command)

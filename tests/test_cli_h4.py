@@ -7,6 +7,7 @@ import pytest
 from typer.testing import CliRunner
 
 from ballplate_cli.cli import app
+from ballplate_cli.model.params import PlantParameters
 
 ROOT = Path(__file__).resolve().parents[1]
 QUAD = str(ROOT / "configs" / "fig3_28_feedforward_quadrifolium_6s.yaml")
@@ -19,7 +20,11 @@ def test_limits_json(tmp_path):
                               "--out", str(tmp_path), "--json"])
     assert res.exit_code == 0, res.output
     obj = json.loads(res.stdout)
-    assert set(obj) == {"rows", "limit_period_linear", "limit_period_nonlinear"}
+    assert set(obj) == {"rows", "limit_period_linear", "limit_period_nonlinear", "torque_max",
+                        "min_peak_torque_linear", "min_peak_torque_nonlinear",
+                        "limit_reason_linear", "limit_reason_nonlinear"}
+    assert obj["torque_max"] == PlantParameters().torque_max
+    assert obj["limit_reason_linear"] is None and obj["limit_reason_nonlinear"] is None
     assert [r["period"] for r in obj["rows"]] == [3.0, 3.5, 4.0]
     assert set(obj["rows"][0]) == {"period", "peak_torque_linear", "peak_torque_nonlinear",
                                    "peak_angle_linear", "peak_angle_nonlinear"}
@@ -27,10 +32,33 @@ def test_limits_json(tmp_path):
     assert (tmp_path / "limits.png").stat().st_size > 10_000
 
 
+def test_limits_says_why_there_is_no_limit_period(tmp_path):
+    """A curve that needs more than torque_max at every period: null, the limit and why."""
+    args = ["limits", QUAD, "--set", "setpoint.d=3", "--periods", "2:5:1", "--points", "64",
+            "--out", str(tmp_path)]
+    res = runner.invoke(app, args + ["--json"])
+    assert res.exit_code == 0, res.output
+    obj = json.loads(res.stdout)
+    tm = PlantParameters().torque_max
+    assert obj["torque_max"] == tm
+    for key, model in (("linear", "linear"), ("nonlinear", "coupled")):
+        peaks = [r[f"peak_torque_{key}"] for r in obj["rows"]]
+        assert min(peaks) > tm and obj[f"limit_period_{key}"] is None
+        assert obj[f"min_peak_torque_{key}"] == min(peaks)
+        why = obj[f"limit_reason_{key}"]
+        assert f"({model} model) is above torque_max = {tm:g} N m at every period" in why
+        assert f"least needed: {min(peaks):.4g} N m, at T_r = 5 s" in why
+    text = runner.invoke(app, args)
+    assert text.exit_code == 0, text.output
+    assert obj["limit_reason_linear"] in text.stdout and obj["limit_reason_nonlinear"] in text.stdout
+    assert "exceeded below T_r = nan" not in text.stdout
+
+
 def test_edge_text(tmp_path):
     res = runner.invoke(app, ["edge", QUAD, "--between", "5.5:6", "--step", "0.5", "--tol", "0.1"])
     assert res.exit_code == 0, res.output
-    assert "fastest stable T_r 5.5000 s" in res.stdout
+    assert "stable at every period searched, 5.5000 to 6.0000 s" in res.stdout
+    assert "fastest stable T_r found: 5.5000 s" in res.stdout
 
 
 def test_tune_writes_outputs(tmp_path):
@@ -57,3 +85,23 @@ def test_bad_input_is_one_line_exit_2(args, needle):
     assert res.exit_code == 2, res.output
     lines = [ln for ln in res.output.splitlines() if ln.strip()]
     assert len(lines) == 1 and needle in lines[0] and "Traceback" not in res.output
+
+
+# ------------------------------------------------------------------------------ resource guard
+@pytest.mark.parametrize("args", [
+    ["sweep", QUAD, "--periods", "6", "--backend", "serial"],
+    ["simulate", QUAD, "--no-figures"],
+    ["tune", QUAD, "--param", "controller.gains.R", "--periods", "6", "--trials", "1"],
+    ["edge", QUAD, "--between", "5.5:6", "--step", "0.5", "--tol", "0.5"],
+])
+def test_every_command_refuses_a_run_over_the_resource_limits(args, tmp_path, monkeypatch):
+    """The same guard, through the same validate-and-resolve step, for every command."""
+    monkeypatch.setenv("BALLPLATE_MAX_STEPS", "10")  # every real run is larger
+    monkeypatch.chdir(tmp_path)
+    res = runner.invoke(app, args + (["--out", str(tmp_path / "o")] if args[0] in
+                                     ("sweep", "simulate", "tune") else []))
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in res.output, res.output
+    assert lines[0].startswith(f"error: {QUAD}: duration: ") and "BALLPLATE_MAX_STEPS" in lines[0]
+    assert not (tmp_path / "o").exists()

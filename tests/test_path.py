@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,10 +13,17 @@ import pytest
 from ballplate_cli.loop.scenario import make_scenario
 from ballplate_cli.model.plant import axis_matrices
 from ballplate_cli.runner import run_scenario
-from ballplate_cli.setpoints.path import path_setpoint, path_setpoint_from_csv
+from ballplate_cli.setpoints.path import (
+    MAX_FILE_BYTES,
+    check_path,
+    path_setpoint,
+    path_setpoint_from_csv,
+)
 from ballplate_cli.setpoints.setpoint import AxisFilters, build_setpoint, rose_curve
+from ballplate_cli.study.curves import ROSE_NAMES
 
-PATHS = Path(__file__).resolve().parent.parent / "configs" / "paths"
+ROOT = Path(__file__).resolve().parent.parent
+PATHS = ROOT / "configs" / "paths"
 
 
 def _with_desired(scn, desired):
@@ -112,3 +121,101 @@ def test_figure_eight_crossing_is_allowed_and_repeated_end_point_dropped():
     th = np.linspace(0, 2 * np.pi, 81)  # last point repeats the first
     fit = path_setpoint(0.15 * np.sin(th), 0.15 * np.sin(th) * np.cos(th), 6.0)
     assert fit.max_fit_error < 5e-4
+
+
+def _rose_points(n, d, num, r=0.15):
+    x, y = rose_curve(n, d, r, 1.0)
+    t = np.arange(num) / num
+    return x(t), y(t)
+
+
+@pytest.mark.parametrize("num", [600, 5000])
+@pytest.mark.parametrize("nd", sorted(ROSE_NAMES), ids=lambda nd: f"n{nd[0]}d{nd[1]}")
+def test_rose_curves_that_touch_themselves_are_accepted(nd, num):
+    # the quadrifolium and the Duerer folium pass through the centre twice along one line: two
+    # petals touch there (a point, not a stretch), which the fit follows like any crossing
+    p, _ = check_path(*_rose_points(*nd, num))
+    assert len(p) == num
+
+
+def test_quadrifolium_csv_of_600_samples_is_fitted(tmp_path):
+    fit = path_setpoint_from_csv(_quadrifolium_csv(tmp_path, num=600), 6.0)
+    x, _ = rose_curve(2, 1, 0.15, 6.0)
+    t = np.linspace(0, 6, 401)
+    assert fit.max_fit_error < 5e-4
+    np.testing.assert_allclose(fit.x(t), x(t), atol=2e-4)
+
+
+def test_retraced_stretches_are_refused_however_they_are_sampled():
+    # a circle of 0.1 m traced twice: the second pass sampled at other points
+    th = np.r_[np.linspace(0, 2 * np.pi, 200, endpoint=False),
+               2 * np.pi + 0.01 + np.linspace(0, 2 * np.pi, 230, endpoint=False)]
+    with pytest.raises(ValueError, match=r"overlaps itself for 0.6\d+ m"):
+        check_path(0.1 * np.cos(th), 0.1 * np.sin(th))
+    # a dense circle with a 3 cm radial stroke out and back at angle 0
+    th = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
+    stroke = 0.1 + np.linspace(0, 0.03, 31)
+    x = np.r_[stroke, stroke[-2:0:-1], 0.1 * np.cos(th)]
+    y = np.r_[np.zeros(60), 0.1 * np.sin(th)]
+    with pytest.raises(ValueError, match=r"overlaps itself for 0.03 m \(points 1 to 31 run along "
+                                         r"points 31 to 61\); .* not retrace more than 0.0\d+ m"):
+        check_path(x, y)
+    # an arc of the dense circle run back over, the return sampled half-way between the points
+    back = th[500:0:-1] + 0.5 * (th[1] - th[0])
+    tt = np.r_[th[:501], back[1:]]
+    xa, ya = 0.1 * np.cos(tt), 0.1 * np.sin(tt)
+    xa = np.r_[xa, np.linspace(xa[-1], 0.1, 4)[1:-1]]  # close the gap to the first point
+    ya = np.r_[ya, np.linspace(ya[-1], 0.0, 4)[1:-1]]
+    with pytest.raises(ValueError, match="overlaps itself for 0.15"):
+        check_path(xa, ya)
+
+
+def test_a_stroke_shorter_than_the_allowance_is_accepted():
+    # 2 mm out and back on a circle of 2000 points: shorter than 2 % of 0.63 m
+    th = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
+    stroke = 0.1 + np.linspace(0, 0.002, 5)
+    check_path(np.r_[stroke, stroke[-2:0:-1], 0.1 * np.cos(th)],
+               np.r_[np.zeros(8), 0.1 * np.sin(th)])
+
+
+def test_a_path_of_200k_points_is_checked_in_bounded_time():
+    # the check is O(n log n): about 2 s here, where a pairwise check of all segments takes
+    # about 15 minutes
+    code = ("import numpy as np\n"
+            "from ballplate_cli.setpoints.path import check_path\n"
+            "from ballplate_cli.setpoints.setpoint import rose_curve\n"
+            "x, y = rose_curve(2, 1, 0.15, 1.0)\n"
+            "t = np.arange(200_000) / 200_000\n"
+            "print(len(check_path(x(t), y(t))[0]))\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=90,
+                       cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["200000"]
+
+
+def test_path_file_over_the_limit_or_not_regular_is_refused_before_reading(tmp_path):
+    big = tmp_path / "big.csv"
+    with open(big, "wb") as fh:  # sparse: the size without the disk space
+        fh.write(b"x,y\n")
+        fh.truncate(MAX_FILE_BYTES + 1)
+    with pytest.raises(ValueError, match=r"big.csv: the path file has 10.0 MB, more than the 10 MB "
+                                         r"allowed"):
+        path_setpoint_from_csv(big, 6.0)
+    with pytest.raises(ValueError, match="not a regular file"):
+        path_setpoint_from_csv(tmp_path, 6.0)
+
+
+def test_cli_refuses_an_over_large_path_file_in_one_line(tmp_path):
+    big = tmp_path / "big.csv"
+    with open(big, "wb") as fh:
+        fh.write(b"x,y\n")
+        fh.truncate(56_000_000)
+    cfg = tmp_path / "drawn.yaml"
+    cfg.write_text(f"setpoint: {{kind: path, file: {big}, period: 6.0}}\n")
+    p = subprocess.run([sys.executable, "-m", "ballplate_cli.cli", "simulate", str(cfg), "--out",
+                        str(tmp_path / "out")], capture_output=True, text=True, timeout=120,
+                       cwd=tmp_path)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+    assert "setpoint.file" in p.stderr and "56.0 MB, more than the 10 MB allowed" in p.stderr
+    assert not (tmp_path / "out").exists()

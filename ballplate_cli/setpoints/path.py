@@ -13,26 +13,40 @@ which is exactly the :class:`~ballplate_cli.setpoints.setpoint.ExpSum` form that
 angular setpoint (3.49) and the feed-forward torque (3.47) work unchanged. ``K`` is the smallest
 number of harmonics whose series stays within ``tol`` of the spline (at most ``max_harmonics``).
 
-Rejected with a :class:`ValueError` naming the problem: too few points, non-finite values, an
-open path (the last point far from the first), a path that retraces itself (overlapping
-segments), a point off the plate, a ``t`` column that is not increasing within one period or
-that covers only part of it (the closing step from the last point back to the first longer than
-:data:`CLOSING_FACTOR` times the longest other step).
+Rejected with a :class:`ValueError` naming the problem: a file larger than
+:data:`MAX_FILE_BYTES` or not a regular file, too few points, non-finite values, an open path
+(the last point far from the first), a path that retraces itself, a point off the plate, a ``t``
+column that is not increasing within one period or that covers only part of it (the closing
+step from the last point back to the first longer than :data:`CLOSING_FACTOR` times the longest
+other step).
+
+*Retracing* means running over a stretch of the path a second time, in either direction (an
+out-and-back stroke, points appended twice): two parts of the polygon parallel within
+:data:`OVERLAP_ANGLE_DEG` and within 5 % of the median point spacing of each other, over a
+length of more than :data:`RETRACE_FRACTION` of the path's length *and* more than
+:data:`RETRACE_SPACINGS` median spacings. Crossing itself (the figure eight) or touching itself
+(a rose curve through its centre, where two petals share the tangent at one point) is allowed:
+the two passes are within that distance only over a length that shrinks as the points get
+denser (about 2 sqrt(2 delta rho) for spacing tolerance delta and a contact curvature radius rho),
+while a retraced stretch keeps its length. The check uses a k-d tree of points along the
+segments, O(n log n) in the number of points n.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+from scipy.spatial import cKDTree
 
 from ballplate_cli.setpoints.setpoint import ExpSum
 
-__all__ = ["MIN_POINTS", "PathFit", "read_path_csv", "path_setpoint", "path_setpoint_from_csv",
+__all__ = ["MIN_POINTS", "MAX_FILE_BYTES", "PathFit", "read_path_csv", "path_setpoint", "path_setpoint_from_csv",
            "check_path"]
 
 #: Fewest distinct points a path may have.
@@ -46,6 +60,13 @@ CLOSING_FACTOR = 4.0
 N_FFT = 4096
 #: Two segments closer in direction than this (or its supplement) and overlapping are "retraced".
 OVERLAP_ANGLE_DEG = 3.0
+#: A retraced stretch is refused when longer than this fraction of the path's length ...
+RETRACE_FRACTION = 0.02
+#: ... and than this many median point spacings (a touching point of a sparse path is shorter).
+RETRACE_SPACINGS = 4.0
+#: Largest path file read [bytes]: 10 MB, about 250 000 rows of ``x,y,t`` with 9 decimals, far
+#: more than the :data:`N_FFT` samples per period the fit uses.
+MAX_FILE_BYTES = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -76,10 +97,27 @@ class PathFit:
 
 
 def read_path_csv(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Columns ``x``, ``y`` [m] and, when present, ``t`` [s] of a CSV file with a header row."""
+    """Columns ``x``, ``y`` [m] and, when present, ``t`` [s] of a CSV file with a header row.
+
+    The file must be a regular file of at most :data:`MAX_FILE_BYTES` bytes (checked before
+    reading); otherwise, or when it is not such a CSV, a :class:`ValueError` names the problem.
+    """
     import pandas as pd
 
     path = Path(path)
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise ValueError(f"{path}: path file not found") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the path file: {exc.strerror}") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise ValueError(f"{path}: not a regular file; a path file is a CSV file with columns "
+                         f"x, y[, t]")
+    if info.st_size > MAX_FILE_BYTES:
+        raise ValueError(f"{path}: the path file has {info.st_size / 1e6:.1f} MB, more than the "
+                         f"{MAX_FILE_BYTES / 1e6:g} MB allowed; a few thousand points describe a "
+                         f"path (the fit samples {N_FFT} per period)")
     try:
         df = pd.read_csv(path, comment="#", skipinitialspace=True)
     except FileNotFoundError:
@@ -101,37 +139,93 @@ def read_path_csv(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.n
     return x, y, t
 
 
-def _segments_overlap(p: np.ndarray, tol: float) -> tuple[int, int] | None:
-    """First pair of closed-polygon segments (i, j) that lie on top of each other, else None."""
+def _overlapping_pairs(p: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs of closed-polygon segments that lie on top of each other.
+
+    Parameters
+    ----------
+    p : ndarray, shape (n, 2)
+        Polygon vertices [m]; segment i runs from ``p[i]`` to ``p[(i + 1) % n]``.
+    tol : float
+        Largest distance of both ends of one segment from the line through the other [m].
+
+    Returns
+    -------
+    i, j : ndarray of int
+        Segment indices, ``i < j``: parallel within :data:`OVERLAP_ANGLE_DEG` (either
+        direction), within ``tol`` of each other and overlapping by more than ``tol``.
+    overlap : ndarray
+        Length of the overlap [m].
+
+    Candidates come from a k-d tree of points spaced at most ``h`` along every segment (``h``
+    the median segment length, or more for very uneven spacing so there are at most ``5 n``
+    points): two segments within ``tol`` of each other have points within ``h + tol``.
+    """
+    n = len(p)
     a, b = p, np.roll(p, -1, axis=0)
     d = b - a
     length = np.hypot(d[:, 0], d[:, 1])
     u = d / length[:, None]
-    n = len(p)
+    h = max(float(np.median(length)), float(length.sum()) / (4 * n))
+    pieces = np.ceil(length / h).astype(np.int64)
+    owner = np.repeat(np.arange(n), pieces)
+    first = np.cumsum(pieces) - pieces
+    frac = (np.arange(owner.size) - first[owner] + 0.5) / pieces[owner]
+    pairs = cKDTree(a[owner] + frac[:, None] * d[owner]).query_pairs(h + tol,
+                                                                      output_type="ndarray")
+    ij = np.sort(owner[pairs], axis=1)
+    ij = np.unique(ij[ij[:, 0] != ij[:, 1]], axis=0)
+    i, j = ij[:, 0], ij[:, 1]
     sin_max = math.sin(math.radians(OVERLAP_ANGLE_DEG))
-    for i in range(n):
-        cross = np.abs(u[i, 0] * u[:, 1] - u[i, 1] * u[:, 0])
-        cand = np.nonzero(cross <= sin_max)[0]
-        cand = cand[cand != i]
-        if cand.size == 0:
-            continue
-        # distance of both ends of candidate segments from the line through segment i
-        rel_a = a[cand] - a[i]
-        rel_b = b[cand] - a[i]
+
+    def along(i, j):
+        """Overlap of segment j's projection on segment i when j lies along i, else 0 [m]."""
+        cross = np.abs(u[i, 0] * u[j, 1] - u[i, 1] * u[j, 0])
+        rel_a, rel_b = a[j] - a[i], b[j] - a[i]
         off_a = np.abs(u[i, 0] * rel_a[:, 1] - u[i, 1] * rel_a[:, 0])
         off_b = np.abs(u[i, 0] * rel_b[:, 1] - u[i, 1] * rel_b[:, 0])
-        near = (off_a <= tol) & (off_b <= tol)
-        if not near.any():
-            continue
-        # overlap of the projections on segment i, beyond a shared end point
-        pa = rel_a[near] @ u[i]
-        pb = rel_b[near] @ u[i]
-        lo = np.maximum(np.minimum(pa, pb), 0.0)
-        hi = np.minimum(np.maximum(pa, pb), length[i])
-        hit = np.nonzero(hi - lo > tol)[0]
-        if hit.size:
-            return i, int(cand[near][hit[0]])
-    return None
+        pa = np.einsum("kl,kl->k", rel_a, u[i])
+        pb = np.einsum("kl,kl->k", rel_b, u[i])
+        # beyond a shared end point: a segment continuing its neighbour overlaps by 0
+        over = np.minimum(np.maximum(pa, pb), length[i]) - np.maximum(np.minimum(pa, pb), 0.0)
+        return np.where((cross <= sin_max) & (off_a <= tol) & (off_b <= tol) & (over > tol),
+                        over, 0.0)
+
+    overlap = np.maximum(along(i, j), along(j, i))
+    hit = overlap > 0
+    return i[hit], j[hit], overlap[hit]
+
+
+def _longest_retrace(p: np.ndarray, tol: float) -> tuple[float, int, int, int, int]:
+    """The longest retraced stretch of the closed polygon ``p`` (see :func:`_overlapping_pairs`).
+
+    Returns
+    -------
+    length : float
+        Length of the stretch [m], 0 when nothing overlaps: the overlaps summed over a run of
+        consecutive segments (cyclic), each overlap counted on the earlier of its two segments.
+    first, last : int
+        0-based first and last segment of that run.
+    lo, hi : int
+        Smallest and largest 0-based index of the segments it runs along.
+    """
+    n = len(p)
+    i, j, overlap = _overlapping_pairs(p, tol)
+    if i.size == 0:
+        return 0.0, 0, 0, 0, 0
+    seg = np.hypot(*(np.roll(p, -1, axis=0) - p).T)
+    per = np.minimum(np.bincount(i, overlap, minlength=n), seg)
+    on = per > 0
+    shift = 0 if on.all() else int(np.nonzero(~on)[0][0])  # start the scan off a run
+    rolled = np.roll(on, -shift).astype(np.int64)
+    edges = np.diff(np.concatenate([[0], rolled, [0]]))
+    starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+    cum = np.concatenate([[0.0], np.cumsum(np.roll(per, -shift))])
+    lengths = cum[ends] - cum[starts]
+    m = int(np.argmax(lengths))
+    first, last = (starts[m] + shift) % n, (ends[m] - 1 + shift) % n
+    in_run = ((i - first) % n) <= ((last - first) % n)
+    return float(lengths[m]), int(first), int(last), int(j[in_run].min()), int(j[in_run].max())
 
 
 def check_path(x, y, t=None, *, half_width: float = 0.25, source: str = "path") -> tuple:
@@ -170,11 +264,16 @@ def check_path(x, y, t=None, *, half_width: float = 0.25, source: str = "path") 
         raise ValueError(f"{source}: the path is open: its last point is {gap:.3g} m from the "
                          f"first (at most {CLOSE_FACTOR:g} x the median spacing, "
                          f"{CLOSE_FACTOR * med:.3g} m); close the curve")
-    hit = _segments_overlap(p, tol=0.05 * med)
-    if hit is not None:
-        i, j = hit
-        raise ValueError(f"{source}: the path overlaps itself (segment {i + 1} runs along "
-                         f"segment {j + 1}); a closed path may cross itself but not retrace")
+    retraced, first, last, lo, hi = _longest_retrace(p, tol=0.05 * med)
+    allowed = max(RETRACE_FRACTION * float(seg.sum() + gap), RETRACE_SPACINGS * med)
+    if retraced > allowed:
+        n = len(p)
+        raise ValueError(f"{source}: the path overlaps itself for {retraced:.3g} m (points "
+                         f"{first + 1} to {(last + 1) % n + 1} run along points {lo + 1} to "
+                         f"{min(hi + 2, n)}); a closed path may cross or touch itself but not "
+                         f"retrace more than {allowed:.3g} m (the larger of "
+                         f"{RETRACE_FRACTION:.0%} of its length and {RETRACE_SPACINGS:g} point "
+                         f"spacings)")
     if t is not None:
         if np.any(np.diff(t) <= 0):
             raise ValueError(f"{source}: column t must be strictly increasing")

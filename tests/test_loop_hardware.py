@@ -8,9 +8,10 @@ compiled loop against an independent Python loop. Here: what a user of ``simulat
 import numpy as np
 import pytest
 
+from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.hardware import HardwareSpec
 from ballplate_cli.loop.scenario import make_scenario
-from ballplate_cli.loop.simulation import simulate
+from ballplate_cli.loop.simulation import _inputs, simulate
 from ballplate_cli.runner import run_scenario
 
 NOISY = {"position": {"noise": 0.001}}
@@ -119,6 +120,90 @@ def test_poke_jumps_the_recorded_velocity_by_the_configured_amount():
     np.testing.assert_array_equal(poked.state[:i], base.state[:i])  # identical before the poke
     dv = poked.state[i, [1, 5]] - base.state[i, [1, 5]]
     np.testing.assert_allclose(dv, [0.02, -0.01], rtol=0, atol=1e-12)
+
+
+#: A poke small enough that the torques do not saturate after it (a saturation kink, which
+#: no integrator lands on, would cost RK4 its order and blur the comparison with dopri5).
+DV = (0.005, -0.003)
+
+
+def _poked(method, t_poke, dt=1e-3, duration=1.0, **kw):
+    hw = HardwareSpec(disturbances=({"kind": "poke", "time": t_poke, "velocity": list(DV)},))
+    return simulate(make_scenario(method=method, dt=dt, duration=duration, hardware=hw, **kw))
+
+
+def _python_fixed(method, t_poke, dt=1e-3, duration=1.0):
+    """An independent fixed-step loop of the same closed loop (continuous-time controller): the
+    step with the poke inside is split at the poke; returns the state on the grid n dt."""
+    scn = make_scenario(method=method, dt=dt, duration=duration,
+                        hardware=HardwareSpec(disturbances=({"kind": "poke", "time": t_poke,
+                                                             "velocity": list(DV)},)))
+    a = _inputs(scn)
+    loop = assemble(a["slots"])
+
+    def f(t, z):
+        dz = np.empty(10)
+        loop.closed_loop_rhs(t, z, a["sp"], a["pp"], a["cp"], a["ap"], a["dp"], dz)
+        return dz
+
+    def step(t, z, h):
+        k1 = f(t, z)
+        if method == "euler":
+            return z + h * k1
+        k2 = f(t + 0.5 * h, z + 0.5 * h * k1)
+        k3 = f(t + 0.5 * h, z + 0.5 * h * k2)
+        k4 = f(t + h, z + h * k3)
+        return z + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    z = np.zeros(10)
+    z[:8] = scn.x0
+    nsteps = int(round(duration / dt))
+    out, done = [], False
+    for n in range(nsteps):
+        t, t1 = n * dt, (n + 1) * dt
+        if not done and abs(t_poke - t) <= 1e-9 * dt:
+            z[[1, 5]] += DV
+            done = True
+        out.append(z.copy())
+        if not done and t < t_poke < t1 - 1e-9 * dt:
+            z = step(t, z, t_poke - t)
+            z[[1, 5]] += DV
+            done = True
+            z = step(t_poke, z, t1 - t_poke)
+        else:
+            z = step(t, z, dt)
+    out.append(z.copy())
+    return np.array(out)
+
+
+@pytest.mark.parametrize("method", ["rk4", "euler"])
+@pytest.mark.parametrize("t_poke", [0.5, 0.5003])
+def test_fixed_step_poke_lands_on_its_time(method, t_poke):
+    """Off the grid (0.5003 s with dt = 1 ms) the step is split at the poke; on a grid point
+    (0.5 s) the poke is applied there, as a poke always was. The grid stays n dt."""
+    traj = _poked(method, t_poke)
+    want = _python_fixed(method, t_poke)
+    np.testing.assert_allclose(traj.t, np.arange(1001) * 1e-3, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(traj.state, want[:, :8], rtol=0, atol=1e-11)
+    late = _python_fixed(method, 0.501)  # the next grid point
+    if t_poke != 0.5:
+        assert np.abs(late[-1, :8] - traj.state[-1]).max() > 1e-6
+
+
+def test_rk4_poke_between_grid_points_matches_a_tight_dopri5_run():
+    """RK4 at 1 ms with the poke 0.3 ms after a grid point agrees with dopri5 at rtol 1e-10
+    to RK4's error (2e-8 here); applying the poke at the next grid point (0.7 ms late) is off by
+    more than 1e-5 (the ball's rates, m/s and rad/s)."""
+    exact = _poked("dopri5", 0.5003, rtol=1e-10, atol=1e-12, max_step=1e-3)
+    assert exact.t[-1] == pytest.approx(1.0, abs=1e-12)
+    split = _poked("rk4", 0.5003)
+    late = _poked("rk4", 0.501)
+    err = np.abs(split.state[-1] - exact.state[-1]).max()
+    err_late = np.abs(late.state[-1] - exact.state[-1]).max()
+    assert err < 1e-7 and err_late > 100 * err
+    # and the state at the poke's grid neighbours: before it identical to an unpoked run
+    base = simulate(make_scenario(method="rk4", dt=1e-3, duration=1.0))
+    np.testing.assert_array_equal(split.state[:501], base.state[:501])
 
 
 def test_barrier_and_angle_stop_keep_the_ball_on_the_plate():

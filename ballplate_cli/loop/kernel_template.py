@@ -363,11 +363,46 @@ def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, li
 
 
 @njit(cache=True)
+def _fixed_step(method, t, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, k2, k3, k4, zt, ws,
+                rec):
+    """Advance z (in place) from t by one step of h [s] (method 0 Euler, 1 midpoint RK2, 2 classic
+    RK4); returns the number of right-hand-side evaluations."""
+    _stage(t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec)
+    if method == 0:
+        for j in range(N_EXT):
+            z[j] += h * k1[j]
+        return 1
+    if method == 1:
+        for j in range(N_EXT):
+            zt[j] = z[j] + 0.5 * h * k1[j]
+        _stage(t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
+        for j in range(N_EXT):
+            z[j] += h * k2[j]
+        return 2
+    for j in range(N_EXT):
+        zt[j] = z[j] + 0.5 * h * k1[j]
+    _stage(t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
+    for j in range(N_EXT):
+        zt[j] = z[j] + 0.5 * h * k2[j]
+    _stage(t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec)
+    for j in range(N_EXT):
+        zt[j] = z[j] + h * k3[j]
+    _stage(t + h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec)
+    for j in range(N_EXT):
+        z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+    return 4
+
+
+@njit(cache=True)
 def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, ts,
               n_delay, rec0):
-    """Integrate with a fixed step (method 0 Euler, 1 midpoint RK2, 2 classic RK4).
+    """Integrate with a fixed step dt [s] (method 0 Euler, 1 midpoint RK2, 2 classic RK4).
 
     A sampled controller samples at the first step start at or after each sample instant.
+    Disturbance stops ``evt`` [s] are landed on like the adaptive integrator does: a step with a
+    stop inside is split there (integrate to the stop, apply the event, continue to the grid
+    point), so the output grid stays ``n * dt``; a stop within 1e-9 dt of a grid point is applied
+    at that point, before it is recorded.
     Returns (T, Z, U, CMD, FF, FB, S, status, n_recorded, n_evaluations).
     """
     Z = np.empty((nsteps + 1, N_EXT))
@@ -415,31 +450,20 @@ def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, ev
         _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
         for j in range(N_EXT):
             Z[n, j] = z[j]
-        _stage(t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec)
-        if method == 0:
-            for j in range(N_EXT):
-                z[j] += dt * k1[j]
-            nfev += 1
-        elif method == 1:
-            for j in range(N_EXT):
-                zt[j] = z[j] + 0.5 * dt * k1[j]
-            _stage(t + 0.5 * dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
-            for j in range(N_EXT):
-                z[j] += dt * k2[j]
-            nfev += 2
-        else:
-            for j in range(N_EXT):
-                zt[j] = z[j] + 0.5 * dt * k1[j]
-            _stage(t + 0.5 * dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
-            for j in range(N_EXT):
-                zt[j] = z[j] + 0.5 * dt * k2[j]
-            _stage(t + 0.5 * dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec)
-            for j in range(N_EXT):
-                zt[j] = z[j] + dt * k3[j]
-            _stage(t + dt, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec)
-            for j in range(N_EXT):
-                z[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-            nfev += 4
+        # stops inside the step (pokes, pulse edges) split it: integrate to the stop, apply the
+        # event there, go on; a stop at the next grid point is applied there, before recording
+        t_next = (n + 1) * dt
+        tc = t
+        while i_event < n_events and evt[i_event] < t_next - 1e-9 * dt:
+            if evt[i_event] > tc:
+                nfev += _fixed_step(method, tc, evt[i_event] - tc, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd,
+                                    u, aux, k1, k2, k3, k4, zt, ws, rec)
+                tc = evt[i_event]
+            apply_event(i_event, evd, z)
+            i_event += 1
+        h = dt if tc == t else t_next - tc
+        nfev += _fixed_step(method, tc, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, k2, k3,
+                            k4, zt, ws, rec)
         status = _check(z)
         if status == 0 and contact(z, lim) == 2:
             status = 2

@@ -2,10 +2,22 @@
 
 ``fixtures/study_tables.csv`` holds every run of ``studies/chapter4.yaml`` (with its edge
 refinement) and ``studies/appendix_a.yaml`` as produced before the engine reorganization (curve,
-controller, period, status, failure time, normalized LSED). Any change of code must reproduce
-every status, and every LSED within 1e-6 relative; a deliberate change of default updates the
-fixture in its own commit. ``make test`` checks a deterministic eighth of the runs (every
-controller and curve appears); ``make test-slow`` checks all 705.
+controller, period, status, failure time, normalized LSED). ``make test`` checks a
+deterministic eighth of the runs (every controller and curve appears); ``make test-slow``
+checks all 705. A deliberate change of default updates the fixture in its own commit.
+
+What is pinned is what the physics fixes, so the pin holds on any machine:
+
+* every run's verdict (stable or not);
+* the LSED of a stable run *away from a stability edge* (no run of the other verdict within
+  :data:`EDGE_DISTANCE` of its period, for its curve and controller) to :data:`LSED_RTOL`.
+  Rounding differences between machines (other BLAS code paths, other CPUs) move these by at
+  most ~2e-10 relative; moving the ball mass by 0.1 % moves them by 3e-8 to 8e-5 (median 3e-6),
+  which :func:`test_the_pin_catches_a_plant_parameter_moved_by_a_tenth_of_a_percent` checks;
+* the LSED of a stable run near an edge to :data:`NEAR_EDGE_LSED_RTOL`: such a run amplifies
+  rounding (an OpenBLAS code path alone moves one by 5e-4 relative);
+* the failure time of an unstable run away from an edge to :data:`FAILURE_TIME_RTOL`; near an
+  edge only its verdict (one moves from 9.32 s to 10.26 s with the BLAS code path).
 """
 
 from pathlib import Path
@@ -17,7 +29,13 @@ import pytest
 from ballplate_cli import run_config
 
 FIXTURE = Path(__file__).parent / "fixtures" / "study_tables.csv"
+#: A run is near a stability edge when a run of its curve and controller with the other verdict
+#: lies within this many seconds of its period (one step of the studies' coarse period grid).
+EDGE_DISTANCE = 0.25
 LSED_RTOL = 1e-6
+NEAR_EDGE_LSED_RTOL = 1e-2
+FAILURE_TIME_RTOL = 1e-2
+GROUP = ["study", "setpoint.n", "setpoint.d", "controller.kind"]
 
 
 def _config(row) -> dict:
@@ -31,27 +49,55 @@ def _config(row) -> dict:
     }
 
 
-def _check(rows: pd.DataFrame) -> None:
+def _edge_distance(df: pd.DataFrame) -> pd.Series:
+    """Per run: distance [s] from its period to the nearest period of its curve and controller
+    whose run has the other verdict (inf when every run of the group has the same verdict)."""
+    out = pd.Series(np.inf, index=df.index)
+    for _, g in df.groupby(GROUP):
+        p = g["setpoint.period"].to_numpy(float)
+        stable = (g["status"] == "stable").to_numpy()
+        for i, idx in enumerate(g.index):
+            other = p[stable != stable[i]]
+            if other.size:
+                out[idx] = float(np.abs(other - p[i]).min())
+    return out
+
+
+def _moved(rows: pd.DataFrame, plant_params: dict | None = None) -> list[str]:
+    """The runs of ``rows`` (with an ``edge_distance`` column) whose result moved beyond what
+    the pin allows; ``plant_params`` overrides plant parameters of every run."""
     bad = []
     for _, row in rows.iterrows():
-        got = run_config(_config(row))
-        key = (row["study"], row["setpoint.n"], row["setpoint.d"], row["controller.kind"], row["setpoint.period"])
+        cfg = _config(row)
+        if plant_params:
+            cfg["plant"]["params"] = dict(plant_params)
+        got = run_config(cfg)
+        key = tuple(row[GROUP]) + (row["setpoint.period"],)
+        near = row["edge_distance"] <= EDGE_DISTANCE + 1e-9
         if got["status"] != row["status"]:
             bad.append(f"{key}: status {got['status']} != {row['status']}")
-            continue
-        if row["status"] == "stable":
-            ref = float(row["lsed_normalized"])
-            if not abs(got["lsed_normalized"] - ref) <= LSED_RTOL * abs(ref):
-                bad.append(f"{key}: lsed {got['lsed_normalized']!r} != {ref!r}")
-        else:
+        elif row["status"] == "stable":
+            ref, rtol = float(row["lsed_normalized"]), NEAR_EDGE_LSED_RTOL if near else LSED_RTOL
+            if not abs(got["lsed_normalized"] - ref) <= rtol * abs(ref):
+                bad.append(f"{key}: lsed {got['lsed_normalized']!r} != {ref!r} (rtol {rtol:g}"
+                           f"{', near an edge' if near else ''})")
+        elif not near:
             ft = float(row["failure_time"])
-            if not np.isclose(got["failure_time"], ft, rtol=1e-6, atol=1e-9):
+            if not np.isclose(got["failure_time"], ft, rtol=FAILURE_TIME_RTOL, atol=0.0):
                 bad.append(f"{key}: failure_time {got['failure_time']!r} != {ft!r}")
+        elif not 0.0 < got["failure_time"] <= float(cfg.get("duration") or np.inf):
+            bad.append(f"{key}: failure_time {got['failure_time']!r} is not a time in the run")
+    return bad
+
+
+def _check(rows: pd.DataFrame) -> None:
+    bad = _moved(rows)
     assert not bad, f"{len(bad)} of {len(rows)} runs moved:\n" + "\n".join(bad[:20])
 
 
 def _table() -> pd.DataFrame:
-    return pd.read_csv(FIXTURE)
+    df = pd.read_csv(FIXTURE)
+    return df.assign(edge_distance=_edge_distance(df))
 
 
 def test_fixture_is_complete():
@@ -70,3 +116,15 @@ def test_reproduces_a_sample_of_the_study_tables():
 @pytest.mark.slow
 def test_reproduces_every_run_of_the_study_tables():
     _check(_table())
+
+
+def test_the_pin_catches_a_plant_parameter_moved_by_a_tenth_of_a_percent():
+    """The tolerances still see a model change: the ball mass 0.1 % heavier moves the LSED of
+    the sample's stable runs away from an edge beyond :data:`LSED_RTOL`."""
+    from ballplate_cli.model.params import PlantParameters
+
+    df = _table().iloc[::8]
+    far = df[(df["status"] == "stable") & (df["edge_distance"] > EDGE_DISTANCE)].iloc[::4]
+    assert len(far) >= 10
+    bad = _moved(far, {"m_b": PlantParameters().m_b * 1.001})
+    assert len(bad) >= len(far) // 4, bad

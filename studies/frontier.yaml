@@ -1,4 +1,4 @@
-# Past the thesis (issue 10): the torque-aware optimal_tracking controller against the thesis's
+# Past the thesis: the torque-aware optimal_tracking controller against the thesis's
 # three, on all seven rose curves of Chapter 4 and Appendix A, T_r from 2 to 10 s.
 # Run with:  ballplate study studies/frontier.yaml --out results/frontier
 # The first run solves one offline optimal reference (and transition) per curve and period
@@ -8,7 +8,7 @@ title: "Frontier: tracking at the torque limit"
 description: >
   Normalized LSED of the integral, sliding-mode, feed-forward and optimal_tracking controllers on
   rose curves with r = 0.15 m for T_r from 2 to 10 s, coupled nonlinear plant. The report
-  states the issue-10 targets with a verdict each.
+  states the goals of the torque-aware controller with a verdict each.
 base:
   plant: {model: coupled}
   controller: {tau: null}

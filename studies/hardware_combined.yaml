@@ -1,10 +1,10 @@
-# Issue 9, all together: the feed-forward controller on the rig the hardware studies point to -
+# Hardware realism, all together: the feed-forward controller on the rig the hardware studies point to -
 # sampled with one sample of computation delay, a noisy camera, the Kalman filter, the resmooth
 # recovery law - poked with 0.2 m/s along x at t = 7 s. Loop rate x camera noise, three noise
 # seeds each.
 # Run with:  ballplate study studies/hardware_combined.yaml --out results/hardware_combined
 name: hardware_combined
-title: "Hardware realism (issue 9): feed forward with delay, camera noise, Kalman filter and a poke"
+title: "Hardware realism: feed forward with delay, camera noise, Kalman filter and a poke"
 description: >
   Feed forward, quadrifolium T_r = 6 s (24 s simulated), one sample of delay, steady-state
   Kalman filter on the camera's noisy ball positions (exact plate angles), recovery resmooth,

@@ -1,10 +1,10 @@
-# Issue 9, study 4: model mismatch. Each run draws the simulated plant's r_b, m_b, z_b, z_p,
+# Hardware study 4: model mismatch. Each run draws the simulated plant's r_b, m_b, z_b, z_p,
 # m_p and I_p with a 10 % relative standard deviation (plant.randomize, seeded by seed and the
 # run); the controllers keep the nominal (thesis) model. 50 seeds per controller, quadrifolium
 # T_r = 6 s: the spread of the normalized LSED and the share of stable runs.
 # Run with:  ballplate study studies/hardware_mismatch.yaml --out results/hardware_mismatch
 name: hardware_mismatch
-title: "Hardware realism (issue 9): 10 % parameter mismatch, 50 draws per controller"
+title: "Hardware realism: 10 % parameter mismatch, 50 draws per controller"
 description: >
   Continuous-time controllers designed on the nominal parameters; the simulated plant's
   r_b, m_b, z_b, z_p, m_p, I_p perturbed by 10 % (relative std), one draw per seed.

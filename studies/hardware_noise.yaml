@@ -1,11 +1,11 @@
-# Issue 9, study 2: position-sensor noise. Normalized LSED at T_r = 6 s of each controller
+# Hardware study 2: position-sensor noise. Normalized LSED at T_r = 6 s of each controller
 # against the camera's white position noise (std per axis), with a finite-difference velocity
 # estimate (20 Hz low-pass) or the steady-state Kalman filter, at 200 Hz; with the thesis's LQR
 # weight R (3.15) and with R 1000x larger (a slower loop that a noisy camera needs); three noise
 # seeds per setting.
 # Run with:  ballplate study studies/hardware_noise.yaml --out results/hardware_noise
 name: hardware_noise
-title: "Hardware realism (issue 9): position noise and velocity estimation"
+title: "Hardware realism: position noise and velocity estimation"
 description: >
   Controller at 200 Hz, no delay; the controller sees noisy ball positions (0 to 5 mm std) and
   exact plate angles; velocities from finite differences or a Kalman filter; quadrifolium,

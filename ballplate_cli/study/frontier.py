@@ -1,4 +1,4 @@
-"""The frontier study's targets (issue 10): the torque-aware controller against feed-forward.
+"""The frontier study's goals: the torque-aware controller against feed-forward.
 
 :func:`frontier_claims` states each target of ``studies/frontier.yaml`` with the measured
 numbers and a verdict, in the claim-row format of :mod:`ballplate_cli.study.claims`.
@@ -35,7 +35,7 @@ def frontier_claims(df: pd.DataFrame) -> list[dict]:
         v = float(row["lsed_normalized"].iloc[0])
         ok = row["status"].iloc[0] == "stable" and v < 1e-3
         out.append({"claim": "Quadrifolium at T_r = 3.5 s: normalized LSED < 1 mm (thesis feed-forward: unstable)",
-                    "thesis": "issue 10 target", "ours": f"{row['status'].iloc[0]}, LSED {v * 1e3:.3g} mm",
+                    "thesis": "not in the thesis", "ours": f"{row['status'].iloc[0]}, LSED {v * 1e3:.3g} mm",
                     "verdict": "agree" if ok else "disagree"})
     opt = _sel(df, KIND)
     bad = opt[opt["status"] != "stable"]
@@ -46,7 +46,7 @@ def frontier_claims(df: pd.DataFrame) -> list[dict]:
                 f"{curve_name(int(r['setpoint.n']), int(r['setpoint.d']))} {r['setpoint.period']:g} s ({r['status']})"
                 for _, r in bad.head(8).iterrows())))
     out.append({"claim": "Every rose curve stays stable (ball on the plate) for every T_r from 2 to 10 s",
-                "thesis": "issue 10 target", "ours": ours, "verdict": "agree" if bad.empty else "disagree"})
+                "thesis": "not in the thesis", "ours": ours, "verdict": "agree" if bad.empty else "disagree"})
     ff = _sel(df, "feedforward")
     if len(ff):
         keys = ["setpoint.n", "setpoint.d", "setpoint.period"]
@@ -54,7 +54,7 @@ def frontier_claims(df: pd.DataFrame) -> list[dict]:
         worse = j[~(j["lsed_normalized_opt"] <= j["lsed_normalized_ff"])]
         ratio = (j["lsed_normalized_ff"] / j["lsed_normalized_opt"]).replace([np.inf], np.nan)
         out.append({"claim": "LSED at or below feed-forward's wherever feed-forward is stable",
-                    "thesis": "issue 10 target",
+                    "thesis": "not in the thesis",
                     "ours": f"{len(j) - len(worse)} of {len(j)} common runs; feed-forward / ours = "
                             f"{np.nanmin(ratio):.3g}-{np.nanmax(ratio):.3g}x" if len(j) else "no common stable runs",
                     "verdict": ("agree" if worse.empty else "disagree") if len(j) else "n/a"})
@@ -63,6 +63,6 @@ def frontier_claims(df: pd.DataFrame) -> list[dict]:
         if len(six):
             r = float(six["lsed_normalized_ff"].iloc[0] / six["lsed_normalized_opt"].iloc[0])
             out.append({"claim": "Quadrifolium at T_r = 6 s: at least 10x below feed-forward",
-                        "thesis": "issue 10 target", "ours": f"{r:.3g}x below",
+                        "thesis": "not in the thesis", "ours": f"{r:.3g}x below",
                         "verdict": "agree" if r >= 10 else "disagree"})
     return out

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
+import reprlib
 from collections.abc import Sequence
 from typing import Any, get_args, get_origin
 
@@ -18,6 +20,48 @@ from pydantic_core import PydanticCustomError
 
 _ROOT = "<root>"
 _CLI = "<command line>"
+
+#: Longest excerpt of a value quoted in a message [characters].
+MAX_QUOTED = 40
+
+class _Short(reprlib.Repr):
+    """reprlib with head-only strings (never the tail of a long line)."""
+
+    def repr_str(self, x: str, level: int) -> str:
+        return repr(x) if len(x) <= self.maxstring else repr(x[: self.maxstring]) + "..."
+
+
+_SHORT = _Short()
+_SHORT.maxstring = _SHORT.maxother = _SHORT.maxlong = MAX_QUOTED
+_SHORT.maxlist = _SHORT.maxtuple = _SHORT.maxset = 10
+_SHORT.maxdict = 6
+_SHORT.maxlevel = 3
+#: Longest text of a value quoted in a message [characters].
+_MAX_SHOWN = 60
+
+
+def short_repr(value: Any) -> str:
+    """``repr(value)`` cut to a few dozen characters, without building the full text.
+
+    Strings show their first :data:`MAX_QUOTED` characters only; nested or shared values (YAML
+    anchors) are walked only as far as shown, so a value that would expand to gigabytes costs
+    nothing here.
+    """
+    text = _SHORT.repr(value)
+    return text if len(text) <= _MAX_SHOWN else text[: _MAX_SHOWN - 3] + "..."
+
+
+_NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,%d}$" % (MAX_QUOTED - 1))
+
+
+def shown_name(key: Any) -> str | None:
+    """``'key'`` when ``key`` looks like a field name (letters, digits, ``_``; short), else ``None``.
+
+    A key that is no name at all (a line of some other file read as YAML) is not echoed.
+    """
+    if isinstance(key, str) and _NAME_RE.match(key):
+        return repr(key)
+    return None
 
 
 class ConfigError(Exception):
@@ -73,11 +117,8 @@ def _num(v: Any) -> str:
     if isinstance(v, float) and math.isfinite(v) and v.is_integer() and abs(v) < 1e15:
         return str(int(v))
     if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, (dict, list, tuple)):
-        text = repr(v)
-        return text if len(text) <= 60 else text[:57] + "..."
-    return repr(v)
+        return repr(v) if isinstance(v, float) or v.bit_length() < 128 else "a very large integer"
+    return short_repr(v)
 
 
 #: Similarity (difflib ratio) a name must reach to be suggested; 0.6 still catches a swapped
@@ -193,9 +234,14 @@ def _model_at(root: type[BaseModel], loc: Sequence[Any]) -> type[BaseModel] | No
     return cls
 
 
+_PATH_PART_RE = re.compile(r"^[A-Za-z0-9_.\[\]-]{1,80}$")
+
+
 def _join(parts: Sequence[Any]) -> str:
     out = ""
     for p in parts:
+        if isinstance(p, str) and not _PATH_PART_RE.match(p):
+            p = "<key>"  # a key that is no name is not echoed (it may be another file's line)
         if isinstance(p, int):
             out += f"[{p}]"
         elif out and not str(p).startswith("["):
@@ -239,7 +285,13 @@ def _convert(exc: ValidationError, source: str, root: type[BaseModel]) -> Config
         key = loc[-1] if loc else "?"
         parent = _model_at(root, loc[:-1])
         allowed = list(parent.model_fields) if parent is not None else []
-        msg = f"unknown field {_num(key)}"
+        name = shown_name(key)
+        if name is None:  # not a field name at all: do not echo it (it may be another file's line)
+            msg = "unknown field: a key that is not a field name"
+            if allowed:
+                msg += f"; allowed: {', '.join(allowed)}"
+            return ConfigError(source, _join(loc) or _ROOT, msg)
+        msg = f"unknown field {name}"
         if allowed:
             msg += f"; allowed: {', '.join(allowed)}" + _suggest(key, allowed)
         return ConfigError(source, _join(loc) or _ROOT, msg)

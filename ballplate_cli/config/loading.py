@@ -1,7 +1,8 @@
 """Reading configurations: YAML files, ``--set`` overrides, validation.
 
 YAML is read with :mod:`ballplate_cli.config.values` (YAML 1.2 core scalars, duplicate keys
-rejected), the same reader as study files and ``--grid`` values.
+rejected, limits on the file size, nodes and aliases), the same reader as study files and
+``--grid`` values.
 
 Public API
 ----------
@@ -25,29 +26,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import ValidationError
 
 from ballplate_cli.config.errors import _CLI, _ROOT, ConfigError, _convert, _num
 from ballplate_cli.config.model import SimulationConfig
-from ballplate_cli.config.values import load_yaml, parse_value
-
-
-def _yaml_error(exc: yaml.YAMLError, source: str) -> ConfigError:
-    """ConfigError for a YAML syntax error, naming the 1-based line (and column)."""
-    mark = getattr(exc, "problem_mark", None)
-    context_mark = getattr(exc, "context_mark", None)
-    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-    context = getattr(exc, "context", None)
-    mark = mark or context_mark
-    if mark is None:
-        return ConfigError(source, "<yaml>", f"YAML syntax error: {problem}")
-    line = mark.line + 1
-    msg = f"YAML syntax error at line {line}, column {mark.column + 1}: {problem}"
-    if context and context_mark is not None and context_mark is not mark:
-        msg += f" ({context} at line {context_mark.line + 1}, column {context_mark.column + 1})"
-    return ConfigError(source, "<yaml>", msg, line=line)
-
+from ballplate_cli.config.values import load_yaml_file, parse_value
 
 _PATH_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(?:\.(?:[A-Za-z_][A-Za-z0-9_]*|[0-9]+))*$")
 
@@ -191,21 +174,7 @@ def load_raw_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
     Raises :class:`ConfigError` for unreadable files, YAML errors and malformed overrides.
     """
     source = str(path)
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(source, "<file>", "no such file") from None
-    except IsADirectoryError:
-        raise ConfigError(source, "<file>", "is a directory, not a YAML file") from None
-    except UnicodeDecodeError as exc:
-        raise ConfigError(source, "<file>", f"not UTF-8 text ({exc.reason})") from None
-    except OSError as exc:
-        raise ConfigError(source, "<file>", f"cannot read: {exc.strerror or exc}") from None
-    try:
-        data = load_yaml(text)
-    except yaml.YAMLError as exc:
-        raise _yaml_error(exc, source) from None
+    data = load_yaml_file(path, source)  # a regular file within the size and node limits
     if data is None:
         data = {}
     if not isinstance(data, Mapping):

@@ -34,6 +34,7 @@ segments, O(n log n) in the number of points n.
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import stat
@@ -118,25 +119,48 @@ def read_path_csv(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.n
         raise ValueError(f"{path}: the path file has {info.st_size / 1e6:.1f} MB, more than the "
                          f"{MAX_FILE_BYTES / 1e6:g} MB allowed; a few thousand points describe a "
                          f"path (the fit samples {N_FFT} per period)")
-    try:
-        df = pd.read_csv(path, comment="#", skipinitialspace=True)
+    try:  # opened without blocking (a FIFO swapped in after the check) and read with a cap
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                raise ValueError(f"{path}: not a regular file; a path file is a CSV file with "
+                                 "columns x, y[, t]")
+            data = fh.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise ValueError(f"{path}: path file not found") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the path file: {exc.strerror}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ValueError(f"{path}: the path file has more than the {MAX_FILE_BYTES / 1e6:g} MB "
+                         "allowed")
+    # Messages name lines and columns, never the file's content: the file may not be a path
+    # file at all (pandas' own messages quote the offending text, so they are not passed on).
+    try:
+        df = pd.read_csv(io.BytesIO(data), comment="#", skipinitialspace=True)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not a CSV file with columns x, y[, t]: {exc}") from None
+        kind = ("not UTF-8 text" if isinstance(exc, UnicodeDecodeError)
+                else "empty" if isinstance(exc, pd.errors.EmptyDataError)
+                else "rows with different numbers of fields")
+        raise ValueError(f"{path}: not a CSV file with columns x, y[, t] ({kind})") from None
     cols = {str(c).strip().lower(): c for c in df.columns}
     missing = [c for c in ("x", "y") if c not in cols]
     if missing:
         raise ValueError(f"{path}: missing column(s) {', '.join(missing)}; a path file needs "
-                         f"x and y in metres (and optionally t in seconds), found: "
-                         f"{', '.join(map(str, df.columns)) or 'no columns'}")
-    try:
-        x = df[cols["x"]].to_numpy(dtype=float)
-        y = df[cols["y"]].to_numpy(dtype=float)
-        t = df[cols["t"]].to_numpy(dtype=float) if "t" in cols else None
-    except ValueError as exc:
-        raise ValueError(f"{path}: non-numeric value in the path columns: {exc}") from None
-    return x, y, t
+                         f"a header row naming x and y in metres (and optionally t in seconds), "
+                         f"its header has {len(df.columns)} other column(s)")
+    out = []
+    for name in ("x", "y", "t"):
+        if name not in cols:
+            out.append(None)
+            continue
+        column = df[cols[name]]
+        values = pd.to_numeric(column, errors="coerce")
+        bad = values.isna() & column.notna()
+        if bad.any():
+            row = int(np.flatnonzero(bad.to_numpy())[0]) + 1
+            raise ValueError(f"{path}: column {name}: data row {row} is not a number")
+        out.append(values.to_numpy(dtype=float))
+    return out[0], out[1], out[2]
 
 
 def _overlapping_pairs(p: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

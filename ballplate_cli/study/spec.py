@@ -64,15 +64,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from ballplate_cli.config.errors import (
+    ConfigError,
     close_match,
     first_unknown_key,
     unknown_dotted_field,
     unknown_name,
 )
-from ballplate_cli.config.values import load_yaml
+from ballplate_cli.config.values import load_yaml_file
 from ballplate_cli.study.curves import curve_name, slugify
 from ballplate_cli.study.periods import parse_periods
 
@@ -227,13 +226,10 @@ def load_study(path: str | Path) -> Study:
     path = Path(path)
     src = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ValueError(f"{src}: cannot read study file: {exc}") from exc
-    try:
-        raw = load_yaml(text)
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{src}: not valid YAML: {exc}") from exc
+        raw = load_yaml_file(path, src)  # a regular file within the size and node limits
+    except ConfigError as exc:
+        what = "cannot read study file" if exc.field == "<file>" else "not valid YAML"
+        raise ValueError(f"{src}: {what}: {exc.message}") from None
     study = study_from_dict(raw, source=src)
     study.path = path
     return study

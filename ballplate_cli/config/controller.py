@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any
 
 from pydantic import BeforeValidator, Field, model_validator
@@ -21,6 +22,27 @@ from ballplate_cli.config.fields import (
 )
 from ballplate_cli.config.hardware import Delay, Recovery
 
+#: Range of the LQR weights: R and every nonzero entry of Q (|entry|), wide enough for any
+#: tuning (the thesis uses 0.11 .. 1e8) and narrow enough for the Riccati solve to stay finite.
+LQR_WEIGHT_RANGE = (1e-12, 1e15)
+
+
+def _weight_error(x: float) -> str | None:
+    lo, hi = LQR_WEIGHT_RANGE
+    if x == 0 or lo <= abs(x) <= hi:
+        return None
+    return f"must be 0 or between {lo:g} and {hi:g} in magnitude, got {x:g}"
+
+
+def _check_R(v: Any) -> Any:
+    if v is None:
+        return None
+    lo, hi = LQR_WEIGHT_RANGE
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) \
+            and v > 0 and not lo <= v <= hi:
+        raise _fail(f"must be between {lo:g} and {hi:g}, got {v:g}")
+    return v
+
 
 def _check_Q(v: Any) -> Any:
     """Q as 5 non-negative diagonal entries or a symmetric finite 5x5 matrix (loose PSD check)."""
@@ -39,6 +61,8 @@ def _check_Q(v: Any) -> Any:
                 raise _fail(str(exc), f"[{i}]") from None
             if x < 0:
                 raise _fail(f"diagonal entries must be >= 0, got {_num(e)}", f"[{i}]")
+            if _weight_error(x):
+                raise _fail(_weight_error(x), f"[{i}]")
             diag.append(x)
         return diag
     matrix = []
@@ -51,6 +75,8 @@ def _check_Q(v: Any) -> Any:
                 out.append(_as_number(e))
             except ValueError as exc:
                 raise _fail(str(exc), f"[{i}][{j}]") from None
+            if _weight_error(out[-1]):
+                raise _fail(_weight_error(out[-1]), f"[{i}][{j}]")
         matrix.append(out)
     for i in range(5):
         if matrix[i][i] < 0:
@@ -83,7 +109,8 @@ class GainsConfig(_Section):
     Q : list of float or list of list of float or None
         LQR state weight: 5 diagonal entries or a symmetric 5x5 matrix; ``None`` = (3.14).
     R : float or None
-        LQR input weight (> 0); ``None`` = (3.15).
+        LQR input weight, 1e-12..1e15; ``None`` = (3.15). Nonzero entries of ``Q`` lie within
+        the same range in magnitude (:data:`LQR_WEIGHT_RANGE`).
     K1, K2 : list of float or None
         Explicit gain rows for axis 1 (T_beta) and axis 2 (T_gamma), 5 entries each. When both
         are given they replace the LQR design; giving only one is an error. The sign convention
@@ -91,7 +118,7 @@ class GainsConfig(_Section):
     """
 
     Q: Annotated[Any, BeforeValidator(_check_Q)] = None
-    R: PosFloat | None = None
+    R: Annotated[PosFloat | None, BeforeValidator(_check_R)] = None
     K1: Annotated[Any, BeforeValidator(_check_gain_row)] = None
     K2: Annotated[Any, BeforeValidator(_check_gain_row)] = None
 

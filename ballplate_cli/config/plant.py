@@ -9,10 +9,15 @@ from pydantic import BeforeValidator, Field, field_validator
 from ballplate_cli.config.errors import _fail
 from ballplate_cli.config.fields import AxleOrder, PlantModel, PosFloat, _Section
 from ballplate_cli.config.hardware import AngleLimit, Restitution
+from ballplate_cli.model.params import PARAM_BOUNDS, param_range_error
 
 
 class PlantParamsConfig(_Section):
     """Overrides of :class:`~ballplate_cli.model.params.PlantParameters` (only given fields are used).
+
+    Each must lie in its physical range (:data:`~ballplate_cli.model.params.PARAM_BOUNDS`:
+    masses 1e-6..1e3 kg, lengths 1e-6..100 m, inertias 1e-12..1e7 kg m^2, g 1e-3..1e3 m/s^2,
+    torques 1e-6..1e6 N m).
 
     Parameters
     ----------
@@ -63,6 +68,14 @@ class PlantParamsConfig(_Section):
     def _not_null(cls, v: Any) -> Any:
         if v is None:
             raise _fail("must be a positive number, got null (only I_pzz may be null)")
+        return v
+
+    @field_validator(*PARAM_BOUNDS, mode="after")
+    @classmethod
+    def _physical(cls, v: Any, info: Any) -> Any:
+        bad = None if v is None else param_range_error(info.field_name, v)
+        if bad:
+            raise _fail(bad)
         return v
 
     def overrides(self) -> dict[str, float | None]:

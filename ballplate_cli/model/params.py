@@ -16,6 +16,36 @@ import numpy as np
 PARAM_ORDER = ("r_b", "m_b", "z_b", "z_p", "m_p", "I_p", "I_pzz", "g")
 
 
+#: Physical range ``(lo, hi, unit)`` of each parameter. Generous (a mass from a milligram to a
+#: tonne, a length from a micrometre to 100 m), so every real plant fits, while the model, its
+#: linearization and the LQR design stay in finite arithmetic (1e308 kg would not).
+PARAM_BOUNDS: dict[str, tuple[float, float, str]] = {
+    "r_b": (1e-6, 100.0, "m"),
+    "m_b": (1e-6, 1e3, "kg"),
+    "z_b": (1e-6, 100.0, "m"),
+    "z_p": (1e-6, 100.0, "m"),
+    "m_p": (1e-6, 1e3, "kg"),
+    "I_p": (1e-12, 1e7, "kg m^2"),
+    "I_pzz": (1e-12, 1e7, "kg m^2"),
+    "g": (1e-3, 1e3, "m/s^2"),
+    "torque_max": (1e-6, 1e6, "N m"),
+    "motor_torque": (1e-6, 1e6, "N m"),
+    "crank_length": (1e-6, 100.0, "m"),
+    "half_width": (1e-6, 100.0, "m"),
+}
+
+
+def param_range_error(name: str, value: float) -> str | None:
+    """``"must be between 1e-06 and 1000 kg, got 1e+308"`` when ``value`` is outside
+    :data:`PARAM_BOUNDS` of parameter ``name``; ``None`` when it is inside (or unbounded)."""
+    if name not in PARAM_BOUNDS:
+        return None
+    lo, hi, unit = PARAM_BOUNDS[name]
+    if lo <= value <= hi:
+        return None
+    return f"must be between {lo:g} and {hi:g} {unit}, got {value:g}"
+
+
 @dataclass(frozen=True)
 class PlantParameters:
     """Ball-and-plate parameters (Table 1.1, Section 2.4, ERRATA items 4, 5, 7).
@@ -72,6 +102,9 @@ class PlantParameters:
                 raise ValueError(f"plant parameter {f.name} must be a number, got {v!r}")
             if not np.isfinite(v) or v <= 0:
                 raise ValueError(f"plant parameter {f.name} must be a positive finite number, got {v!r}")
+            bad = param_range_error(f.name, v)
+            if bad:
+                raise ValueError(f"plant parameter {f.name} {bad}")
 
     @property
     def I_pzz_value(self) -> float:

@@ -24,8 +24,29 @@ import numpy as np
 from ballplate_cli.config.fields import is_label_field
 from ballplate_cli.config.values import parse_value
 from ballplate_cli.study.dotted import set_dotted, split_path
+from ballplate_cli.study.periods import MAX_RANGE_VALUES
 
-__all__ = ["canonical_json", "expand", "flatten", "parse_grid", "run_id", "varying_fields"]
+__all__ = ["MAX_RUNS", "canonical_json", "check_run_count", "expand", "flatten", "parse_grid",
+           "run_id", "varying_fields"]
+
+#: Most runs one sweep or study may expand to: the limit of a period range
+#: (:data:`~ballplate_cli.study.periods.MAX_RANGE_VALUES`), applied to the whole product.
+MAX_RUNS = MAX_RANGE_VALUES
+
+
+def check_run_count(lengths: Sequence[tuple[str, int]]) -> int:
+    """The number of runs of a product of axes, refused beyond :data:`MAX_RUNS`.
+
+    ``lengths`` are ``(name, number of values)`` pairs; the product is computed from them
+    before anything is expanded. Raises ``ValueError`` naming the axes and the count.
+    """
+    total = math.prod(n for _, n in lengths)
+    if total > MAX_RUNS:
+        detail = " x ".join(f"{n} {name}" for name, n in lengths)
+        count = str(total) if total < 10**15 else f"more than 10^{len(str(total)) - 1}"
+        raise ValueError(f"{count} runs ({detail}) exceed the limit of {MAX_RUNS} runs per "
+                         "sweep; use fewer values")
+    return total
 
 def _split_top_level(text: str, spec: str) -> list[str]:
     """Split on commas that are not inside quotes or ``[]``/``{}``."""
@@ -133,7 +154,8 @@ def expand(base: Mapping, axes: Sequence[tuple[str, Sequence]]) -> list[dict]:
     Raises
     ------
     ValueError
-        If an axis has no values or a field appears in two axes.
+        If an axis has no values, a field appears in two axes or the product has more than
+        :data:`MAX_RUNS` runs (checked before anything is expanded).
     """
     names = [name for name, _ in axes]
     for name in names:
@@ -147,6 +169,7 @@ def expand(base: Mapping, axes: Sequence[tuple[str, Sequence]]) -> list[dict]:
         if not values:
             raise ValueError(f"axis {name!r} has no values")
         value_lists.append(values)
+    check_run_count([(name, len(values)) for name, values in zip(names, value_lists)])
     configs = []
     for combo in itertools.product(*value_lists):
         cfg = copy.deepcopy(dict(base))

@@ -68,13 +68,19 @@ def _range(text: str, spec: Any) -> list[Decimal]:
             f"invalid period spec {spec!r}: stop ({parts[1].strip()}) is less than "
             f"start ({parts[0].strip()})"
         )
-    n_steps = int((stop - start) // step)
-    if n_steps + 1 > MAX_RANGE_VALUES:
-        raise ValueError(
-            f"invalid period spec {spec!r}: {n_steps + 1} values exceed the limit of "
-            f"{MAX_RANGE_VALUES}; check the step"
-        )
-    return [start + k * step for k in range(n_steps + 1)]
+    try:
+        ratio = (stop - start) / step  # sized before anything is built (and // cannot fail)
+        if ratio >= MAX_RANGE_VALUES:
+            count = int(ratio) + 1 if ratio < 10**15 else f"about {float(ratio):.3g}"
+            raise ValueError(
+                f"invalid period spec {spec!r}: {count} values exceed the limit of "
+                f"{MAX_RANGE_VALUES}; check the step"
+            )
+        n_steps = int((stop - start) // step)
+        return [start + k * step for k in range(n_steps + 1)]
+    except ArithmeticError:  # decimal.Overflow etc. for extreme exponents
+        raise ValueError(f"invalid period spec {spec!r}: numbers out of range; use seconds "
+                         "such as 3:10:0.25") from None
 
 
 def parse_periods(spec: str | float | Sequence[float | str]) -> list[float]:

@@ -73,6 +73,7 @@ from ballplate_cli.config.errors import (
 )
 from ballplate_cli.config.values import load_yaml_file
 from ballplate_cli.study.curves import curve_name, slugify
+from ballplate_cli.study.grid import check_run_count
 from ballplate_cli.study.periods import parse_periods
 
 __all__ = ["Curve", "Study", "load_study", "study_from_dict"]
@@ -343,6 +344,11 @@ def study_from_dict(raw: Any, *, source: str = "<study>") -> Study:
         curves.append(curve)
 
     grid = _grid_field(src, raw.get("grid"), base)
+    try:  # sized before anything is expanded (study_configs builds one config per run)
+        check_run_count([("curves", len(curves)), ("controllers", len(ctrls)),
+                         ("periods", len(periods)), *((f, len(v)) for f, v in grid.items())])
+    except ValueError as exc:
+        raise _err(src, "grid" if grid else "periods", str(exc)) from None
 
     return Study(name=name, title=title, base=copy.deepcopy(base), periods=periods, grid=grid,
                  controllers=list(ctrls), curves=curves, claims=claims, description=description,

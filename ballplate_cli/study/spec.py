@@ -64,16 +64,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from ballplate_cli.config.errors import (
+    ConfigError,
     close_match,
     first_unknown_key,
     unknown_dotted_field,
     unknown_name,
 )
-from ballplate_cli.config.values import load_yaml
+from ballplate_cli.config.values import load_yaml_file
 from ballplate_cli.study.curves import curve_name, slugify
+from ballplate_cli.study.grid import check_run_count
 from ballplate_cli.study.periods import parse_periods
 
 __all__ = ["Curve", "Study", "load_study", "study_from_dict"]
@@ -227,13 +227,10 @@ def load_study(path: str | Path) -> Study:
     path = Path(path)
     src = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ValueError(f"{src}: cannot read study file: {exc}") from exc
-    try:
-        raw = load_yaml(text)
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{src}: not valid YAML: {exc}") from exc
+        raw = load_yaml_file(path, src)  # a regular file within the size and node limits
+    except ConfigError as exc:
+        what = "cannot read study file" if exc.field == "<file>" else "not valid YAML"
+        raise ValueError(f"{src}: {what}: {exc.message}") from None
     study = study_from_dict(raw, source=src)
     study.path = path
     return study
@@ -347,6 +344,11 @@ def study_from_dict(raw: Any, *, source: str = "<study>") -> Study:
         curves.append(curve)
 
     grid = _grid_field(src, raw.get("grid"), base)
+    try:  # sized before anything is expanded (study_configs builds one config per run)
+        check_run_count([("curves", len(curves)), ("controllers", len(ctrls)),
+                         ("periods", len(periods)), *((f, len(v)) for f, v in grid.items())])
+    except ValueError as exc:
+        raise _err(src, "grid" if grid else "periods", str(exc)) from None
 
     return Study(name=name, title=title, base=copy.deepcopy(base), periods=periods, grid=grid,
                  controllers=list(ctrls), curves=curves, claims=claims, description=description,

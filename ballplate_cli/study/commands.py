@@ -97,7 +97,7 @@ def _finish(df: Any, out_dir: Path, what: str) -> int:
 def _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity, append,
          provenance_config):
     from ballplate_cli.runner import run_config
-    from ballplate_cli.study.folder import SweepMismatchError
+    from ballplate_cli.study.folder import OutputFolderError, SweepMismatchError
     from ballplate_cli.study.lock import SweepLockedError
     from ballplate_cli.study.sweep import run_sweep
 
@@ -106,7 +106,17 @@ def _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, ident
                          scheduler=scheduler, swept_fields=fields, progress="auto",
                          run_timeout=run_timeout, identity=identity, append=append,
                          provenance_config=provenance_config)
-    except (SweepLockedError, SweepMismatchError) as exc:
+    except (SweepLockedError, SweepMismatchError, OutputFolderError) as exc:
+        raise CommandError(str(exc)) from None
+
+
+def _check_out_dir(out_dir: Path) -> None:
+    """Before any work: the output folder can be created and written (one line if not)."""
+    from ballplate_cli.study.folder import OutputFolderError, prepare_out_dir
+
+    try:
+        prepare_out_dir(out_dir)
+    except OutputFolderError as exc:
         raise CommandError(str(exc)) from None
 
 
@@ -137,6 +147,7 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
                 "axes": [[name, list(values)] for name, values in axes]}
     if dry_run:
         return _dry_run(resolved, out_dir, fields, identity, append)
+    _check_out_dir(out_dir)
     warm_up(configs=resolved)
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity,
@@ -190,6 +201,7 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
     if st.grid:  # only then, so the identity of existing study folders is unchanged
         identity["grid"] = st.grid
     prov = {"study_file": str(study_file), "base": st.base}
+    _check_out_dir(out_dir)
     warm_up(configs=resolved)
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity, append,

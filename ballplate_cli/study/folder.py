@@ -22,14 +22,16 @@ from typing import Any
 
 from ballplate_cli.atomic import atomic_write_text
 from ballplate_cli.study.grid import canonical_json, flatten
-from ballplate_cli.study.records import fsync_dir
+from ballplate_cli.study.records import OutputFolderError, fsync_dir, os_cause
 
 __all__ = [
     "CONFIGS_FILE",
     "SWEEP_FILE",
+    "OutputFolderError",
     "SweepMismatchError",
     "check_identity",
     "find_run",
+    "prepare_out_dir",
     "read_configs",
     "record_identity",
     "write_configs",
@@ -43,6 +45,43 @@ CONFIGS_FILE = "configs.jsonl"
 
 class SweepMismatchError(ValueError):
     """The output folder holds a different sweep (other base config or axes)."""
+
+
+def prepare_out_dir(out_dir: str | os.PathLike) -> Path:
+    """Create ``out_dir`` if needed and check that files can be written in it.
+
+    The check creates and removes a small file, so it also catches what permission bits do not
+    show: a read-only mount, ``/proc``, a full disk, and root on a read-only bind mount.
+
+    Raises
+    ------
+    OutputFolderError
+        One line naming the path and the cause: it is not a folder, a part of it is a file,
+        it cannot be created, or no file can be written in it.
+    """
+    out_dir = Path(out_dir)
+    if os.path.lexists(out_dir) and not out_dir.is_dir():
+        raise OutputFolderError(f"{out_dir}: exists and is not a folder")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except NotADirectoryError:
+        part = next((a for a in reversed(out_dir.parents) if a.exists() and not a.is_dir()),
+                    None)
+        what = f"{part} is not a folder" if part is not None else "a part of it is not a folder"
+        raise OutputFolderError(f"{out_dir}: cannot be created: {what}") from None
+    except OSError as exc:
+        raise OutputFolderError(f"{out_dir}: cannot be created: {os_cause(exc)}") from None
+    probe = out_dir / f".write-check-{os.getpid()}"
+    try:
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        try:
+            os.write(fd, b"x")
+        finally:
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as exc:
+        raise OutputFolderError(f"{out_dir}: not writable: {os_cause(exc)}") from None
+    return out_dir
 
 
 def _digest(identity: Mapping) -> str:

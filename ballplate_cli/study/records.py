@@ -29,11 +29,14 @@ from ballplate_cli.study.dotted import get_dotted
 __all__ = [
     "RECORDS_FILE",
     "RUNS_FILE",
+    "OutputFolderError",
     "RecordLog",
     "build_table",
     "fsync_dir",
     "json_value",
+    "os_cause",
     "read_records",
+    "storage_message",
     "write_csv_atomic",
 ]
 
@@ -45,6 +48,23 @@ RUNS_FILE = "runs.csv"
 #: Result columns placed right after the swept fields in ``runs.csv``; ``wall_time`` goes last.
 _LEADING_RESULT_COLUMNS = ("status", "failure_time", "lsed_normalized")
 _TRAILING_RESULT_COLUMNS = ("wall_time",)
+
+
+class OutputFolderError(ValueError):
+    """The output folder cannot hold the sweep's files: not a folder, not creatable, not
+    writable, full, or deleted or moved while the sweep ran. The message is one line that
+    starts with the path and says the cause."""
+
+
+def os_cause(exc: OSError) -> str:
+    """The cause of an ``OSError`` in words: ``"no space left on device"``."""
+    text = exc.strerror or str(exc) or type(exc).__name__
+    return text[:1].lower() + text[1:]
+
+
+def storage_message(exc: OSError, path: str | os.PathLike) -> str:
+    """``"<path>: <cause>"`` for an ``OSError`` met while writing the sweep file ``path``."""
+    return f"{path}: {os_cause(exc)}"
 
 
 def json_value(value: Any) -> Any:
@@ -140,20 +160,39 @@ def _parse_record(raw: bytes) -> dict | None:
 
 
 class RecordLog:
-    """Append-only JSONL writer: one ``os.write`` per record, then fsync, under a lock."""
+    """Append-only JSONL writer: one ``os.write`` per record, then fsync, under a lock.
+
+    Before each record it checks that ``path`` still names the file it opened (same device and
+    inode): a folder deleted or moved during the sweep raises :class:`OutputFolderError` instead
+    of writing records into a file nobody can find.
+    """
 
     def __init__(self, path: Path):
         self.path = path
         self._lock = threading.Lock()
         existed = path.exists()
         self._fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        st = os.fstat(self._fd)
+        self._identity = (st.st_dev, st.st_ino)
         if not existed:
             fsync_dir(path.parent)
+
+    def _check_identity(self) -> None:
+        try:
+            st = os.stat(self.path)
+            same = (st.st_dev, st.st_ino) == self._identity
+        except OSError:
+            same = False
+        if not same:
+            raise OutputFolderError(
+                f"{self.path.parent}: the output folder was deleted or moved while the sweep "
+                "was running; stopped, nothing more was written")
 
     def append(self, record: Mapping) -> None:
         line = json.dumps(record, allow_nan=False, separators=(",", ":"), ensure_ascii=False)
         data = (line + "\n").encode("utf-8")
         with self._lock:
+            self._check_identity()
             view = memoryview(data)
             while view:
                 written = os.write(self._fd, view)

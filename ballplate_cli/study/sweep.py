@@ -32,7 +32,13 @@ import pandas as pd
 from ballplate_cli.errors import mark_interrupt_reported
 from ballplate_cli.study.backends import BACKENDS, iter_results
 from ballplate_cli.study.dotted import get_dotted
-from ballplate_cli.study.folder import check_identity, record_identity, write_configs
+from ballplate_cli.study.folder import (
+    OutputFolderError,
+    check_identity,
+    prepare_out_dir,
+    record_identity,
+    write_configs,
+)
 from ballplate_cli.study.grid import run_id, varying_fields
 from ballplate_cli.study.lock import SweepLock
 from ballplate_cli.study.progress import Progress
@@ -43,6 +49,7 @@ from ballplate_cli.study.records import (
     build_table,
     json_value,
     read_records,
+    storage_message,
     write_csv_atomic,
 )
 
@@ -195,8 +202,7 @@ def run_sweep(
                                         and 0 < run_timeout < float("inf")):
         raise ValueError(f"run_timeout must be a positive number of seconds, got {run_timeout!r}")
     configs = [dict(c) for c in configs]
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = prepare_out_dir(out_dir)
     fields = _table_fields(configs, swept_fields)
     runs = _unique_runs(configs)
 
@@ -211,24 +217,33 @@ def run_sweep(
 
     records_path = out_dir / RECORDS_FILE
     runs_path = out_dir / RUNS_FILE
-    with SweepLock(out_dir):
-        if identity is not None:
-            check_identity(out_dir, identity, append)
-            record_identity(out_dir, identity)
-        if provenance_config is not None:
-            from ballplate_cli.provenance import write_provenance
+    lock = SweepLock(out_dir)
+    try:
+        lock.__enter__()
+    except OSError as exc:
+        raise OutputFolderError(storage_message(exc, out_dir)) from None
+    try:
+        try:
+            if identity is not None:
+                check_identity(out_dir, identity, append)
+                record_identity(out_dir, identity)
+            if provenance_config is not None:
+                from ballplate_cli.provenance import write_provenance
 
-            write_provenance(out_dir, provenance_config)
-        write_configs(out_dir, runs)
-        records: dict[str, dict] = {}
-        for rec in read_records(records_path, repair=True):
-            records[rec["run_id"]] = rec
+                write_provenance(out_dir, provenance_config)
+            write_configs(out_dir, runs)
+            records: dict[str, dict] = {}
+            for rec in read_records(records_path, repair=True):
+                records[rec["run_id"]] = rec
+            log = RecordLog(records_path)
+        except OSError as exc:  # nothing run yet: the folder cannot take the sweep's files
+            where = exc.filename if isinstance(exc.filename, str) else out_dir
+            raise OutputFolderError(storage_message(exc, where)) from None
         if retry_errors:
             records = {k: v for k, v in records.items() if v.get("status") not in UNFINISHED}
         todo = [run for run in runs if run[1] not in records]
         reporter = Progress(progress, total=len(runs), done=len(runs) - len(todo))
         reporter.start(len(todo), backend, jobs_label, workers=n_jobs if n_jobs > 0 else 1)
-        log = RecordLog(records_path)
         last_csv = time.monotonic()
         results = iter_results(todo, run_fn, backend, n_jobs, scheduler, run_timeout,
                                notify=reporter.note)
@@ -241,20 +256,36 @@ def run_sweep(
                 for key, value in result.items():
                     if key not in record:
                         record[key] = value
-                log.append(record)
+                _stored(records_path, log.append, record)
                 records[rid] = record
                 reporter.advance(record.get("status"), record.get("wall_time"))
                 if time.monotonic() - last_csv >= csv_interval:
-                    write_csv_atomic(build_table(runs, records, fields), runs_path)
+                    table = build_table(runs, records, fields)
+                    _stored(runs_path, write_csv_atomic, table, runs_path)
                     last_csv = time.monotonic()
+            results.close()
+            log.close()
+            table = build_table(runs, records, fields)
+            _stored(runs_path, write_csv_atomic, table, runs_path)
         except BaseException as exc:
             reporter.stop()
             results.close()
             log.close()
+            storage = isinstance(exc, OutputFolderError)
+            if storage and not out_dir.is_dir():  # the folder is lost: nothing to write into
+                raise
             for rec in read_records(records_path):
                 records.setdefault(rec["run_id"], rec)
-            write_csv_atomic(build_table(runs, records, fields), runs_path)
+            try:
+                write_csv_atomic(build_table(runs, records, fields), runs_path)
+            except OSError:
+                if not storage:  # a full disk may refuse the table too: the log is kept
+                    raise
             n_done = sum(1 for _, rid, _ in runs if rid in records)
+            if storage:  # one line, said by the CLI: the cause, what was kept, how to go on
+                raise OutputFolderError(
+                    f"{exc}; {n_done}/{len(runs)} runs are recorded and kept; run the same "
+                    "command again to resume once the cause is fixed") from None
             what = "interrupted" if isinstance(exc, KeyboardInterrupt) else "aborted"
             mark_interrupt_reported()  # the CLI prints no second line for this interrupt
             print(
@@ -264,9 +295,16 @@ def run_sweep(
                 flush=True,
             )
             raise
-        results.close()
-        log.close()
-        table = build_table(runs, records, fields)
-        write_csv_atomic(table, runs_path)
         reporter.finish(out_dir)
+    finally:
+        lock.__exit__(None, None, None)
     return table
+
+
+def _stored(path: Path, write: Callable, *args: Any) -> None:
+    """``write(*args)``, a writer of the sweep file ``path``; an ``OSError`` (full disk,
+    read-only folder) becomes :class:`OutputFolderError` naming the path and the cause."""
+    try:
+        write(*args)
+    except OSError as exc:
+        raise OutputFolderError(storage_message(exc, path)) from None

@@ -1,0 +1,140 @@
+"""Faults of the machine around a sweep: storage, reruns of unfinished runs, ``--append``,
+parent death and signals. The fake runner stands in for the simulation throughout."""
+
+from __future__ import annotations
+
+import errno
+import os
+import shutil
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import sweep_fake_runner as fake
+from typer.testing import CliRunner
+
+from ballplate_cli.cli import app
+from ballplate_cli.study import expand, parse_periods, read_records, run_id, run_sweep
+from ballplate_cli.study.records import RecordLog
+
+ROOT = Path(__file__).resolve().parents[1]
+CFG = ROOT / "configs" / "fig3_28_feedforward_quadrifolium_6s.yaml"
+BASE = {"controller": {"kind": "integral"}, "setpoint": {"kind": "circle", "period": 5.0}}
+runner = CliRunner()
+
+
+def _configs(periods="3:5:0.5"):
+    return expand(BASE, [("setpoint.period", parse_periods(periods))])
+
+
+@pytest.fixture
+def fake_cli(monkeypatch):
+    """The CLI with the fake runner and no kernel warm-up; fails a test that warms up."""
+    import ballplate_cli.runner as runner_mod
+    import ballplate_cli.warmup as warmup_mod
+
+    monkeypatch.setattr(runner_mod, "run_config", fake.fake_run)
+    warmed = []
+    monkeypatch.setattr(warmup_mod, "warm_up", lambda *a, **k: warmed.append(1))
+
+    def sweep(*args):
+        return runner.invoke(app, ["sweep", str(CFG), "--backend", "serial", *args]), warmed
+
+    return sweep
+
+
+def _one_error_line(res, *parts, after_progress=False):
+    assert res.exit_code == 2, res.output
+    lines = res.output.strip().splitlines()
+    if after_progress:
+        lines = [line for line in lines if not line.startswith("sweep: ")]
+    assert len(lines) == 1 and lines[0].startswith("error: "), res.output
+    assert "Traceback" not in res.output and "internal error" not in res.output
+    for part in parts:
+        assert part in lines[0], lines[0]
+    return lines[0]
+
+
+# ------------------------------------------------------------------ 1. storage faults
+
+def _a_file(tmp_path):
+    (tmp_path / "f").write_text("x")
+    return tmp_path / "f", "exists and is not a folder"
+
+
+def _under_a_file(tmp_path):
+    (tmp_path / "f").write_text("x")
+    return tmp_path / "f" / "s", f"{tmp_path / 'f'} is not a folder"
+
+
+@pytest.mark.parametrize("where", [
+    _a_file,
+    _under_a_file,
+    lambda _tmp: (Path("/dev/null"), "exists and is not a folder"),
+    lambda _tmp: (Path("/proc/self"), "not writable"),  # a folder no one can write, even root
+])
+def test_an_unusable_output_folder_is_one_line_before_any_run(tmp_path, fake_cli, where):
+    out, cause = where(tmp_path)
+    res, warmed = fake_cli("--periods", "1,1.25", "--out", str(out))
+    _one_error_line(res, str(out), cause)
+    assert not warmed  # known up front: said before the kernels are loaded
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a 0o500 folder")
+def test_a_read_only_output_folder_is_one_line(tmp_path, fake_cli):
+    out = tmp_path / "s"
+    out.mkdir()
+    out.chmod(0o500)
+    try:
+        res, warmed = fake_cli("--periods", "1", "--out", str(out))
+    finally:
+        out.chmod(0o700)
+    _one_error_line(res, str(out), "not writable")
+    assert not warmed
+
+
+def test_a_full_disk_stops_with_one_line_and_keeps_what_was_recorded(tmp_path, fake_cli,
+                                                                     monkeypatch):
+    out = tmp_path / "s"
+    real_append = RecordLog.append
+    calls = []
+
+    def append(self, record):
+        calls.append(1)
+        if len(calls) == 3:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        real_append(self, record)
+
+    monkeypatch.setattr(RecordLog, "append", append)
+    res, _ = fake_cli("--periods", "1:2", "--out", str(out))
+    _one_error_line(res, str(out / "records.jsonl"), "no space left on device",
+                    "2/5 runs are recorded and kept", "again to resume", after_progress=True)
+    assert len(read_records(out / "records.jsonl")) == 2
+    assert len(pd.read_csv(out / "runs.csv")) == 2
+    monkeypatch.setattr(RecordLog, "append", real_append)
+    res, _ = fake_cli("--periods", "1:2", "--out", str(out))
+    assert res.exit_code == 0, res.output
+    undisturbed, _ = fake_cli("--periods", "1:2", "--out", str(tmp_path / "u"))
+    assert undisturbed.exit_code == 0
+    pd.testing.assert_frame_equal(pd.read_csv(out / "runs.csv"),
+                                  pd.read_csv(tmp_path / "u" / "runs.csv"))
+
+
+def test_a_folder_deleted_mid_sweep_stops_at_once(tmp_path):
+    out = tmp_path / "s"
+    cfgs = _configs("1:4")
+    ran = []
+
+    def run(cfg):
+        ran.append(run_id(cfg))
+        if len(ran) == 3:
+            shutil.rmtree(out)
+        return fake.fake_run(cfg)
+
+    with pytest.raises(Exception) as info:
+        run_sweep(cfgs, run, out, backend="serial", progress=False)
+    assert type(info.value).__name__ == "OutputFolderError"  # one line for the command line
+    assert len(ran) == 3  # not one more run after the folder was lost
+    msg = str(info.value)
+    assert "\n" not in msg and msg.startswith(f"{out}: the output folder was deleted or moved")
+    assert not out.exists()  # nothing was written to recreate it

@@ -211,6 +211,7 @@ def sweep(
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<name>_sweep)."),
     run_timeout: Optional[float] = typer.Option(None, "--run-timeout", help="Stop a run after SECONDS and record it as timeout."),
     append: bool = typer.Option(False, "--append", help="Add these runs to a folder that holds a different sweep."),
+    retry_errors: bool = typer.Option(False, "--retry-errors", help="Also run again the runs recorded as error (crashed and timeout runs are always run again)."),
     dry_run: bool = typer.Option(False, "--dry-run", help="Print the number of runs, the varying fields and how many are done; write nothing."),
 ):
     """Run a parameter sweep in parallel; write runs.csv (resumable: rerun to continue).
@@ -220,7 +221,7 @@ def sweep(
     from ballplate_cli.study.commands import sweep_command
 
     _command(sweep_command, config, periods, grid, set_, jobs, backend, scheduler, out,
-             run_timeout=run_timeout, append=append, dry_run=dry_run)
+             run_timeout=run_timeout, append=append, dry_run=dry_run, retry_errors=retry_errors)
 
 
 @app.command()
@@ -232,12 +233,13 @@ def study(
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<study name>)."),
     run_timeout: Optional[float] = typer.Option(None, "--run-timeout", help="Stop a run after SECONDS (overrides the study file's run_timeout)."),
     append: bool = typer.Option(False, "--append", help="Add these runs to a folder that holds a different sweep or study."),
+    retry_errors: bool = typer.Option(False, "--retry-errors", help="Also run again the runs recorded as error (crashed and timeout runs are always run again)."),
 ):
     """Run a study (sweep + figures + summary tables + report); exit 4 if some run did not finish."""
     from ballplate_cli.study.commands import study_command
 
     _command(study_command, study_file, jobs, backend, scheduler, out, run_timeout=run_timeout,
-             append=append)
+             append=append, retry_errors=retry_errors)
 
 
 @app.command()

@@ -160,6 +160,16 @@ def run_config(cfg_dict: dict) -> dict:
     return {k: _plain(metrics.get(k)) for k in metric_keys(cfg)}
 
 
+def _prepare_runs(configs) -> None:
+    from ballplate_cli.warmup import prepare_runs
+
+    prepare_runs(configs)
+
+
+#: Called by a sweep worker before a batch's time limit starts: loads the kernels.
+run_config.prepare = _prepare_runs
+
+
 def _plain(v):
     if isinstance(v, np.generic):
         return v.item()

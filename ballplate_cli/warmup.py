@@ -37,6 +37,24 @@ def kinds_and_methods(configs: Iterable[dict]) -> tuple[list[str], list[str]]:
     return list(kinds), list(methods)
 
 
+_PREPARED: set[tuple[str, str]] = set()
+
+
+def prepare_runs(configs: Iterable[dict]) -> None:
+    """Load (or compile) the kernels the runs of ``configs`` use, once per process.
+
+    A sweep worker calls it before it starts the clock of a batch's time limit
+    (``run_config.prepare``), so loading the kernels in a fresh worker, which takes seconds
+    on a loaded machine, is not counted against the first run.
+    """
+    kinds, methods = kinds_and_methods(configs)
+    for kind in kinds:
+        for method in methods:
+            if kind != "optimal_tracking" and (kind, method) not in _PREPARED:
+                _tiny_run(kind, method)
+                _PREPARED.add((kind, method))
+
+
 def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5,
             kinds: Iterable[str] | None = None, methods: Iterable[str] = ("dopri5",),
             configs: Iterable[dict] | None = None) -> float:

@@ -106,3 +106,23 @@ def faulty_run(cfg: dict) -> dict:
 def pid_run(cfg: dict) -> dict:
     """``fake_run`` that also reports the worker's process id (for the worker-reuse tests)."""
     return {**fake_run(cfg), "pid": os.getpid()}
+
+
+_LOADED = []
+
+
+def _load_kernels(_configs=None) -> None:
+    """What a fresh worker does once before its first run: ``SWEEP_FAKE_LOAD`` seconds."""
+    if not _LOADED:
+        time.sleep(float(os.environ.get("SWEEP_FAKE_LOAD", "0") or 0))
+        _LOADED.append(True)
+
+
+def lazy_run(cfg: dict) -> dict:
+    """``fake_run`` that, like the simulation, loads its kernels on the first call in a process
+    unless ``lazy_run.prepare`` loaded them already."""
+    _load_kernels()
+    return fake_run(cfg)
+
+
+lazy_run.prepare = _load_kernels

@@ -4,6 +4,7 @@ parent death and signals. The fake runner stands in for the simulation throughou
 from __future__ import annotations
 
 import errno
+import json
 import os
 import shutil
 from pathlib import Path
@@ -138,3 +139,69 @@ def test_a_folder_deleted_mid_sweep_stops_at_once(tmp_path):
     msg = str(info.value)
     assert "\n" not in msg and msg.startswith(f"{out}: the output folder was deleted or moved")
     assert not out.exists()  # nothing was written to recreate it
+
+
+# ------------------------------------------------------------------ 2. reruns of unfinished runs
+
+def _mark(records_path, statuses):
+    """Rewrite the status of the first recorded runs (as a crash or a time limit would)."""
+    lines = records_path.read_text().splitlines()
+    out = []
+    for i, line in enumerate(lines):
+        rec = json.loads(line)
+        if i < len(statuses):
+            rec["status"] = statuses[i]
+        out.append(json.dumps(rec))
+    records_path.write_text("\n".join(out) + "\n")
+
+
+def test_a_rerun_retries_crashed_and_timeout_runs_and_says_so(tmp_path, capsys):
+    calls = tmp_path / "calls.txt"
+    cfgs = [{**c, "fake": {"calls": str(calls)}} for c in _configs("1:2")]
+    out = tmp_path / "s"
+    undisturbed = run_sweep(cfgs, fake.fake_run, tmp_path / "u", backend="serial",
+                            progress=False)
+    run_sweep(cfgs, fake.fake_run, out, backend="serial", progress=False)
+    _mark(out / "records.jsonl", ["crashed", "timeout", "error"])
+    calls.unlink()
+    capsys.readouterr()
+    df = run_sweep(cfgs, fake.fake_run, out, backend="serial", progress="log")
+    first = capsys.readouterr().err.splitlines()[0]
+    assert "(3 already done, 2 to run, retrying 1 crashed, 1 timeout; 1 error run kept, " \
+           "--retry-errors runs them again)" in first, first
+    assert sorted(calls.read_text().split()) == sorted(run_id(c) for c in cfgs[:2])
+    assert list(df["status"]) == ["ok", "ok", "error", "ok", "ok"]
+    calls.unlink()
+    df = run_sweep(cfgs, fake.fake_run, out, backend="serial", progress="log", retry_errors=True)
+    assert "retrying 1 error" in capsys.readouterr().err.splitlines()[0]
+    assert calls.read_text().split() == [run_id(cfgs[2])]
+    pd.testing.assert_frame_equal(df, undisturbed)
+    assert len(read_records(out / "records.jsonl")) == 5 + 2 + 1  # appended, never rewritten
+
+
+def test_retry_errors_on_the_command_line(tmp_path, fake_cli, monkeypatch):
+    import ballplate_cli.runner as runner_mod
+
+    def flaky(cfg):
+        if cfg["setpoint"]["period"] == 1.25:
+            raise RuntimeError("out of licences")
+        return fake.fake_run(cfg)
+
+    out = str(tmp_path / "s")
+    monkeypatch.setattr(runner_mod, "run_config", flaky)
+    assert fake_cli("--periods", "1,1.25", "--out", out)[0].exit_code == 4
+    monkeypatch.setattr(runner_mod, "run_config", fake.fake_run)
+    res, _ = fake_cli("--periods", "1,1.25", "--out", out)
+    assert res.exit_code == 4 and "--retry-errors runs them again" in res.output
+    res, _ = fake_cli("--periods", "1,1.25", "--out", out, "--retry-errors")
+    assert res.exit_code == 0 and "retrying 1 error" in res.output, res.output
+    res = runner.invoke(app, ["study", "--help"])
+    assert "--retry-errors" in res.output
+
+
+def test_the_time_limit_does_not_count_a_fresh_workers_kernel_loading(tmp_path, monkeypatch):
+    monkeypatch.setenv("SWEEP_FAKE_LOAD", "3")  # a fresh worker loads its kernels for 3 s
+    df = run_sweep(_configs("1,2"), fake.lazy_run, tmp_path / "s", backend="loky", jobs=1,
+                   progress=False, run_timeout=2.0)
+    assert list(df["status"]) == ["ok", "ok"], df.get("error")
+

@@ -95,7 +95,7 @@ def _finish(df: Any, out_dir: Path, what: str) -> int:
 
 
 def _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity, append,
-         provenance_config):
+         provenance_config, retry_errors=False):
     from ballplate_cli.runner import run_config
     from ballplate_cli.study.folder import OutputFolderError, SweepMismatchError
     from ballplate_cli.study.lock import SweepLockedError
@@ -105,7 +105,7 @@ def _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, ident
         return run_sweep(resolved, run_config, out_dir, jobs=jobs, backend=backend,
                          scheduler=scheduler, swept_fields=fields, progress="auto",
                          run_timeout=run_timeout, identity=identity, append=append,
-                         provenance_config=provenance_config)
+                         provenance_config=provenance_config, retry_errors=retry_errors)
     except (SweepLockedError, SweepMismatchError, OutputFolderError) as exc:
         raise CommandError(str(exc)) from None
 
@@ -123,7 +123,7 @@ def _check_out_dir(out_dir: Path) -> None:
 def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: Sequence[str],
                   jobs: int | None, backend: str, scheduler: str | None, out: Path | None,
                   run_timeout: float | None = None, append: bool = False,
-                  dry_run: bool = False) -> int:
+                  dry_run: bool = False, retry_errors: bool = False) -> int:
     """``ballplate sweep``: validate, check resources, run (or with ``dry_run`` only count)."""
     from ballplate_cli.config import load_config, load_raw_config
     from ballplate_cli.study.grid import expand
@@ -146,12 +146,12 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
     identity = {"kind": "sweep", "base": base_resolved,
                 "axes": [[name, list(values)] for name, values in axes]}
     if dry_run:
-        return _dry_run(resolved, out_dir, fields, identity, append)
+        return _dry_run(resolved, out_dir, fields, identity, append, retry_errors)
     _check_out_dir(out_dir)
     warm_up(configs=resolved)
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity,
-                  append, base_resolved)
+                  append, base_resolved, retry_errors)
     except KeyboardInterrupt:
         if not interrupt_reported():  # stopped before run_sweep could say what it kept
             raise
@@ -161,11 +161,11 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
     return _finish(df, out_dir, "sweep")
 
 
-def _dry_run(resolved, out_dir: Path, fields, identity, append) -> int:
+def _dry_run(resolved, out_dir: Path, fields, identity, append, retry_errors=False) -> int:
     from ballplate_cli.study.folder import SweepMismatchError, check_identity
     from ballplate_cli.study.sweep import plan_sweep
 
-    plan = plan_sweep(resolved, out_dir, fields)
+    plan = plan_sweep(resolved, out_dir, fields, retry_errors)
     line = (f"dry run: {_runs(plan.total)}; varying fields: {', '.join(plan.fields) or 'none'}; "
             f"{plan.done} already done in {out_dir}, {plan.total - plan.done} to run")
     try:
@@ -178,7 +178,7 @@ def _dry_run(resolved, out_dir: Path, fields, identity, append) -> int:
 
 def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: str | None,
                   out: Path | None, run_timeout: float | None = None,
-                  append: bool = False) -> int:
+                  append: bool = False, retry_errors: bool = False) -> int:
     """``ballplate study``: sweep (+ edge refinement), figures, tables and ``report.md``."""
     from ballplate_cli.study.expansion import refinement_configs, study_configs
     from ballplate_cli.study.paths import safe_name
@@ -205,14 +205,14 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
     warm_up(configs=resolved)
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity, append,
-                  prov)
+                  prov, retry_errors)
         extra = refinement_configs(st, df)
         if extra:
             _echo(f"refining stability edges: {len(extra)} more runs at {st.refine_edges:g} s "
                   "steps", err=True)
             resolved += resolve_all(extra, str(study_file))
             df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity,
-                      append, prov)
+                      append, prov, retry_errors)
     except KeyboardInterrupt:
         if not interrupt_reported():  # stopped before run_sweep could say what it kept
             raise

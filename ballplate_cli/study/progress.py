@@ -73,13 +73,25 @@ class Progress:
         """Print one line (a lost worker, a stopped run) without breaking the bar."""
         self._line(text)
 
-    def start(self, n_todo: int, backend: str, jobs: str, workers: int = 1) -> None:
-        """Print the first line; ``workers`` runs proceed at once (for the remaining time)."""
+    def start(self, n_todo: int, backend: str, jobs: str, workers: int = 1,
+              retried: dict[str, int] | None = None, kept_errors: int = 0) -> None:
+        """Print the first line; ``workers`` runs proceed at once (for the remaining time).
+
+        ``retried`` counts, by status, the recorded runs that are run again; ``kept_errors``
+        the recorded ``error`` runs that are not (``--retry-errors`` would).
+        """
         self.workers = max(1, workers)
         skipped = self.done
         msg = f"sweep: {self.total} run{'' if self.total == 1 else 's'}"
-        if skipped:
-            msg += f" ({skipped} already done, {n_todo} to run)"
+        again = ", ".join(f"{n} {status}" for status, n in (retried or {}).items() if n)
+        if skipped or again:
+            msg += f" ({skipped} already done, {n_todo} to run"
+            if again:
+                msg += f", retrying {again}"
+            if kept_errors:
+                msg += (f"; {kept_errors} error run{'' if kept_errors == 1 else 's'} kept, "
+                        "--retry-errors runs them again")
+            msg += ")"
         msg += f", backend {backend}, jobs {jobs}"
         self._line(msg)
         if self.mode == "rich" and n_todo:

@@ -14,7 +14,10 @@ directory at the same time.
 
 Run statuses: the simulator's ``stable``, ``diverged``, ``off_plate``, ``solver_failed``;
 ``error`` (``run_fn`` raised), ``crashed`` (the run killed its worker process twice) and
-``timeout`` (stopped at ``run_timeout``). :data:`UNFINISHED` lists the last three.
+``timeout`` (stopped at ``run_timeout``). :data:`UNFINISHED` lists the last three. A rerun
+runs ``crashed`` and ``timeout`` runs again (:data:`RETRIED`: faults of the machine, such as a
+worker killed by the OOM killer or a run slowed by load, not of the run); ``error`` runs only
+with ``retry_errors``.
 """
 
 from __future__ import annotations
@@ -53,10 +56,24 @@ from ballplate_cli.study.records import (
     write_csv_atomic,
 )
 
-__all__ = ["UNFINISHED", "SweepPlan", "plan_sweep", "run_sweep"]
+__all__ = ["RETRIED", "UNFINISHED", "SweepPlan", "plan_sweep", "run_sweep"]
 
 #: Statuses of runs that did not produce a simulation result.
 UNFINISHED = ("error", "crashed", "timeout")
+#: Unfinished statuses that a rerun always runs again (the rest only with ``retry_errors``).
+RETRIED = ("crashed", "timeout")
+
+
+def _to_retry(records: Mapping[str, Mapping], wanted: set[str],
+              retry_errors: bool) -> dict[str, int]:
+    """``status -> count`` of the recorded runs among ``wanted`` that a rerun runs again."""
+    statuses = RETRIED + (("error",) if retry_errors else ())
+    counts: dict[str, int] = {}
+    for rid, rec in records.items():
+        status = rec.get("status")
+        if rid in wanted and status in statuses:
+            counts[status] = counts.get(status, 0) + 1
+    return counts
 
 
 def _unique_runs(configs: Sequence[dict]) -> list[tuple[int, str, dict]]:
@@ -87,12 +104,16 @@ class SweepPlan:
 
 
 def plan_sweep(configs: Iterable[Mapping], out_dir: str | os.PathLike,
-               swept_fields: Sequence[str] | None = None) -> SweepPlan:
-    """Count the runs of a sweep and those already recorded in ``out_dir``; write nothing."""
+               swept_fields: Sequence[str] | None = None,
+               retry_errors: bool = False) -> SweepPlan:
+    """Count the runs of a sweep and those already recorded in ``out_dir`` that a run would
+    skip (not those it runs again, see :data:`RETRIED`); write nothing."""
     configs = [dict(c) for c in configs]
     runs = _unique_runs(configs)
-    recorded = {rec["run_id"] for rec in read_records(Path(out_dir) / RECORDS_FILE)}
-    done = sum(1 for _, rid, _ in runs if rid in recorded)
+    again = RETRIED + (("error",) if retry_errors else ())
+    status = {rec["run_id"]: rec.get("status")
+              for rec in read_records(Path(out_dir) / RECORDS_FILE)}
+    done = sum(1 for _, rid, _ in runs if rid in status and status[rid] not in again)
     return SweepPlan(total=len(runs), done=done, fields=_table_fields(configs, swept_fields))
 
 
@@ -153,8 +174,8 @@ def run_sweep(
         Minimum time between intermediate rewrites of ``runs.csv`` [s]; it is always written at
         the end and on interruption.
     retry_errors : bool, optional
-        If true, runs recorded with a status in :data:`UNFINISHED` (``error``, ``crashed``,
-        ``timeout``) are run again instead of skipped.
+        If true, runs recorded ``error`` are run again instead of skipped. Runs recorded
+        ``crashed`` or ``timeout`` (:data:`RETRIED`) are always run again.
     run_timeout : float, optional
         Time limit of one run [s]; a run past it is stopped and recorded ``timeout``.
     identity : Mapping, optional
@@ -239,11 +260,15 @@ def run_sweep(
         except OSError as exc:  # nothing run yet: the folder cannot take the sweep's files
             where = exc.filename if isinstance(exc.filename, str) else out_dir
             raise OutputFolderError(storage_message(exc, where)) from None
-        if retry_errors:
-            records = {k: v for k, v in records.items() if v.get("status") not in UNFINISHED}
+        retried = _to_retry(records, {rid for _, rid, _ in runs}, retry_errors)
+        records = {k: v for k, v in records.items() if v.get("status") not in RETRIED
+                   and not (retry_errors and v.get("status") == "error")}
         todo = [run for run in runs if run[1] not in records]
+        kept_errors = sum(1 for _, rid, _ in runs
+                          if records.get(rid, {}).get("status") == "error")
         reporter = Progress(progress, total=len(runs), done=len(runs) - len(todo))
-        reporter.start(len(todo), backend, jobs_label, workers=n_jobs if n_jobs > 0 else 1)
+        reporter.start(len(todo), backend, jobs_label, workers=n_jobs if n_jobs > 0 else 1,
+                       retried=retried, kept_errors=kept_errors)
         last_csv = time.monotonic()
         results = iter_results(todo, run_fn, backend, n_jobs, scheduler, run_timeout,
                                notify=reporter.note)

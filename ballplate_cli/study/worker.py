@@ -2,7 +2,9 @@
 
 A :class:`Worker` is one process started with loky's ``loky`` context (a fresh interpreter, no
 fork of the parent, no re-import of the parent's ``__main__``), connected to the parent by a
-pipe. It receives a batch ``[(index, run_id, config), ...]``, sends ``("start", None)`` when it
+pipe. It receives a batch ``[(index, run_id, config), ...]``, calls ``run_fn.prepare(configs)``
+if ``run_fn`` has one (the simulation loads its compiled kernels there, so a fresh worker's
+loading is not counted against its first run's time limit), sends ``("start", None)`` when it
 begins and ``("done", (index, run_id, result))`` after each run, and exits on ``None`` or
 when the pipe closes (the parent is gone). Workers are started with SIGINT blocked and then
 ignore it: Ctrl-C is the parent's business, also while a worker is still importing.
@@ -67,6 +69,12 @@ def _worker_main(conn, run_fn: Callable[[dict], Mapping]) -> None:
             return
         if batch is None:
             return
+        prepare = getattr(run_fn, "prepare", None)
+        if callable(prepare):  # e.g. load the compiled kernels: not part of any run's time
+            try:
+                prepare([cfg for _, _, cfg in batch])
+            except Exception:  # noqa: BLE001 - the run itself reports what is wrong
+                pass
         conn.send(("start", None))  # the time limit counts from here, not from start-up
         for index, rid, cfg in batch:  # each run begins when the one before has been sent
             conn.send(("done", (index, rid, execute(run_fn, cfg))))

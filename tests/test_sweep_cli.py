@@ -125,9 +125,12 @@ def test_a_folder_holding_another_sweep_needs_append(tmp_path):
     res = _sweep("--periods", "1,1.25", "--out", str(out), "--append")
     assert res.exit_code == 0, res.output
     df = pd.read_csv(out / "runs.csv")
-    # the feedforward T=1 run was reused from the first sweep: no stale controller.kind column
-    assert list(df.columns[:4]) == ["run_id", "setpoint.period", "duration", "status"]
-    assert len(df) == 2 and "controller.kind" not in df.columns
+    # runs.csv shows every run of the folder: the first sweep's two and the new T=1.25 one (the
+    # feedforward T=1 run was reused); each row's fields come from its own config
+    assert list(df.columns[:4]) == ["run_id", "setpoint.period", "duration", "controller.kind"]
+    assert len(df) == 3 and list(df["controller.kind"]) == ["integral", "feedforward",
+                                                            "feedforward"]
+    assert list(df["setpoint.period"]) == [1.0, 1.0, 1.25]
     assert len(json.loads((out / "sweep.json").read_text())["sweeps"]) == 2
 
 

@@ -205,3 +205,26 @@ def test_the_time_limit_does_not_count_a_fresh_workers_kernel_loading(tmp_path, 
                    progress=False, run_timeout=2.0)
     assert list(df["status"]) == ["ok", "ok"], df.get("error")
 
+
+# ------------------------------------------------------------------ 3. --append keeps every row
+
+def test_runs_csv_shows_every_run_of_the_folder_after_append(tmp_path, fake_cli):
+    out = tmp_path / "s"
+    res, _ = fake_cli("--periods", "1", "--grid", "controller.kind=integral,feedforward",
+                      "--out", str(out))
+    assert res.exit_code == 0, res.output
+    first = pd.read_csv(out / "runs.csv")
+    res, _ = fake_cli("--periods", "1.25,1.5", "--out", str(out), "--append")
+    assert res.exit_code == 0, res.output
+    assert "2 runs" in res.output  # the command speaks of its own runs
+    df = pd.read_csv(out / "runs.csv")
+    assert len(df) == 4 and df["run_id"].is_unique
+    assert list(df["run_id"][:2]) == list(first["run_id"])  # the earlier rows stay, first
+    assert list(df["controller.kind"]) == ["integral", "feedforward", "feedforward",
+                                           "feedforward"]  # from each run's own config
+    assert list(df["setpoint.period"]) == [1.0, 1.0, 1.25, 1.5]
+    assert set(first.columns) <= set(df.columns)
+    # a resume of the appended sweep rebuilds the same table
+    res, _ = fake_cli("--periods", "1.25,1.5", "--out", str(out), "--append")
+    assert res.exit_code == 0
+    pd.testing.assert_frame_equal(pd.read_csv(out / "runs.csv"), df)

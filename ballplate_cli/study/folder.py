@@ -31,6 +31,7 @@ __all__ = [
     "SweepMismatchError",
     "check_identity",
     "find_run",
+    "folder_fields",
     "prepare_out_dir",
     "read_configs",
     "record_identity",
@@ -128,15 +129,32 @@ def check_identity(out_dir: str | os.PathLike, identity: Mapping, append: bool =
         "these runs to it")
 
 
-def record_identity(out_dir: str | os.PathLike, identity: Mapping) -> None:
-    """Add ``identity`` to ``out_dir/sweep.json`` (atomically) if it is not there yet."""
+def record_identity(out_dir: str | os.PathLike, identity: Mapping,
+                    fields: Sequence[str] | None = None) -> None:
+    """Add ``identity`` to ``out_dir/sweep.json`` (atomically) if it is not there yet, with the
+    ``fields`` that tell its runs apart (the ``runs.csv`` columns of that sweep)."""
     out_dir = Path(out_dir)
     sweeps = _read_sweeps(out_dir)
     digest = _digest(identity)
-    if any(s.get("digest") == digest for s in sweeps):
+    fields = None if fields is None else list(fields)
+    same = [s for s in sweeps if s.get("digest") == digest]
+    if same and (fields is None or same[0].get("fields") == fields):
         return
-    sweeps.append({"digest": digest, "identity": json.loads(canonical_json(identity))})
+    if same:
+        same[0]["fields"] = fields
+    else:
+        entry = {"digest": digest, "identity": json.loads(canonical_json(identity))}
+        if fields is not None:
+            entry["fields"] = fields
+        sweeps.append(entry)
     atomic_write_text(out_dir / SWEEP_FILE, json.dumps({"sweeps": sweeps}, indent=1) + "\n")
+
+
+def folder_fields(out_dir: str | os.PathLike) -> list[str]:
+    """The fields of every sweep recorded in ``out_dir/sweep.json``, in the order they came."""
+    names = [f for s in _read_sweeps(Path(out_dir)) if isinstance(s.get("fields"), list)
+             for f in s["fields"] if isinstance(f, str)]
+    return list(dict.fromkeys(names))
 
 
 def read_configs(out_dir: str | os.PathLike) -> dict[str, dict]:

@@ -5,7 +5,8 @@
     line flushed and fsync'ed as soon as the run finishes. It is the source of truth for resume.
     A truncated last line (crash during a write) is discarded on the next start.
 ``runs.csv``
-    The table of all finished runs of the sweep, in expansion order, one row per run. It is
+    The table of every finished run in the folder (all the sweeps appended to it), one row per
+    run, in the order the runs' configs were first written (a sweep's expansion order). It is
     regenerated from the records and replaced atomically (temp file + ``os.replace``), so a
     reader never sees a half-written file.
 """
@@ -223,8 +224,8 @@ def build_table(
         if rec is None:
             continue
         row = {"run_id": rid}
-        for field in swept_fields:
-            row[field] = get_dotted(cfg, field, None)
+        for field in swept_fields:  # a run without its config: the values it was recorded with
+            row[field] = get_dotted(cfg, field, rec.get(field))
         for key, value in rec.items():
             if key not in row and "." not in key:  # dotted keys: fields of another sweep
                 row[key] = value

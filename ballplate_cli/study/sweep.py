@@ -38,7 +38,9 @@ from ballplate_cli.study.dotted import get_dotted
 from ballplate_cli.study.folder import (
     OutputFolderError,
     check_identity,
+    folder_fields,
     prepare_out_dir,
+    read_configs,
     record_identity,
     write_configs,
 )
@@ -190,10 +192,12 @@ def run_sweep(
     Returns
     -------
     pandas.DataFrame
-        The table written to ``runs.csv``: columns ``run_id``, the swept fields, ``status``,
+        This sweep's table: columns ``run_id``, the swept fields, ``status``,
         ``failure_time``, ``lsed_normalized``, the other result keys in order of first
         appearance (including ``error``), and ``wall_time``; one row per unique run, in
-        expansion order.
+        expansion order. ``runs.csv`` holds these rows and those of every other sweep in the
+        folder (``append``), with the fields of all of them; for a folder of one sweep the
+        two are the same.
 
     Raises
     ------
@@ -205,6 +209,10 @@ def run_sweep(
         If another process is running a sweep into ``out_dir``.
     SweepMismatchError
         If ``out_dir`` holds a different sweep and ``append`` is false.
+    OutputFolderError
+        One line naming the path and the cause: ``out_dir`` is not a folder, cannot be created
+        or written, fills up or turns read-only (with how many runs are kept), or is deleted or
+        moved during the sweep.
     ValueError
         On an unknown backend or progress mode, or a non-positive ``run_timeout``.
 
@@ -212,7 +220,7 @@ def run_sweep(
     -----
     Resume: records already in ``records.jsonl`` whose ``run_id`` belongs to ``configs`` are
     not run again; for duplicated ids the last record wins. Records of other configs are kept
-    in the log but not shown in the table. A lost worker costs only its run (retried once, then
+    in the log and shown in ``runs.csv``, not in the returned table. A lost worker costs only its run (retried once, then
     ``crashed``); a lost Dask scheduler stops the sweep like an interruption; rerun to resume.
     """
     if backend not in BACKENDS:
@@ -247,7 +255,7 @@ def run_sweep(
         try:
             if identity is not None:
                 check_identity(out_dir, identity, append)
-                record_identity(out_dir, identity)
+                record_identity(out_dir, identity, fields)
             if provenance_config is not None:
                 from ballplate_cli.provenance import write_provenance
 
@@ -256,6 +264,7 @@ def run_sweep(
             records: dict[str, dict] = {}
             for rec in read_records(records_path, repair=True):
                 records[rec["run_id"]] = rec
+            view = _FolderView(out_dir, runs, fields, records)
             log = RecordLog(records_path)
         except OSError as exc:  # nothing run yet: the folder cannot take the sweep's files
             where = exc.filename if isinstance(exc.filename, str) else out_dir
@@ -282,16 +291,15 @@ def run_sweep(
                     if key not in record:
                         record[key] = value
                 _stored(records_path, log.append, record)
-                records[rid] = record
+                records[rid] = view.logged[rid] = record
                 reporter.advance(record.get("status"), record.get("wall_time"))
                 if time.monotonic() - last_csv >= csv_interval:
-                    table = build_table(runs, records, fields)
-                    _stored(runs_path, write_csv_atomic, table, runs_path)
+                    _stored(runs_path, write_csv_atomic, view.table(), runs_path)
                     last_csv = time.monotonic()
             results.close()
             log.close()
             table = build_table(runs, records, fields)
-            _stored(runs_path, write_csv_atomic, table, runs_path)
+            _stored(runs_path, write_csv_atomic, view.table(), runs_path)
         except BaseException as exc:
             reporter.stop()
             results.close()
@@ -301,8 +309,9 @@ def run_sweep(
                 raise
             for rec in read_records(records_path):
                 records.setdefault(rec["run_id"], rec)
+                view.logged[rec["run_id"]] = rec
             try:
-                write_csv_atomic(build_table(runs, records, fields), runs_path)
+                write_csv_atomic(view.table(), runs_path)
             except OSError:
                 if not storage:  # a full disk may refuse the table too: the log is kept
                     raise
@@ -324,6 +333,31 @@ def run_sweep(
     finally:
         lock.__exit__(None, None, None)
     return table
+
+
+class _FolderView:
+    """``runs.csv``: every run recorded in the folder, also those of the other sweeps appended
+    to it (``--append``), in the order their configs were first written; columns: the fields of
+    every sweep in the folder (this one's first).
+
+    ``logged`` holds the last record of each run in ``records.jsonl``; the sweep adds to it.
+    """
+
+    def __init__(self, out_dir: Path, runs: Sequence[tuple[int, str, dict]],
+                 fields: Sequence[str], logged: Mapping[str, dict]):
+        self.configs = read_configs(out_dir)
+        for _, rid, cfg in runs:
+            self.configs.setdefault(rid, cfg)
+        self.fields = list(dict.fromkeys([*fields, *folder_fields(out_dir)]))
+        self.logged = dict(logged)
+
+    def table(self) -> pd.DataFrame:
+        runs = [(i, rid, cfg) for i, (rid, cfg) in enumerate(self.configs.items())]
+        # runs recorded without a config (a folder of an older version): at the end
+        runs += [(len(runs) + i, rid, {}) for i, rid in
+                 enumerate(r for r in self.logged if r not in self.configs)]
+        dotted = (k for rec in self.logged.values() for k in rec if "." in k)
+        return build_table(runs, self.logged, list(dict.fromkeys([*self.fields, *dotted])))
 
 
 def _stored(path: Path, write: Callable, *args: Any) -> None:

@@ -4,7 +4,7 @@ Every user error (bad YAML, unknown names, impossible values, bad sweep specs, b
 reported as one line naming the option or the file and field, with exit status 2 and no
 traceback; nothing is written before the inputs have been validated. Exit statuses are listed
 in :mod:`ballplate_cli.errors` (0 ok, 1 internal error with a log file, 2 usage, 3
-``simulate --strict`` on an unstable run, 130 interrupted).
+``simulate --strict`` on an unstable run, 130 interrupted, 143 terminated by SIGTERM).
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ class OneLineErrorGroup(TyperGroup):
         from typer import _click
 
         errors.reset_interrupt_reported()
+        restore = errors.terminate_like_interrupt()  # SIGTERM stops cleanly, like Ctrl-C
         try:
             rv = super().main(args=args, prog_name=prog_name, complete_var=complete_var,
                               standalone_mode=False, **extra)
@@ -45,9 +46,11 @@ class OneLineErrorGroup(TyperGroup):
         except _click.exceptions.ClickException as exc:
             typer.echo(f"error: {' '.join(exc.format_message().split())}", err=True)
             code = exc.exit_code
-        except typer.Abort:
-            code = EXIT_INTERRUPTED
-        if code == EXIT_INTERRUPTED and not errors.interrupt_reported():
+        except typer.Abort as exc:
+            code = errors.interrupt_status(exc.__cause__ or exc.__context__)
+        finally:
+            restore()
+        if code in (EXIT_INTERRUPTED, errors.EXIT_TERMINATED) and not errors.interrupt_reported():
             # Ctrl-C outside a command body (while parsing options): typer exits 130 silently
             typer.echo(INTERRUPTED, err=True)
         if standalone_mode:
@@ -371,10 +374,10 @@ def main() -> None:
     Typer builds the command (before any command runs)."""
     try:
         app()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # also SIGTERM
         if not errors.interrupt_reported():  # a sweep may already have said what it kept
             print(INTERRUPTED, file=sys.stderr, flush=True)
-        sys.exit(EXIT_INTERRUPTED)
+        sys.exit(errors.interrupt_status(exc))
 
 
 

@@ -14,6 +14,9 @@ Exit statuses
     ``simulate --strict``: the run finished but is not stable.
 130
     Interrupted (Ctrl-C / SIGINT).
+143
+    Terminated (SIGTERM): handled like SIGINT (one line saying what was kept), with the status
+    a shell gives a command killed by SIGTERM.
 
 :func:`run_guarded` wraps the body of every command; :class:`UsageFailure` is the exception a
 command raises for a usage error that is not a :class:`~ballplate_cli.config.ConfigError`.
@@ -33,12 +36,39 @@ EXIT_INTERNAL = 1
 EXIT_USAGE = 2
 EXIT_UNSTABLE = 3
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 #: Environment variable naming the folder for internal-error logs (default: the temp folder).
 LOG_DIR_ENV = "BALLPLATE_LOG_DIR"
 
 #: One-line message for an interrupted single run.
 INTERRUPTED = "interrupted; nothing more was written"
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread by :func:`terminate_like_interrupt`'s handler, so
+    everything that stops cleanly on Ctrl-C stops cleanly on SIGTERM too."""
+
+
+def interrupt_status(exc: BaseException | None) -> int:
+    """Exit status of an interruption: 143 for SIGTERM (:class:`Terminated`), else 130."""
+    return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
+
+
+def _raise_terminated(_signum, _frame) -> None:
+    raise Terminated()
+
+
+def terminate_like_interrupt() -> Callable[[], None]:
+    """Make SIGTERM raise :class:`Terminated` in the main thread; return a function that puts
+    the previous handler back (a no-op outside the main thread, where none can be set)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    old = signal.signal(signal.SIGTERM, _raise_terminated)
+    return lambda: signal.signal(signal.SIGTERM, old)
 
 
 class UsageFailure(Exception):
@@ -114,11 +144,11 @@ def run_guarded(body: Callable[[], Any], interrupted: str = INTERRUPTED) -> Any:
     except (ConfigError, UsageFailure) as exc:
         _echo_err(f"error: {_one_line(str(exc))}")
         raise typer.Exit(EXIT_USAGE) from None
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # also SIGTERM (Terminated)
         if not interrupt_reported():  # a sweep may already have said what it kept
             _echo_err(interrupted)
             mark_interrupt_reported()
-        raise typer.Exit(EXIT_INTERRUPTED) from None
+        raise typer.Exit(interrupt_status(exc)) from None
     except (typer.Exit, typer.Abort, click.exceptions.Exit, click.ClickException, SystemExit):
         raise
     except Exception as exc:  # noqa: BLE001 - the last line of defence of every command

@@ -7,11 +7,16 @@ import errno
 import json
 import os
 import shutil
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
 import sweep_fake_runner as fake
+from child_signals import default_sigint
 from typer.testing import CliRunner
 
 from ballplate_cli.cli import app
@@ -228,3 +233,95 @@ def test_runs_csv_shows_every_run_of_the_folder_after_append(tmp_path, fake_cli)
     res, _ = fake_cli("--periods", "1.25,1.5", "--out", str(out), "--append")
     assert res.exit_code == 0
     pd.testing.assert_frame_equal(pd.read_csv(out / "runs.csv"), df)
+
+
+# ------------------------------------------------------------------ 4. parent death and signals
+
+CLI_WITH_FAKE_RUNS = """
+import sys
+import ballplate_cli.runner as runner_mod
+import ballplate_cli.warmup as warmup_mod
+import sweep_fake_runner as fake
+runner_mod.run_config = fake.fake_run
+warmup_mod.warm_up = lambda *a, **k: 0.0
+from ballplate_cli.cli import main
+sys.argv = ["ballplate", *sys.argv[1:]]
+main()
+"""
+
+
+def _start_cli(tmp_path, out, sleep):
+    script = tmp_path / "cli_fake.py"
+    script.write_text(CLI_WITH_FAKE_RUNS)
+    env = dict(os.environ, SWEEP_FAKE_SLEEP=str(sleep),
+               PYTHONPATH=os.pathsep.join([str(ROOT / "tests"), str(ROOT)]))
+    err = open(tmp_path / "stderr.txt", "w+")
+    args = ["sweep", str(CFG), "--periods", "1:12:0.25", "--jobs", "2", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, str(script), *args], env=env, cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=err, start_new_session=True,
+                            preexec_fn=default_sigint)
+    return proc, err, [sys.executable, str(script), *args], env
+
+
+def _wait_records(out, n, proc, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    rec = out / "records.jsonl"
+    while time.monotonic() < deadline:
+        if rec.exists() and rec.read_bytes().count(b"\n") >= n:
+            return
+        assert proc.poll() is None, "the sweep ended early"
+        time.sleep(0.05)
+    raise AssertionError("no records")
+
+
+def _group_gone(pgid, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def test_sigterm_is_one_line_exit_143_and_the_rerun_resumes(tmp_path):
+    out = tmp_path / "s"
+    proc, err, args, env = _start_cli(tmp_path, out, sleep=0.2)
+    try:
+        _wait_records(out, 3, proc)
+        os.kill(proc.pid, signal.SIGTERM)
+        assert proc.wait(timeout=60) == 143
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert _group_gone(proc.pid, 20)  # the workers were stopped too
+    err.seek(0)
+    text = err.read()
+    assert "Traceback" not in text and "Error" not in text, text
+    after = text.split("sweep terminated: ")
+    assert len(after) == 2 and after[1].strip().count("\n") == 0, text
+    assert "again to resume" in after[1]
+    n_said = int(after[1].split("/")[0])
+    assert len(read_records(out / "records.jsonl")) == n_said >= 3
+    dry = subprocess.run([*args, "--dry-run"], env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert f"{n_said} already done" in dry.stdout, dry.stdout + dry.stderr
+
+
+def test_workers_of_a_killed_parent_exit_quietly(tmp_path):
+    out = tmp_path / "s"
+    proc, err, _, _ = _start_cli(tmp_path, out, sleep=1.0)  # the workers are mid-run
+    try:
+        _wait_records(out, 2, proc)
+        os.kill(proc.pid, signal.SIGKILL)
+        assert proc.wait(timeout=30) == -signal.SIGKILL
+        assert _group_gone(proc.pid, 20), "orphaned workers are still running"
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    err.seek(0)
+    text = err.read()
+    assert "Traceback" not in text and "BrokenPipeError" not in text, text

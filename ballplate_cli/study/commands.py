@@ -4,8 +4,8 @@
 :class:`CommandError` (the CLI prints it in one line, exit status 2); a bad config raises
 :class:`~ballplate_cli.config.ConfigError` (the same). Each command returns its exit
 status: 0 when every run finished, :data:`EXIT_UNFINISHED` when some run ended ``error``,
-``crashed`` or ``timeout`` (the table and report are still written), 130 on Ctrl-C (after one
-line saying what was kept).
+``crashed`` or ``timeout`` (the table and report are still written), 130 on Ctrl-C and 143 on
+SIGTERM (after one line saying what was kept).
 """
 
 from __future__ import annotations
@@ -18,15 +18,13 @@ from typing import Any
 
 import click
 
-from ballplate_cli.errors import interrupt_reported
+from ballplate_cli.errors import interrupt_reported, interrupt_status
 from ballplate_cli.study.guard import resolve_all
 
 __all__ = ["EXIT_UNFINISHED", "CommandError", "show_command", "study_command", "sweep_command"]
 
 #: Exit status of a sweep or study in which some run did not finish.
 EXIT_UNFINISHED = 4
-#: Exit status after Ctrl-C.
-EXIT_INTERRUPTED = 130
 
 
 class CommandError(Exception):
@@ -152,10 +150,10 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity,
                   append, base_resolved, retry_errors)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # also SIGTERM
         if not interrupt_reported():  # stopped before run_sweep could say what it kept
             raise
-        return EXIT_INTERRUPTED
+        return interrupt_status(exc)
     n_stable = int((df["status"] == "stable").sum())
     _echo(f"{_runs(len(df))} ({n_stable} stable) -> {out_dir / 'runs.csv'}")
     return _finish(df, out_dir, "sweep")
@@ -213,10 +211,10 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
             resolved += resolve_all(extra, str(study_file))
             df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity,
                       append, prov, retry_errors)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # also SIGTERM
         if not interrupt_reported():  # stopped before run_sweep could say what it kept
             raise
-        return EXIT_INTERRUPTED
+        return interrupt_status(exc)
     report = write_study_outputs(st, df, out_dir)
     _echo(f"{_runs(len(df))} -> {out_dir / 'runs.csv'}; report: {report}")
     return _finish(df, out_dir, "study")

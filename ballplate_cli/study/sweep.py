@@ -32,7 +32,7 @@ from typing import Any
 
 import pandas as pd
 
-from ballplate_cli.errors import mark_interrupt_reported
+from ballplate_cli.errors import Terminated, mark_interrupt_reported
 from ballplate_cli.study.backends import BACKENDS, iter_results
 from ballplate_cli.study.dotted import get_dotted
 from ballplate_cli.study.folder import (
@@ -320,7 +320,8 @@ def run_sweep(
                 raise OutputFolderError(
                     f"{exc}; {n_done}/{len(runs)} runs are recorded and kept; run the same "
                     "command again to resume once the cause is fixed") from None
-            what = "interrupted" if isinstance(exc, KeyboardInterrupt) else "aborted"
+            what = ("terminated" if isinstance(exc, Terminated) else "interrupted"
+                    if isinstance(exc, KeyboardInterrupt) else "aborted")
             mark_interrupt_reported()  # the CLI prints no second line for this interrupt
             print(
                 f"sweep {what}: {n_done}/{len(runs)} runs recorded in {records_path}. "

@@ -16,6 +16,7 @@ import collections
 import contextlib
 import os
 import signal
+import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
@@ -58,15 +59,29 @@ def signal_text(exitcode: int | None) -> str:
     return f"exit code {exitcode}"
 
 
+def _exit_when_orphaned(parent: int, every: float = 0.5) -> None:
+    """Thread of a worker: exit quietly as soon as the parent is gone (``kill -9``, SIGTERM),
+    even in the middle of a run, instead of finishing it for no one."""
+    while os.getppid() == parent:
+        time.sleep(every)
+    os._exit(0)
+
+
 def _worker_main(conn, run_fn: Callable[[dict], Mapping]) -> None:
     """Worker process: receive a batch ``[(index, run_id, config), ...]``; send ``("start",)``
-    and then ``(index, run_id, result)`` for each run as soon as it has finished."""
+    and then ``(index, run_id, result)`` for each run as soon as it has finished. Exits quietly
+    when the parent is gone: the pipe closes, a send fails, or the parent process changes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business
+    threading.Thread(target=_exit_when_orphaned, args=(os.getppid(),), daemon=True).start()
+    try:
+        _serve(conn, run_fn)
+    except (EOFError, OSError):  # the pipe broke: the parent is gone, no one to tell
+        os._exit(0)
+
+
+def _serve(conn, run_fn: Callable[[dict], Mapping]) -> None:
     while True:
-        try:
-            batch = conn.recv()
-        except (EOFError, OSError):  # parent gone
-            return
+        batch = conn.recv()
         if batch is None:
             return
         prepare = getattr(run_fn, "prepare", None)

@@ -173,7 +173,7 @@ def test_a_rerun_retries_crashed_and_timeout_runs_and_says_so(tmp_path, capsys):
     df = run_sweep(cfgs, fake.fake_run, out, backend="serial", progress="log")
     first = capsys.readouterr().err.splitlines()[0]
     assert "(3 already done, 2 to run, retrying 1 crashed, 1 timeout; 1 error run kept, " \
-           "--retry-errors runs them again)" in first, first
+           "--retry-errors runs it again)" in first, first
     assert sorted(calls.read_text().split()) == sorted(run_id(c) for c in cfgs[:2])
     assert list(df["status"]) == ["ok", "ok", "error", "ok", "ok"]
     calls.unlink()
@@ -197,7 +197,7 @@ def test_retry_errors_on_the_command_line(tmp_path, fake_cli, monkeypatch):
     assert fake_cli("--periods", "1,1.25", "--out", out)[0].exit_code == 4
     monkeypatch.setattr(runner_mod, "run_config", fake.fake_run)
     res, _ = fake_cli("--periods", "1,1.25", "--out", out)
-    assert res.exit_code == 4 and "--retry-errors runs them again" in res.output
+    assert res.exit_code == 4 and "--retry-errors runs it again" in res.output
     res, _ = fake_cli("--periods", "1,1.25", "--out", out, "--retry-errors")
     assert res.exit_code == 0 and "retrying 1 error" in res.output, res.output
     res = runner.invoke(app, ["study", "--help"])

@@ -89,8 +89,9 @@ class Progress:
             if again:
                 msg += f", retrying {again}"
             if kept_errors:
-                msg += (f"; {kept_errors} error run{'' if kept_errors == 1 else 's'} kept, "
-                        "--retry-errors runs them again")
+                one = kept_errors == 1
+                msg += (f"; {kept_errors} error run{'' if one else 's'} kept, --retry-errors "
+                        f"runs {'it' if one else 'them'} again")
             msg += ")"
         msg += f", backend {backend}, jobs {jobs}"
         self._line(msg)

@@ -70,12 +70,12 @@ def _to_retry(records: Mapping[str, Mapping], wanted: set[str],
               retry_errors: bool) -> dict[str, int]:
     """``status -> count`` of the recorded runs among ``wanted`` that a rerun runs again."""
     statuses = RETRIED + (("error",) if retry_errors else ())
-    counts: dict[str, int] = {}
+    counts = dict.fromkeys(statuses, 0)
     for rid, rec in records.items():
         status = rec.get("status")
-        if rid in wanted and status in statuses:
-            counts[status] = counts.get(status, 0) + 1
-    return counts
+        if rid in wanted and status in counts:
+            counts[status] += 1
+    return {status: n for status, n in counts.items() if n}
 
 
 def _unique_runs(configs: Sequence[dict]) -> list[tuple[int, str, dict]]:

@@ -4,8 +4,8 @@
 :class:`CommandError` (the CLI prints it in one line, exit status 2); a bad config raises
 :class:`~ballplate_cli.config.ConfigError` (the same). Each command returns its exit
 status: 0 when every run finished, :data:`EXIT_UNFINISHED` when some run ended ``error``,
-``crashed`` or ``timeout`` (the table and report are still written), 130 on Ctrl-C (after one
-line saying what was kept).
+``crashed`` or ``timeout`` (the table and report are still written), 130 on Ctrl-C and 143 on
+SIGTERM (after one line saying what was kept).
 """
 
 from __future__ import annotations
@@ -18,15 +18,13 @@ from typing import Any
 
 import click
 
-from ballplate_cli.errors import interrupt_reported
+from ballplate_cli.errors import interrupt_reported, interrupt_status
 from ballplate_cli.study.guard import resolve_all
 
 __all__ = ["EXIT_UNFINISHED", "CommandError", "show_command", "study_command", "sweep_command"]
 
 #: Exit status of a sweep or study in which some run did not finish.
 EXIT_UNFINISHED = 4
-#: Exit status after Ctrl-C.
-EXIT_INTERRUPTED = 130
 
 
 class CommandError(Exception):
@@ -95,9 +93,9 @@ def _finish(df: Any, out_dir: Path, what: str) -> int:
 
 
 def _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity, append,
-         provenance_config):
+         provenance_config, retry_errors=False):
     from ballplate_cli.runner import run_config
-    from ballplate_cli.study.folder import SweepMismatchError
+    from ballplate_cli.study.folder import OutputFolderError, SweepMismatchError
     from ballplate_cli.study.lock import SweepLockedError
     from ballplate_cli.study.sweep import run_sweep
 
@@ -105,15 +103,25 @@ def _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, ident
         return run_sweep(resolved, run_config, out_dir, jobs=jobs, backend=backend,
                          scheduler=scheduler, swept_fields=fields, progress="auto",
                          run_timeout=run_timeout, identity=identity, append=append,
-                         provenance_config=provenance_config)
-    except (SweepLockedError, SweepMismatchError) as exc:
+                         provenance_config=provenance_config, retry_errors=retry_errors)
+    except (SweepLockedError, SweepMismatchError, OutputFolderError) as exc:
+        raise CommandError(str(exc)) from None
+
+
+def _check_out_dir(out_dir: Path) -> None:
+    """Before any work: the output folder can be created and written (one line if not)."""
+    from ballplate_cli.study.folder import OutputFolderError, prepare_out_dir
+
+    try:
+        prepare_out_dir(out_dir)
+    except OutputFolderError as exc:
         raise CommandError(str(exc)) from None
 
 
 def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: Sequence[str],
                   jobs: int | None, backend: str, scheduler: str | None, out: Path | None,
                   run_timeout: float | None = None, append: bool = False,
-                  dry_run: bool = False) -> int:
+                  dry_run: bool = False, retry_errors: bool = False) -> int:
     """``ballplate sweep``: validate, check resources, run (or with ``dry_run`` only count)."""
     from ballplate_cli.config import load_config, load_raw_config
     from ballplate_cli.study.grid import expand
@@ -136,25 +144,26 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
     identity = {"kind": "sweep", "base": base_resolved,
                 "axes": [[name, list(values)] for name, values in axes]}
     if dry_run:
-        return _dry_run(resolved, out_dir, fields, identity, append)
+        return _dry_run(resolved, out_dir, fields, identity, append, retry_errors)
+    _check_out_dir(out_dir)
     warm_up(configs=resolved)
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity,
-                  append, base_resolved)
-    except KeyboardInterrupt:
+                  append, base_resolved, retry_errors)
+    except KeyboardInterrupt as exc:  # also SIGTERM
         if not interrupt_reported():  # stopped before run_sweep could say what it kept
             raise
-        return EXIT_INTERRUPTED
+        return interrupt_status(exc)
     n_stable = int((df["status"] == "stable").sum())
     _echo(f"{_runs(len(df))} ({n_stable} stable) -> {out_dir / 'runs.csv'}")
     return _finish(df, out_dir, "sweep")
 
 
-def _dry_run(resolved, out_dir: Path, fields, identity, append) -> int:
+def _dry_run(resolved, out_dir: Path, fields, identity, append, retry_errors=False) -> int:
     from ballplate_cli.study.folder import SweepMismatchError, check_identity
     from ballplate_cli.study.sweep import plan_sweep
 
-    plan = plan_sweep(resolved, out_dir, fields)
+    plan = plan_sweep(resolved, out_dir, fields, retry_errors)
     line = (f"dry run: {_runs(plan.total)}; varying fields: {', '.join(plan.fields) or 'none'}; "
             f"{plan.done} already done in {out_dir}, {plan.total - plan.done} to run")
     try:
@@ -167,7 +176,7 @@ def _dry_run(resolved, out_dir: Path, fields, identity, append) -> int:
 
 def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: str | None,
                   out: Path | None, run_timeout: float | None = None,
-                  append: bool = False) -> int:
+                  append: bool = False, retry_errors: bool = False) -> int:
     """``ballplate study``: sweep (+ edge refinement), figures, tables and ``report.md``."""
     from ballplate_cli.study.expansion import refinement_configs, study_configs
     from ballplate_cli.study.paths import safe_name
@@ -190,21 +199,22 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
     if st.grid:  # only then, so the identity of existing study folders is unchanged
         identity["grid"] = st.grid
     prov = {"study_file": str(study_file), "base": st.base}
+    _check_out_dir(out_dir)
     warm_up(configs=resolved)
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity, append,
-                  prov)
+                  prov, retry_errors)
         extra = refinement_configs(st, df)
         if extra:
             _echo(f"refining stability edges: {len(extra)} more runs at {st.refine_edges:g} s "
                   "steps", err=True)
             resolved += resolve_all(extra, str(study_file))
             df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity,
-                      append, prov)
-    except KeyboardInterrupt:
+                      append, prov, retry_errors)
+    except KeyboardInterrupt as exc:  # also SIGTERM
         if not interrupt_reported():  # stopped before run_sweep could say what it kept
             raise
-        return EXIT_INTERRUPTED
+        return interrupt_status(exc)
     report = write_study_outputs(st, df, out_dir)
     _echo(f"{_runs(len(df))} -> {out_dir / 'runs.csv'}; report: {report}")
     return _finish(df, out_dir, "study")

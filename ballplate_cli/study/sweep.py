@@ -14,7 +14,10 @@ directory at the same time.
 
 Run statuses: the simulator's ``stable``, ``diverged``, ``off_plate``, ``solver_failed``;
 ``error`` (``run_fn`` raised), ``crashed`` (the run killed its worker process twice) and
-``timeout`` (stopped at ``run_timeout``). :data:`UNFINISHED` lists the last three.
+``timeout`` (stopped at ``run_timeout``). :data:`UNFINISHED` lists the last three. A rerun
+runs ``crashed`` and ``timeout`` runs again (:data:`RETRIED`: faults of the machine, such as a
+worker killed by the OOM killer or a run slowed by load, not of the run); ``error`` runs only
+with ``retry_errors``.
 """
 
 from __future__ import annotations
@@ -29,10 +32,18 @@ from typing import Any
 
 import pandas as pd
 
-from ballplate_cli.errors import mark_interrupt_reported
+from ballplate_cli.errors import Terminated, mark_interrupt_reported
 from ballplate_cli.study.backends import BACKENDS, iter_results
 from ballplate_cli.study.dotted import get_dotted
-from ballplate_cli.study.folder import check_identity, record_identity, write_configs
+from ballplate_cli.study.folder import (
+    OutputFolderError,
+    check_identity,
+    folder_fields,
+    prepare_out_dir,
+    read_configs,
+    record_identity,
+    write_configs,
+)
 from ballplate_cli.study.grid import run_id, varying_fields
 from ballplate_cli.study.lock import SweepLock
 from ballplate_cli.study.progress import Progress
@@ -43,13 +54,28 @@ from ballplate_cli.study.records import (
     build_table,
     json_value,
     read_records,
+    storage_message,
     write_csv_atomic,
 )
 
-__all__ = ["UNFINISHED", "SweepPlan", "plan_sweep", "run_sweep"]
+__all__ = ["RETRIED", "UNFINISHED", "SweepPlan", "plan_sweep", "run_sweep"]
 
 #: Statuses of runs that did not produce a simulation result.
 UNFINISHED = ("error", "crashed", "timeout")
+#: Unfinished statuses that a rerun always runs again (the rest only with ``retry_errors``).
+RETRIED = ("crashed", "timeout")
+
+
+def _to_retry(records: Mapping[str, Mapping], wanted: set[str],
+              retry_errors: bool) -> dict[str, int]:
+    """``status -> count`` of the recorded runs among ``wanted`` that a rerun runs again."""
+    statuses = RETRIED + (("error",) if retry_errors else ())
+    counts = dict.fromkeys(statuses, 0)
+    for rid, rec in records.items():
+        status = rec.get("status")
+        if rid in wanted and status in counts:
+            counts[status] += 1
+    return {status: n for status, n in counts.items() if n}
 
 
 def _unique_runs(configs: Sequence[dict]) -> list[tuple[int, str, dict]]:
@@ -80,12 +106,16 @@ class SweepPlan:
 
 
 def plan_sweep(configs: Iterable[Mapping], out_dir: str | os.PathLike,
-               swept_fields: Sequence[str] | None = None) -> SweepPlan:
-    """Count the runs of a sweep and those already recorded in ``out_dir``; write nothing."""
+               swept_fields: Sequence[str] | None = None,
+               retry_errors: bool = False) -> SweepPlan:
+    """Count the runs of a sweep and those already recorded in ``out_dir`` that a run would
+    skip (not those it runs again, see :data:`RETRIED`); write nothing."""
     configs = [dict(c) for c in configs]
     runs = _unique_runs(configs)
-    recorded = {rec["run_id"] for rec in read_records(Path(out_dir) / RECORDS_FILE)}
-    done = sum(1 for _, rid, _ in runs if rid in recorded)
+    again = RETRIED + (("error",) if retry_errors else ())
+    status = {rec["run_id"]: rec.get("status")
+              for rec in read_records(Path(out_dir) / RECORDS_FILE)}
+    done = sum(1 for _, rid, _ in runs if rid in status and status[rid] not in again)
     return SweepPlan(total=len(runs), done=done, fields=_table_fields(configs, swept_fields))
 
 
@@ -146,8 +176,8 @@ def run_sweep(
         Minimum time between intermediate rewrites of ``runs.csv`` [s]; it is always written at
         the end and on interruption.
     retry_errors : bool, optional
-        If true, runs recorded with a status in :data:`UNFINISHED` (``error``, ``crashed``,
-        ``timeout``) are run again instead of skipped.
+        If true, runs recorded ``error`` are run again instead of skipped. Runs recorded
+        ``crashed`` or ``timeout`` (:data:`RETRIED`) are always run again.
     run_timeout : float, optional
         Time limit of one run [s]; a run past it is stopped and recorded ``timeout``.
     identity : Mapping, optional
@@ -162,10 +192,12 @@ def run_sweep(
     Returns
     -------
     pandas.DataFrame
-        The table written to ``runs.csv``: columns ``run_id``, the swept fields, ``status``,
+        This sweep's table: columns ``run_id``, the swept fields, ``status``,
         ``failure_time``, ``lsed_normalized``, the other result keys in order of first
         appearance (including ``error``), and ``wall_time``; one row per unique run, in
-        expansion order.
+        expansion order. ``runs.csv`` holds these rows and those of every other sweep in the
+        folder (``append``), with the fields of all of them; for a folder of one sweep the
+        two are the same.
 
     Raises
     ------
@@ -177,6 +209,10 @@ def run_sweep(
         If another process is running a sweep into ``out_dir``.
     SweepMismatchError
         If ``out_dir`` holds a different sweep and ``append`` is false.
+    OutputFolderError
+        One line naming the path and the cause: ``out_dir`` is not a folder, cannot be created
+        or written, fills up or turns read-only (with how many runs are kept), or is deleted or
+        moved during the sweep.
     ValueError
         On an unknown backend or progress mode, or a non-positive ``run_timeout``.
 
@@ -184,7 +220,7 @@ def run_sweep(
     -----
     Resume: records already in ``records.jsonl`` whose ``run_id`` belongs to ``configs`` are
     not run again; for duplicated ids the last record wins. Records of other configs are kept
-    in the log but not shown in the table. A lost worker costs only its run (retried once, then
+    in the log and shown in ``runs.csv``, not in the returned table. A lost worker costs only its run (retried once, then
     ``crashed``); a lost Dask scheduler stops the sweep like an interruption; rerun to resume.
     """
     if backend not in BACKENDS:
@@ -195,8 +231,7 @@ def run_sweep(
                                         and 0 < run_timeout < float("inf")):
         raise ValueError(f"run_timeout must be a positive number of seconds, got {run_timeout!r}")
     configs = [dict(c) for c in configs]
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = prepare_out_dir(out_dir)
     fields = _table_fields(configs, swept_fields)
     runs = _unique_runs(configs)
 
@@ -211,24 +246,38 @@ def run_sweep(
 
     records_path = out_dir / RECORDS_FILE
     runs_path = out_dir / RUNS_FILE
-    with SweepLock(out_dir):
-        if identity is not None:
-            check_identity(out_dir, identity, append)
-            record_identity(out_dir, identity)
-        if provenance_config is not None:
-            from ballplate_cli.provenance import write_provenance
+    lock = SweepLock(out_dir)
+    try:
+        lock.__enter__()
+    except OSError as exc:
+        raise OutputFolderError(storage_message(exc, out_dir)) from None
+    try:
+        try:
+            if identity is not None:
+                check_identity(out_dir, identity, append)
+                record_identity(out_dir, identity, fields)
+            if provenance_config is not None:
+                from ballplate_cli.provenance import write_provenance
 
-            write_provenance(out_dir, provenance_config)
-        write_configs(out_dir, runs)
-        records: dict[str, dict] = {}
-        for rec in read_records(records_path, repair=True):
-            records[rec["run_id"]] = rec
-        if retry_errors:
-            records = {k: v for k, v in records.items() if v.get("status") not in UNFINISHED}
+                write_provenance(out_dir, provenance_config)
+            write_configs(out_dir, runs)
+            records: dict[str, dict] = {}
+            for rec in read_records(records_path, repair=True):
+                records[rec["run_id"]] = rec
+            view = _FolderView(out_dir, runs, fields, records)
+            log = RecordLog(records_path)
+        except OSError as exc:  # nothing run yet: the folder cannot take the sweep's files
+            where = exc.filename if isinstance(exc.filename, str) else out_dir
+            raise OutputFolderError(storage_message(exc, where)) from None
+        retried = _to_retry(records, {rid for _, rid, _ in runs}, retry_errors)
+        records = {k: v for k, v in records.items() if v.get("status") not in RETRIED
+                   and not (retry_errors and v.get("status") == "error")}
         todo = [run for run in runs if run[1] not in records]
+        kept_errors = sum(1 for _, rid, _ in runs
+                          if records.get(rid, {}).get("status") == "error")
         reporter = Progress(progress, total=len(runs), done=len(runs) - len(todo))
-        reporter.start(len(todo), backend, jobs_label, workers=n_jobs if n_jobs > 0 else 1)
-        log = RecordLog(records_path)
+        reporter.start(len(todo), backend, jobs_label, workers=n_jobs if n_jobs > 0 else 1,
+                       retried=retried, kept_errors=kept_errors)
         last_csv = time.monotonic()
         results = iter_results(todo, run_fn, backend, n_jobs, scheduler, run_timeout,
                                notify=reporter.note)
@@ -241,21 +290,38 @@ def run_sweep(
                 for key, value in result.items():
                     if key not in record:
                         record[key] = value
-                log.append(record)
-                records[rid] = record
+                _stored(records_path, log.append, record)
+                records[rid] = view.logged[rid] = record
                 reporter.advance(record.get("status"), record.get("wall_time"))
                 if time.monotonic() - last_csv >= csv_interval:
-                    write_csv_atomic(build_table(runs, records, fields), runs_path)
+                    _stored(runs_path, write_csv_atomic, view.table(), runs_path)
                     last_csv = time.monotonic()
+            results.close()
+            log.close()
+            table = build_table(runs, records, fields)
+            _stored(runs_path, write_csv_atomic, view.table(), runs_path)
         except BaseException as exc:
             reporter.stop()
             results.close()
             log.close()
+            storage = isinstance(exc, OutputFolderError)
+            if storage and not out_dir.is_dir():  # the folder is lost: nothing to write into
+                raise
             for rec in read_records(records_path):
                 records.setdefault(rec["run_id"], rec)
-            write_csv_atomic(build_table(runs, records, fields), runs_path)
+                view.logged[rec["run_id"]] = rec
+            try:
+                write_csv_atomic(view.table(), runs_path)
+            except OSError:
+                if not storage:  # a full disk may refuse the table too: the log is kept
+                    raise
             n_done = sum(1 for _, rid, _ in runs if rid in records)
-            what = "interrupted" if isinstance(exc, KeyboardInterrupt) else "aborted"
+            if storage:  # one line, said by the CLI: the cause, what was kept, how to go on
+                raise OutputFolderError(
+                    f"{exc}; {n_done}/{len(runs)} runs are recorded and kept; run the same "
+                    "command again to resume once the cause is fixed") from None
+            what = ("terminated" if isinstance(exc, Terminated) else "interrupted"
+                    if isinstance(exc, KeyboardInterrupt) else "aborted")
             mark_interrupt_reported()  # the CLI prints no second line for this interrupt
             print(
                 f"sweep {what}: {n_done}/{len(runs)} runs recorded in {records_path}. "
@@ -264,9 +330,41 @@ def run_sweep(
                 flush=True,
             )
             raise
-        results.close()
-        log.close()
-        table = build_table(runs, records, fields)
-        write_csv_atomic(table, runs_path)
         reporter.finish(out_dir)
+    finally:
+        lock.__exit__(None, None, None)
     return table
+
+
+class _FolderView:
+    """``runs.csv``: every run recorded in the folder, also those of the other sweeps appended
+    to it (``--append``), in the order their configs were first written; columns: the fields of
+    every sweep in the folder (this one's first).
+
+    ``logged`` holds the last record of each run in ``records.jsonl``; the sweep adds to it.
+    """
+
+    def __init__(self, out_dir: Path, runs: Sequence[tuple[int, str, dict]],
+                 fields: Sequence[str], logged: Mapping[str, dict]):
+        self.configs = read_configs(out_dir)
+        for _, rid, cfg in runs:
+            self.configs.setdefault(rid, cfg)
+        self.fields = list(dict.fromkeys([*fields, *folder_fields(out_dir)]))
+        self.logged = dict(logged)
+
+    def table(self) -> pd.DataFrame:
+        runs = [(i, rid, cfg) for i, (rid, cfg) in enumerate(self.configs.items())]
+        # runs recorded without a config (a folder of an older version): at the end
+        runs += [(len(runs) + i, rid, {}) for i, rid in
+                 enumerate(r for r in self.logged if r not in self.configs)]
+        dotted = (k for rec in self.logged.values() for k in rec if "." in k)
+        return build_table(runs, self.logged, list(dict.fromkeys([*self.fields, *dotted])))
+
+
+def _stored(path: Path, write: Callable, *args: Any) -> None:
+    """``write(*args)``, a writer of the sweep file ``path``; an ``OSError`` (full disk,
+    read-only folder) becomes :class:`OutputFolderError` naming the path and the cause."""
+    try:
+        write(*args)
+    except OSError as exc:
+        raise OutputFolderError(storage_message(exc, path)) from None

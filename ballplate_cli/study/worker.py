@@ -2,7 +2,9 @@
 
 A :class:`Worker` is one process started with loky's ``loky`` context (a fresh interpreter, no
 fork of the parent, no re-import of the parent's ``__main__``), connected to the parent by a
-pipe. It receives a batch ``[(index, run_id, config), ...]``, sends ``("start", None)`` when it
+pipe. It receives a batch ``[(index, run_id, config), ...]``, calls ``run_fn.prepare(configs)``
+if ``run_fn`` has one (the simulation loads its compiled kernels there, so a fresh worker's
+loading is not counted against its first run's time limit), sends ``("start", None)`` when it
 begins and ``("done", (index, run_id, result))`` after each run, and exits on ``None`` or
 when the pipe closes (the parent is gone). Workers are started with SIGINT blocked and then
 ignore it: Ctrl-C is the parent's business, also while a worker is still importing.
@@ -14,6 +16,7 @@ import collections
 import contextlib
 import os
 import signal
+import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
@@ -56,17 +59,37 @@ def signal_text(exitcode: int | None) -> str:
     return f"exit code {exitcode}"
 
 
+def _exit_when_orphaned(parent: int, every: float = 0.5) -> None:
+    """Thread of a worker: exit quietly as soon as the parent is gone (``kill -9``, SIGTERM),
+    even in the middle of a run, instead of finishing it for no one."""
+    while os.getppid() == parent:
+        time.sleep(every)
+    os._exit(0)
+
+
 def _worker_main(conn, run_fn: Callable[[dict], Mapping]) -> None:
     """Worker process: receive a batch ``[(index, run_id, config), ...]``; send ``("start",)``
-    and then ``(index, run_id, result)`` for each run as soon as it has finished."""
+    and then ``(index, run_id, result)`` for each run as soon as it has finished. Exits quietly
+    when the parent is gone: the pipe closes, a send fails, or the parent process changes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business
+    threading.Thread(target=_exit_when_orphaned, args=(os.getppid(),), daemon=True).start()
+    try:
+        _serve(conn, run_fn)
+    except (EOFError, OSError):  # the pipe broke: the parent is gone, no one to tell
+        os._exit(0)
+
+
+def _serve(conn, run_fn: Callable[[dict], Mapping]) -> None:
     while True:
-        try:
-            batch = conn.recv()
-        except (EOFError, OSError):  # parent gone
-            return
+        batch = conn.recv()
         if batch is None:
             return
+        prepare = getattr(run_fn, "prepare", None)
+        if callable(prepare):  # e.g. load the compiled kernels: not part of any run's time
+            try:
+                prepare([cfg for _, _, cfg in batch])
+            except Exception:  # noqa: BLE001 - the run itself reports what is wrong
+                pass
         conn.send(("start", None))  # the time limit counts from here, not from start-up
         for index, rid, cfg in batch:  # each run begins when the one before has been sent
             conn.send(("done", (index, rid, execute(run_fn, cfg))))

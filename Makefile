@@ -5,10 +5,12 @@ STAMP := $(VENV)/.installed
 
 .PHONY: install test test-slow lint bench reproduce smoke codegen clean chromium
 
+# uv (from PyPI) resolves and installs the same requirements as pip in a fraction of the time;
+# plain pip is the fallback wherever uv cannot be had.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --upgrade pip >/dev/null
-	$(BIN)/pip install -e '.[dev]'
+	( $(BIN)/pip install -q uv && $(BIN)/uv pip install -q --python $(BIN)/python -e '.[dev]' ) || \
+	  $(BIN)/pip install -e '.[dev]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -16,15 +18,17 @@ install: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check ballplate_cli tests benchmarks
 
-test: $(STAMP) lint chromium
-	$(BIN)/pytest -q
+# Two processes (pytest-xdist), whole test files to each, so a file's compiled kernels and
+# module fixtures stay in one process.
+test: $(STAMP) lint
+	$(BIN)/pytest -q -n 2 --dist loadfile
 
-test-slow: $(STAMP)
+test-slow: $(STAMP) chromium
 	$(BIN)/pytest -q -m slow
 
-# Headless Chromium for the report.html browser test (tests/test_report_html.py), from the
-# system packages; does nothing when it is already installed. Without root it only warns: the
-# test then skips locally, and fails under CI=true.
+# Headless Chromium for the report.html browser test (tests/test_report_html.py, in test-slow),
+# from the system packages; does nothing when it is already installed. Without root it only
+# warns: the test then skips locally, and fails under CI=true.
 chromium:
 	@command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null 2>&1 || \
 	{ if [ "$$(id -u)" = 0 ]; then \

@@ -98,6 +98,7 @@ def _chromium_or_skip():
     pytest.skip("chromium not installed (run `make chromium`); the browser test is required in CI")
 
 
+@pytest.mark.slow  # needs headless Chromium, which `make test-slow` installs
 def test_report_in_headless_chromium(report, tmp_path):
     chromium = _chromium_or_skip()
     path, _, _ = report

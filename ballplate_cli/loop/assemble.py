@@ -13,6 +13,7 @@ A component is named ``"module:function"``; a controller by its module, which mu
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import importlib
@@ -129,3 +130,24 @@ def assemble(slots: Slots = Slots()) -> ModuleType:
         sys.modules.pop(name, None)
         raise
     return module
+
+
+@contextlib.contextmanager
+def first_call_lock(module: ModuleType, name: str):
+    """Hold a per-machine file lock around the first call in this process of the compiled loop
+    function ``module.name`` (numba compiles it, or loads it from its cache, on that call).
+
+    Parallel processes that need the same loop (sweep workers, test processes) then compile it
+    once: the others wait, and on their own first call load what the first one cached. Later
+    calls, and processes that have it already, take no lock.
+    """
+    if getattr(module, name).signatures:
+        yield
+        return
+    from filelock import FileLock
+
+    folder = cache_dir() / "kernels"
+    folder.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(folder / f".{module.__name__}.{name}.lock")):
+        yield
+

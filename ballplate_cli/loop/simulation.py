@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from ballplate_cli.loop.assemble import assemble
+from ballplate_cli.loop.assemble import assemble, first_call_lock
 from ballplate_cli.loop.scenario import Scenario
 from ballplate_cli.loop.trajectory import Trajectory
 
@@ -76,14 +76,17 @@ def simulate(scn: Scenario) -> Trajectory:
     ts = scn.sample_period
     lim = a["lim"]
     if scn.method == "dopri5":
-        out = loop.run_adaptive(z0, scn.duration, a["sp"], a["pp"], a["cp"], a["ap"], a["dp"], a["snp"],
-                                a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, scn.rtol,
-                                scn.atol, scn.max_step, MAX_STEPS, ts, scn.delay, a["rec"])
+        with first_call_lock(loop, "run_adaptive"):
+            out = loop.run_adaptive(z0, scn.duration, a["sp"], a["pp"], a["cp"], a["ap"], a["dp"], a["snp"],
+                                    a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, scn.rtol,
+                                    scn.atol, scn.max_step, MAX_STEPS, ts, scn.delay, a["rec"])
     else:
         nsteps = int(round(scn.duration / scn.dt))
         dt = scn.duration / nsteps
-        out = loop.run_fixed(z0, dt, nsteps, METHODS[scn.method], a["sp"], a["pp"], a["cp"], a["ap"], a["dp"],
-                             a["snp"], a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, ts, scn.delay, a["rec"])
+        with first_call_lock(loop, "run_fixed"):
+            out = loop.run_fixed(z0, dt, nsteps, METHODS[scn.method], a["sp"], a["pp"], a["cp"], a["ap"],
+                                 a["dp"], a["snp"], a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, ts,
+                                 scn.delay, a["rec"])
     return _trajectory(scn, out, t0)
 
 

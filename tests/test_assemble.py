@@ -1,0 +1,61 @@
+"""The assembled loop's first-call lock (:func:`ballplate_cli.loop.assemble.first_call_lock`):
+parallel processes compile one loop once per machine."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import pytest
+from filelock import FileLock, Timeout
+
+from ballplate_cli.loop.assemble import first_call_lock
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class _FakeDispatcher:
+    def __init__(self):
+        self.signatures = []
+
+
+def test_the_first_call_holds_the_lock_and_later_calls_take_none(tmp_path, monkeypatch):
+    monkeypatch.setenv("BALLPLATE_CACHE_DIR", str(tmp_path))
+    module = types.SimpleNamespace(__name__="ballplate_loop_test", run=_FakeDispatcher())
+    lock_path = tmp_path / "kernels" / ".ballplate_loop_test.run.lock"
+    with first_call_lock(module, "run"):
+        assert lock_path.exists()
+        with pytest.raises(Timeout):  # another process (here: another lock object) must wait
+            FileLock(str(lock_path)).acquire(timeout=0)
+        module.run.signatures.append("compiled")
+    FileLock(str(lock_path)).acquire(timeout=0)  # released after the first call
+    lock_path.unlink()
+    with first_call_lock(module, "run"):  # compiled already: no lock taken
+        assert not lock_path.exists()
+
+
+_SCRIPT = """
+import json, sys
+from ballplate_cli.loop.assemble import assemble
+from ballplate_cli.loop.scenario import make_scenario
+from ballplate_cli.loop.simulation import _inputs, simulate
+scn = make_scenario(kind="integral", period=1.0, duration=0.004)
+simulate(scn)
+fn = assemble(_inputs(scn)["slots"]).run_adaptive
+print(json.dumps({"hits": sum(fn.stats.cache_hits.values()),
+                  "misses": sum(fn.stats.cache_misses.values())}))
+"""
+
+
+@pytest.mark.slow  # compiles one loop from scratch
+def test_two_processes_compile_a_new_loop_once(tmp_path):
+    env = dict(os.environ, BALLPLATE_CACHE_DIR=str(tmp_path), PYTHONPATH=str(ROOT))
+    procs = [subprocess.Popen([sys.executable, "-c", _SCRIPT], env=env, stdout=subprocess.PIPE,
+                              text=True) for _ in range(2)]
+    stats = [json.loads(p.communicate(timeout=600)[0].strip().splitlines()[-1]) for p in procs]
+    assert sorted(s["misses"] for s in stats) == [0, 1], stats
+    assert sorted(s["hits"] for s in stats) == [0, 1], stats

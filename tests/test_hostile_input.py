@@ -131,11 +131,21 @@ def test_huge_sweeps_are_refused_before_they_are_expanded(tmp_path):
     "plant.params.z_b=1e308", "plant.params.half_width=1e308", "controller.gains.R=1e308",
     "controller.gains.Q=[1e308, 1, 1, 1, 1]"])
 def test_absurd_physical_values_are_refused_with_the_range(tmp_path, setting):
+    """In process: nothing here needs a memory cap, only the one-line refusal."""
+    from typer.testing import CliRunner
+
+    from ballplate_cli.cli import app
+
     field = setting.split("=")[0]
     cfg = tmp_path / "g.yaml"
     cfg.write_text("name: g\n")
-    line = refused(tmp_path, "sweep", str(cfg), "--periods", "6", "--set", setting, "--dry-run")
-    assert field in line and "between" in line, line
+    out = tmp_path / "out"
+    res = CliRunner().invoke(app, ["sweep", str(cfg), "--periods", "6", "--set", setting,
+                                   "--dry-run", "--out", str(out)])
+    lines = res.stderr.strip().splitlines()
+    assert res.exit_code == 2 and len(lines) == 1 and lines[0].startswith("error: "), res.stderr
+    assert field in lines[0] and "between" in lines[0], lines[0]
+    assert "Traceback" not in res.stderr and not out.exists()
 
 
 def test_limits_in_process():

@@ -151,3 +151,26 @@ def test_plot_of_a_study_table_draws_one_line_per_curve_and_controller(tmp_path,
     fig = runs_plot_figure(runs, "setpoint.period", "lsed_normalized", hue="controller.kind")
     lines = [ln for ax in fig.axes for ln in ax.get_lines() if ln.get_gid() == "series"]
     assert len(lines) == 9
+
+
+def test_a_full_disk_while_writing_the_report_is_one_line(tmp_path, monkeypatch):
+    """The runs are recorded; the report cannot be written: a usage-style error naming the
+    file and the cause, not an internal error."""
+    import errno
+
+    import ballplate_cli.runner
+    import ballplate_cli.study.report
+    import ballplate_cli.warmup
+
+    def full_disk(study, df, out_dir):
+        raise OSError(errno.ENOSPC, "No space left on device", str(Path(out_dir) / "report.md"))
+
+    monkeypatch.setattr(ballplate_cli.runner, "run_config", fake_run)
+    monkeypatch.setattr(ballplate_cli.warmup, "warm_up", lambda **_: None)
+    monkeypatch.setattr(ballplate_cli.study.report, "write_study_outputs", full_disk)
+    path = next(p for p in STUDIES if p.stem == "smoke")
+    with pytest.raises(commands.CommandError) as info:
+        commands.study_command(path, jobs=1, backend="serial", scheduler=None, out=tmp_path / "o")
+    message = str(info.value)
+    assert "report.md: no space left on device" in message and "\n" not in message
+    assert (tmp_path / "o" / "records.jsonl").stat().st_size > 0

@@ -215,7 +215,14 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
         if not interrupt_reported():  # stopped before run_sweep could say what it kept
             raise
         return interrupt_status(exc)
-    report = write_study_outputs(st, df, out_dir)
+    try:
+        report = write_study_outputs(st, df, out_dir)
+    except OSError as exc:  # a full disk or a folder made read-only after the runs
+        from ballplate_cli.study.records import os_cause
+
+        where = exc.filename or out_dir
+        raise CommandError(f"{where}: {os_cause(exc)}; every run is recorded in {out_dir}, "
+                           "run the same command again to write the report") from None
     _echo(f"{_runs(len(df))} -> {out_dir / 'runs.csv'}; report: {report}")
     return _finish(df, out_dir, "study")
 

@@ -28,6 +28,16 @@ def _tiny_run(kind: str, method: str) -> None:
     simulate(make_scenario(kind=kind, period=1.0, duration=0.004, method=method))
 
 
+def _is_cached(kind: str, method: str) -> bool:
+    """Whether the loop of a tiny run of ``kind`` with ``method`` is in the on-disk cache."""
+    from ballplate_cli.loop.assemble import assemble, loop_is_cached
+    from ballplate_cli.loop.scenario import make_scenario
+    from ballplate_cli.loop.simulation import _inputs
+
+    slots = _inputs(make_scenario(kind=kind, period=1.0, duration=0.004, method=method))["slots"]
+    return loop_is_cached(assemble(slots), "run_adaptive" if method == "dopri5" else "run_fixed")
+
+
 def kinds_and_methods(configs: Iterable[dict]) -> tuple[list[str], list[str]]:
     """The controller kinds and integrator methods of resolved configs (for :func:`warm_up`)."""
     kinds, methods = {}, {}
@@ -66,15 +76,6 @@ def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5,
     ``optimal_tracking`` is left to its first run (a tiny run would solve an optimal-control
     problem); its loop compiles there.
     """
-    done = threading.Event()
-
-    def notice() -> None:
-        if not done.wait(threshold):
-            echo("ballplate: compiling the simulation kernels (first run on this machine or after an "
-                 "update; cached on disk afterwards, usually 10-40 s) ...")
-
-    th = threading.Thread(target=notice, daemon=True)
-    th.start()
     t0 = time.perf_counter()
     from ballplate_cli.control import registry
 
@@ -82,6 +83,17 @@ def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5,
         kinds, methods = kinds_and_methods(configs)
     jobs = [(k, m) for k in (registry.kinds() if kinds is None else kinds) for m in methods
             if k != "optimal_tracking"]
+    # announce only a real compilation: loading cached loops is quiet, however long it takes
+    cold = [job for job in jobs if not _is_cached(*job)]
+    done = threading.Event()
+
+    def notice() -> None:
+        if cold and not done.wait(threshold):
+            echo(f"ballplate: compiling {len(cold)} simulation loop{'s' if len(cold) > 1 else ''} "
+                 "(first run on this machine or after an update; cached on disk afterwards) ...")
+
+    th = threading.Thread(target=notice, daemon=True)
+    th.start()
     if jobs:
         _tiny_run(*jobs[0])  # compiles the shared components once, in this process
     rest = jobs[1:]
@@ -97,6 +109,6 @@ def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5,
     done.set()
     th.join()
     dt = time.perf_counter() - t0
-    if dt > threshold:
+    if cold and dt > threshold:
         echo(f"ballplate: kernels ready ({dt:.1f} s)")
     return dt

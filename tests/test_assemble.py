@@ -59,3 +59,17 @@ def test_two_processes_compile_a_new_loop_once(tmp_path):
     stats = [json.loads(p.communicate(timeout=600)[0].strip().splitlines()[-1]) for p in procs]
     assert sorted(s["misses"] for s in stats) == [0, 1], stats
     assert sorted(s["hits"] for s in stats) == [0, 1], stats
+
+
+def test_warm_up_announces_only_a_real_compilation(monkeypatch):
+    """Loading cached loops is quiet however long it takes; a loop that is not in the cache is
+    announced with how many loops compile."""
+    from ballplate_cli import warmup
+
+    warmup.warm_up(echo=lambda m: None, kinds=["feedforward"])  # compiled and cached now
+    said: list[str] = []
+    warmup.warm_up(echo=said.append, threshold=0.0, kinds=["feedforward"])
+    assert said == []
+    monkeypatch.setattr(warmup, "_is_cached", lambda kind, method: False)
+    warmup.warm_up(echo=said.append, threshold=0.0, kinds=["feedforward"])
+    assert said and said[0].startswith("ballplate: compiling 1 simulation loop "), said

@@ -151,3 +151,12 @@ def first_call_lock(module: ModuleType, name: str):
     with FileLock(str(folder / f".{module.__name__}.{name}.lock")):
         yield
 
+
+def loop_is_cached(module: ModuleType, name: str) -> bool:
+    """True when numba's on-disk cache holds compiled code of ``module.name`` for this
+    interpreter (its index file exists), so the first call loads instead of compiling; False
+    when it does not or when that cannot be told."""
+    cache = getattr(getattr(module, name, None), "_cache", None)
+    index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+    return bool(index) and os.path.exists(index)
+

@@ -16,8 +16,11 @@ What is pinned is what the physics fixes, so the pin holds on any machine:
   which :func:`test_the_pin_catches_a_plant_parameter_moved_by_a_tenth_of_a_percent` checks;
 * the LSED of a stable run near an edge to :data:`NEAR_EDGE_LSED_RTOL`: such a run amplifies
   rounding (an OpenBLAS code path alone moves one by 5e-4 relative);
-* the failure time of an unstable run away from an edge to :data:`FAILURE_TIME_RTOL`; near an
-  edge only its verdict (one moves from 9.32 s to 10.26 s with the BLAS code path).
+* for a run that is not stable, the verdict and, away from an edge, its failure time loosely
+  (:data:`FAILURE_TIME_RTOL`); not its failure mode (``diverged`` or ``off_plate``), which
+  alternates from period to period even far from an edge and flips near one with rounding.
+  Near an edge a failure time moves from 9.32 s to 10.26 s with the BLAS code path alone, and a
+  violently unstable run far from one (failing within a second) moves by 5 %.
 """
 
 from pathlib import Path
@@ -34,7 +37,7 @@ FIXTURE = Path(__file__).parent / "fixtures" / "study_tables.csv"
 EDGE_DISTANCE = 0.25
 LSED_RTOL = 1e-6
 NEAR_EDGE_LSED_RTOL = 1e-2
-FAILURE_TIME_RTOL = 1e-2
+FAILURE_TIME_RTOL = 0.1
 GROUP = ["study", "setpoint.n", "setpoint.d", "controller.kind"]
 
 
@@ -74,7 +77,7 @@ def _moved(rows: pd.DataFrame, plant_params: dict | None = None) -> list[str]:
         got = run_config(cfg)
         key = tuple(row[GROUP]) + (row["setpoint.period"],)
         near = row["edge_distance"] <= EDGE_DISTANCE + 1e-9
-        if got["status"] != row["status"]:
+        if (got["status"] == "stable") != (row["status"] == "stable"):
             bad.append(f"{key}: status {got['status']} != {row['status']}")
         elif row["status"] == "stable":
             ref, rtol = float(row["lsed_normalized"]), NEAR_EDGE_LSED_RTOL if near else LSED_RTOL

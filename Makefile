@@ -6,10 +6,13 @@ STAMP := $(VENV)/.installed
 .PHONY: install test test-slow lint bench reproduce smoke codegen clean chromium
 
 # uv (from PyPI) resolves and installs the same requirements as pip in a fraction of the time;
-# plain pip is the fallback wherever uv cannot be had.
+# plain pip is the fallback wherever uv cannot be had. --compile-bytecode writes the .pyc files
+# at install time as pip does: where PYTHONDONTWRITEBYTECODE is set, every process would
+# otherwise compile numpy, scipy, pandas and numba from source (~4 s a process).
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	( $(BIN)/pip install -q uv && $(BIN)/uv pip install -q --python $(BIN)/python -e '.[dev]' ) || \
+	( $(BIN)/pip install -q uv && \
+	  $(BIN)/uv pip install -q --compile-bytecode --python $(BIN)/python -e '.[dev]' ) || \
 	  $(BIN)/pip install -e '.[dev]'
 	touch $(STAMP)
 
@@ -21,6 +24,7 @@ lint: $(STAMP)
 # Two processes (pytest-xdist), whole test files to each, so a file's compiled kernels and
 # module fixtures stay in one process.
 test: $(STAMP) lint
+	$(BIN)/python -m compileall -q ballplate_cli tests >/dev/null
 	$(BIN)/pytest -q -n 2 --dist loadfile
 
 test-slow: $(STAMP) chromium

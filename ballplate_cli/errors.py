@@ -111,6 +111,19 @@ def _echo_err(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def _interrupt_cause(exc: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt behind ``exc``, if any. A SIGINT that arrives while numba's
+    compiled loop is calling back into Python surfaces as a ``SystemError`` whose cause chain
+    holds the KeyboardInterrupt."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 def run_guarded(body: Callable[[], Any], interrupted: str = INTERRUPTED) -> Any:
     """Run a command body, turning every failure into one line on stderr and an exit status.
 
@@ -152,6 +165,12 @@ def run_guarded(body: Callable[[], Any], interrupted: str = INTERRUPTED) -> Any:
     except (typer.Exit, typer.Abort, click.exceptions.Exit, click.ClickException, SystemExit):
         raise
     except Exception as exc:  # noqa: BLE001 - the last line of defence of every command
+        cause = _interrupt_cause(exc)
+        if cause is not None:  # Ctrl-C while compiled code was calling back into Python
+            if not interrupt_reported():
+                _echo_err(interrupted)
+                mark_interrupt_reported()
+            raise typer.Exit(interrupt_status(cause)) from None
         log = write_error_log(exc)
         where = f"; traceback in {log}" if log is not None else ""
         _echo_err(f"internal error: {type(exc).__name__}: {_one_line(str(exc))}{where}")

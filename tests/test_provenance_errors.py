@@ -82,3 +82,23 @@ def test_usage_errors_and_interrupts(exc, status, needle):
     res = CliRunner().invoke(_app(exc), ["boom"])
     assert res.exit_code == status
     assert res.stderr.strip() == needle
+
+
+def test_an_interrupt_inside_compiled_code_is_an_interruption(tmp_path, monkeypatch):
+    """Ctrl-C while numba's loop calls back into Python arrives as a SystemError caused by the
+    KeyboardInterrupt: the interruption line and status 130, not an internal error."""
+    import ballplate_cli.errors as errors
+
+    monkeypatch.setattr(errors, "_INTERRUPT_REPORTED", [False])
+    monkeypatch.setenv("BALLPLATE_LOG_DIR", str(tmp_path))
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as inner:
+            raise SystemError("CPUDispatcher returned a result with an exception set") from inner
+    except SystemError as wrapped:
+        exc = wrapped
+    res = CliRunner().invoke(_app(exc), ["boom"])
+    assert res.exit_code == 130, res.stderr
+    assert res.stderr.strip().splitlines() == ["stopped by you"]
+    assert not list(tmp_path.iterdir())  # no internal-error log

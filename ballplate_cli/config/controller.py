@@ -188,11 +188,15 @@ class ControllerConfig(_Section):
 
     Parameters
     ----------
-    kind : {'integral', 'sliding_mode', 'feedforward', 'feedforward_off'}
-        FSFB with integral action (3.1), SISO sliding mode (3.2), FSFB with feed forward (3.3)
-        or the same with the feed-forward torque turned off (3.3.3).
+    kind : str
+        A kind of the controller registry (:mod:`ballplate_cli.control.registry`): FSFB with
+        integral action ``integral`` (3.1), SISO sliding mode ``sliding_mode`` (3.2), FSFB with
+        feed forward ``feedforward`` (3.3), the same with the feed-forward torque turned off
+        ``feedforward_off`` (3.3.3), or the torque-aware ``optimal_tracking``.
     tau : float or None
-        Time constant of the setpoint smoothing (3.3) [s]; ``None`` = :data:`THESIS_TAU`.
+        Time constant of the setpoint smoothing (3.3) [s]; ``None`` = the kind's own value
+        (``default_tau`` in the controller registry: the thesis's 1 s, 2 s for sliding mode,
+        :data:`THESIS_TAU`).
     smoothing : {'componentwise', 'consistent', 'none'}
         How (3.3) is applied: to every setpoint component from its initial value (ERRATA
         clarification), in a dynamically consistent way, or not at all.
@@ -208,10 +212,11 @@ class ControllerConfig(_Section):
     recovery : {'none', 'resmooth'}
         ``resmooth`` re-applies the smoothing (3.3) from the disturbed state when the tracking
         error e = |e_p + h e_v| (position error e_p extrapolated ``recovery_horizon`` h ahead by
-        the velocity error e_v) exceeds its own running mean by ``recovery_threshold`` [m]
-        (default 0.02).
+        the velocity error e_v) exceeds its own running mean by ``recovery_threshold``.
+    recovery_threshold : float
+        How far [m] that error must exceed its running mean to start a recovery (default 0.02).
     recovery_window : float
-        Time constant [s] of that running mean of the position error (default 0.5): the
+        Time constant [s] of that running mean of the position error (default 0.25): the
         controller's normal tracking error (3.7 cm for the integral controller) and its start-up
         transient do not trigger the recovery, a sudden deviation does. The mean is frozen while
         a recovery is in progress.

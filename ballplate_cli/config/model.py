@@ -84,7 +84,7 @@ class SimulationConfig(_Section):
     sensors, estimator, actuator : dict or None
         Hardware components (see ``ballplate_cli/hardware/README.md``); None = ideal.
     disturbances : list of dict
-        Pokes, torque pulses, random pokes (same README).
+        Pokes, torque pulses, random pokes (see ``ballplate_cli/hardware/README.md``).
     """
 
     name: str | None = None

@@ -107,8 +107,10 @@ class PlantConfig(_Section):
     restitution : float
         Coefficient of restitution of the edge barrier, 0..1 (0.5).
     angle_limit : float or None
-        U-joint stop [rad] on both plate angles (None: no stop); ``angle_restitution`` 0 zeroes
-        the rate at the stop, > 0 bounces it.
+        U-joint stop [rad] on both plate angles (None: no stop).
+    angle_restitution : float
+        Coefficient of restitution at the ``angle_limit`` stop, 0..1: 0 zeroes the rate at the
+        stop, > 0 bounces it.
     randomize : dict
         Per-run relative standard deviations of named plant parameters, e.g. ``{m_b: 0.1}``:
         the simulated plant is drawn (seeded by ``seed`` and the run) around ``params`` while the

@@ -58,8 +58,10 @@ class MetricsConfig(_Section):
         ignored for step and regulation runs.
     measures : list of str
         Similarity measures of the steady state (Table 1.2) reported per run: ``lsed`` (always),
-        ``dtw``, ``frechet``, ``lcss``, ``edr`` (with ``threshold`` [m], default 0.005),
-        ``max_error``; columns ``dtw_normalized``, ``frechet``, ``lcss``, ``edr``.
+        ``dtw``, ``frechet``, ``lcss``, ``edr`` (with ``threshold``), ``max_error``; columns
+        ``dtw_normalized``, ``frechet``, ``lcss``, ``edr``.
+    threshold : float
+        Matching threshold [m] of the LCSS and EDR measures (default 0.005).
     reference : {'desired', 'smoothed'}
         Compare against the un-smoothed desired setpoint or the smoothed one (3.3).
     """

@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow lint bench reproduce smoke codegen clean chromium
+.PHONY: install test test-slow lint bench reproduce smoke codegen docs clean chromium
 
 # uv (from PyPI) resolves and installs the same requirements as pip in a fraction of the time;
 # plain pip is the fallback wherever uv cannot be had. --compile-bytecode writes the .pyc files
@@ -53,5 +53,11 @@ smoke: $(STAMP)
 codegen: $(STAMP)
 	$(BIN)/python -m ballplate_cli.model.codegen
 
+# The documentation site (mkdocs.yml, pages in docs/) into site/; --strict makes every warning
+# (a broken link, a docstring mkdocstrings cannot render) an error. The config reference is
+# generated from the pydantic schema at build time (docs/hooks.py).
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict --site-dir site
+
 clean:
-	rm -rf $(VENV) results .pytest_cache
+	rm -rf $(VENV) results .pytest_cache site

@@ -64,5 +64,20 @@ validation:
 
 nav:
   - Home: index.md
+  - Tutorial: tutorial.md
+  - Guide:
+      - Reproducing the thesis: reproduction.md
+      - Tracking at the torque limit: frontier.md
+      - Hardware realism: hardware.md
+      - Beyond the thesis: beyond.md
+      - Reliability: reliability.md
+      - Accuracy and performance: performance.md
+      - Running on a cluster: cluster.md
+      - Adding a controller: adding-a-controller.md
   - Reference:
+      - Command line: cli.md
       - Configuration: config-reference.md
+      - Conventions: conventions.md
+      - Python API: python-api.md
+      - API reference: api-reference.md
+      - Architecture: architecture.md

@@ -1,6 +1,6 @@
 """ballplate: study runner for ball-and-plate trajectory-tracking control.
 
-The Python API (see the README section "Python API" and :mod:`ballplate_cli.api`):
+The Python API (see the documentation's "Python API" page and :mod:`ballplate_cli.api`):
 :func:`simulate`, :func:`sweep`, :func:`linear_model`, :func:`controller_gains`,
 :func:`state_space`, :func:`load_config`, :class:`RunResult`; :func:`run_config` is the sweep
 worker (config dict -> flat metrics). Names are imported on first use, so ``import

@@ -2,8 +2,8 @@
 
 Re-exported by :mod:`ballplate_cli` (``ballplate_cli.simulate``, ``ballplate_cli.sweep``,
 ``ballplate_cli.linear_model``, ``ballplate_cli.controller_gains``,
-``ballplate_cli.state_space``); the README section "Python API" shows them in use (its examples
-run as tests).
+``ballplate_cli.state_space``); the documentation's "Python API" page (``docs/python-api.md``)
+shows them in use (its examples run as tests).
 
 Every function takes ``config`` as a path to a YAML file, a mapping in the config schema, or an
 already loaded :class:`~ballplate_cli.config.SimulationConfig`; ``overrides`` are ``--set``

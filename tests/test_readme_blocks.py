@@ -1,6 +1,7 @@
-"""Every code block the README presents as runnable is run, exactly as printed.
+"""Every code block the README and the documentation present as runnable is run, as printed.
 
-Conventions in README.md (an HTML comment on the line before a fence):
+The blocks of README.md and of every page in docs/ (the README's guide and reference moved
+there) are checked together. Conventions (an HTML comment on the line before a fence):
 
 * ``<!-- not-run: reason -->``: illustrative (needs a cluster, takes hours); not run.
 * ``<!-- slow: reason -->``: run only by the slow tests (``make test-slow``).
@@ -30,10 +31,12 @@ BIN = Path(sys.executable).parent
 _FENCE = re.compile(r"^```(\w*)\n(.*?)^```$", re.M | re.S)
 _MARK = re.compile(r"<!-- (not-run|slow|file|append): (.+?) -->\s*$")
 _COMMANDS = ("ballplate ", "dask ", "make ", "python ", "pip ")
+DOC_FILES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
 
 @dataclass
 class Block:
+    file: str
     line: int
     lang: str
     body: str
@@ -41,16 +44,27 @@ class Block:
     arg: str | None
     output: "Block | None" = None
 
+    @property
+    def where(self) -> str:
+        return f"{self.file}:{self.line}"
+
 
 def readme_blocks() -> list[Block]:
-    """The fenced blocks of README.md with their marker and (for bash) their output block."""
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    """The fenced blocks of README.md and docs/*.md, in that order, with their marker and (for
+    bash) their output block."""
+    return [b for path in DOC_FILES for b in file_blocks(path)]
+
+
+def file_blocks(path: Path) -> list[Block]:
+    """The fenced blocks of one Markdown file."""
+    text = path.read_text(encoding="utf-8")
+    name = path.relative_to(ROOT).as_posix()
     blocks: list[Block] = []
     prev_end = None
     for m in _FENCE.finditer(text):
         before = text[:m.start()].rstrip("\n").rsplit("\n", 1)[-1]
         mark = _MARK.match(before)
-        block = Block(text.count("\n", 0, m.start()) + 1, m.group(1), m.group(2),
+        block = Block(name, text.count("\n", 0, m.start()) + 1, m.group(1), m.group(2),
                       mark.group(1) if mark else None, mark.group(2) if mark else None)
         if (not block.lang and blocks and blocks[-1].lang == "bash" and prev_end is not None
                 and not text[prev_end:m.start()].strip()):
@@ -106,16 +120,19 @@ def _bash_blocks(mark: str | None) -> list[Block]:
 def test_every_block_is_run_or_says_why_not():
     blocks = readme_blocks()
     skipped = [b for b in blocks if b.mark == "not-run"]
-    assert 1 <= len(skipped) <= 5, [(b.line, b.arg) for b in skipped]
+    assert 1 <= len(skipped) <= 5, [(b.where, b.arg) for b in skipped]
     assert all(len(b.arg) > 10 for b in skipped)
+    # the README's own example is run and its printed output compared
+    assert any(b.file == "README.md" and b.lang == "bash" and b.mark is None and b.output
+               for b in blocks)
     for b in blocks:
-        assert b.lang in ("", "bash", "python", "yaml"), (b.line, b.lang)
+        assert b.lang in ("", "bash", "python", "yaml"), (b.where, b.lang)
         if b.lang == "python" and b.mark is None:
-            assert ">>>" in b.body, f"README.md:{b.line}: a python block that is not a doctest " \
+            assert ">>>" in b.body, f"{b.where}: a python block that is not a doctest " \
                                     "needs <!-- file: PATH --> or <!-- append: PATH -->"
         if not b.lang and not b.body.startswith("$ "):
             # text and sample output only; commands must be tagged bash (and run or marked)
-            assert not b.body.lstrip().startswith(_COMMANDS), f"README.md:{b.line}: tag it bash"
+            assert not b.body.lstrip().startswith(_COMMANDS), f"{b.where}: tag it bash"
 
 
 def test_transcripts(tmp_path):
@@ -127,7 +144,7 @@ def test_transcripts(tmp_path):
             command, _, expected = chunk.partition("\n")
             proc = _run(command, folder, _env(ROOT))
             assert proc.returncode == 2, (command, proc.stderr)
-            _check_output(expected, proc, f"README.md:{b.line}: {command}")
+            _check_output(expected, proc, f"{b.where}: {command}")
 
 
 def _run_bash_blocks(blocks: list[Block], tmp_path: Path) -> None:
@@ -136,9 +153,9 @@ def _run_bash_blocks(blocks: list[Block], tmp_path: Path) -> None:
     for b in blocks:
         for command in _commands(b.body):
             proc = _run(command, folder, _env(ROOT))
-            assert proc.returncode == 0, f"README.md:{b.line}: {command}\n{proc.stderr}"
+            assert proc.returncode == 0, f"{b.where}: {command}\n{proc.stderr}"
             if b.output is not None:
-                _check_output(b.output.body, proc, f"README.md:{b.line}")
+                _check_output(b.output.body, proc, b.where)
 
 
 def test_bash_blocks(tmp_path):

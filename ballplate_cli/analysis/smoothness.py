@@ -106,7 +106,8 @@ def offband_energy_share(signal: np.ndarray, fs: float, frequencies: np.ndarray,
     Returns
     -------
     float
-        Off-band energy / total energy, the mean removed, in [0, 1] [-]; 0.0 for a constant.
+        Off-band energy / total energy, the mean removed, in [0, 1] (dimensionless); 0.0 for a
+        constant.
     """
     x = np.asarray(signal, dtype=float)
     x = x - x.mean()

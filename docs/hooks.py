@@ -131,7 +131,7 @@ def _section_model(annotation: Any) -> type[BaseModel] | None:
 
 
 def render_type(annotation: Any, metadata: list[Any] = ()) -> str:
-    """A field's annotation and constraints in words, e.g. ``number > 0 or null``."""
+    """A field's annotation and constraints in words, e.g. ``number (> 0) or `null```."""
     metadata = list(metadata)
     origin = typing.get_origin(annotation)
     if origin is typing.Annotated:
@@ -272,7 +272,7 @@ def render_fields() -> str:
                 default = f"`{value}`" if value else ""
                 if f.path in plant_defaults:
                     default += f": {plant_defaults[f.path]}"
-            out.append(f"| `{f.path}` | {kind} | {default.replace('|', '&#124;')} | "
+            out.append(f"| `{f.path}` | {kind} | {default} | "
                        f"{_markdown(f.description)} |")
         out.append("")
     return "\n".join(out)

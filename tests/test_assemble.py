@@ -45,7 +45,7 @@ from ballplate_cli.loop.scenario import make_scenario
 from ballplate_cli.loop.simulation import _inputs, simulate
 scn = make_scenario(kind="integral", period=1.0, duration=0.004)
 simulate(scn)
-fn = assemble(_inputs(scn)["slots"]).run_adaptive
+fn = assemble(_inputs(scn)["slots"]).kernel.run_adaptive
 print(json.dumps({"hits": sum(fn.stats.cache_hits.values()),
                   "misses": sum(fn.stats.cache_misses.values())}))
 """

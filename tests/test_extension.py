@@ -18,8 +18,8 @@ from ballplate_cli.cli import app
 from ballplate_cli.control import registry
 from ballplate_cli.control.base import ControllerType, Design, DesignInputs
 from ballplate_cli.control.lqr import lqr
-from ballplate_cli.loop import kernel_template
-from ballplate_cli.loop.assemble import kernel_source
+from ballplate_cli.loop import kernel
+from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.scenario import make_scenario
 from ballplate_cli.loop.simulation import simulate
 from ballplate_cli.model.plant import axis_matrices
@@ -62,12 +62,11 @@ def registered():
 
 
 def test_the_loop_source_names_no_controller():
-    src = open(kernel_template.__file__).read()
-    body = "\n".join(line for line in src.splitlines() if "# SLOT:" not in line)
-    for kind in ("feedforward", "integral", "sliding", "kind =="):
-        assert kind not in body.split('"""', 2)[2], kind
-    assembled = kernel_source(make_scenario(kind=KIND).slots())
-    assert f"from {__name__} import law as control_law  # SLOT:controller_law" in assembled
+    body = open(kernel.__file__).read().split('"""', 2)[2]
+    for kind in ("feedforward", "integral", "sliding", "kind ==", "ballplate_cli.control"):
+        assert kind not in body, kind
+    loop = assemble(make_scenario(kind=KIND).slots())
+    assert loop.control_law.component == f"{__name__}:law"
 
 
 def test_registered_controller_regulates_through_simulate():

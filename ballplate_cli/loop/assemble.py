@@ -1,65 +1,49 @@
-"""Assemble the compiled closed loop from its components (one specialized module per combination).
+"""Assemble the closed loop: compile each component once, the loop once, and wire them.
 
-The loop's source is :mod:`ballplate_cli.loop.kernel_template`. :func:`assemble` writes a copy of
-it whose ``# SLOT:`` import lines name the chosen components, into the kernel cache
-(``$BALLPLATE_CACHE_DIR/kernels``, default ``~/.cache/ballplate/kernels``), and imports it;
-numba caches the compiled machine code beside it, so a combination compiles once per machine.
-The file name is a hash of the template, the slot choices and the source of every module the
-loop can call (so an edited component never runs stale compiled code).
+The loop (:mod:`ballplate_cli.loop.kernel`) takes its components as first-class function
+arguments, one per slot of :data:`ballplate_cli.loop.slots.SLOTS`. So compile cost grows with
+the number of components, not with the number of their combinations:
 
-A component is named ``"module:function"``; a controller by its module, which must define
-``law`` and ``state_rate`` (see :mod:`ballplate_cli.control.base`).
+* **a component** (``"module:function"``; a controller by its module's ``law`` and
+  ``state_rate``) compiles once per machine, with its slot's signature, into a small generated
+  module in the kernel cache (``$BALLPLATE_CACHE_DIR/kernels``, default
+  ``~/.cache/ballplate/kernels``);
+* **the loop** compiles once per machine into a copy of :mod:`ballplate_cli.loop.kernel` in the
+  same folder, whatever fills its slots;
+* a new combination of compiled components only loads what is cached.
+
+Each generated file is named by a hash of the sources it depends on (its module and the
+package modules that module imports, followed transitively), so an edited component never runs
+stale compiled code and an edit elsewhere recompiles nothing. Numba caches the machine code
+beside each file. A compilation holds a per-machine file lock, so parallel processes (sweep
+workers, test processes) compile a thing once: the others wait, then load it.
 """
 
 from __future__ import annotations
 
+import ast
 import contextlib
 import functools
 import hashlib
-import importlib
 import importlib.util
 import os
-import re
 import sys
-from dataclasses import dataclass, fields
+import warnings
 from pathlib import Path
 from types import ModuleType
 
+from numba.core.errors import NumbaExperimentalFeatureWarning
+
+from ballplate_cli.loop.slots import SLOT_BY_NAME, SLOTS, Slots
+
+__all__ = ["Loop", "Slots", "assemble", "cache_dir", "first_call_lock", "loop_is_cached"]
+
+PACKAGE = "ballplate_cli"
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
-TEMPLATE = Path(__file__).with_name("kernel_template.py")
-#: Package folders whose code the loop calls; their sources enter the kernel's hash.
-_HASHED_DIRS = ("loop", "control", "model", "setpoints", "hardware")
+KERNEL_MODULE = "ballplate_cli.loop.kernel"
+#: The loop's entry points (each compiled once per machine).
+ENTRY_POINTS = ("run_adaptive", "run_fixed", "closed_loop_rhs", "control_record")
 
-_SLOT_RE = re.compile(r"^from (\S+) import (\w+) as (\w+)  # SLOT:(\w+)$", re.M)
-
-
-@dataclass(frozen=True)
-class Slots:
-    """The components of one closed loop, each ``"module:function"`` (controller: a module)."""
-
-    plant: str = "ballplate_cli.model.plant:thesis_plant"
-    controller: str = "ballplate_cli.control.feedforward"
-    sensor: str = "ballplate_cli.loop.components:measure_ideal"
-    estimator: str = "ballplate_cli.loop.components:estimate_none"
-    actuator: str = "ballplate_cli.loop.components:saturate"
-    disturbance: str = "ballplate_cli.loop.components:no_disturbance"
-    event: str = "ballplate_cli.loop.components:apply_no_event"
-    contact: str = "ballplate_cli.loop.components:edge_stop"
-
-    def imports(self) -> dict[str, tuple[str, str]]:
-        """Template slot tag -> (module, function)."""
-        out = {}
-        for f in fields(self):
-            spec = getattr(self, f.name)
-            if f.name == "controller":
-                out["controller_law"] = (spec, "law")
-                out["controller_state"] = (spec, "state_rate")
-                continue
-            mod, sep, fn = spec.partition(":")
-            if not sep or not fn:
-                raise ValueError(f"slot {f.name}: expected 'module:function', got {spec!r}")
-            out[f.name] = (mod, fn)
-        return out
 
 
 def cache_dir() -> Path:
@@ -68,54 +52,89 @@ def cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "ballplate"
 
 
-@functools.lru_cache(maxsize=1)
-def _package_digest() -> str:
-    h = hashlib.sha256()
-    for d in _HASHED_DIRS:
-        for p in sorted((PACKAGE_DIR / d).rglob("*.py")):
-            h.update(str(p.relative_to(PACKAGE_DIR)).encode())
-            h.update(p.read_bytes())
-    return h.hexdigest()
+def _kernel_folder() -> Path:
+    folder = cache_dir() / "kernels"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
 
 
-def _module_source(name: str) -> bytes:
+# --- which sources a generated file depends on -------------------------------------------------
+
+def _package_file(name: str) -> Path | None:
+    """The source file of package module ``name`` (``ballplate_cli....``), or None."""
+    parts = name.split(".")[1:]
+    if not parts:
+        return PACKAGE_DIR / "__init__.py"
+    rel = Path(*parts)
+    for cand in (PACKAGE_DIR / rel.with_suffix(".py"), PACKAGE_DIR / rel / "__init__.py"):
+        if cand.is_file():
+            return cand
+    return None
+
+
+def _module_file(name: str) -> Path:
+    if name == PACKAGE or name.startswith(PACKAGE + "."):
+        path = _package_file(name)
+        if path is not None:
+            return path
     spec = importlib.util.find_spec(name)
     if spec is None or not spec.origin or not os.path.exists(spec.origin):
         raise ValueError(f"component module {name!r} cannot be found")
-    return Path(spec.origin).read_bytes()
+    return Path(spec.origin)
 
 
-def kernel_source(slots: Slots) -> str:
-    """The template's source with its slot imports replaced by ``slots``."""
-    chosen = slots.imports()
-    text = TEMPLATE.read_text()
-
-    def repl(m: re.Match) -> str:
-        tag, alias = m.group(4), m.group(3)
-        mod, fn = chosen[tag]
-        return f"from {mod} import {fn} as {alias}  # SLOT:{tag}"
-
-    out, n = _SLOT_RE.subn(repl, text)
-    if n != len(chosen):
-        raise RuntimeError(f"kernel template has {n} slot lines, expected {len(chosen)}")
+def _imported_package_modules(name: str, path: Path) -> set[str]:
+    """Package modules that ``path`` (module ``name``) imports anywhere in its source."""
+    out: set[str] = set()
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            targets = [mod] + [f"{mod}.{a.name}" for a in node.names]
+        else:
+            continue
+        for t in targets:
+            if (t == PACKAGE or t.startswith(PACKAGE + ".")) and _package_file(t) is not None:
+                out.add(t)
     return out
 
 
-@functools.lru_cache(maxsize=64)
-def assemble(slots: Slots = Slots()) -> ModuleType:
-    """The compiled loop module for ``slots`` (``run_adaptive``, ``run_fixed``, ...)."""
-    src = kernel_source(slots)
-    h = hashlib.sha256(src.encode())
-    h.update(_package_digest().encode())
-    for mod, _ in sorted(set(slots.imports().values())):
-        if not mod.startswith("ballplate_cli."):
-            h.update(_module_source(mod))
-    digest = h.hexdigest()[:20]
-    name = f"ballplate_loop_{digest}"
+@functools.lru_cache(maxsize=None)
+def source_closure(name: str) -> tuple[Path, ...]:
+    """The source files module ``name`` depends on: itself and every package module it imports,
+    followed transitively (sorted)."""
+    seen: dict[str, Path] = {}
+    todo = [name]
+    while todo:
+        mod = todo.pop()
+        if mod in seen:
+            continue
+        seen[mod] = path = _module_file(mod)
+        todo.extend(_imported_package_modules(mod, path) - seen.keys())
+    return tuple(sorted(set(seen.values())))
+
+
+def _digest(names: tuple[str, ...], text: str) -> str:
+    h = hashlib.sha256(text.encode())
+    files = sorted({p for n in names for p in source_closure(n)})
+    for p in files:
+        h.update(str(p.name).encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:20]
+
+
+def _import_generated(name: str, src: str) -> ModuleType:
+    """Write ``src`` as ``<kernel folder>/<name>.py`` (unless it is there) and import it."""
     if name in sys.modules:
         return sys.modules[name]
-    folder = cache_dir() / "kernels"
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = _kernel_folder()
     path = folder / f"{name}.py"
     if not path.exists() or path.read_text() != src:
         tmp = folder / f".{name}.{os.getpid()}.tmp"
@@ -132,31 +151,166 @@ def assemble(slots: Slots = Slots()) -> ModuleType:
     return module
 
 
+def _is_cached(dispatcher) -> bool:
+    """True when numba's on-disk cache holds compiled code of ``dispatcher`` (its index file
+    exists), so its first compilation loads instead of compiling; False when it does not or
+    when that cannot be told."""
+    cache = getattr(dispatcher, "_cache", None)
+    index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+    return bool(index) and os.path.exists(index)
+
+
 @contextlib.contextmanager
-def first_call_lock(module: ModuleType, name: str):
+def _compile_lock(tag: str):
+    from filelock import FileLock
+
+    with FileLock(str(_kernel_folder() / f".{tag}.lock")):
+        yield
+
+
+# --- components --------------------------------------------------------------------------------
+
+_COMPONENT_SOURCE = '''"""Slot ``{slot}`` filled by ``{module}:{function}`` (generated by ballplate_cli.loop.assemble)."""
+
+from numba import njit
+
+from {module} import {function} as _component
+
+
+@njit(cache=True)
+def {slot}({args}):
+    return _component({args})
+'''
+
+
+class SlotFunction:
+    """One component compiled with its slot's signature, passed to the loop by address.
+
+    It follows numba's wrapper-address protocol (``__wrapper_address__``, ``signature``), and
+    carries its numba type, so handing it to the loop costs a few microseconds a call.
+    """
+
+    def __init__(self, slot: str, module: str, function: str):
+        spec = SLOT_BY_NAME[slot]
+        self.slot, self.component = slot, f"{module}:{function}"
+        src = _COMPONENT_SOURCE.format(slot=slot, module=module, function=function, args=", ".join(spec.args))
+        name = f"ballplate_slot_{slot}_{_digest((module, 'ballplate_cli.loop.slots'), src)}"
+        self.module_name = name
+        self.dispatcher = getattr(_import_generated(name, src), slot)
+        self._sig = spec.signature
+        self._addr = None
+        from numba.core import types
+
+        self._numba_type_ = types.FunctionType(spec.signature)
+
+    def is_cached(self) -> bool:
+        return bool(self.dispatcher.signatures) or _is_cached(self.dispatcher)
+
+    def compile(self) -> None:
+        """Compile (or load from the cache) once; parallel processes wait for the first."""
+        if self._addr is not None:
+            return
+        if not self.dispatcher.signatures:
+            with _compile_lock(self.module_name):
+                self.dispatcher.compile(self._sig.args)
+        from numba.experimental.function_type import _get_wrapper_address
+
+        self._addr = _get_wrapper_address(self.dispatcher, self._sig)
+
+    def __wrapper_address__(self) -> int:
+        self.compile()
+        return self._addr
+
+    def signature(self):
+        return self._sig
+
+    def __call__(self, *args):
+        """Call the compiled component from Python (tests, scripts)."""
+        self.compile()
+        return self.dispatcher(*args)
+
+    def __repr__(self) -> str:
+        return f"SlotFunction({self.slot}={self.component})"
+
+
+@functools.lru_cache(maxsize=None)
+def slot_function(slot: str, module: str, function: str) -> SlotFunction:
+    """The compiled component ``module:function`` in ``slot`` (one per process)."""
+    return SlotFunction(slot, module, function)
+
+
+@functools.lru_cache(maxsize=1)
+def kernel_module() -> ModuleType:
+    """The compiled loop (a copy of :mod:`ballplate_cli.loop.kernel` named by its sources' hash)."""
+    src = _module_file(KERNEL_MODULE).read_text()
+    return _import_generated(f"ballplate_loop_{_digest((KERNEL_MODULE,), src)}", src)
+
+
+# --- the loop ----------------------------------------------------------------------------------
+
+class Loop:
+    """The closed loop with ``slots`` in its slots: call its entry points with the loop's data
+    arguments (see :mod:`ballplate_cli.loop.kernel`); the slot functions are passed for you."""
+
+    def __init__(self, slots: Slots):
+        self.slots = slots
+        self.functions = tuple(slot_function(name, mod, fn) for name, (mod, fn) in slots.components().items())
+        self.kernel = kernel_module()
+
+    @property
+    def control_law(self) -> SlotFunction:
+        return self.functions[[s.name for s in SLOTS].index("controller_law")]
+
+    def is_cached(self, entry: str) -> bool:
+        """True when the entry point ``entry`` and every component load from the on-disk cache
+        (nothing compiles on the first call)."""
+        fn = getattr(self.kernel, entry)
+        return all(f.is_cached() for f in self.functions) and (bool(fn.signatures) or _is_cached(fn))
+
+    def _call(self, entry: str, args):
+        for f in self.functions:
+            f.compile()
+        with first_call_lock(self.kernel, entry):
+            return getattr(self.kernel, entry)(*self.functions, *args)
+
+    def run_adaptive(self, *args):
+        return self._call("run_adaptive", args)
+
+    def run_fixed(self, *args):
+        return self._call("run_fixed", args)
+
+    def closed_loop_rhs(self, *args):
+        return self._call("closed_loop_rhs", args)
+
+    def control_record(self, *args):
+        return self._call("control_record", args)
+
+
+@functools.lru_cache(maxsize=64)
+def assemble(slots: Slots = Slots()) -> Loop:
+    """The closed loop for ``slots``. Nothing compiles until an entry point is first called."""
+    return Loop(slots)
+
+
+@contextlib.contextmanager
+def first_call_lock(module, name: str):
     """Hold a per-machine file lock around the first call in this process of the compiled loop
     function ``module.name`` (numba compiles it, or loads it from its cache, on that call).
 
-    Parallel processes that need the same loop (sweep workers, test processes) then compile it
-    once: the others wait, and on their own first call load what the first one cached. Later
-    calls, and processes that have it already, take no lock.
+    Parallel processes that need it (sweep workers, test processes) then compile it once: the
+    others wait, and on their own first call load what the first one cached. Later calls, and
+    processes that have it already, take no lock.
     """
     if getattr(module, name).signatures:
         yield
         return
-    from filelock import FileLock
-
-    folder = cache_dir() / "kernels"
-    folder.mkdir(parents=True, exist_ok=True)
-    with FileLock(str(folder / f".{module.__name__}.{name}.lock")):
+    # calls through first-class functions are what the loop is built on; numba labels the
+    # feature experimental whenever it compiles one
+    with _compile_lock(f"{module.__name__}.{name}"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
         yield
 
 
-def loop_is_cached(module: ModuleType, name: str) -> bool:
-    """True when numba's on-disk cache holds compiled code of ``module.name`` for this
-    interpreter (its index file exists), so the first call loads instead of compiling; False
-    when it does not or when that cannot be told."""
-    cache = getattr(getattr(module, name, None), "_cache", None)
-    index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
-    return bool(index) and os.path.exists(index)
-
+def loop_is_cached(loop: Loop, name: str) -> bool:
+    """True when calling ``loop.name`` loads everything from the on-disk cache."""
+    return loop.is_cached(name)

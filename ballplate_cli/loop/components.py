@@ -1,6 +1,6 @@
 """Default components for the loop's slots: what the thesis's ideal setting does.
 
-Each is compiled with the slot's calling convention (:mod:`ballplate_cli.loop.kernel_template`)
+Each is compiled with the slot's calling convention (:mod:`ballplate_cli.loop.slots`)
 and costs next to nothing: the ideal sensor copies the state, the ``none`` estimator passes the
 measurement through, the actuator saturates at ``torque_max``, there is no disturbance.
 Hardware components (noisy sensors, estimators, the linkage, pokes) fill the same slots.

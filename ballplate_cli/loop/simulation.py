@@ -1,7 +1,7 @@
 """Closed-loop simulation: run a scenario through the assembled compiled loop (scenario -> trajectory).
 
-The loop itself (integrators, sampling, events, failure classification) is compiled from
-:mod:`ballplate_cli.loop.kernel_template` with the scenario's components in its slots
+The loop itself (integrators, sampling, events, failure classification) is
+:mod:`ballplate_cli.loop.kernel`, called with the scenario's components in its slots
 (:mod:`ballplate_cli.loop.assemble`); this module turns a :class:`Scenario` into the loop's plain
 arrays and its output into a :class:`Trajectory`.
 
@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from ballplate_cli.loop.assemble import assemble, first_call_lock
+from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.scenario import Scenario
 from ballplate_cli.loop.trajectory import Trajectory
 
@@ -46,9 +46,13 @@ def _setpoint_state(tab: np.ndarray, uses_angles: bool) -> np.ndarray:
 def _inputs(scn: Scenario) -> dict:
     """The loop's plain inputs for ``scn`` (component parameter vectors, events, limits)."""
     hw = scn.hardware_inputs()
-    return dict(slots=scn.slots(hw), sp=scn.setpoint_vector(), pp=scn.plant_vector(), cp=scn.design.cp,
-                ap=hw.ap, dp=hw.dp, snp=hw.snp, sns0=hw.sns0, ep=hw.ep, xe0=hw.xe0, evt=hw.evt, evd=hw.evd,
-                lim=hw.lim, rec=scn.recovery_vector())
+    arrays = dict(sp=scn.setpoint_vector(), pp=scn.plant_vector(), cp=scn.design.cp, ap=hw.ap, dp=hw.dp,
+                  snp=hw.snp, sns0=hw.sns0, ep=hw.ep, xe0=hw.xe0, evt=hw.evt, evd=hw.evd, lim=hw.lim,
+                  rec=scn.recovery_vector())
+    # the slots' calling convention: one-dimensional, C-contiguous float64 (loop/slots.py)
+    out = {k: np.ascontiguousarray(v, dtype=np.float64).reshape(-1) for k, v in arrays.items()}
+    out["slots"] = scn.slots(hw)
+    return out
 
 
 def _trajectory(scn: Scenario, out, t0: float) -> Trajectory:
@@ -76,17 +80,16 @@ def simulate(scn: Scenario) -> Trajectory:
     ts = scn.sample_period
     lim = a["lim"]
     if scn.method == "dopri5":
-        with first_call_lock(loop, "run_adaptive"):
-            out = loop.run_adaptive(z0, scn.duration, a["sp"], a["pp"], a["cp"], a["ap"], a["dp"], a["snp"],
-                                    a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, scn.rtol,
-                                    scn.atol, scn.max_step, MAX_STEPS, ts, scn.delay, a["rec"])
+        out = loop.run_adaptive(z0, float(scn.duration), a["sp"], a["pp"], a["cp"], a["ap"], a["dp"], a["snp"],
+                                a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, float(scn.rtol),
+                                float(scn.atol), float(scn.max_step), MAX_STEPS, float(ts), int(scn.delay),
+                                a["rec"])
     else:
         nsteps = int(round(scn.duration / scn.dt))
         dt = scn.duration / nsteps
-        with first_call_lock(loop, "run_fixed"):
-            out = loop.run_fixed(z0, dt, nsteps, METHODS[scn.method], a["sp"], a["pp"], a["cp"], a["ap"],
-                                 a["dp"], a["snp"], a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, ts,
-                                 scn.delay, a["rec"])
+        out = loop.run_fixed(z0, float(dt), nsteps, METHODS[scn.method], a["sp"], a["pp"], a["cp"], a["ap"],
+                             a["dp"], a["snp"], a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, float(ts),
+                             int(scn.delay), a["rec"])
     return _trajectory(scn, out, t0)
 
 
@@ -108,7 +111,7 @@ def simulate_reference(scn: Scenario, rtol: float = 1e-10, atol: float = 1e-12, 
 
     def fun(t, z):
         dz = np.empty(N_EXT)
-        loop.closed_loop_rhs(t, z, sp, pp, cp, ap, dp, dz)
+        loop.closed_loop_rhs(float(t), np.ascontiguousarray(z, dtype=np.float64), sp, pp, cp, ap, dp, dz)
         return dz
 
     if t_eval is None:
@@ -124,7 +127,7 @@ def simulate_reference(scn: Scenario, rtol: float = 1e-10, atol: float = 1e-12, 
     n = len(t)
     U, CMD, FF, FB, S = (np.empty((n, 2)) for _ in range(5))
     for j in range(n):
-        loop.control_record(t[j], np.ascontiguousarray(Z[j]), sp, cp, ap, U, CMD, FF, FB, S, j)
+        loop.control_record(float(t[j]), np.ascontiguousarray(Z[j]), sp, cp, ap, U, CMD, FF, FB, S, j)
     status = "stable" if sol.success else "solver_failed"
     traj = Trajectory(t=t, state=Z[:, :8].copy(), integral=Z[:, 8:].copy(), torque=U, torque_cmd=CMD,
                       torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab, scn.controller.uses_angle_setpoint),

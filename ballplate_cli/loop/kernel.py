@@ -1,33 +1,20 @@
-"""The compiled closed loop, written once; its slots are filled when it is assembled.
+"""The compiled closed loop, written once; the components come in as its slot functions.
 
-This file is a template. :mod:`ballplate_cli.loop.assemble` copies it with the lines tagged
-``# SLOT:<name>`` replaced by imports of the chosen components, so numba compiles (and caches)
-one specialized loop per combination, with direct calls that LLVM can inline: the loop's source
-names no controller, plant model or sensor. The defaults imported below make the template itself
-a valid loop (the thesis's plant models, feed-forward controller, ideal sensor, no estimator, saturating
-actuator, no disturbance).
+The loop names no controller, plant model or sensor: every entry point takes one compiled
+function per slot, in the order of :data:`ballplate_cli.loop.slots.SLOTS` and with that slot's
+calling convention, as first-class function arguments. Numba compiles each entry point once per
+machine (its argument types are the slots' function types, the same whatever fills them) and
+calls the components through their addresses; :mod:`ballplate_cli.loop.assemble` compiles each
+component once and hands the loop its functions.
 
 Per evaluation (continuous time) the loop computes, in this order:
 setpoint (exact exponential sum) -> controller law on the state -> actuator -> disturbance
 torque -> plant right-hand side, plus the controller states' derivatives. A sampled controller
 (``ts`` > 0) runs sensor -> estimator -> controller at each sample instant (which the adaptive
 integrator lands on exactly), holds its command (optionally ``n_delay`` samples late) and the
-plant sees ``actuate(held command, state)`` in between.
-
-Slot calling conventions (all arrays float64, no allocation in the hot path):
-
-* plant ``plant_rhs(x, u, pp, dx)``: dx[0:8] = ds/dt of the plant state x[0:8] under axle torques u.
-* controller ``control_law(t, z, ref, cp, u, aux, ws)`` and ``control_state_rate(t, z, ref, cp, dz)``
-  (see :mod:`ballplate_cli.control.base`).
-* actuator ``actuate(u_cmd, x, ap, u)``: applied axle torques from the command.
-* sensor ``measure(k, t, x, snp, sns, y)``: measurement y[0:8] of sample k; ``sns`` its state.
-* estimator ``estimate(k, y, u_prev, ep, xe, xhat)``: state estimate xhat[0:8] after sample k
-  (k = 0 initializes); ``u_prev`` the torques applied since the last sample; ``xe`` its state.
-* disturbance ``disturbance_torque(t, dp, u)`` adds to u; ``apply_event(i, evd, z)`` applies event
-  i (row i of ``evd``) to the state at its instant ``evt[i]``.
-* contact ``contact(z, lim) -> int`` after every accepted step: 0 nothing, 1 the state was changed
-  (a bounce off the edge barrier, an angle stop), 2 the ball is off the plate (the run stops).
-  ``lim`` = [half-width [m], edge mode, restitution, angle limit [rad], ...].
+plant sees ``actuate(held command, state)`` in between. After every accepted step ``contact``
+may change the state (a bounce off the edge barrier, an angle stop) or end the run (off the
+plate); ``lim`` = [half-width [m], edge mode, restitution, angle limit [rad], ...].
 
 Failure is classified, not raised: status 1 ``diverged`` (non-finite state, a plate angle beyond
 90 degrees, rates beyond 1e3), 2 ``off_plate`` (|x| or |y| beyond the half-width when the edge
@@ -39,15 +26,6 @@ import math
 import numpy as np
 from numba import njit
 
-from ballplate_cli.control.feedforward import law as control_law  # SLOT:controller_law
-from ballplate_cli.control.feedforward import state_rate as control_state_rate  # SLOT:controller_state
-from ballplate_cli.loop.components import apply_no_event as apply_event  # SLOT:event
-from ballplate_cli.loop.components import edge_stop as contact  # SLOT:contact
-from ballplate_cli.loop.components import estimate_none as estimate  # SLOT:estimator
-from ballplate_cli.loop.components import measure_ideal as measure  # SLOT:sensor
-from ballplate_cli.loop.components import no_disturbance as disturbance_torque  # SLOT:disturbance
-from ballplate_cli.loop.components import saturate as actuate  # SLOT:actuator
-from ballplate_cli.model.plant import thesis_plant as plant_rhs  # SLOT:plant
 from ballplate_cli.setpoints.compiled import SCRATCH, setpoint_eval
 
 N_EXT = 10
@@ -117,8 +95,10 @@ def _recover(t, x, sp, rec, ref, ws):
 
 
 @njit(cache=True)
-def _stage(t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws, rec):
+def _stage(fns, t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws, rec):
     """Closed-loop derivative dz/dt at (t, z)."""
+    (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
+     apply_event, contact) = fns
     _setpoint(t, sp, rec, ref, ws)
     if ts > 0.0:
         actuate(u_hold, z, ap, u)
@@ -133,11 +113,13 @@ def _stage(t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws, rec)
 
 
 @njit(cache=True)
-def _sample(k, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd, u, aux,
+def _sample(fns, k, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd, u, aux,
             dzc, ws, rec):
     """One controller sample k at time t: sense, estimate (given the torque applied since the
     last sample), compute; advance the discrete controller states by forward Euler; push the
     command through the delay line into ``hold`` (hold[0:2] command, hold[2:8] aux)."""
+    (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
+     apply_event, contact) = fns
     measure(k, t, z, snp, sns, y)
     actuate(hold, z, ap, u)
     estimate(k, y, u, ep, xe, zc)
@@ -188,8 +170,10 @@ def _grow2(a, cap):
 
 
 @njit(cache=True)
-def _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec):
+def _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec):
     """Record the torques and controller outputs at a stored point."""
+    (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
+     apply_event, contact) = fns
     if ts > 0.0:
         actuate(hold, z, ap, u)
         CMD[n, 0] = hold[0]
@@ -213,13 +197,16 @@ def _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, F
 
 
 @njit(cache=True)
-def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, rtol, atol,
-                 h_max, max_steps, ts, n_delay, rec0):
+def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
+                 apply_event, contact, z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim,
+                 rtol, atol, h_max, max_steps, ts, n_delay, rec0):
     """Integrate the closed loop with Dormand-Prince 5(4), error control on all 10 states.
 
     Records every accepted step. Returns (T, Z, U, CMD, FF, FB, S, status, n_recorded,
     n_evaluations); status 3 when the step size underflows or ``max_steps`` is exceeded.
     """
+    fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
+           apply_event, contact)
     cap = 1024
     T = np.empty(cap)
     Z = np.empty((cap, N_EXT))
@@ -269,13 +256,13 @@ def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, li
             i_event += 1
             need_k1 = True
         if ts > 0.0 and t >= next_sample - 1e-12 * ts:
-            _sample(k_sample, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd,
+            _sample(fns, k_sample, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd,
                     u, aux, dzc, ws, rec)
             k_sample += 1
             next_sample += ts
             need_k1 = True
         if need_k1:
-            _stage(t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec)
+            _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec)
             nfev += 1
             need_k1 = False
         if n >= cap:
@@ -287,7 +274,7 @@ def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, li
             FF = _grow2(FF, cap)
             FB = _grow2(FB, cap)
             S = _grow2(S, cap)
-        _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
+        _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
         T[n] = t
         for j in range(N_EXT):
             Z[n, j] = z[j]
@@ -307,22 +294,22 @@ def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, li
                 truncated = True
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * _A21 * k1[j]
-            _stage(t + _C2 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
+            _stage(fns, t + _C2 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A31 * k1[j] + _A32 * k2[j])
-            _stage(t + _C3 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec)
+            _stage(fns, t + _C3 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A41 * k1[j] + _A42 * k2[j] + _A43 * k3[j])
-            _stage(t + _C4 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec)
+            _stage(fns, t + _C4 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A51 * k1[j] + _A52 * k2[j] + _A53 * k3[j] + _A54 * k4[j])
-            _stage(t + _C5 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k5, ws, rec)
+            _stage(fns, t + _C5 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k5, ws, rec)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A61 * k1[j] + _A62 * k2[j] + _A63 * k3[j] + _A64 * k4[j] + _A65 * k5[j])
-            _stage(t + hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k6, ws, rec)
+            _stage(fns, t + hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k6, ws, rec)
             for j in range(N_EXT):
                 znew[j] = z[j] + hs * (_B1 * k1[j] + _B3 * k3[j] + _B4 * k4[j] + _B5 * k5[j] + _B6 * k6[j])
-            _stage(t + hs, znew, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k7, ws, rec)
+            _stage(fns, t + hs, znew, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k7, ws, rec)
             nfev += 6
             err = 0.0
             finite = True
@@ -363,11 +350,11 @@ def run_adaptive(z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, li
 
 
 @njit(cache=True)
-def _fixed_step(method, t, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, k2, k3, k4, zt, ws,
+def _fixed_step(fns, method, t, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, k2, k3, k4, zt, ws,
                 rec):
     """Advance z (in place) from t by one step of h [s] (method 0 Euler, 1 midpoint RK2, 2 classic
     RK4); returns the number of right-hand-side evaluations."""
-    _stage(t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec)
+    _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec)
     if method == 0:
         for j in range(N_EXT):
             z[j] += h * k1[j]
@@ -375,27 +362,28 @@ def _fixed_step(method, t, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux
     if method == 1:
         for j in range(N_EXT):
             zt[j] = z[j] + 0.5 * h * k1[j]
-        _stage(t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
+        _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
         for j in range(N_EXT):
             z[j] += h * k2[j]
         return 2
     for j in range(N_EXT):
         zt[j] = z[j] + 0.5 * h * k1[j]
-    _stage(t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
+    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
     for j in range(N_EXT):
         zt[j] = z[j] + 0.5 * h * k2[j]
-    _stage(t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec)
+    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec)
     for j in range(N_EXT):
         zt[j] = z[j] + h * k3[j]
-    _stage(t + h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec)
+    _stage(fns, t + h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec)
     for j in range(N_EXT):
         z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
     return 4
 
 
 @njit(cache=True)
-def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, ts,
-              n_delay, rec0):
+def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
+                 apply_event, contact, z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt,
+                 evd, lim, ts, n_delay, rec0):
     """Integrate with a fixed step dt [s] (method 0 Euler, 1 midpoint RK2, 2 classic RK4).
 
     A sampled controller samples at the first step start at or after each sample instant.
@@ -405,6 +393,8 @@ def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, ev
     at that point, before it is recorded.
     Returns (T, Z, U, CMD, FF, FB, S, status, n_recorded, n_evaluations).
     """
+    fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
+           apply_event, contact)
     Z = np.empty((nsteps + 1, N_EXT))
     U = np.empty((nsteps + 1, 2))
     CMD = np.empty((nsteps + 1, 2))
@@ -443,11 +433,11 @@ def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, ev
             apply_event(i_event, evd, z)
             i_event += 1
         if ts > 0.0 and t >= next_sample - 1e-9 * dt:
-            _sample(k_sample, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd,
+            _sample(fns, k_sample, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold, zc, y, ref, ucmd,
                     u, aux, dzc, ws, rec)
             k_sample += 1
             next_sample += ts
-        _record_control(t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
+        _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
         for j in range(N_EXT):
             Z[n, j] = z[j]
         # stops inside the step (pokes, pulse edges) split it: integrate to the stop, apply the
@@ -456,13 +446,13 @@ def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, ev
         tc = t
         while i_event < n_events and evt[i_event] < t_next - 1e-9 * dt:
             if evt[i_event] > tc:
-                nfev += _fixed_step(method, tc, evt[i_event] - tc, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd,
+                nfev += _fixed_step(fns, method, tc, evt[i_event] - tc, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd,
                                     u, aux, k1, k2, k3, k4, zt, ws, rec)
                 tc = evt[i_event]
             apply_event(i_event, evd, z)
             i_event += 1
         h = dt if tc == t else t_next - tc
-        nfev += _fixed_step(method, tc, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, k2, k3,
+        nfev += _fixed_step(fns, method, tc, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, k2, k3,
                             k4, zt, ws, rec)
         status = _check(z)
         if status == 0 and contact(z, lim) == 2:
@@ -476,21 +466,27 @@ def run_fixed(z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, ev
         n = nsteps
     for j in range(N_EXT):
         Z[n, j] = z[j]
-    _record_control(n * dt, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
+    _record_control(fns, n * dt, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
     m = n + 1
     T = np.arange(m) * dt
     return T, Z[:m], U[:m], CMD[:m], FF[:m], FB[:m], S[:m], status, m, nfev
 
 
 @njit(cache=True)
-def closed_loop_rhs(t, z, sp, pp, cp, ap, dp, dz):
+def closed_loop_rhs(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
+                 apply_event, contact, t, z, sp, pp, cp, ap, dp, dz):
     """Continuous-time closed-loop dz/dt (allocating; for the scipy reference integration)."""
-    _stage(t, z, sp, pp, cp, ap, dp, 0.0, np.zeros(8), np.empty(12), np.empty(2), np.empty(2),
+    fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
+           apply_event, contact)
+    _stage(fns, t, z, sp, pp, cp, ap, dp, 0.0, np.zeros(8), np.empty(12), np.empty(2), np.empty(2),
            np.empty(6), dz, np.empty(WS), np.zeros(18))
 
 
 @njit(cache=True)
-def control_record(t, z, sp, cp, ap, U, CMD, FF, FB, S, n):
+def control_record(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
+                 apply_event, contact, t, z, sp, cp, ap, U, CMD, FF, FB, S, n):
     """Torques and controller outputs of the continuous-time law at (t, z), into row n."""
-    _record_control(t, z, sp, cp, ap, 0.0, np.zeros(8), np.empty(12), np.empty(2), np.empty(2),
+    fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
+           apply_event, contact)
+    _record_control(fns, t, z, sp, cp, ap, 0.0, np.zeros(8), np.empty(12), np.empty(2), np.empty(2),
                     np.empty(6), np.empty(WS), U, CMD, FF, FB, S, n, np.zeros(18))

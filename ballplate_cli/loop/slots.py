@@ -1,0 +1,97 @@
+"""The closed loop's slots: one calling convention each, written down once.
+
+The compiled loop (:mod:`ballplate_cli.loop.kernel`) names no component. It receives one
+compiled function per slot as a first-class function argument, typed by the slot's signature
+below, so the loop compiles once per machine whatever fills its slots, and each component
+compiles once however many combinations it appears in (:mod:`ballplate_cli.loop.assemble`).
+
+All arrays are one-dimensional, C-contiguous float64; nothing allocates in the hot path.
+
+========================  ============================================  ===========================
+slot                      call                                          does
+========================  ============================================  ===========================
+``plant``                 ``plant(x, u, pp, dx)``                       dx[0:8] = ds/dt of the plant
+                                                                        state x[0:8] under axle
+                                                                        torques u
+``controller_law``        ``law(t, z, ref, cp, u, aux, ws)``            commanded torques u[0:2],
+                                                                        record aux[0:6]
+                                                                        (:mod:`ballplate_cli.control.base`)
+``controller_state``      ``state_rate(t, z, ref, cp, dz)``             controller states' rates
+                                                                        dz[8:10]
+``actuator``              ``actuate(u_cmd, x, ap, u)``                  applied torques u from the
+                                                                        command
+``sensor``                ``measure(k, t, x, snp, sns, y)``             measurement y[0:8] of sample
+                                                                        k; ``sns`` its state
+``estimator``             ``estimate(k, y, u_prev, ep, xe, xhat)``      estimate xhat[0:8] after
+                                                                        sample k (k = 0 initializes)
+``disturbance``           ``disturbance_torque(t, dp, u)``              adds disturbance torques to u
+``event``                 ``apply_event(i, evd, z)``                    applies event i to the state
+``contact``               ``contact(z, lim) -> int``                    0 nothing, 1 state changed
+                                                                        (bounce, angle stop), 2 off
+                                                                        the plate
+========================  ============================================  ===========================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from numba import types
+
+_A = types.float64[::1]
+_F = types.float64
+_I = types.int64
+
+
+@dataclass(frozen=True)
+class SlotSpec:
+    """One slot of the loop: its argument names and its numba signature."""
+
+    name: str
+    args: tuple[str, ...]
+    signature: object
+
+
+#: The slots in the order the loop receives them.
+SLOTS: tuple[SlotSpec, ...] = (
+    SlotSpec("plant", ("x", "u", "pp", "dx"), types.void(_A, _A, _A, _A)),
+    SlotSpec("controller_law", ("t", "z", "ref", "cp", "u", "aux", "ws"), types.void(_F, _A, _A, _A, _A, _A, _A)),
+    SlotSpec("controller_state", ("t", "z", "ref", "cp", "dz"), types.void(_F, _A, _A, _A, _A)),
+    SlotSpec("actuator", ("u_cmd", "x", "ap", "u"), types.void(_A, _A, _A, _A)),
+    SlotSpec("sensor", ("k", "t", "x", "snp", "sns", "y"), types.void(_I, _F, _A, _A, _A, _A)),
+    SlotSpec("estimator", ("k", "y", "u_prev", "ep", "xe", "xhat"), types.void(_I, _A, _A, _A, _A, _A)),
+    SlotSpec("disturbance", ("t", "dp", "u"), types.void(_F, _A, _A)),
+    SlotSpec("event", ("i", "evd", "z"), types.void(_I, _A, _A)),
+    SlotSpec("contact", ("z", "lim"), _I(_A, _A)),
+)
+SLOT_BY_NAME = {s.name: s for s in SLOTS}
+
+
+@dataclass(frozen=True)
+class Slots:
+    """The components of one closed loop, each ``"module:function"`` (controller: a module
+    defining ``law`` and ``state_rate``, see :mod:`ballplate_cli.control.base`)."""
+
+    plant: str = "ballplate_cli.model.plant:thesis_plant"
+    controller: str = "ballplate_cli.control.feedforward"
+    sensor: str = "ballplate_cli.loop.components:measure_ideal"
+    estimator: str = "ballplate_cli.loop.components:estimate_none"
+    actuator: str = "ballplate_cli.loop.components:saturate"
+    disturbance: str = "ballplate_cli.loop.components:no_disturbance"
+    event: str = "ballplate_cli.loop.components:apply_no_event"
+    contact: str = "ballplate_cli.loop.components:edge_stop"
+
+    def components(self) -> dict[str, tuple[str, str]]:
+        """Slot name -> (module, function), in the order of :data:`SLOTS`."""
+        chosen = {}
+        for f in fields(self):
+            spec = getattr(self, f.name)
+            if f.name == "controller":
+                chosen["controller_law"] = (spec, "law")
+                chosen["controller_state"] = (spec, "state_rate")
+                continue
+            mod, sep, fn = spec.partition(":")
+            if not sep or not fn:
+                raise ValueError(f"slot {f.name}: expected 'module:function', got {spec!r}")
+            chosen[f.name] = (mod, fn)
+        return {s.name: chosen[s.name] for s in SLOTS}

@@ -21,12 +21,12 @@ workers, test processes) compile a thing once: the others wait, then load it.
 
 from __future__ import annotations
 
-import ast
 import contextlib
 import functools
 import hashlib
 import importlib.util
 import os
+import re
 import sys
 import warnings
 from pathlib import Path
@@ -83,23 +83,27 @@ def _module_file(name: str) -> Path:
     return Path(spec.origin)
 
 
+_IMPORT_RE = re.compile(r"^[ \t]*(?:from[ \t]+(\.*[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[^\n#]*)"
+                        r"|import[ \t]+([^\n#]*))", re.M)
+
+
 def _imported_package_modules(name: str, path: Path) -> set[str]:
-    """Package modules that ``path`` (module ``name``) imports anywhere in its source."""
+    """Package modules that ``path`` (module ``name``) imports anywhere in its source (import
+    statements at any indentation, so imports inside functions count too)."""
     out: set[str] = set()
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
-        if isinstance(node, ast.Import):
-            targets = [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[: len(base) - node.level + 1]
-                mod = ".".join(base + ([node.module] if node.module else []))
-            else:
-                mod = node.module or ""
-            targets = [mod] + [f"{mod}.{a.name}" for a in node.names]
+    for m in _IMPORT_RE.finditer(path.read_text()):
+        if m.group(3) is not None:
+            targets = [part.split()[0] for part in m.group(3).split(",") if part.strip()]
         else:
-            continue
+            mod = m.group(1)
+            level = len(mod) - len(mod.lstrip("."))
+            if level:
+                base = package.split(".")
+                base = base[: len(base) - level + 1]
+                mod = ".".join(base + ([mod.lstrip(".")] if mod.lstrip(".") else []))
+            names = m.group(2).strip("() \t\n").replace("\n", " ").split(",")
+            targets = [mod] + [f"{mod}.{n.split()[0]}" for n in names if n.strip()]
         for t in targets:
             if (t == PACKAGE or t.startswith(PACKAGE + ".")) and _package_file(t) is not None:
                 out.add(t)
@@ -125,7 +129,7 @@ def _digest(names: tuple[str, ...], text: str) -> str:
     h = hashlib.sha256(text.encode())
     files = sorted({p for n in names for p in source_closure(n)})
     for p in files:
-        h.update(str(p.name).encode())
+        h.update(str(p.relative_to(PACKAGE_DIR) if p.is_relative_to(PACKAGE_DIR) else p.name).encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:20]
 

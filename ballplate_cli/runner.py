@@ -18,6 +18,7 @@ import numpy as np
 from ballplate_cli.analysis import metrics as M
 from ballplate_cli.analysis import similarity
 from ballplate_cli.analysis.smoothness import SMOOTHNESS_KEYS, smoothness
+from ballplate_cli.config.run_settings import DEFAULT_THRESHOLD, MEASURES
 from ballplate_cli.control.base import DesignFailed
 from ballplate_cli.hardware.recovery_metrics import RECOVERY_KEYS, recovery_metrics
 from ballplate_cli.loop.scenario import Scenario, scenario_from_config
@@ -42,7 +43,7 @@ def steady_state_window(scn: Scenario, discard_periods: float) -> tuple[float, f
 
 def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.0,
                        discard_periods: float = 2, reference: str = "desired",
-                       measures: tuple = ("lsed",), threshold: float = 0.005) -> dict:
+                       measures: tuple = ("lsed",), threshold: float = DEFAULT_THRESHOLD) -> dict:
     """Steady-state tracking metrics of one run (see module docstring).
 
     Returns a dict with ``status``, ``failure_time`` [s], ``lsed_normalized`` (2.4) [m],
@@ -80,7 +81,7 @@ def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.
             out.update(smoothness(traj, scn.setpoint, start, min(end, float(traj.t[-1]))))
     else:
         out.update(lsed_normalized=math.nan, lsed=math.nan, max_error=math.nan, n_samples=0)
-        out.update({similarity.MEASURES[m]: math.nan for m in measures})
+        out.update({MEASURES[m]: math.nan for m in measures})
     if scn.period is not None:
         for k in SMOOTHNESS_KEYS:
             out.setdefault(k, math.nan)
@@ -93,7 +94,7 @@ def metric_keys(cfg) -> tuple[str, ...]:
     """The metric columns of a run of ``cfg``: :data:`METRIC_KEYS`, the configured similarity
     measures, for a rose setpoint the smoothness measures and, with disturbances,
     :data:`RECOVERY_KEYS`."""
-    extra = tuple(similarity.MEASURES[m] for m in cfg.metrics.measures if similarity.MEASURES[m] not in METRIC_KEYS)
+    extra = tuple(MEASURES[m] for m in cfg.metrics.measures if MEASURES[m] not in METRIC_KEYS)
     smooth = SMOOTHNESS_KEYS if cfg.setpoint.kind in ("rose", "path") else ()
     recovery = RECOVERY_KEYS if cfg.disturbances else ()
     return METRIC_KEYS + extra + smooth + recovery
@@ -101,7 +102,7 @@ def metric_keys(cfg) -> tuple[str, ...]:
 
 def run_scenario(scn: Scenario, sample_rate: float = 30.0, discard_periods: float = 2,
                  reference: str = "desired", measures: tuple = ("lsed",),
-                 threshold: float = 0.005) -> tuple[Trajectory, dict]:
+                 threshold: float = DEFAULT_THRESHOLD) -> tuple[Trajectory, dict]:
     t0 = time.perf_counter()
     traj = simulate(scn)
     metrics = trajectory_metrics(traj, scn, sample_rate, discard_periods, reference, measures, threshold)

@@ -24,6 +24,9 @@ All are zero for identical paths. The distance matrix comes from
 :func:`scipy.spatial.distance.cdist`; the dynamic programmes are compiled with numba (the pure
 Python ones in ``similaritymeasures`` take ~0.7 s for two 361-sample paths; the tests check these
 kernels against it and against direct recursive definitions).
+
+The measure names (:data:`MEASURES`) and the LCSS/EDR threshold default belong to the config
+field that chooses them (:mod:`ballplate_cli.config.run_settings`) and are imported from there.
 """
 
 from __future__ import annotations
@@ -33,15 +36,11 @@ from numba import njit
 from scipy.spatial.distance import cdist
 
 from ballplate_cli.analysis.metrics import lsed_normalized, max_error
+from ballplate_cli.config.run_settings import DEFAULT_THRESHOLD, MEASURES
 
 __all__ = ["MEASURES", "DEFAULT_THRESHOLD", "distance_matrix", "dtw_normalized", "frechet",
            "lcss", "edr", "measures"]
 
-#: Measure name (as in ``metrics.measures``) -> result key (a ``runs.csv`` column).
-MEASURES = {"lsed": "lsed_normalized", "dtw": "dtw_normalized", "frechet": "frechet",
-            "lcss": "lcss", "edr": "edr", "max_error": "max_error"}
-#: Matching threshold of LCSS and EDR [m] when none is given.
-DEFAULT_THRESHOLD = 0.005
 
 
 def _points(x, name: str) -> np.ndarray:

@@ -25,7 +25,12 @@ from ballplate_cli.config.fields import (
 )
 from ballplate_cli.config.hardware import Seed, check_hardware
 from ballplate_cli.config.plant import PlantConfig
-from ballplate_cli.config.run_settings import IntegratorConfig, MetricsConfig, OutputConfig
+from ballplate_cli.config.run_settings import (
+    DEFAULT_THRESHOLD,
+    IntegratorConfig,
+    MetricsConfig,
+    OutputConfig,
+)
 from ballplate_cli.config.setpoint import SetpointConfig
 from ballplate_cli.model.params import PlantParameters
 
@@ -312,7 +317,7 @@ class SimulationConfig(_Section):
                 "discard_periods": int(self.metrics.discard_periods),
                 "reference": self.metrics.reference,
                 **({} if self.metrics.measures == ["lsed"] else {"measures": list(self.metrics.measures)}),
-                **({} if self.metrics.threshold == 0.005 else {"threshold": float(self.metrics.threshold)}),
+                **({} if self.metrics.threshold == DEFAULT_THRESHOLD else {"threshold": float(self.metrics.threshold)}),
             },
             "output": {"dir": self.output_dir.as_posix(),
                        **({} if self.output.rate is None else {"rate": float(self.output.rate)})},

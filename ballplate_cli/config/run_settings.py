@@ -32,9 +32,15 @@ class IntegratorConfig(_Section):
     max_step: Annotated[float, Field(gt=0, le=1, strict=True, allow_inf_nan=False)] = 0.05
 
 
-def _check_measures(v: Any) -> Any:
-    from ballplate_cli.analysis.similarity import MEASURES
+#: Similarity measure name (as in ``metrics.measures``) -> result key (a ``runs.csv`` column);
+#: :mod:`ballplate_cli.analysis.similarity` computes them.
+MEASURES = {"lsed": "lsed_normalized", "dtw": "dtw_normalized", "frechet": "frechet",
+            "lcss": "lcss", "edr": "edr", "max_error": "max_error"}
+#: Matching threshold of LCSS and EDR [m] when none is given (``metrics.threshold``).
+DEFAULT_THRESHOLD = 0.005
 
+
+def _check_measures(v: Any) -> Any:
     if isinstance(v, str):
         v = [v]
     if not isinstance(v, list) or not v:
@@ -68,7 +74,7 @@ class MetricsConfig(_Section):
     discard_periods: Annotated[int, Field(ge=0, strict=True)] = 2
     reference: Reference = "desired"
     measures: Annotated[list[str], BeforeValidator(_check_measures)] = Field(default_factory=lambda: ["lsed"])
-    threshold: PosFloat = 0.005
+    threshold: PosFloat = DEFAULT_THRESHOLD
 
 
 class OutputConfig(_Section):

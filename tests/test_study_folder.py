@@ -9,8 +9,8 @@ from typer.testing import CliRunner
 
 from ballplate_cli import study as S
 from ballplate_cli.cli import app
+from ballplate_cli.paths import inside, safe_name
 from ballplate_cli.study.folder import find_run, write_configs
-from ballplate_cli.study.paths import inside, safe_name
 
 runner = CliRunner()
 

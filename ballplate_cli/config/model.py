@@ -33,6 +33,7 @@ from ballplate_cli.config.run_settings import (
 )
 from ballplate_cli.config.setpoint import SetpointConfig
 from ballplate_cli.model.params import PlantParameters
+from ballplate_cli.paths import safe_name
 
 
 def _check_initial_state(v: Any) -> Any:
@@ -236,8 +237,6 @@ class SimulationConfig(_Section):
     def output_dir(self) -> Path:
         """Output directory: ``output.dir`` or ``results/<name>`` (the name made a safe file name,
         so ``name: ../../x`` cannot write outside ``results/``)."""
-        from ballplate_cli.study.paths import safe_name
-
         return Path(self.output.dir) if self.output.dir is not None else Path("results") / safe_name(self.name_value)
 
     def initial_state_vector(self) -> list[float]:

@@ -124,8 +124,8 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
                   dry_run: bool = False, retry_errors: bool = False) -> int:
     """``ballplate sweep``: validate, check resources, run (or with ``dry_run`` only count)."""
     from ballplate_cli.config import load_config, load_raw_config
+    from ballplate_cli.paths import safe_name
     from ballplate_cli.study.grid import expand
-    from ballplate_cli.study.paths import safe_name
     from ballplate_cli.warmup import warm_up
 
     base = load_config(config, set_)  # validates the base config (clear errors first)
@@ -178,8 +178,8 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
                   out: Path | None, run_timeout: float | None = None,
                   append: bool = False, retry_errors: bool = False) -> int:
     """``ballplate study``: sweep (+ edge refinement), figures, tables and ``report.md``."""
+    from ballplate_cli.paths import safe_name
     from ballplate_cli.study.expansion import refinement_configs, study_configs
-    from ballplate_cli.study.paths import safe_name
     from ballplate_cli.study.report import write_study_outputs
     from ballplate_cli.study.spec import load_study
     from ballplate_cli.warmup import warm_up

@@ -6,7 +6,7 @@ The Python API (see the README section "Python API" and :mod:`ballplate_cli.api`
 worker (config dict -> flat metrics). Names are imported on first use, so ``import
 ballplate_cli`` stays fast.
 """
-__version__ = "0.1.0"
+from ballplate_cli._version import __version__
 
 _API = ("simulate", "sweep", "linear_model", "controller_gains", "state_space", "RunResult",
         "load")

@@ -94,7 +94,7 @@ def build_provenance(config: dict, command: list[str] | None = None) -> dict:
         (UTC, ISO 8601 with ``Z``), ``python`` (version), ``python_executable``, ``packages``
         (name -> version), ``machine`` (dict) and ``config``.
     """
-    from ballplate_cli import __version__
+    from ballplate_cli._version import __version__
 
     if command is None:
         command = _argv()

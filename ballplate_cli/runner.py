@@ -21,7 +21,7 @@ from ballplate_cli.analysis.smoothness import SMOOTHNESS_KEYS, smoothness
 from ballplate_cli.config.run_settings import DEFAULT_THRESHOLD, MEASURES
 from ballplate_cli.control.base import DesignFailed
 from ballplate_cli.hardware.recovery_metrics import RECOVERY_KEYS, recovery_metrics
-from ballplate_cli.loop.scenario import Scenario, scenario_from_config
+from ballplate_cli.loop.scenario import Scenario, make_scenario, scenario_from_config
 from ballplate_cli.loop.simulation import simulate
 from ballplate_cli.loop.trajectory import Trajectory
 
@@ -108,6 +108,24 @@ def run_scenario(scn: Scenario, sample_rate: float = 30.0, discard_periods: floa
     metrics = trajectory_metrics(traj, scn, sample_rate, discard_periods, reference, measures, threshold)
     metrics["wall_time"] = time.perf_counter() - t0
     return traj, metrics
+
+
+def smoothness_of_controllers(period: float = 6.0, n: int = 2, d: int = 1, r: float = 0.15,
+                              kinds=("sliding_mode", "feedforward", "integral"),
+                              fs: float = 1000.0) -> dict[str, dict | None]:
+    """Simulate each controller on a rose setpoint (coupled plant, defaults elsewhere) and return
+    kind -> :func:`~ballplate_cli.analysis.smoothness.smoothness` over the last two of four
+    periods (None for a run not stable): the values of
+    :func:`~ballplate_cli.analysis.smoothness.smoothness_claim`."""
+    out: dict[str, dict | None] = {}
+    for kind in kinds:
+        scn = make_scenario(kind=kind, n=n, d=d, r=r, period=period)
+        traj, m = run_scenario(scn)
+        if m["status"] != "stable":
+            out[kind] = None
+            continue
+        out[kind] = smoothness(traj, scn.setpoint, 2 * period, 4 * period, fs)
+    return out
 
 
 def run_simulation_config(cfg) -> tuple[Scenario, Trajectory, dict]:

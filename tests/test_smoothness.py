@@ -1,4 +1,5 @@
-"""Smoothness measures (analysis.smoothness): analytic signals, then the thesis's claim on real runs."""
+"""Smoothness measures (analysis.smoothness): analytic signals, then the thesis's claim on real runs
+(runner.smoothness_of_controllers)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import pytest
 
 from ballplate_cli.analysis import smoothness as SM
 from ballplate_cli.loop.scenario import make_scenario
+from ballplate_cli.runner import smoothness_of_controllers
 
 
 def _traj(beta, beta_dot, gamma, gamma_dot, t):
@@ -68,7 +70,7 @@ def test_window_errors():
 
 @pytest.fixture(scope="module")
 def quadrifolium_6s():
-    return SM.smoothness_of_controllers(period=6.0)
+    return smoothness_of_controllers(period=6.0)
 
 
 def test_sliding_mode_has_more_high_frequency_energy(quadrifolium_6s):

@@ -14,8 +14,8 @@ four setpoint periods, the window of the LSED):
   whose internal states oscillate faster (the thesis on sliding mode, Section 4) does not.
 
 :func:`smoothness_claim` states the thesis's sentence about sliding mode versus feed-forward and
-integral as a claim row (claim, thesis, ours, verdict) from measured values, and
-:func:`smoothness_of_controllers` produces those values by simulating the three controllers.
+integral as a claim row (claim, thesis, ours, verdict) from measured values; the values come
+from runs (:func:`ballplate_cli.runner.smoothness_of_controllers` simulates the three controllers).
 """
 
 from __future__ import annotations
@@ -27,8 +27,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 __all__ = ["setpoint_frequencies", "rms_angular_jerk", "offband_energy_share", "smoothness",
-           "smoothness_claim", "smoothness_claim_from_runs", "smoothness_of_controllers",
-           "SMOOTHNESS_KEYS"]
+           "smoothness_claim", "smoothness_claim_from_runs", "SMOOTHNESS_KEYS"]
 
 SMOOTHNESS_KEYS = ("rms_jerk_beta", "rms_jerk_gamma", "offband_energy_beta",
                    "offband_energy_gamma", "offband_energy")
@@ -205,25 +204,6 @@ def smoothness_claim(values: dict[str, dict], factor: float = 2.0, in_sync: floa
     ours = ("off-band energy share " + ", ".join(f"{k} {100 * share[k]:.2g} %" for k in need)
             + "; RMS angular jerk " + ", ".join(f"{k} {jerk[k]:.3g} rad/s^3" for k in need))
     return {**row, "ours": ours, "verdict": verdict}
-
-
-def smoothness_of_controllers(period: float = 6.0, n: int = 2, d: int = 1, r: float = 0.15,
-                              kinds=("sliding_mode", "feedforward", "integral"),
-                              fs: float = 1000.0) -> dict[str, dict | None]:
-    """Simulate each controller on a rose setpoint (coupled plant, defaults elsewhere) and return
-    kind -> :func:`smoothness` over the last two of four periods (None for a run not stable)."""
-    from ballplate_cli.loop.scenario import make_scenario
-    from ballplate_cli.runner import run_scenario
-
-    out: dict[str, dict | None] = {}
-    for kind in kinds:
-        scn = make_scenario(kind=kind, n=n, d=d, r=r, period=period)
-        traj, m = run_scenario(scn)
-        if m["status"] != "stable":
-            out[kind] = None
-            continue
-        out[kind] = smoothness(traj, scn.setpoint, 2 * period, 4 * period, fs)
-    return out
 
 
 def smoothness_claim_from_runs(df, period: float = 6.0, n: int = 2, d: int = 1,

@@ -17,10 +17,10 @@ import numpy as np
 
 from ballplate_cli.analysis import metrics as M
 from ballplate_cli.analysis import similarity
+from ballplate_cli.analysis.recovery import RECOVERY_KEYS, recovery_metrics
 from ballplate_cli.analysis.smoothness import SMOOTHNESS_KEYS, smoothness
 from ballplate_cli.config.run_settings import DEFAULT_THRESHOLD, MEASURES
 from ballplate_cli.control.base import DesignFailed
-from ballplate_cli.hardware.recovery_metrics import RECOVERY_KEYS, recovery_metrics
 from ballplate_cli.loop.scenario import Scenario, make_scenario, scenario_from_config
 from ballplate_cli.loop.simulation import simulate
 from ballplate_cli.loop.trajectory import Trajectory
@@ -52,7 +52,7 @@ def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.
     (:mod:`ballplate_cli.analysis.similarity`) on the same samples, and for periodic setpoints
     the plate's smoothness (:data:`SMOOTHNESS_KEYS`, :mod:`ballplate_cli.analysis.smoothness`);
     with disturbances, ``peak_deviation`` [m] and ``recovery_time`` [s]
-    (:func:`ballplate_cli.hardware.recovery_metrics.recovery_metrics`).
+    (:func:`ballplate_cli.analysis.recovery.recovery_metrics`).
     """
     T, start, end = steady_state_window(scn, discard_periods)
     out = {

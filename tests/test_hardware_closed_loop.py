@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ballplate_cli.analysis.metrics import lsed_normalized
+from ballplate_cli.analysis.recovery import recovery_per_event
 from ballplate_cli.hardware.actuators import actuate, design_actuator
 from ballplate_cli.hardware.disturbances import apply_event, design_disturbances
 from ballplate_cli.hardware.estimators import (
@@ -21,7 +22,6 @@ from ballplate_cli.hardware.estimators import (
     estimator_init,
 )
 from ballplate_cli.hardware.mismatch import run_rng
-from ballplate_cli.hardware.recovery import recovery_per_event
 from ballplate_cli.hardware.sensors import (
     design_sensor,
     design_sensor_state,

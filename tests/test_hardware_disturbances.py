@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from ballplate_cli.analysis.recovery import recovery_per_event
 from ballplate_cli.hardware.disturbances import (
     EVENT_WIDTH,
     POKE,
@@ -18,7 +19,6 @@ from ballplate_cli.hardware.disturbances import (
     report_events,
 )
 from ballplate_cli.hardware.mismatch import run_rng
-from ballplate_cli.hardware.recovery import recovery_per_event
 from ballplate_cli.model.params import PlantParameters
 from ballplate_cli.model.plant import AXLE_CODES, ball_global, coupled_energy
 

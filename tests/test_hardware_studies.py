@@ -97,8 +97,8 @@ _POKE = {"controller": {"kind": "feedforward", "tau": None},
 
 
 def test_recovery_columns_of_a_poked_run():
+    from ballplate_cli.analysis.recovery import recovery_per_event
     from ballplate_cli.config import config_from_dict
-    from ballplate_cli.hardware.recovery import recovery_per_event
     from ballplate_cli.runner import METRIC_KEYS, metric_keys, run_config, run_simulation_config
 
     plain = {k: v for k, v in _POKE.items() if k != "disturbances"}

@@ -1,5 +1,6 @@
-"""Hardware components of the closed loop (issue 9): sensors, estimators, disturbances,
-recovery metrics, plate edges and angle stops, actuators, model mismatch and per-run seeds.
+"""Hardware components of the closed loop: sensors, estimators, disturbances, plate edges and
+angle stops, actuators, model mismatch and per-run seeds (the recovery measures of a disturbed
+run are in :mod:`ballplate_cli.analysis.recovery`).
 
 Each module holds one concept: a Python ``design_*`` function that turns a config section into a
 flat float64 parameter vector, and numba-compiled hot functions that the loop kernel calls with

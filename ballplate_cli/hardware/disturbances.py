@@ -114,7 +114,7 @@ def design_disturbances(events: list[dict] | None, duration: float,
 
 def report_events(event_data: np.ndarray) -> np.ndarray:
     """Indices of the rows that start a disturbance (pokes and pulse starts), for the recovery
-    report (:func:`ballplate_cli.hardware.recovery.recovery_per_event`)."""
+    report (:func:`ballplate_cli.analysis.recovery.recovery_per_event`)."""
     rows = np.asarray(event_data).reshape(-1, EVENT_WIDTH)
     return np.flatnonzero((rows[:, 0] == POKE) | (rows[:, 0] == PULSE_START))
 

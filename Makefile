@@ -20,6 +20,7 @@ install: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check ballplate_cli tests benchmarks
+	$(BIN)/lint-imports
 
 # Two processes (pytest-xdist), whole test files to each, so a file's compiled kernels and
 # module fixtures stay in one process.

@@ -381,11 +381,11 @@ def main() -> None:
 
 
 
-# --- commands added by h4 ---------------------------------------------------------------------
-# limits, tune, edge (issue 10). Every import is lazy so `ballplate --help` stays fast.
+# --- limits, tune, edge: exact-tracking limits, gain tuning, stability edges in T_r -----------
+# Every import is lazy so `ballplate --help` stays fast.
 
 
-def _h4_range(spec: str, option: str) -> tuple[float, float]:
+def _period_range(spec: str, option: str) -> tuple[float, float]:
     """``lo:hi`` -> (lo, hi) with 0 < lo < hi [s]."""
     try:
         lo, hi = (float(v) for v in spec.split(":"))
@@ -396,7 +396,8 @@ def _h4_range(spec: str, option: str) -> tuple[float, float]:
     return lo, hi
 
 
-def _h4_periods(spec: str) -> list[float]:
+def _periods_option(spec: str) -> list[float]:
+    """``--periods`` (start:stop[:step] or a list) -> the T_r values [s]."""
     from ballplate_cli.study.periods import parse_periods
 
     try:
@@ -405,20 +406,21 @@ def _h4_periods(spec: str) -> list[float]:
         raise UsageFailure(f"--periods: {exc}") from None
 
 
-def _h4_json_safe(obj):
+def _json_safe(obj):
     """NaN/inf -> None, recursively (strict JSON)."""
     import math
 
     if isinstance(obj, dict):
-        return {k: _h4_json_safe(v) for k, v in obj.items()}
+        return {k: _json_safe(v) for k, v in obj.items()}
     if isinstance(obj, list):
-        return [_h4_json_safe(v) for v in obj]
+        return [_json_safe(v) for v in obj]
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
 
 
-def _h4_rose(cfg, config: Path) -> None:
+def _require_rose(cfg, config: Path) -> None:
+    """Usage error unless ``cfg`` has a rose setpoint (the commands sweep its period T_r)."""
     if cfg.setpoint.kind != "rose":
         raise UsageFailure(f"{config}: setpoint.kind: this command needs a rose setpoint, "
                            f"got {cfg.setpoint.kind!r}")
@@ -438,8 +440,8 @@ def limits(
 
     def body():
         cfg = load_config(config, set_)
-        _h4_rose(cfg, config)
-        grid = _h4_periods(periods)
+        _require_rose(cfg, config)
+        grid = _periods_option(periods)
         if points < 16:
             raise UsageFailure(f"--points: must be >= 16, got {points}")
         from ballplate_cli.analysis.figures import save_figure
@@ -452,13 +454,13 @@ def limits(
         out_dir.mkdir(parents=True, exist_ok=True)
         fig = save_figure(limits_figure(res, f"{cfg.name_value}: exact tracking, n={sp.n}, d={sp.d}, "
                                        f"r={sp.r:g} m"), out_dir / "limits.png")
-        atomic_write_text(out_dir / "limits.json", json.dumps(_h4_json_safe(res), indent=2))
+        atomic_write_text(out_dir / "limits.json", json.dumps(_json_safe(res), indent=2))
         if as_json:
             obj = {k: res[k] for k in ("rows", "limit_period_linear", "limit_period_nonlinear",
                                        "torque_max", "min_peak_torque_linear",
                                        "min_peak_torque_nonlinear", "limit_reason_linear",
                                        "limit_reason_nonlinear")}
-            typer.echo(json.dumps(_h4_json_safe(obj)))
+            typer.echo(json.dumps(_json_safe(obj)))
             return
         typer.echo(f"{'T_r [s]':>8} {'T lin [N m]':>12} {'T coupled':>10} {'angle lin [deg]':>16} "
                    f"{'angle coupled':>14}")
@@ -511,7 +513,7 @@ def tune(
             raise UsageFailure(f"--objective: unknown value {objective!r}; allowed: {', '.join(T.OBJECTIVES)}")
         if trials < 1 or jobs < 1:
             raise UsageFailure("--trials and --jobs must be >= 1")
-        grid = _h4_periods(periods)
+        grid = _periods_option(periods)
         resolved = cfg.resolved()
         try:
             specs = [T.parse_param(p, resolved) for p in param]
@@ -552,8 +554,8 @@ def edge(
 
     def body():
         cfg = load_config(config, set_)
-        _h4_rose(cfg, config)
-        lo, hi = _h4_range(between, "--between")
+        _require_rose(cfg, config)
+        lo, hi = _period_range(between, "--between")
         if not tol > 0 or not step > 0 or jobs < 1:
             raise UsageFailure("--tol and --step must be > 0 and --jobs >= 1")
         if scan_below is not None and not 0 < scan_below < float("inf"):
@@ -617,6 +619,6 @@ def _edge_lines(res, lo: float, hi: float) -> list[str]:
     return lines
 
 
-# (moved below the h4 block so `python -m ballplate_cli.cli` sees every command)
+# last, so `python -m ballplate_cli.cli` sees every command
 if __name__ == "__main__":  # pragma: no cover
     main()

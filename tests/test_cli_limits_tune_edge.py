@@ -1,4 +1,4 @@
-"""CLI of issue 10's commands: limits, tune, edge (output shape, one-line errors with exit 2)."""
+"""CLI of the limits, tune and edge commands (output shape, one-line errors with exit 2)."""
 
 import json
 from pathlib import Path

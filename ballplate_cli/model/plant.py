@@ -168,23 +168,6 @@ def linear_rhs(s, u, A, B, out):
 
 
 @njit(cache=True)
-def plant_rhs_ws(model, s, u, p, axle, A, B, out, ws):
-    """Dispatch on the model code (0 coupled, 1 decoupled, 2 linear), with scratch ``ws``."""
-    if model == 0:
-        coupled_rhs_ws(s, u, p, axle, out, ws)
-    elif model == 1:
-        decoupled_rhs_ws(s, u, p, out, ws)
-    else:
-        linear_rhs(s, u, A, B, out)
-
-
-@njit(cache=True)
-def plant_rhs(model, s, u, p, axle, A, B, out):
-    """Dispatch on the model code (0 coupled, 1 decoupled, 2 linear)."""
-    plant_rhs_ws(model, s, u, p, axle, A, B, out, np.empty(WS_SIZE))
-
-
-@njit(cache=True)
 def ball_global(s, p, axle, out):
     """Ball centre's base-frame [X, Y, X_dot, Y_dot] from the coupled model's geometry."""
     if axle == 0:
@@ -212,12 +195,6 @@ def coupled_energy(s, p, axle):
 def coupled_beta_outer(x, u, pp, dx):
     """Coupled model (1.1), beta axle fixed to the base; unrolled Cholesky solve (generated)."""
     _rhs_beta(x, u, pp, dx)
-
-
-@njit(cache=True)
-def coupled_gamma_outer(x, u, pp, dx):
-    """Coupled model (1.1), gamma axle fixed to the base; unrolled Cholesky solve (generated)."""
-    _rhs_gamma(x, u, pp, dx)
 
 
 @njit(cache=True)
@@ -317,14 +294,22 @@ def axis_matrices(params: PlantParameters | None = None, axle_order: str = "beta
 
 
 def rhs(model: str, state, u, params: PlantParameters | None = None, axle_order: str = "beta_outer") -> np.ndarray:
-    """Evaluate ds/dt of one plant model at one state (convenience wrapper, not for inner loops)."""
-    if model not in MODEL_CODES:
+    """Evaluate ds/dt of one plant model at one state (convenience wrapper, not for inner loops):
+    :func:`coupled_rhs`, :func:`decoupled_rhs` or :func:`linear_rhs`."""
+    if model not in PLANT_MODELS:
         raise ValueError(f"unknown plant model {model!r}; allowed: {', '.join(PLANT_MODELS)}")
+    _check_axle(axle_order)
     params = params or PlantParameters()
-    A, B = linear_matrices(params, axle_order)
+    s = np.asarray(state, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
     out = np.empty(8)
-    plant_rhs(MODEL_CODES[model], np.asarray(state, dtype=np.float64), np.asarray(u, dtype=np.float64),
-              params.vector(), AXLE_CODES[axle_order], A, B, out)
+    if model == "coupled":
+        coupled_rhs(s, u, params.vector(), AXLE_CODES[axle_order], out)
+    elif model == "decoupled":
+        decoupled_rhs(s, u, params.vector(), out)
+    else:
+        A, B = linear_matrices(params, axle_order)
+        linear_rhs(s, u, A, B, out)
     return out
 
 

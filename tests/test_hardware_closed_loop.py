@@ -10,6 +10,7 @@ sensor, a Kalman filter, a delay and a poke.
 from __future__ import annotations
 
 import numpy as np
+from reference_delay import delay_init, delay_step, design_delay
 
 from ballplate_cli.analysis.metrics import lsed_normalized
 from ballplate_cli.analysis.recovery import recovery_per_event
@@ -29,7 +30,6 @@ from ballplate_cli.hardware.sensors import (
     measurement_std,
     sensor_init,
 )
-from ballplate_cli.hardware.timing import delay_init, delay_step, design_delay
 from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.hardware import HardwareSpec
 from ballplate_cli.loop.scenario import make_scenario

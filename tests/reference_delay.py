@@ -1,5 +1,9 @@
-"""Computation delay (issue 9, ``controller.delay``): the torques computed at sample k are
-applied from sample k + d on (d whole samples, 0 by default), held in between.
+"""Reference computation-delay line for the tests (``controller.delay``): the torques computed at
+sample k are applied from sample k + d on (d whole samples, 0 by default), held in between.
+
+Written independently of the compiled loop, which keeps its own delay queue
+(``_sample`` in ``ballplate_cli/loop/kernel_template.py``); tests/test_hardware_timing.py and
+tests/test_hardware_closed_loop.py check the loop against this line.
 
 A ring buffer of d + 1 torque pairs in a delay-line vector ``dl``: at sample k, :func:`delay_step`
 stores the new command and returns the one computed at sample k - d. Before the first d
@@ -10,7 +14,6 @@ are applied.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 
 def design_delay(delay: int) -> np.ndarray:
@@ -22,7 +25,6 @@ def design_delay(delay: int) -> np.ndarray:
     return dl
 
 
-@njit(cache=True)
 def delay_init(dl, u0):
     """Fill the delay line with the torques u0 (2) [N m] applied before the first command."""
     for j in range(int(dl[0]) + 1):
@@ -30,7 +32,6 @@ def delay_init(dl, u0):
         dl[2 + 2 * j] = u0[1]
 
 
-@njit(cache=True)
 def delay_step(k, u_cmd, dl, u_out):
     """Push the command u_cmd (2) of sample k; write the command of sample k - d into u_out."""
     ring = int(dl[0]) + 1

@@ -85,7 +85,7 @@ def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.
     if scn.period is not None:
         for k in SMOOTHNESS_KEYS:
             out.setdefault(k, math.nan)
-    if scn.hardware.disturbances:  # issue 9: how far the disturbances threw the ball, how long back
+    if scn.hardware.disturbances:  # how far the disturbances threw the ball, how long it took back
         out.update(recovery_metrics(traj, scn))
     return out
 

@@ -12,7 +12,7 @@ and noisy; the minimum is recorded too):
    warm-up, with a breakdown (simulate, metrics) and the same run with fixed-step RK4 at 1 ms.
    ``floor_run_s``: a bare fixed-step RK4 loop over the generated coupled RHS with the
    feed-forward law inline and as many RHS evaluations as the default run;
-   ``overhead_vs_floor`` = ``run_s`` / ``floor_run_s`` (issue 8 target <= 1.5).
+   ``overhead_vs_floor`` = ``run_s`` / ``floor_run_s`` (target <= 1.5).
 3. ``baseline_run_s`` (:mod:`benchmarks.baseline`): the same run with ``solve_ivp`` over a
    sympy-lambdified model, at the loosest tolerance that agrees with our LSED within 0.5 %.
 4. ``sweep_runs_per_s_jobs1`` / ``_jobs2`` (:mod:`benchmarks.sweep`): sweep throughput, serial

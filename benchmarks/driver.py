@@ -40,7 +40,7 @@ TARGETS = {
     "studies_warm_s": ("<", 30.0, "Chapter 4 + Appendix A studies, warm cache, under 30 s"),
     "scaling_2_workers": (">=", 1.8, "sweep throughput with 2 workers at least 1.8x of 1"),
     "scaling_2_workers_blas1": (">=", 1.8, "the same, BLAS threads pinned to 1 (like for like)"),
-    "overhead_vs_floor": ("<=", 1.5, "item 2 at most 1.5x the bare RK4 floor (issue 8)"),
+    "overhead_vs_floor": ("<=", 1.5, "item 2 at most 1.5x the bare RK4 floor"),
 }
 
 #: Keys of a bench.json copied into the next file's history.

@@ -1,6 +1,6 @@
 """Item 2: one closed-loop run through the simulator, and the floor it is measured against.
 
-The *floor* (issue 8) is what a bare hand-written loop costs: fixed-step classical RK4 over the
+The *floor* is what a bare hand-written loop costs: fixed-step classical RK4 over the
 generated coupled right-hand side (:func:`ballplate_cli.model.plant.coupled_beta_outer`, the
 same code the engine calls) with the feed-forward law (3.51) written inline and the setpoint
 evaluated at every stage by the same compiled evaluator

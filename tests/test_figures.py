@@ -206,7 +206,7 @@ def test_time_series_spike_does_not_flatten_torque_panel():
     assert any("nullifying" in t.get_text() for t in ax.get_legend().get_texts())
 
 
-# issue 13 item 9: panels that mean something, the LSED's reference and window, legends off the data
+# panels that mean something, the LSED's reference and window, legends off the data
 
 
 def test_time_series_integral_has_no_empty_split_panel():

@@ -1,4 +1,4 @@
-"""Property-based fuzzing of ``ballplate sweep`` over configs and ``--set`` values (issue 12).
+"""Property-based fuzzing of ``ballplate sweep`` over configs and ``--set`` values.
 
 Random mutations of a valid config (wrong types, huge and tiny numbers, NaN and infinity,
 unknown keys, deep nesting, unicode, empty sections, hostile names) and random ``--set``

@@ -1,4 +1,4 @@
-"""Actuators (issue 9, thesis Section 2.4): gear ratio, crank-rod linkage, torque-speed limit."""
+"""Actuators (thesis Section 2.4): gear ratio, crank-rod linkage, torque-speed limit."""
 
 from __future__ import annotations
 

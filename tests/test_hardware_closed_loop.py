@@ -1,4 +1,4 @@
-"""The hardware components in a closed loop (issue 9), driven from Python in this test.
+"""The hardware components in a closed loop, driven from Python in this test.
 
 This small sampled loop (sensor -> estimator -> control law -> delay -> actuator -> held torque on
 the coupled plant, RK4 sub-steps), written independently of the compiled loop, checks that the

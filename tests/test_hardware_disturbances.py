@@ -1,4 +1,4 @@
-"""Disturbances and recovery metrics (issue 9): pokes, torque pulses, random pokes, recovery."""
+"""Disturbances and recovery metrics: pokes, torque pulses, random pokes, recovery."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Plate-edge barrier, u-joint angle stop and the motors-off resting start (issue 9)."""
+"""Plate-edge barrier, u-joint angle stop and the motors-off resting start."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Estimators (issue 9): ZOH model, Riccati gain, zero-noise convergence, Kalman vs differences."""
+"""Estimators: ZOH model, Riccati gain, zero-noise convergence, Kalman vs differences."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Model mismatch and per-run seeds (issue 9): reproducible, independent, positive draws."""
+"""Model mismatch and per-run seeds: reproducible, independent, positive draws."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Sensors (issue 9): ideal pass-through, noise, bias, camera rate, latency, encoders, seeds."""
+"""Sensors: ideal pass-through, noise, bias, camera rate, latency, encoders, seeds."""
 
 from __future__ import annotations
 

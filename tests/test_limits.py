@@ -12,7 +12,7 @@ from ballplate_cli.setpoints.setpoint import AxisFilters, build_setpoint, rose_c
 
 
 def test_quadrifolium_needs_full_torque_near_3p5_s():
-    """Issue 10's check: r = 0.15 m quadrifolium, linear model, about 1.33 N m at T_r = 3.5 s."""
+    """Exact tracking of the r = 0.15 m quadrifolium, linear model, about 1.33 N m at T_r = 3.5 s."""
     lin = L.linear_exact(2, 1, 0.15, 3.5)
     assert lin.peak_torque == pytest.approx(1.33, rel=0.02)
     res = L.limits_table(2, 1, 0.15, [3.0, 3.25, 3.5, 3.75, 4.0], n_points=128)

@@ -1,4 +1,4 @@
-"""The hardware components in the compiled loop's slots (issue 9), run end to end.
+"""The hardware components in the compiled loop's slots, run end to end.
 
 Component-level physics (Kalman gain = Riccati solution, bounce, linkage at zero angle, poke
 momentum) is tested in ``test_hardware_*.py``; ``test_hardware_closed_loop.py`` checks the
@@ -55,7 +55,8 @@ def test_kalman_tracks_through_1mm_noise_where_finite_differences_lose_the_ball(
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_with_a_detuned_lqr_both_estimators_survive_1mm_and_kalman_tracks_better(seed):
-    """Issue 9's claim, met with the LQR weight R raised 1000x over (3.15): a slower loop (K on
+    """Both estimators survive 1 mm of position noise and the Kalman filter tracks better, with
+    the LQR weight R raised 1000x over (3.15): a slower loop (K on
     e_x 1209 -> 43 N m/m, on e_x_dot 379 -> 17.5 N m s/m; closed-loop poles within |s| < 7 1/s
     instead of down to -87 1/s). At 1 mm of position noise, 200 Hz, quadrifolium T_r = 6 s, feed
     forward with finite differences (default 20 Hz low-pass) and with the Kalman filter both stay

@@ -1,8 +1,9 @@
-"""``controller.kind: optimal_tracking`` in the compiled loop (issue 10).
+"""``controller.kind: optimal_tracking`` in the compiled loop.
 
 The compiled loop's law is checked against the SciPy closed loop of
 :mod:`ballplate_cli.control.optimal_tracking.reference_loop` (written separately around the same
-offline reference), and the controller against the issue's targets on the quadrifolium.
+offline reference), and the controller against its quadrifolium targets (LSED < 1 mm at T_r = 3.5 s, at
+least 10x below feed-forward at 6 s).
 """
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""``setpoint.kind: path`` through the config and the runner (drawn setpoints, issue 11)."""
+"""``setpoint.kind: path`` through the config and the runner (drawn setpoints)."""
 
 import numpy as np
 import pytest

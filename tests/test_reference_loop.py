@@ -1,4 +1,4 @@
-"""The optimal reference under saturated LQR feedback (Python reference loop) meets issue 10's
+"""The optimal reference under saturated LQR feedback (Python reference loop) meets its
 quadrifolium targets: 10x below the thesis's feed-forward at T_r = 6 s, < 1 mm at 3.5 s."""
 
 from __future__ import annotations

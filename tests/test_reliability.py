@@ -1,4 +1,4 @@
-"""Reliability of sweeps under faults (issue 12): lost workers, hung runs, resource limits.
+"""Reliability of sweeps under faults: lost workers, hung runs, resource limits.
 
 The fault-injecting runner is ``sweep_fake_runner.faulty_run``: environment variables make a
 chosen run SIGKILL its own worker process (``SWEEP_FAKE_KILL_ON``) or hang
@@ -182,7 +182,7 @@ def test_dask_with_a_time_limit_stops_the_hung_run(tmp_path, monkeypatch):
 
 
 def test_remaining_time_comes_from_the_runs_that_finished():
-    """Worker start-up before the first result must not inflate the estimate (issue 13)."""
+    """Worker start-up before the first result must not inflate the estimate."""
     import math
 
     from ballplate_cli.study.progress import Progress

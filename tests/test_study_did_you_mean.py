@@ -1,5 +1,5 @@
 """Misspelt names in study files (and ``sweep --grid``): one line naming the field, "did you
-mean" the closest allowed name, the allowed names, exit status 2, nothing written (issue 13)."""
+mean" the closest allowed name, the allowed names, exit status 2, nothing written."""
 
 from __future__ import annotations
 

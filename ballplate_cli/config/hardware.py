@@ -1,4 +1,4 @@
-"""Config fields for the lab's hardware (issue 9): sensors, estimator, actuator, disturbances,
+"""Config fields for the lab's hardware: sensors, estimator, actuator, disturbances,
 edges and model mismatch. Every default is the thesis's ideal setting.
 
 The sections are passed as plain mappings to the components' design functions

@@ -324,9 +324,10 @@ class SimulationConfig(_Section):
         }
 
     def _resolved_hardware(self) -> dict[str, Any]:
-        """The hardware fields (issue 9), each only when not at its default (run ids of configs
-        without them stay the same). Merged into :meth:`resolved` at the top level, with the
-        plant/controller ones added to their sections by :meth:`resolved`'s caller below."""
+        """The top-level hardware fields (seed, sensors, estimator, actuator, disturbances), each
+        only when not at its default (run ids of configs without them stay the same). Merged into
+        :meth:`resolved` at the top level, with the plant/controller ones added to their sections
+        by :meth:`resolved`'s caller below."""
         out: dict[str, Any] = {}
         if self.seed:
             out["seed"] = int(self.seed)

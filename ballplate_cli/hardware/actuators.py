@@ -1,5 +1,5 @@
-"""Actuators: from the controller's torque command to the torque on the plate axles (issue 9,
-``actuator:``; thesis Section 2.4, Fig 2.2).
+"""Actuators: from the controller's torque command to the torque on the plate axles
+(``actuator:``; thesis Section 2.4, Fig 2.2).
 
 * ``gear_ratio`` (default) - the thesis's model: the motor acts through a constant gear ratio
   G = half-width / crank = 0.25 / 0.113 = 2.21, so the axle torque is the command saturated at

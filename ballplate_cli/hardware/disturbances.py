@@ -1,4 +1,4 @@
-"""Disturbances: pokes of the ball and torque pulses on the axles (issue 9, ``disturbances:``).
+"""Disturbances: pokes of the ball and torque pulses on the axles (``disturbances:``).
 
 Events, as a user writes them:
 

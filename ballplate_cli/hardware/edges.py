@@ -1,4 +1,4 @@
-"""Plate edges, u-joint angle stops and the motors-off resting start (issue 9, ``plant.plate_edge``).
+"""Plate edges, u-joint angle stops and the motors-off resting start (``plant.plate_edge``).
 
 * :func:`edge_bounce` - the barrier mode: the ball stays on the plate; where its centre crosses
   |x| = half_width (or |y|) moving outward, the normal velocity is reversed and scaled by the

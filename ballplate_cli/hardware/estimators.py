@@ -1,4 +1,4 @@
-"""State estimators: what the controller uses instead of the true state (issue 9, ``estimator:``).
+"""State estimators: what the controller uses instead of the true state (``estimator:``).
 
 * ``none`` - the controller sees the measurement (with the ideal sensor, the true state). Needs
   every slot measured: with a real sensor that has no velocity channel it is refused.

@@ -1,4 +1,5 @@
-"""Model mismatch and per-run random generators (issue 9, "Model mismatch" and ``seed``).
+"""Model mismatch and per-run random generators (``plant.randomize``,
+``controller.model_params`` and ``seed``).
 
 * :func:`randomize_params` draws relative Gaussian perturbations of named plant parameters
   (``plant.randomize``), so the plant a controller meets differs from the one it was designed on.

@@ -1,4 +1,4 @@
-"""Sensors: what the controller's computer reads at each sample instant (issue 9, ``sensors:``).
+"""Sensors: what the controller's computer reads at each sample instant (``sensors:``).
 
 * Ball position (camera or resistive touch panel): white noise (std per axis), a constant bias,
   its own frame rate (a slower camera's last frame is held) and a latency.

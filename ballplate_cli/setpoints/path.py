@@ -1,4 +1,4 @@
-"""Drawn setpoints: a closed path from a CSV file as a truncated Fourier series (issue 11).
+"""Drawn setpoints: a closed path from a CSV file as a truncated Fourier series.
 
 The thesis left "organically drawn" setpoints for later (Section 5.5). A path is a list of points
 ``(x, y)`` in metres on the plate, a closed curve, optionally with the instant ``t`` (seconds,

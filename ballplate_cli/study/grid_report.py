@@ -1,4 +1,4 @@
-"""Report pieces of a study with a ``grid`` (issue 9): ``grid_summary.csv``, one figure per curve.
+"""Report pieces of a study with a ``grid``: ``grid_summary.csv``, one figure per curve.
 
 :func:`grid_outputs` is called by :func:`ballplate_cli.study.report.write_study_outputs` for a
 study with a ``grid``; it writes ``grid_summary.csv``

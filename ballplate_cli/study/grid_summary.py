@@ -1,4 +1,4 @@
-"""Summary of a study with a ``grid`` (issue 9 hardware studies): one row per setting.
+"""Summary of a study with a ``grid`` (the hardware studies): one row per setting.
 
 :func:`grid_summary` groups a study's runs table by curve, controller and every grid field
 except the *draw* fields (:data:`DRAW_FIELDS`, ``seed``: repeated random draws of the same

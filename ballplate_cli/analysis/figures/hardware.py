@@ -1,4 +1,4 @@
-"""Figures of studies with a ``grid`` (issue 9 hardware studies): metrics against a grid field.
+"""Figures of studies with a ``grid`` (the hardware studies): metrics against a grid field.
 
 :func:`grid_study_figure` takes a study's runs table and its grid summary
 (:func:`ballplate_cli.study.grid_summary.grid_summary`) and picks the layout from the grid:

@@ -1,4 +1,5 @@
-"""CLI of the limits, tune and edge commands (output shape, one-line errors with exit 2)."""
+"""CLI of the limits, tune and edge commands (output shape, one-line errors with exit 2), and the
+resource guard of every command that runs simulations."""
 
 import json
 from pathlib import Path

@@ -17,10 +17,11 @@ import numpy as np
 
 from ballplate_cli.analysis import metrics as M
 from ballplate_cli.analysis import similarity
+from ballplate_cli.analysis.recovery import RECOVERY_KEYS, recovery_metrics
 from ballplate_cli.analysis.smoothness import SMOOTHNESS_KEYS, smoothness
+from ballplate_cli.config.run_settings import DEFAULT_THRESHOLD, MEASURES
 from ballplate_cli.control.base import DesignFailed
-from ballplate_cli.hardware.recovery_metrics import RECOVERY_KEYS, recovery_metrics
-from ballplate_cli.loop.scenario import Scenario, scenario_from_config
+from ballplate_cli.loop.scenario import Scenario, make_scenario, scenario_from_config
 from ballplate_cli.loop.simulation import simulate
 from ballplate_cli.loop.trajectory import Trajectory
 
@@ -42,7 +43,7 @@ def steady_state_window(scn: Scenario, discard_periods: float) -> tuple[float, f
 
 def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.0,
                        discard_periods: float = 2, reference: str = "desired",
-                       measures: tuple = ("lsed",), threshold: float = 0.005) -> dict:
+                       measures: tuple = ("lsed",), threshold: float = DEFAULT_THRESHOLD) -> dict:
     """Steady-state tracking metrics of one run (see module docstring).
 
     Returns a dict with ``status``, ``failure_time`` [s], ``lsed_normalized`` (2.4) [m],
@@ -51,7 +52,7 @@ def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.
     (:mod:`ballplate_cli.analysis.similarity`) on the same samples, and for periodic setpoints
     the plate's smoothness (:data:`SMOOTHNESS_KEYS`, :mod:`ballplate_cli.analysis.smoothness`);
     with disturbances, ``peak_deviation`` [m] and ``recovery_time`` [s]
-    (:func:`ballplate_cli.hardware.recovery_metrics.recovery_metrics`).
+    (:func:`ballplate_cli.analysis.recovery.recovery_metrics`).
     """
     T, start, end = steady_state_window(scn, discard_periods)
     out = {
@@ -80,11 +81,11 @@ def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.
             out.update(smoothness(traj, scn.setpoint, start, min(end, float(traj.t[-1]))))
     else:
         out.update(lsed_normalized=math.nan, lsed=math.nan, max_error=math.nan, n_samples=0)
-        out.update({similarity.MEASURES[m]: math.nan for m in measures})
+        out.update({MEASURES[m]: math.nan for m in measures})
     if scn.period is not None:
         for k in SMOOTHNESS_KEYS:
             out.setdefault(k, math.nan)
-    if scn.hardware.disturbances:  # issue 9: how far the disturbances threw the ball, how long back
+    if scn.hardware.disturbances:  # how far the disturbances threw the ball, how long it took back
         out.update(recovery_metrics(traj, scn))
     return out
 
@@ -93,7 +94,7 @@ def metric_keys(cfg) -> tuple[str, ...]:
     """The metric columns of a run of ``cfg``: :data:`METRIC_KEYS`, the configured similarity
     measures, for a rose setpoint the smoothness measures and, with disturbances,
     :data:`RECOVERY_KEYS`."""
-    extra = tuple(similarity.MEASURES[m] for m in cfg.metrics.measures if similarity.MEASURES[m] not in METRIC_KEYS)
+    extra = tuple(MEASURES[m] for m in cfg.metrics.measures if MEASURES[m] not in METRIC_KEYS)
     smooth = SMOOTHNESS_KEYS if cfg.setpoint.kind in ("rose", "path") else ()
     recovery = RECOVERY_KEYS if cfg.disturbances else ()
     return METRIC_KEYS + extra + smooth + recovery
@@ -101,12 +102,30 @@ def metric_keys(cfg) -> tuple[str, ...]:
 
 def run_scenario(scn: Scenario, sample_rate: float = 30.0, discard_periods: float = 2,
                  reference: str = "desired", measures: tuple = ("lsed",),
-                 threshold: float = 0.005) -> tuple[Trajectory, dict]:
+                 threshold: float = DEFAULT_THRESHOLD) -> tuple[Trajectory, dict]:
     t0 = time.perf_counter()
     traj = simulate(scn)
     metrics = trajectory_metrics(traj, scn, sample_rate, discard_periods, reference, measures, threshold)
     metrics["wall_time"] = time.perf_counter() - t0
     return traj, metrics
+
+
+def smoothness_of_controllers(period: float = 6.0, n: int = 2, d: int = 1, r: float = 0.15,
+                              kinds=("sliding_mode", "feedforward", "integral"),
+                              fs: float = 1000.0) -> dict[str, dict | None]:
+    """Simulate each controller on a rose setpoint (coupled plant, defaults elsewhere) and return
+    kind -> :func:`~ballplate_cli.analysis.smoothness.smoothness` over the last two of four
+    periods (None for a run not stable): the values of
+    :func:`~ballplate_cli.analysis.smoothness.smoothness_claim`."""
+    out: dict[str, dict | None] = {}
+    for kind in kinds:
+        scn = make_scenario(kind=kind, n=n, d=d, r=r, period=period)
+        traj, m = run_scenario(scn)
+        if m["status"] != "stable":
+            out[kind] = None
+            continue
+        out[kind] = smoothness(traj, scn.setpoint, 2 * period, 4 * period, fs)
+    return out
 
 
 def run_simulation_config(cfg) -> tuple[Scenario, Trajectory, dict]:

@@ -1,4 +1,4 @@
-"""The hardware components in a closed loop (issue 9), driven from Python in this test.
+"""The hardware components in a closed loop, driven from Python in this test.
 
 This small sampled loop (sensor -> estimator -> control law -> delay -> actuator -> held torque on
 the coupled plant, RK4 sub-steps), written independently of the compiled loop, checks that the
@@ -10,8 +10,10 @@ sensor, a Kalman filter, a delay and a poke.
 from __future__ import annotations
 
 import numpy as np
+from reference_delay import delay_init, delay_step, design_delay
 
 from ballplate_cli.analysis.metrics import lsed_normalized
+from ballplate_cli.analysis.recovery import recovery_per_event
 from ballplate_cli.hardware.actuators import actuate, design_actuator
 from ballplate_cli.hardware.disturbances import apply_event, design_disturbances
 from ballplate_cli.hardware.estimators import (
@@ -21,7 +23,6 @@ from ballplate_cli.hardware.estimators import (
     estimator_init,
 )
 from ballplate_cli.hardware.mismatch import run_rng
-from ballplate_cli.hardware.recovery import recovery_per_event
 from ballplate_cli.hardware.sensors import (
     design_sensor,
     design_sensor_state,
@@ -29,7 +30,6 @@ from ballplate_cli.hardware.sensors import (
     measurement_std,
     sensor_init,
 )
-from ballplate_cli.hardware.timing import delay_init, delay_step, design_delay
 from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.hardware import HardwareSpec
 from ballplate_cli.loop.scenario import make_scenario

@@ -25,9 +25,15 @@ from ballplate_cli.config.fields import (
 )
 from ballplate_cli.config.hardware import Seed, check_hardware
 from ballplate_cli.config.plant import PlantConfig
-from ballplate_cli.config.run_settings import IntegratorConfig, MetricsConfig, OutputConfig
+from ballplate_cli.config.run_settings import (
+    DEFAULT_THRESHOLD,
+    IntegratorConfig,
+    MetricsConfig,
+    OutputConfig,
+)
 from ballplate_cli.config.setpoint import SetpointConfig
 from ballplate_cli.model.params import PlantParameters
+from ballplate_cli.paths import safe_name
 
 
 def _check_initial_state(v: Any) -> Any:
@@ -231,8 +237,6 @@ class SimulationConfig(_Section):
     def output_dir(self) -> Path:
         """Output directory: ``output.dir`` or ``results/<name>`` (the name made a safe file name,
         so ``name: ../../x`` cannot write outside ``results/``)."""
-        from ballplate_cli.study.paths import safe_name
-
         return Path(self.output.dir) if self.output.dir is not None else Path("results") / safe_name(self.name_value)
 
     def initial_state_vector(self) -> list[float]:
@@ -312,7 +316,7 @@ class SimulationConfig(_Section):
                 "discard_periods": int(self.metrics.discard_periods),
                 "reference": self.metrics.reference,
                 **({} if self.metrics.measures == ["lsed"] else {"measures": list(self.metrics.measures)}),
-                **({} if self.metrics.threshold == 0.005 else {"threshold": float(self.metrics.threshold)}),
+                **({} if self.metrics.threshold == DEFAULT_THRESHOLD else {"threshold": float(self.metrics.threshold)}),
             },
             "output": {"dir": self.output_dir.as_posix(),
                        **({} if self.output.rate is None else {"rate": float(self.output.rate)})},
@@ -320,9 +324,10 @@ class SimulationConfig(_Section):
         }
 
     def _resolved_hardware(self) -> dict[str, Any]:
-        """The hardware fields (issue 9), each only when not at its default (run ids of configs
-        without them stay the same). Merged into :meth:`resolved` at the top level, with the
-        plant/controller ones added to their sections by :meth:`resolved`'s caller below."""
+        """The top-level hardware fields (seed, sensors, estimator, actuator, disturbances), each
+        only when not at its default (run ids of configs without them stay the same). Merged into
+        :meth:`resolved` at the top level, with the plant/controller ones added to their sections
+        by :meth:`resolved`'s caller below."""
         out: dict[str, Any] = {}
         if self.seed:
             out["seed"] = int(self.seed)

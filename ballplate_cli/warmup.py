@@ -10,7 +10,6 @@ the parent so the workers do not all compile at the same time.
 
 from __future__ import annotations
 
-import os
 import sys
 import threading
 import time
@@ -28,14 +27,15 @@ def _tiny_run(kind: str, method: str) -> None:
     simulate(make_scenario(kind=kind, period=1.0, duration=0.004, method=method))
 
 
-def _is_cached(kind: str, method: str) -> bool:
-    """Whether the loop of a tiny run of ``kind`` with ``method`` is in the on-disk cache."""
-    from ballplate_cli.loop.assemble import assemble, loop_is_cached
+def _cold_parts(kind: str, method: str) -> set[str]:
+    """The compiled parts (components and loop entry points) a tiny run of ``kind`` with
+    ``method`` would compile because the on-disk cache does not hold them."""
+    from ballplate_cli.loop.assemble import assemble
     from ballplate_cli.loop.scenario import make_scenario
     from ballplate_cli.loop.simulation import _inputs
 
-    slots = _inputs(make_scenario(kind=kind, period=1.0, duration=0.004, method=method))["slots"]
-    return loop_is_cached(assemble(slots), "run_adaptive" if method == "dopri5" else "run_fixed")
+    loop = assemble(_inputs(make_scenario(kind=kind, period=1.0, duration=0.004, method=method))["slots"])
+    return loop.cold_parts("run_adaptive" if method == "dopri5" else "run_fixed")
 
 
 def kinds_and_methods(configs: Iterable[dict]) -> tuple[list[str], list[str]]:
@@ -70,11 +70,11 @@ def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5,
             configs: Iterable[dict] | None = None) -> float:
     """Run a tiny simulation through the loops that ``kinds`` x ``methods`` use (or those of
     the resolved ``configs``; default: every registered controller with the default
-    integrator), compiling several loops in parallel processes when the cache is cold; print a
-    notice if that takes longer than ``threshold`` s. Returns the time taken [s].
+    integrator), compiling what the on-disk cache does not hold; print a notice if that takes
+    longer than ``threshold`` s. Returns the time taken [s].
 
     ``optimal_tracking`` is left to its first run (a tiny run would solve an optimal-control
-    problem); its loop compiles there.
+    problem); its law compiles there.
     """
     t0 = time.perf_counter()
     from ballplate_cli.control import registry
@@ -83,28 +83,21 @@ def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5,
         kinds, methods = kinds_and_methods(configs)
     jobs = [(k, m) for k in (registry.kinds() if kinds is None else kinds) for m in methods
             if k != "optimal_tracking"]
-    # announce only a real compilation: loading cached loops is quiet, however long it takes
-    cold = [job for job in jobs if not _is_cached(*job)]
+    # announce only a real compilation: loading cached code is quiet, however long it takes
+    cold = set().union(*(_cold_parts(*job) for job in jobs)) if jobs else set()
     done = threading.Event()
 
     def notice() -> None:
         if cold and not done.wait(threshold):
-            echo(f"ballplate: compiling {len(cold)} simulation loop{'s' if len(cold) > 1 else ''} "
-                 "(first run on this machine or after an update; cached on disk afterwards) ...")
+            n = len(cold)
+            echo(f"ballplate: compiling {n} simulation kernel{'s' if n > 1 else ''} (first run on this "
+                 "machine or after an update; cached on disk afterwards) ...")
 
     th = threading.Thread(target=notice, daemon=True)
     th.start()
-    if jobs:
-        _tiny_run(*jobs[0])  # compiles the shared components once, in this process
-    rest = jobs[1:]
-    if rest and time.perf_counter() - t0 > 2.0 and (os.cpu_count() or 1) > 1:  # cold: in parallel
-        import concurrent.futures as cf
-        import multiprocessing as mp
-
-        with cf.ProcessPoolExecutor(max_workers=min(len(rest), os.cpu_count() or 1),
-                                    mp_context=mp.get_context("spawn")) as pool:
-            list(pool.map(_tiny_run, *zip(*rest)))
-    for job in rest:
+    # the loop compiles once and each component once, whatever combines them: one process does
+    # it all in the time of the loop plus a second or so a component
+    for job in jobs:
         _tiny_run(*job)
     done.set()
     th.join()

@@ -70,6 +70,77 @@ def test_warm_up_announces_only_a_real_compilation(monkeypatch):
     said: list[str] = []
     warmup.warm_up(echo=said.append, threshold=0.0, kinds=["feedforward"])
     assert said == []
-    monkeypatch.setattr(warmup, "_is_cached", lambda kind, method: False)
-    warmup.warm_up(echo=said.append, threshold=0.0, kinds=["feedforward"])
-    assert said and said[0].startswith("ballplate: compiling 1 simulation loop "), said
+    monkeypatch.setattr(warmup, "_cold_parts", lambda kind, method: {f"{kind}:law"})
+    warmup.warm_up(echo=said.append, threshold=0.0, kinds=["feedforward", "integral"])
+    assert said and said[0].startswith("ballplate: compiling 2 simulation kernels "), said
+
+
+def test_one_compiled_loop_serves_every_combination_of_components():
+    """The loop compiles once whatever fills its slots; a new combination of components that
+    are compiled already compiles nothing."""
+    from ballplate_cli.loop.assemble import assemble
+    from ballplate_cli.loop.hardware import HardwareSpec
+    from ballplate_cli.loop.scenario import make_scenario
+    from ballplate_cli.loop.simulation import _inputs, simulate
+
+    barrier = dict(hardware=HardwareSpec(edge="barrier"))
+    a = make_scenario(kind="feedforward", period=1.0, duration=0.004, **barrier)
+    b = make_scenario(kind="integral", period=1.0, duration=0.004)
+    for scn in (a, b):
+        assert simulate(scn).status == "stable"
+    new = make_scenario(kind="integral", period=1.0, duration=0.004, **barrier)
+    loops = [assemble(_inputs(s)["slots"]) for s in (a, b, new)]
+    assert len({lp.slots for lp in loops}) == 3
+    assert loops[2].cold_parts("run_adaptive") == set()
+    assert simulate(new).status == "stable"
+    assert len({id(lp.kernel) for lp in loops}) == 1
+    assert len(loops[0].kernel.run_adaptive.signatures) == 1
+
+
+def test_a_component_depends_on_the_sources_it_imports_and_on_no_others():
+    from ballplate_cli.loop.assemble import PACKAGE_DIR, source_closure
+
+    names = {str(p.relative_to(PACKAGE_DIR)) for p in source_closure("ballplate_cli.control.feedforward")}
+    assert {"control/feedforward.py", "control/base.py", "control/lqr.py", "model/params.py"} <= names
+    assert not any(n.startswith(("hardware/", "study/", "loop/")) for n in names), names
+    kernel = {str(p.relative_to(PACKAGE_DIR)) for p in source_closure("ballplate_cli.loop.kernel")}
+    assert kernel == {"loop/kernel.py", "setpoints/compiled.py"}
+
+
+def test_import_scanning_finds_relative_parenthesized_and_function_level_imports(tmp_path):
+    from ballplate_cli.loop.assemble import _imported_package_modules
+
+    src = tmp_path / "mod.py"
+    src.write_text("import numpy as np\n"
+                   "from ballplate_cli.model.params import (\n    PlantParameters,\n    THESIS,\n)\n"
+                   "def f():\n    from ..setpoints import compiled\n    import ballplate_cli.hardware.edges\n"
+                   "# from ballplate_cli.study import nothing (a comment is not an import)\n")
+    found = _imported_package_modules("ballplate_cli.control.mod", src)
+    assert found == {"ballplate_cli.model.params", "ballplate_cli.setpoints",
+                     "ballplate_cli.setpoints.compiled", "ballplate_cli.hardware.edges"}, found
+
+
+def test_an_edited_component_gets_a_new_compiled_module(tmp_path, monkeypatch):
+    """The generated module's name hashes the component's source: an edit can never run stale
+    machine code."""
+    from ballplate_cli.loop import assemble as asm
+
+    monkeypatch.setenv("BALLPLATE_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    comp = tmp_path / "my_actuator_for_test.py"
+    body = ("from numba import njit\n\n\n@njit(cache=True)\n"
+            "def act(u_cmd, x, ap, u):\n    u[0] = {g} * u_cmd[0]\n    u[1] = u_cmd[1]\n")
+    comp.write_text(body.format(g="1.0"))
+    first = asm.SlotFunction("actuator", "my_actuator_for_test", "act").module_name
+    asm.source_closure.cache_clear()
+    comp.write_text(body.format(g="2.0"))
+    monkeypatch.delitem(asm.sys.modules, "my_actuator_for_test")  # a new process would import it anew
+    second = asm.SlotFunction("actuator", "my_actuator_for_test", "act").module_name
+    assert first != second and first.startswith("ballplate_slot_actuator_")
+    import numpy as np
+
+    fn = asm.sys.modules[second].actuator
+    u = np.zeros(2)
+    fn.compile(asm.SLOT_BY_NAME["actuator"].signature.args)
+    fn(np.array([1.0, 1.0]), np.zeros(8), np.zeros(1), u)
+    assert u.tolist() == [2.0, 1.0]

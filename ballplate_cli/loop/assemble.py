@@ -178,7 +178,12 @@ _COMPONENT_SOURCE = '''"""Slot ``{slot}`` filled by ``{module}:{function}`` (gen
 
 from numba import njit
 
-from {module} import {function} as _component
+from {module} import {function} as _dispatcher
+
+# compiled from its Python source here (not loaded from the component's own numba cache, which
+# knows nothing of this file's hash), then cached with this file
+_component = njit(**{{k: v for k, v in _dispatcher.targetoptions.items() if k not in ("cache", "nopython")}})(
+    _dispatcher.py_func)
 
 
 @njit(cache=True)
@@ -265,11 +270,19 @@ class Loop:
     def control_law(self) -> SlotFunction:
         return self.functions[[s.name for s in SLOTS].index("controller_law")]
 
+    def cold_parts(self, entry: str) -> set[str]:
+        """What calling the entry point ``entry`` would compile: the components and the entry
+        point that neither this process nor the on-disk cache holds."""
+        fn = getattr(self.kernel, entry)
+        cold = {f.component for f in self.functions if not f.is_cached()}
+        if not (fn.signatures or _is_cached(fn)):
+            cold.add(f"{KERNEL_MODULE}:{entry}")
+        return cold
+
     def is_cached(self, entry: str) -> bool:
         """True when the entry point ``entry`` and every component load from the on-disk cache
         (nothing compiles on the first call)."""
-        fn = getattr(self.kernel, entry)
-        return all(f.is_cached() for f in self.functions) and (bool(fn.signatures) or _is_cached(fn))
+        return not self.cold_parts(entry)
 
     def _call(self, entry: str, args):
         for f in self.functions:

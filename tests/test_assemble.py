@@ -144,3 +144,16 @@ def test_an_edited_component_gets_a_new_compiled_module(tmp_path, monkeypatch):
     fn.compile(asm.SLOT_BY_NAME["actuator"].signature.args)
     fn(np.array([1.0, 1.0]), np.zeros(8), np.zeros(1), u)
     assert u.tolist() == [2.0, 1.0]
+
+
+def test_the_loop_calls_a_component_by_its_compiled_address():
+    """Numba's lookup gives a slot function's own compiled address (the direct call), not only
+    its C wrapper's."""
+    from numba.experimental import function_type as ft
+
+    from ballplate_cli.loop.assemble import SLOT_BY_NAME, slot_function
+
+    fn = slot_function("actuator", "ballplate_cli.loop.components", "saturate")
+    sig = SLOT_BY_NAME["actuator"].signature
+    jit, wrapper = ft._get_jit_address(fn, sig), ft._get_wrapper_address(fn, sig)
+    assert jit > 0 and wrapper > 0 and jit != wrapper

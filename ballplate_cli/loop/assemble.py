@@ -208,6 +208,7 @@ class SlotFunction:
         self.dispatcher = getattr(_import_generated(name, src), slot)
         self._sig = spec.signature
         self._addr = None
+        self._jit_addr = None
         from numba.core import types
 
         self._numba_type_ = types.FunctionType(spec.signature)
@@ -222,9 +223,10 @@ class SlotFunction:
         if not self.dispatcher.signatures:
             with _compile_lock(self.module_name):
                 self.dispatcher.compile(self._sig.args)
-        from numba.experimental.function_type import _get_wrapper_address
+        from numba.experimental.function_type import _get_jit_address, _get_wrapper_address
 
         self._addr = _get_wrapper_address(self.dispatcher, self._sig)
+        self._jit_addr = _get_jit_address(self.dispatcher, self._sig)
 
     def __wrapper_address__(self) -> int:
         self.compile()
@@ -253,6 +255,34 @@ def kernel_module() -> ModuleType:
     """The compiled loop (a copy of :mod:`ballplate_cli.loop.kernel` named by its sources' hash)."""
     src = _module_file(KERNEL_MODULE).read_text()
     return _import_generated(f"ballplate_loop_{_digest((KERNEL_MODULE,), src)}", src)
+
+
+def _install_jit_address_lookup() -> None:
+    """Let numba call a :class:`SlotFunction` by its compiled function's own address.
+
+    Numba unboxes a first-class function into two addresses: its C wrapper's (which any object
+    of the wrapper-address protocol gives) and, for its own dispatchers only, the compiled
+    function's, which it then calls directly (numba's calling convention, about half the cost
+    a call). This teaches its lookup (``_get_jit_address``) the second for slot functions; if
+    numba ever drops that function, calls take the wrapper and stay correct.
+    """
+    from numba.experimental import function_type as ft
+
+    original = getattr(ft, "_get_jit_address", None)
+    if original is None or getattr(original, "_ballplate", False):
+        return
+
+    def _get_jit_address(func, sig):
+        if isinstance(func, SlotFunction):
+            func.compile()
+            return func._jit_addr
+        return original(func, sig)
+
+    _get_jit_address._ballplate = True
+    ft._get_jit_address = _get_jit_address
+
+
+_install_jit_address_lookup()
 
 
 # --- the loop ----------------------------------------------------------------------------------

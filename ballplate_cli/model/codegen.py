@@ -84,6 +84,11 @@ CHOLESKY_SOLVE = [
     "out[7] = a3",
 ]
 
+#: Resistive generalized forces r0..r3 on q = (x, beta, y, gamma) [N, N m, N, N m] (friction),
+#: subtracted from the forcing before the solve: with r = 0 exactly the unresisted right-hand side
+#: (f - 0.0 is f in IEEE arithmetic).
+RESISTANCE = ["f0 = f0 - r0", "f1 = f1 - r1", "f2 = f2 - r2", "f3 = f3 - r3"]
+
 STATE_HEADER = [f"{n} = s[{i}]" for i, n in enumerate(STATE_NAMES)]
 PARAM_HEADER = [f"{n} = p[{i}]" for i, n in enumerate(PARAM_NAMES)]
 
@@ -116,6 +121,10 @@ def generate_source() -> str:
         parts.append(_emit(
             f"coupled_rhs_{order}", "s, u, p, out",
             STATE_HEADER + PARAM_HEADER + ["T_beta = u[0]", "T_gamma = u[1]"], outs, footer=CHOLESKY_SOLVE))
+        parts.append(_emit(
+            f"coupled_rhs_resisted_{order}", "s, u, p, r0, r1, r2, r3, out",
+            STATE_HEADER + PARAM_HEADER + ["T_beta = u[0]", "T_gamma = u[1]"], outs,
+            footer=RESISTANCE + CHOLESKY_SOLVE))
         E = _sub(model.energy, rep, rep_q)
         parts.append(_emit(f"coupled_energy_{order}", "s, p", STATE_HEADER + PARAM_HEADER,
                            [("E", E)], ret="E"))

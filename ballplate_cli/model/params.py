@@ -136,3 +136,67 @@ UNITS = {
     "I_pzz": "kg m^2", "g": "m/s^2", "torque_max": "N m", "motor_torque": "N m",
     "crank_length": "m", "half_width": "m",
 }
+
+
+#: Default smoothing rate w_s of the axles' Coulomb friction [rad/s]: T_c tanh(rate / w_s).
+DEFAULT_AXLE_SMOOTHING = 0.01
+#: Default smoothing speed v_s of the ball's rolling resistance [m/s].
+DEFAULT_ROLLING_SMOOTHING = 0.001
+
+
+@dataclass(frozen=True)
+class FrictionParameters:
+    """Friction the thesis's model leaves out (its Chapter 1 footnote: no damping in the u-joint,
+    no rolling friction of the ball). All zero: no friction.
+
+    Each axle (beta, gamma) resists its rate w (beta_dot, gamma_dot: the u-joint's generalized
+    rates are the two bearings' relative rates) with the torque ``b w + T_c tanh(w / w_s)``; the
+    ball resists its plate-frame velocity v with the force ``c_rr m_b g tanh(|v| / v_s) v / |v|``
+    (normal force taken as m_b g: the plate tilts a few degrees, cos 5 deg = 0.996). The tanh
+    makes Coulomb friction smooth, so the integrators stay well-posed: below w_s (v_s) it acts as
+    viscous damping T_c / w_s (c_rr m_b g / v_s), whose time constant J w_s / T_c
+    (1.4 v_s / (c_rr g)) must stay well above a fixed integrator step.
+
+    Parameters
+    ----------
+    viscous : tuple of float
+        Viscous coefficient b of the (beta, gamma) axle [N m s/rad], >= 0.
+    coulomb : tuple of float
+        Coulomb torque T_c of the (beta, gamma) axle [N m], >= 0.
+    axle_smoothing : float
+        Smoothing rate w_s of the Coulomb torque [rad/s], > 0.
+    rolling : float
+        Rolling-resistance coefficient c_rr of the ball [-] (force / normal force), >= 0.
+    rolling_smoothing : float
+        Smoothing speed v_s of the rolling resistance [m/s], > 0.
+    """
+
+    viscous: tuple[float, float] = (0.0, 0.0)
+    coulomb: tuple[float, float] = (0.0, 0.0)
+    axle_smoothing: float = DEFAULT_AXLE_SMOOTHING
+    rolling: float = 0.0
+    rolling_smoothing: float = DEFAULT_ROLLING_SMOOTHING
+
+    def __post_init__(self) -> None:
+        for name in ("viscous", "coulomb"):
+            pair = tuple(float(v) for v in getattr(self, name))
+            if len(pair) != 2 or not all(np.isfinite(pair)) or min(pair) < 0:
+                raise ValueError(f"friction {name} must be two finite numbers >= 0 (beta, gamma axle), "
+                                 f"got {getattr(self, name)!r}")
+            object.__setattr__(self, name, pair)
+        for name, strict in (("rolling", False), ("axle_smoothing", True), ("rolling_smoothing", True)):
+            v = float(getattr(self, name))
+            if not np.isfinite(v) or v < 0 or (strict and v == 0):
+                raise ValueError(f"friction {name} must be a finite number {'>' if strict else '>='} 0, "
+                                 f"got {getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+
+    @property
+    def active(self) -> bool:
+        """True when any coefficient is non-zero."""
+        return any(self.viscous) or any(self.coulomb) or self.rolling > 0
+
+    def vector(self) -> np.ndarray:
+        """[b_beta, b_gamma, Tc_beta, Tc_gamma, w_s, c_rr, v_s] for the friction plant."""
+        return np.array([*self.viscous, *self.coulomb, self.axle_smoothing, self.rolling,
+                         self.rolling_smoothing], dtype=np.float64)

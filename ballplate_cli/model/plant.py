@@ -10,11 +10,13 @@ and kept in ``__pycache__``); the coupled model's code is generated from the sym
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 from ballplate_cli.model._generated import plant_code as gen
-from ballplate_cli.model.params import PlantParameters
+from ballplate_cli.model.params import FrictionParameters, PlantParameters
 
 PLANT_MODELS = ("coupled", "decoupled", "linear")
 MODEL_CODES = {"coupled": 0, "decoupled": 1, "linear": 2}
@@ -200,6 +202,14 @@ def coupled_beta_outer(x, u, pp, dx):
 @njit(cache=True)
 def decoupled(x, u, pp, dx):
     """Decoupled model (1.15)-(1.16): two independent teeter-totters (pp = params.vector())."""
+    decoupled_resisted(x, u, pp, 0.0, 0.0, 0.0, 0.0, dx)
+
+
+@njit(cache=True)
+def decoupled_resisted(x, u, pp, r0, r1, r2, r3, dx):
+    """Decoupled model (1.15)-(1.16) with resistive generalized forces r0..r3 on
+    (x, beta, y, gamma) [N, N m, N, N m] (friction): the ball rows of (1.15)-(1.16) are divided by
+    m_b, the plate rows are torques. With r = 0 exactly :func:`decoupled` (b - 0.0 is b)."""
     r_b, m_b, z_b, z_p, m_p, I_p, g = pp[0], pp[1], pp[2], pp[3], pp[4], pp[5], pp[7]
     m11 = 7.0 / 5.0
     k = z_b + 2.0 * r_b / 5.0
@@ -207,11 +217,13 @@ def decoupled(x, u, pp, dx):
         o = 4 * i
         sg = 1.0 if i == 0 else -1.0  # (1.16) mirrors (1.15): m12, m21 and the gravity terms
         q, qd, a, ad, T = x[o], x[o + 1], x[o + 2], x[o + 3], u[i]
+        rq = r0 if i == 0 else r2
+        ra = r1 if i == 0 else r3
         m12 = sg * k
         m21 = sg * m_b * k
         m22 = m_b * q * q + m_b * z_b * z_b + m_p * z_p * z_p + 2.0 * m_b * r_b * r_b / 5.0 + I_p
-        b1 = ad * ad * q + sg * g * np.sin(a)
-        b2 = (T + sg * g * m_b * q * np.cos(a) + g * m_b * z_b * np.sin(a) + g * m_p * z_p * np.sin(a)
+        b1 = ad * ad * q + sg * g * np.sin(a) - rq / m_b
+        b2 = (T - ra + sg * g * m_b * q * np.cos(a) + g * m_b * z_b * np.sin(a) + g * m_p * z_p * np.sin(a)
               - 2.0 * ad * m_b * q * qd)
         det = m11 * m22 - m12 * m21
         dx[o] = qd
@@ -261,6 +273,77 @@ def plant_vector(model: str, params: PlantParameters, axle_order: str = "beta_ou
         raise ValueError(f"unknown plant model/axle order {model!r}/{axle_order!r}")
     A, B = linear_matrices(params, axle_order)
     return np.concatenate([params.vector(), [PLANT_CODES[(model, axle_order)]], A.ravel(), B.ravel()])
+
+
+#: Length of :func:`plant_vector`; the friction plant's parameters follow it.
+PP_SIZE = 8 + 1 + 64 + 16
+#: Offsets in the friction plant's vector: friction (FrictionParameters.vector(), 7), then the
+#: inverse mass matrix at the origin (4x4 row-major, q = x, beta, y, gamma) for the linear model.
+PP_FRICTION = PP_SIZE
+PP_MINV = PP_SIZE + 7
+_RES_BETA = njit(cache=True)(gen.coupled_rhs_resisted_beta_outer)
+_RES_GAMMA = njit(cache=True)(gen.coupled_rhs_resisted_gamma_outer)
+
+
+@njit(cache=True)
+def friction_forces(x, pp):
+    """Resistive generalized forces (r_x, r_beta, r_y, r_gamma) [N, N m, N, N m] at state x:
+    the friction of :class:`~ballplate_cli.model.params.FrictionParameters` (pp from
+    :func:`friction_plant_vector`). Their power -(r . q_dot) is never positive."""
+    o = PP_FRICTION
+    w_s = pp[o + 4]
+    rb = pp[o] * x[3] + pp[o + 2] * math.tanh(x[3] / w_s)
+    rg = pp[o + 1] * x[7] + pp[o + 3] * math.tanh(x[7] / w_s)
+    c = pp[o + 5] * pp[1] * pp[7]  # c_rr m_b g [N]
+    v_s = pp[o + 6]
+    speed = math.hypot(x[1], x[5])
+    k = c * math.tanh(speed / v_s) / speed if speed > 0.0 else c / v_s
+    return k * x[1], rb, k * x[5], rg
+
+
+@njit(cache=True)
+def thesis_plant_friction(x, u, pp, dx):
+    """Plant slot: :func:`thesis_plant` with axle friction and the ball's rolling resistance
+    (:class:`~ballplate_cli.model.params.FrictionParameters`; pp from :func:`friction_plant_vector`).
+
+    The friction forces enter the equations of motion as generalized forces: the coupled and
+    decoupled models subtract them from their forcing before the solve, the linear model adds
+    -M(0)^-1 r to its accelerations (M(0): the coupled mass matrix at the origin, so with r on the
+    axles only this is exactly -B r). With zero friction the result equals :func:`thesis_plant`'s.
+    """
+    rx, rb, ry, rg = friction_forces(x, pp)
+    code = pp[8]
+    if code == 0.0:
+        _RES_BETA(x, u, pp, rx, rb, ry, rg, dx)
+    elif code == 1.0:
+        _RES_GAMMA(x, u, pp, rx, rb, ry, rg, dx)
+    elif code == 2.0:
+        decoupled_resisted(x, u, pp, rx, rb, ry, rg, dx)
+    else:
+        linear(x, u, pp, dx)
+        m = PP_MINV
+        for i in range(4):
+            j = m + 4 * i
+            dx[2 * i + 1] -= pp[j] * rx + pp[j + 1] * rb + pp[j + 2] * ry + pp[j + 3] * rg
+
+
+def mass_matrix(params: PlantParameters, axle_order: str = "beta_outer", state=None) -> np.ndarray:
+    """The coupled model's 4x4 mass matrix M(q) (q = x, beta, y, gamma) at ``state`` (default:
+    the origin)."""
+    _check_axle(axle_order)
+    s = np.zeros(8) if state is None else np.asarray(state, dtype=np.float64)
+    M, F = np.zeros((4, 4)), np.zeros(4)
+    fn = gen.coupled_mass_forcing_beta_outer if axle_order == "beta_outer" else gen.coupled_mass_forcing_gamma_outer
+    fn(s, np.zeros(2), params.vector(), M, F)
+    return M
+
+
+def friction_plant_vector(model: str, params: PlantParameters, friction: FrictionParameters,
+                          axle_order: str = "beta_outer") -> np.ndarray:
+    """Parameter vector of :func:`thesis_plant_friction`: :func:`plant_vector`, the friction
+    parameters, the inverse mass matrix at the origin."""
+    minv = np.linalg.inv(mass_matrix(params, axle_order))
+    return np.concatenate([plant_vector(model, params, axle_order), friction.vector(), minv.ravel()])
 
 
 # ------------------------------------------------------------------------------------------

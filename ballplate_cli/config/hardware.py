@@ -14,7 +14,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field
 
 from ballplate_cli.config.errors import _fail, _suggest
-from ballplate_cli.config.fields import _choice
+from ballplate_cli.config.fields import NonNegFloat, PosFloat, _choice, _Section
 
 Recovery = _choice(Literal["none", "resmooth"])
 EstimatorKind = ("none", "finite_difference", "kalman")
@@ -26,6 +26,61 @@ def _section(v: Any, name: str) -> dict | None:
     if not isinstance(v, dict):
         raise _fail(f"must be a mapping, got {type(v).__name__}", name)
     return v
+
+
+class DCMotorConfig(_Section):
+    """The ``actuator.dc_motor`` section: a brushed DC motor per axle (``actuator.model: dc_motor``).
+
+    The firmware turns the controller's axle-torque command T into a voltage by the motor's
+    static inverse V = R T / (eta N K_t) + K_e N w (w: the axle rate), the voltage saturates at
+    ``voltage_max``, and the axle gets eta N K_t i with i = (V - K_e N w) / R. The current is
+    quasi-static: the inductance is neglected (valid while L / R is far below the
+    electromechanical time constant and the command's time scale; a motor with L / R above a
+    quarter of the electromechanical time constant is refused). SI units.
+
+    Parameters
+    ----------
+    resistance : float
+        Armature resistance R [ohm], > 0. Required.
+    inductance : float
+        Armature inductance L [H], >= 0: not simulated (quasi-static current), only checked
+        against the electromechanical time constant.
+    torque_constant : float
+        Torque constant K_t [N m/A], > 0. Required.
+    back_emf_constant : float or None
+        Back-EMF constant K_e [V s/rad], > 0; ``null``: equal to K_t (as for an ideal motor in SI units).
+    gear_ratio : float
+        Total ratio N from the armature to the plate axle [-], > 0 (the gearbox times the crank
+        lever, about 2.21 near level). Required.
+    voltage_max : float
+        Supply voltage limit V_max [V], > 0: the saturation. Required.
+    efficiency : float
+        Gear efficiency eta [-], in (0, 1], the same in both directions.
+    current_max : float or None
+        Drive current limit [A], > 0; ``null``: none (only the voltage limits).
+    """
+
+    resistance: PosFloat
+    inductance: NonNegFloat = 0.0
+    torque_constant: PosFloat
+    back_emf_constant: PosFloat | None = None
+    gear_ratio: PosFloat
+    voltage_max: PosFloat
+    efficiency: Annotated[float, Field(gt=0.0, le=1.0, strict=True, allow_inf_nan=False)] = 1.0
+    current_max: PosFloat | None = None
+
+
+def _check_dc_motor(section: Any) -> None:
+    """Validate ``actuator.dc_motor`` against :class:`DCMotorConfig` (one line per error)."""
+    from pydantic import ValidationError
+
+    try:
+        DCMotorConfig.model_validate(section)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(p) for p in err["loc"])
+        text = "required for model dc_motor" if err["type"] == "missing" else err["msg"]
+        raise _fail(text, f"actuator.dc_motor.{where}" if where else "actuator.dc_motor") from None
 
 
 def check_hardware(cfg) -> None:
@@ -58,6 +113,8 @@ def check_hardware(cfg) -> None:
                                         camera_rate=((sens or {}).get("position") or {}).get("rate"))
     except ValueError as exc:
         raise _fail(str(exc), "estimator" if "estimator" in str(exc) else "sensors") from None
+    if cfg.actuator and _section(cfg.actuator, "actuator").get("model") == "dc_motor":
+        _check_dc_motor(cfg.actuator.get("dc_motor"))
     try:
         if cfg.actuator:
             actuators.design_actuator(_section(cfg.actuator, "actuator"), params)

@@ -18,9 +18,28 @@
   ratio G (as the thesis designs), so n(theta) != G is a model error; ``compensate: true``
   divides by n(theta) instead. Beyond the toggle position (rod and crank aligned) the
   ratio is capped at ``ratio_max`` (default 10 G).
-* ``torque_speed`` (optional, either model) - a voltage-limited DC motor: at motor speed w the
-  available torque is stall (-1 - w / w0) <= T <= stall (1 - w / w0) (w0: no-load speed),
-  within the continuous limit as well; w = n(theta) theta_dot.
+* ``torque_speed`` (optional, gear_ratio or linkage) - a voltage-limited DC motor given by two
+  numbers: at motor speed w the available torque is stall (-1 - w / w0) <= T <= stall (1 - w / w0)
+  (w0: no-load speed), within the continuous limit as well; w = n(theta) theta_dot.
+* ``dc_motor`` - the motor from its electrical constants (``dc_motor:`` armature resistance R,
+  inductance L, torque constant K_t, back-EMF constant K_e, total ratio N from armature to plate
+  axle, supply voltage limit V_max, gear efficiency eta, optional drive current limit). The
+  firmware turns the axle-torque command T into a voltage by the motor's static inverse,
+  V = R T / (eta N K_t) + K_e N w_axle; the voltage saturates at +-V_max; the current is
+  i = (V - K_e N w_axle) / R (clipped at the current limit, if any) and the axle torque
+  eta N K_t i. Below the limits the axle gets exactly the command. At the voltage limit this is
+  the ``torque_speed`` line with stall torque eta N K_t V_max / R and no-load axle speed
+  V_max / (K_e N) (:func:`dc_motor_envelope`).
+  **Quasi-static: the inductance is neglected.** The loop's state vector is fixed (8 plant + 2
+  controller states), so the current is not a state: it is taken at its steady state for the
+  present voltage and speed, which is exact as L -> 0. Valid when the electrical time constant
+  L / R is much shorter than the electromechanical one, J R / (eta K_t K_e N^2) (J: the plate's
+  inertia about the axle), and than the time over which the command changes (the controller's
+  sample period, the closed loop's fastest time constant). ``design_actuator`` refuses a motor
+  with L / R above a quarter of the electromechanical time constant (there the two poles
+  merge and the current lags visibly); ``dc_motor_time_constants`` gives both. The armature's
+  inertia is neglected too (massless, as the thesis assumes), and eta is a constant
+  (direction-independent) efficiency.
 
 Each axle has its own mechanism, treated in its own plane (the u-joint's other angle is
 neglected in the geometry).
@@ -34,13 +53,74 @@ import numpy as np
 from numba import njit
 
 from ballplate_cli.model.params import PlantParameters
+from ballplate_cli.model.plant import mass_matrix
 
-ACTUATOR_MODELS = ("gear_ratio", "linkage")
+ACTUATOR_MODELS = ("gear_ratio", "linkage", "dc_motor")
 DEFAULT_ROD_LENGTH = 0.15  # m, assumption (not in the thesis)
 
 AP_MODEL, AP_TMAX, AP_GEAR, AP_MOTOR_TMAX, AP_CRANK, AP_ARM, AP_ROD = 0, 1, 2, 3, 4, 5, 6
 AP_DIR, AP_COMPENSATE, AP_TS_ON, AP_STALL, AP_NOLOAD, AP_RATIO_MAX = 7, 8, 9, 10, 11, 12
-AP_SIZE = 13
+# dc_motor: R [ohm], L [H], K_t [N m/A], K_e [V s/rad], N [-], V_max [V], eta [-], i_max [A] (inf: none)
+AP_R, AP_L, AP_KT, AP_KE, AP_N, AP_VMAX, AP_ETA, AP_IMAX = 13, 14, 15, 16, 17, 18, 19, 20
+AP_SIZE = 21
+
+#: The ``actuator.dc_motor`` fields: (unit, lower bound, bound included, default; None: required).
+#: ``back_emf_constant`` null means K_e = K_t (equal in SI units for an ideal motor);
+#: ``current_max`` null means no current limit.
+DC_MOTOR_FIELDS: dict[str, tuple[str, float, bool, float | None]] = {
+    "resistance": ("ohm", 0.0, False, None),
+    "inductance": ("H", 0.0, True, 0.0),
+    "torque_constant": ("N m/A", 0.0, False, None),
+    "back_emf_constant": ("V s/rad", 0.0, False, None),
+    "gear_ratio": ("-", 0.0, False, None),
+    "voltage_max": ("V", 0.0, False, None),
+    "efficiency": ("-", 0.0, False, 1.0),
+    "current_max": ("A", 0.0, False, None),
+}
+_DC_OPTIONAL = ("inductance", "back_emf_constant", "efficiency", "current_max")
+
+
+def _dc_motor_values(cfg: dict | None) -> dict[str, float]:
+    """The checked ``actuator.dc_motor`` values (back_emf_constant resolved, current_max inf
+    when unlimited)."""
+    if not isinstance(cfg, dict):
+        raise ValueError("actuator.dc_motor must be a mapping of the motor's constants "
+                         f"({', '.join(DC_MOTOR_FIELDS)}), got {cfg!r}")
+    unknown = set(cfg) - set(DC_MOTOR_FIELDS)
+    if unknown:
+        raise ValueError(f"actuator.dc_motor: unknown field(s) {', '.join(sorted(unknown))}; "
+                         f"allowed: {', '.join(DC_MOTOR_FIELDS)}")
+    out = {}
+    for key, (unit, lo, inclusive, default) in DC_MOTOR_FIELDS.items():
+        v = cfg.get(key, default)
+        if v is None and key in _DC_OPTIONAL:
+            continue
+        if v is None:
+            raise ValueError(f"actuator.dc_motor.{key} [{unit}] is required for model dc_motor")
+        ok = not isinstance(v, bool) and isinstance(v, (int, float)) and np.isfinite(v)
+        if not ok or (v < lo if inclusive else v <= lo):
+            raise ValueError(f"actuator.dc_motor.{key} must be a number {'>=' if inclusive else '>'} "
+                             f"{lo:g} {unit}, got {v!r}")
+        out[key] = float(v)
+    if out["efficiency"] > 1.0:
+        raise ValueError(f"actuator.dc_motor.efficiency must be <= 1, got {out['efficiency']!r}")
+    out.setdefault("back_emf_constant", out["torque_constant"])
+    out.setdefault("current_max", math.inf)
+    return out
+
+
+def dc_motor_envelope(ap) -> tuple[float, float]:
+    """(stall torque [N m], no-load speed [rad/s]) of a ``dc_motor`` at the voltage limit, at the
+    plate axle: eta N K_t V_max / R and V_max / (K_e N)."""
+    return (ap[AP_ETA] * ap[AP_N] * ap[AP_KT] * ap[AP_VMAX] / ap[AP_R],
+            ap[AP_VMAX] / (ap[AP_KE] * ap[AP_N]))
+
+
+def dc_motor_time_constants(ap, axle_inertia: float) -> tuple[float, float]:
+    """(electrical L / R, electromechanical J R / (eta K_t K_e N^2)) [s] of a ``dc_motor``
+    driving an axle of inertia J [kg m^2]."""
+    return (ap[AP_L] / ap[AP_R],
+            axle_inertia * ap[AP_R] / (ap[AP_ETA] * ap[AP_KT] * ap[AP_KE] * ap[AP_N] ** 2))
 
 
 def design_actuator(cfg: dict | None, params: PlantParameters) -> np.ndarray:
@@ -51,12 +131,17 @@ def design_actuator(cfg: dict | None, params: PlantParameters) -> np.ndarray:
     cfg : dict or None
         The ``actuator`` section: ``model`` (gear_ratio | linkage), ``rod_length`` [m],
         ``crank_direction`` (outward | inward), ``compensate`` (bool), ``ratio_max`` (-),
-        ``torque_speed: {stall_torque [N m], no_load_speed [rad/s]}`` or null.
+        ``torque_speed: {stall_torque [N m], no_load_speed [rad/s]}`` or null,
+        ``dc_motor: {resistance [ohm], inductance [H], torque_constant [N m/A],
+        back_emf_constant [V s/rad], gear_ratio [-], voltage_max [V], efficiency [-],
+        current_max [A]}`` (model dc_motor only; see :data:`DC_MOTOR_FIELDS`).
     params : PlantParameters
-        ``torque_max`` [N m], ``motor_torque`` [N m], ``crank_length`` [m], ``half_width`` [m].
+        ``torque_max`` [N m], ``motor_torque`` [N m], ``crank_length`` [m], ``half_width`` [m];
+        the plate's inertia about the axles for the dc_motor's validity check.
     """
     cfg = dict(cfg or {})
-    allowed = {"model", "rod_length", "crank_direction", "compensate", "ratio_max", "torque_speed"}
+    allowed = {"model", "rod_length", "crank_direction", "compensate", "ratio_max", "torque_speed",
+               "dc_motor"}
     unknown = set(cfg) - allowed
     if unknown:
         raise ValueError(f"actuator: unknown field(s) {', '.join(sorted(unknown))}; "
@@ -90,6 +175,23 @@ def design_actuator(cfg: dict | None, params: PlantParameters) -> np.ndarray:
                 raise ValueError(f"actuator.torque_speed.{key} must be a number > 0, got {v!r}")
             ap[slot] = float(v)
         ap[AP_TS_ON] = 1.0
+    if model == "dc_motor":
+        if ts is not None:
+            raise ValueError("actuator.torque_speed does not apply to model dc_motor (its voltage limit "
+                             "sets the torque-speed line); remove it")
+        m = _dc_motor_values(cfg.get("dc_motor"))
+        for key, slot in (("resistance", AP_R), ("inductance", AP_L), ("torque_constant", AP_KT),
+                          ("back_emf_constant", AP_KE), ("gear_ratio", AP_N), ("voltage_max", AP_VMAX),
+                          ("efficiency", AP_ETA), ("current_max", AP_IMAX)):
+            ap[slot] = m[key]
+        J = float(mass_matrix(params)[1, 1])
+        tau_e, tau_m = dc_motor_time_constants(ap, J)
+        if tau_e > 0.25 * tau_m:
+            raise ValueError(f"actuator.dc_motor.inductance: the electrical time constant L/R = {tau_e:.3g} s "
+                             f"is not small against the electromechanical one ({tau_m:.3g} s), which the "
+                             "quasi-static motor model needs (L/R < a quarter of it)")
+    elif cfg.get("dc_motor") is not None:
+        raise ValueError(f"actuator.dc_motor applies only to model dc_motor, not {model}")
     return ap
 
 
@@ -126,10 +228,34 @@ def linkage_ratio(theta, ap):
 
 
 @njit(cache=True)
+def dc_motor_voltage(torque, rate, ap):
+    """The firmware's static inverse of the quasi-static motor: the voltage [V] that gives the axle
+    torque [N m] at axle rate [rad/s], V = R T / (eta N K_t) + K_e N rate (before the limit)."""
+    n = ap[AP_N]
+    return ap[AP_R] * torque / (ap[AP_ETA] * n * ap[AP_KT]) + ap[AP_KE] * n * rate
+
+
+@njit(cache=True)
+def dc_motor_torque(torque_cmd, rate, ap):
+    """Axle torque [N m] of the quasi-static DC motor (L neglected) for the command [N m] at axle
+    rate [rad/s]: the voltage of :func:`dc_motor_voltage` saturated at +-V_max, the current
+    i = (V - K_e N rate) / R within +-i_max, the torque eta N K_t i."""
+    v_max = ap[AP_VMAX]
+    v = min(v_max, max(-v_max, dc_motor_voltage(torque_cmd, rate, ap)))
+    n = ap[AP_N]
+    i_max = ap[AP_IMAX]
+    current = min(i_max, max(-i_max, (v - ap[AP_KE] * n * rate) / ap[AP_R]))
+    return ap[AP_ETA] * n * ap[AP_KT] * current
+
+
+@njit(cache=True)
 def actuate(u_cmd, x, ap, u):
     """Axle torques u (2) [N m] the actuators deliver for the command u_cmd (2) [N m] at plant
     state x (8): angles x[2], x[6] and rates x[3], x[7] set the linkage ratio and motor speed."""
     for i in range(2):
+        if ap[AP_MODEL] == 2.0:
+            u[i] = dc_motor_torque(u_cmd[i], x[3 + 4 * i], ap)
+            continue
         if ap[AP_MODEL] == 0 and ap[AP_TS_ON] < 0.5:
             tmax = ap[AP_TMAX]
             u[i] = min(tmax, max(-tmax, u_cmd[i]))

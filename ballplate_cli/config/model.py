@@ -274,6 +274,7 @@ class SimulationConfig(_Section):
                 **({"allow_offplate_setpoint": True} if self.plant.allow_offplate_setpoint else {}),
                 **_non_default(self.plant, {"restitution": 0.5, "angle_limit": None, "angle_restitution": 0.0,
                                             "randomize": {}}),
+                **self.plant.resolved_friction(),
             },
             "controller": {
                 "kind": c.kind,

@@ -7,9 +7,22 @@ from typing import Annotated, Any
 from pydantic import BeforeValidator, Field, field_validator
 
 from ballplate_cli.config.errors import _fail
-from ballplate_cli.config.fields import AxleOrder, PlantModel, PosFloat, _Section
+from ballplate_cli.config.fields import (
+    AxleOrder,
+    NonNegFloat,
+    PlantModel,
+    PosFloat,
+    _as_number,
+    _Section,
+)
 from ballplate_cli.config.hardware import AngleLimit, Restitution
-from ballplate_cli.model.params import PARAM_BOUNDS, param_range_error
+from ballplate_cli.model.params import (
+    DEFAULT_AXLE_SMOOTHING,
+    DEFAULT_ROLLING_SMOOTHING,
+    PARAM_BOUNDS,
+    FrictionParameters,
+    param_range_error,
+)
 
 
 class PlantParamsConfig(_Section):
@@ -83,6 +96,61 @@ class PlantParamsConfig(_Section):
         return {k: getattr(self, k) for k in type(self).model_fields if k in self.model_fields_set}
 
 
+def _axle_pair(v: Any) -> Any:
+    """A number (both axles) or ``[beta, gamma]``, each a finite number >= 0."""
+    vals = v if isinstance(v, (list, tuple)) else [v]
+    if len(vals) not in (1, 2):
+        raise _fail(f"must be a number or a list of two numbers [beta, gamma], got {len(vals)} entries")
+    try:
+        out = [_as_number(e, "a finite number >= 0") for e in vals]
+    except ValueError as exc:
+        raise _fail(str(exc)) from None
+    if min(out) < 0:
+        raise _fail(f"must be >= 0 (a friction cannot drive), got {v!r}")
+    return out * 2 if len(out) == 1 else out
+
+
+AxlePair = Annotated[list[float], BeforeValidator(_axle_pair)]
+
+
+class FrictionConfig(_Section):
+    """Friction the thesis's model leaves out: at the u-joint axles and the ball's rolling resistance.
+
+    Each axle resists its rate w [rad/s] with ``viscous * w + coulomb * tanh(w / axle_smoothing)``
+    [N m]; the ball resists its plate-frame velocity v with the force
+    ``rolling * m_b * g * tanh(|v| / rolling_smoothing)`` along -v. All zero (the default):
+    the thesis's frictionless plant, bit for bit.
+
+    Parameters
+    ----------
+    viscous : float or list of float
+        Viscous friction b of each axle [N m s/rad], >= 0: one number for both axles or
+        ``[beta, gamma]``.
+    coulomb : float or list of float
+        Coulomb (dry) friction torque T_c of each axle [N m], >= 0: one number or ``[beta, gamma]``.
+    axle_smoothing : float
+        Smoothing rate w_s of the Coulomb torque [rad/s], > 0: below it the friction acts as a
+        viscous T_c / w_s (keep J w_s / T_c, J about 0.11 kg m^2, well above a fixed integrator step).
+    rolling : float
+        Rolling-resistance coefficient c_rr of the ball [-] (resisting force / m_b g), >= 0;
+        typically 0.001-0.01 for a steel ball on a hard plate.
+    rolling_smoothing : float
+        Smoothing speed v_s of the rolling resistance [m/s], > 0 (time constant 1.4 v_s / (c_rr g)).
+    """
+
+    viscous: AxlePair = Field(default_factory=lambda: [0.0, 0.0])
+    coulomb: AxlePair = Field(default_factory=lambda: [0.0, 0.0])
+    axle_smoothing: PosFloat = DEFAULT_AXLE_SMOOTHING
+    rolling: NonNegFloat = 0.0
+    rolling_smoothing: PosFloat = DEFAULT_ROLLING_SMOOTHING
+
+    def parameters(self) -> FrictionParameters:
+        """The model's :class:`~ballplate_cli.model.params.FrictionParameters`."""
+        return FrictionParameters(viscous=tuple(self.viscous), coulomb=tuple(self.coulomb),
+                                  axle_smoothing=self.axle_smoothing, rolling=self.rolling,
+                                  rolling_smoothing=self.rolling_smoothing)
+
+
 def _check_edge(v: Any) -> Any:
     if v is True or v is False or v == "barrier":
         return v
@@ -118,6 +186,9 @@ class PlantConfig(_Section):
     allow_offplate_setpoint : bool
         Accept a desired path that leaves the plate (a rose with ``setpoint.r`` > ``half_width``);
         by default such a config is an error naming ``setpoint.r``.
+    friction : FrictionConfig or None
+        Axle friction and rolling resistance of the simulated plant (``null``: none, the thesis's
+        model); the controller still designs on the frictionless model.
     """
 
     model: PlantModel = "coupled"
@@ -129,6 +200,22 @@ class PlantConfig(_Section):
     angle_limit: AngleLimit | None = None
     angle_restitution: Restitution = 0.0
     randomize: dict[str, float] = Field(default_factory=dict)
+    friction: FrictionConfig | None = None
+
+    def friction_parameters(self) -> FrictionParameters | None:
+        """The simulated plant's friction, None when there is none (all coefficients zero)."""
+        if self.friction is None:
+            return None
+        fp = self.friction.parameters()
+        return fp if fp.active else None
+
+    def resolved_friction(self) -> dict[str, Any]:
+        """``{"friction": {...}}`` when the plant has friction, else ``{}`` (so the resolved config
+        and run id of a frictionless plant stay as they were)."""
+        if self.friction_parameters() is None:
+            return {}
+        return {"friction": {k: (list(v) if isinstance(v, list) else float(v))
+                             for k, v in self.friction.model_dump().items()}}
 
     @property
     def edge_mode(self) -> str:

@@ -15,12 +15,13 @@ from ballplate_cli.control import registry
 from ballplate_cli.control.base import ControllerType, Design, DesignInputs
 from ballplate_cli.loop.assemble import Slots
 from ballplate_cli.loop.hardware import HardwareSpec, Resolved, resolve
-from ballplate_cli.model.params import PlantParameters
+from ballplate_cli.model.params import FrictionParameters, PlantParameters
 from ballplate_cli.model.plant import (
     AXLE_CODES,
     MODEL_CODES,
     PLANT_MODELS,
     axis_matrices,
+    friction_plant_vector,
     linear_matrices,
     plant_vector,
 )
@@ -34,6 +35,8 @@ from ballplate_cli.setpoints.setpoint import (
 )
 
 RECOVERY_LAWS = ("none", "resmooth")
+#: The plant slot's component when the plant has friction.
+FRICTION_PLANT = "ballplate_cli.model.plant:thesis_plant_friction"
 DEFAULT_X0 = (0.075, 0.0, 0.0, 0.0, 0.075, 0.0, 0.0, 0.0)
 
 
@@ -78,6 +81,9 @@ class Scenario:
     recovery_window: float = 0.25
     recovery_horizon: float = 0.2
     tau: float = 1.0
+    #: Axle friction and rolling resistance of the simulated plant (None or all zero: none, the
+    #: thesis's model and its default plant slot).
+    friction: FrictionParameters | None = None
 
     def __post_init__(self):
         self.A, self.B = linear_matrices(self.params, self.axle_order)
@@ -99,9 +105,19 @@ class Scenario:
     def slots(self, resolved: Resolved | None = None) -> Slots:
         """The loop's components for this scenario."""
         resolved = resolved or self.hardware_inputs()
-        return Slots(controller=self.controller.module, **resolved.slots)
+        plant = {"plant": FRICTION_PLANT} if self.has_friction else {}
+        return Slots(controller=self.controller.module, **plant, **resolved.slots)
+
+    @property
+    def has_friction(self) -> bool:
+        """True when the simulated plant has friction (the friction plant fills the slot)."""
+        return self.friction is not None and self.friction.active
 
     def plant_vector(self) -> np.ndarray:
+        """The plant slot's parameter vector (:func:`~ballplate_cli.model.plant.plant_vector`,
+        with friction :func:`~ballplate_cli.model.plant.friction_plant_vector`)."""
+        if self.has_friction:
+            return friction_plant_vector(self.model, self.params, self.friction, self.axle_order)
         return plant_vector(self.model, self.params, self.axle_order)
 
     def recovery_vector(self) -> np.ndarray:
@@ -156,7 +172,7 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                   design_params: PlantParameters | None = None, recovery: str = "none",
                   recovery_threshold: float = 0.02, recovery_window: float = 0.25,
                   recovery_horizon: float = 0.2, optimal: dict | None = None,
-                  path_file: str | None = None) -> Scenario:
+                  path_file: str | None = None, friction: FrictionParameters | None = None) -> Scenario:
     """Build a scenario from plain values (defaults: the thesis's quadrifolium at T_r = 6 s).
 
     ``sample_rate`` [Hz] makes the controller discrete-time: it samples the state every
@@ -171,7 +187,9 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     by the velocity error exceeds its running mean (time constant ``recovery_window`` [s]) by
     ``recovery_threshold`` [m].
     ``optimal`` holds the ``optimal_tracking`` controller's design options
-    (:data:`ballplate_cli.control.optimal_tracking.controller.DEFAULTS`).
+    (:data:`ballplate_cli.control.optimal_tracking.controller.DEFAULTS`). ``friction`` adds axle
+    friction and the ball's rolling resistance to the simulated plant (not to the controller's
+    model).
     """
     if sample_rate is not None and not sample_rate > 0:
         raise ValueError("sample_rate must be > 0 Hz (or None for a continuous-time controller)")
@@ -224,6 +242,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
         "sample_rate": sample_rate,
         "duration": float(duration), "x0": x0.tolist(), "params": params.as_dict(),
     }
+    if friction is not None and friction.active:
+        info["friction"] = dataclasses.asdict(friction)
     info.update(meta or {})
     return Scenario(params=params, model=model, axle_order=axle_order, kind=kind, gains=gains, setpoint=sp,
                     x0=x0, duration=float(duration), dt=float(dt), method=method, plate_edge=plate_edge,
@@ -232,7 +252,7 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                     hardware=hardware or HardwareSpec(), design_params=design_params, recovery=recovery,
                     recovery_threshold=float(recovery_threshold),
                     recovery_window=float(recovery_window),
-                    recovery_horizon=float(recovery_horizon), tau=float(tau))
+                    recovery_horizon=float(recovery_horizon), tau=float(tau), friction=friction)
 
 
 def scenario_from_config(cfg) -> Scenario:
@@ -282,6 +302,7 @@ def scenario_from_config(cfg) -> Scenario:
         recovery_window=c.recovery_window, recovery_horizon=c.recovery_horizon,
         optimal=c.optimal,
         path_file=sp.file,
+        friction=cfg.plant.friction_parameters(),
     )
     if cfg.plant.randomize:
         scn.meta["params"] = params.as_dict()

@@ -1,8 +1,8 @@
-# The thesis's feed-forward quadrifolium (Fig 3.28: r = 0.15 m, T_r = 6 s, coupled plant) on a
-# rig the thesis's model leaves out: brushed DC motors behind a voltage limit, friction in the
-# u-joint axles and rolling resistance of the ball. The controller still designs on the
-# frictionless model and commands axle torques; the motor's firmware turns them into voltages.
-# The motor and friction values are illustrative, not measured on the lab's rig.
+# Figure 3.28's scenario (feed-forward quadrifolium, r = 0.15 m, T_r = 6 s, coupled plant) on
+# a rig with what the thesis's model leaves out: brushed DC motors behind a voltage limit,
+# friction in the u-joint axles and rolling resistance of the ball. The controller still designs
+# on the frictionless model and commands axle torques; the motor's firmware turns them into
+# voltages. The motor and friction values are illustrative, not measured on the lab's rig.
 name: rig_dc_motor_friction
 plant:
   model: coupled

@@ -185,3 +185,13 @@ def test_friction_parameters_refuse_impossible_values():
         FrictionParameters(axle_smoothing=0.0)
     assert not FrictionParameters().active and FrictionParameters(rolling=1e-3).active
     assert math.isclose(FrictionParameters(coulomb=(1, 2)).vector()[3], 2.0)
+
+
+def test_smoothing_without_its_friction_is_reported_as_ineffective():
+    from ballplate_cli.config import ineffective_settings
+
+    cfg = api.load({"plant": {"friction": {"viscous": 0.01, "axle_smoothing": 0.1, "rolling_smoothing": 0.01}}})
+    assert [f for f, _ in ineffective_settings(cfg)] == ["plant.friction.axle_smoothing",
+                                                          "plant.friction.rolling_smoothing"]
+    cfg = api.load({"plant": {"friction": {"coulomb": 0.01, "axle_smoothing": 0.1}}})
+    assert ineffective_settings(cfg) == []

@@ -71,6 +71,19 @@ def ineffective_settings(cfg: Any) -> list[tuple[str, str]]:
         for name in _given(sp, "x", "y"):
             out.append((f"setpoint.{name}", f"is the step target, not used by a {sp.kind} "
                         "setpoint"))
+    fr = cfg.plant.friction
+    if not any(fr.coulomb):
+        for name in _given(fr, "axle_smoothing"):
+            out.append((f"plant.friction.{name}", "smooths the Coulomb torque, and "
+                        "plant.friction.coulomb is zero"))
+    if not fr.rolling:
+        for name in _given(fr, "rolling_smoothing"):
+            out.append((f"plant.friction.{name}", "smooths the rolling resistance, and "
+                        "plant.friction.rolling is zero"))
+    if (cfg.actuator or {}).get("model") == "dc_motor":
+        for name in _given(cfg.plant.params, "torque_max"):
+            out.append((f"plant.params.{name}", "is not used by actuator.model dc_motor (its voltage "
+                        "and current limits saturate the torque)"))
     uses_geometry = cfg.plant.model == "coupled" or (
         c.kind == "sliding_mode" and c.sliding.measurement == "global")
     if not uses_geometry:

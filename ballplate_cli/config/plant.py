@@ -186,9 +186,10 @@ class PlantConfig(_Section):
     allow_offplate_setpoint : bool
         Accept a desired path that leaves the plate (a rose with ``setpoint.r`` > ``half_width``);
         by default such a config is an error naming ``setpoint.r``.
-    friction : FrictionConfig or None
-        Axle friction and rolling resistance of the simulated plant (``null``: none, the thesis's
-        model); the controller still designs on the frictionless model.
+    friction : FrictionConfig
+        Axle friction and rolling resistance of the simulated plant (default, ``null`` or all
+        coefficients zero: none, the thesis's model); the controller still designs on the
+        frictionless model.
     """
 
     model: PlantModel = "coupled"
@@ -200,12 +201,10 @@ class PlantConfig(_Section):
     angle_limit: AngleLimit | None = None
     angle_restitution: Restitution = 0.0
     randomize: dict[str, float] = Field(default_factory=dict)
-    friction: FrictionConfig | None = None
+    friction: FrictionConfig = Field(default_factory=FrictionConfig)
 
     def friction_parameters(self) -> FrictionParameters | None:
         """The simulated plant's friction, None when there is none (all coefficients zero)."""
-        if self.friction is None:
-            return None
         fp = self.friction.parameters()
         return fp if fp.active else None
 

@@ -6,6 +6,12 @@ response is resampled at ``sample_rate`` (30 Hz) by cubic Hermite interpolation 
 positions and velocities, and compared with the reference (the un-smoothed desired curve, by
 default, or the smoothed setpoint) evaluated exactly at the same instants. For step and
 regulation setpoints, which have no period, the window is the last half of the run.
+
+Besides the standard columns (:data:`METRIC_KEYS`) a run computes only the measures its
+``metrics.measures`` asks for (:mod:`ballplate_cli.analysis.measure_names`): the similarity
+measures beyond LSED and the plate's smoothness cost more than the LSED itself, and a study
+that needs them for a few runs (the Chapter 4 smoothness claim) measures just those runs
+(:mod:`ballplate_cli.study.measures`).
 """
 
 from __future__ import annotations
@@ -16,8 +22,7 @@ import time
 import numpy as np
 
 from ballplate_cli.analysis import metrics as M
-from ballplate_cli.analysis import similarity
-from ballplate_cli.analysis.smoothness import SMOOTHNESS_KEYS, smoothness
+from ballplate_cli.analysis.measure_names import SIMILARITY, SMOOTHNESS, SMOOTHNESS_KEYS
 from ballplate_cli.control.base import DesignFailed
 from ballplate_cli.hardware.recovery_metrics import RECOVERY_KEYS, recovery_metrics
 from ballplate_cli.loop.scenario import Scenario, scenario_from_config
@@ -48,11 +53,15 @@ def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.
     Returns a dict with ``status``, ``failure_time`` [s], ``lsed_normalized`` (2.4) [m],
     ``lsed`` (1.25) [m], ``max_error`` [m] (all NaN unless the run is stable), and over the whole
     run ``peak_torque`` [N m] and ``saturated_fraction``; the further similarity ``measures``
-    (:mod:`ballplate_cli.analysis.similarity`) on the same samples, and for periodic setpoints
-    the plate's smoothness (:data:`SMOOTHNESS_KEYS`, :mod:`ballplate_cli.analysis.smoothness`);
+    (:mod:`ballplate_cli.analysis.similarity`) on the same samples, and, when ``measures``
+    holds ``"smoothness"`` and the setpoint is periodic, the plate's smoothness
+    (:data:`SMOOTHNESS_KEYS`, :mod:`ballplate_cli.analysis.smoothness`; NaN unless stable);
     with disturbances, ``peak_deviation`` [m] and ``recovery_time`` [s]
-    (:func:`ballplate_cli.hardware.recovery_metrics.recovery_metrics`).
+    (:func:`ballplate_cli.hardware.recovery_metrics.recovery_metrics`). Nothing that
+    ``measures`` does not ask for is computed or returned.
     """
+    smooth = SMOOTHNESS in measures and scn.period is not None
+    measures = tuple(m for m in measures if m != SMOOTHNESS)
     T, start, end = steady_state_window(scn, discard_periods)
     out = {
         "status": traj.status,
@@ -75,26 +84,32 @@ def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.
                    max_error=M.max_error(resp, ref), n_samples=int(ts.size))
         extra = [m for m in measures if m not in ("lsed", "max_error")]
         if extra:
+            from ballplate_cli.analysis import similarity
+
             out.update(similarity.measures(resp, ref, extra, threshold=threshold))
-        if scn.period is not None:
+        if smooth:
+            from ballplate_cli.analysis.smoothness import smoothness
+
             out.update(smoothness(traj, scn.setpoint, start, min(end, float(traj.t[-1]))))
     else:
         out.update(lsed_normalized=math.nan, lsed=math.nan, max_error=math.nan, n_samples=0)
-        out.update({similarity.MEASURES[m]: math.nan for m in measures})
-    if scn.period is not None:
+        out.update({SIMILARITY[m]: math.nan for m in measures})
+    if smooth:
         for k in SMOOTHNESS_KEYS:
             out.setdefault(k, math.nan)
-    if scn.hardware.disturbances:  # issue 9: how far the disturbances threw the ball, how long back
+    if scn.hardware.disturbances:  # how far the disturbances threw the ball, how long back
         out.update(recovery_metrics(traj, scn))
     return out
 
 
 def metric_keys(cfg) -> tuple[str, ...]:
     """The metric columns of a run of ``cfg``: :data:`METRIC_KEYS`, the configured similarity
-    measures, for a rose setpoint the smoothness measures and, with disturbances,
-    :data:`RECOVERY_KEYS`."""
-    extra = tuple(similarity.MEASURES[m] for m in cfg.metrics.measures if similarity.MEASURES[m] not in METRIC_KEYS)
-    smooth = SMOOTHNESS_KEYS if cfg.setpoint.kind in ("rose", "path") else ()
+    measures, the smoothness measures when ``metrics.measures`` asks for them and the setpoint
+    is periodic (rose, path) and, with disturbances, :data:`RECOVERY_KEYS`."""
+    measures = cfg.metrics.measures
+    extra = tuple(SIMILARITY[m] for m in measures if m in SIMILARITY and SIMILARITY[m] not in METRIC_KEYS)
+    periodic = cfg.setpoint.kind in ("rose", "path")
+    smooth = SMOOTHNESS_KEYS if SMOOTHNESS in measures and periodic else ()
     recovery = RECOVERY_KEYS if cfg.disturbances else ()
     return METRIC_KEYS + extra + smooth + recovery
 

@@ -103,3 +103,61 @@ def test_claim_from_a_runs_table(quadrifolium_6s):
     assert row["verdict"] == "agree" and row["claim"].endswith("at T_r = 6 s")
     assert SM.smoothness_claim_from_runs(df, period=3.0)["verdict"] == "n/a"
     assert SM.smoothness_claim_from_runs(df.drop(columns=["offband_energy"]))["verdict"] == "n/a"
+
+
+# --------------------------------------------------------------------------------------------
+# per-run: computed when the config asks for it (metrics.measures), not otherwise
+# --------------------------------------------------------------------------------------------
+
+
+def _quadrifolium_config(kind: str, measures=None) -> dict:
+    cfg = {"name": "smooth", "plant": {"model": "coupled"}, "controller": {"kind": kind, "tau": None},
+           "setpoint": {"kind": "rose", "r": 0.15, "n": 2, "d": 1, "period": 6.0}}
+    if measures is not None:
+        cfg["metrics"] = {"measures": measures}
+    return cfg
+
+
+def _refuse(*_args, **_kwargs):
+    raise AssertionError("a measure was computed that the config did not ask for")
+
+
+def test_a_run_computes_no_smoothness_or_similarity_unless_its_config_asks(monkeypatch):
+    from ballplate_cli.analysis import similarity
+    from ballplate_cli.runner import run_config
+
+    monkeypatch.setattr(SM, "smoothness", _refuse)
+    monkeypatch.setattr(similarity, "measures", _refuse)
+    m = run_config(_quadrifolium_config("feedforward"))
+    assert m["status"] == "stable" and m["lsed_normalized"] > 0
+    assert not set(SM.SMOOTHNESS_KEYS) & set(m)
+    assert not {"dtw_normalized", "frechet", "lcss", "edr"} & set(m)
+
+
+def test_smoothness_asked_for_is_the_measure_of_the_run(quadrifolium_6s):
+    """The columns a run computes when asked are exactly what smoothness() gives for its
+    trajectory (as every periodic run computed them before they became opt-in), and asking for
+    them leaves every other column as it was."""
+    from ballplate_cli.runner import run_config
+
+    for kind in ("feedforward", "sliding_mode"):
+        plain = run_config(_quadrifolium_config(kind))
+        asked = run_config(_quadrifolium_config(kind, ["lsed", "smoothness"]))
+        assert {k: asked[k] for k in SM.SMOOTHNESS_KEYS} == quadrifolium_6s[kind]
+        assert {k: v for k, v in asked.items() if k not in SM.SMOOTHNESS_KEYS and k != "wall_time"} \
+            == {k: v for k, v in plain.items() if k != "wall_time"}
+
+
+def test_smoothness_columns_follow_the_request():
+    from ballplate_cli.config import config_from_dict
+    from ballplate_cli.config.effect import ineffective_settings
+    from ballplate_cli.runner import metric_keys
+
+    assert not set(SM.SMOOTHNESS_KEYS) & set(metric_keys(config_from_dict(_quadrifolium_config("integral"))))
+    asked = config_from_dict(_quadrifolium_config("integral", ["lsed", "smoothness"]))
+    assert set(SM.SMOOTHNESS_KEYS) <= set(metric_keys(asked))
+    assert asked.resolved()["metrics"]["measures"] == ["lsed", "smoothness"]
+    step = config_from_dict({"setpoint": {"kind": "step"}, "metrics": {"measures": ["smoothness"]}})
+    assert not set(SM.SMOOTHNESS_KEYS) & set(metric_keys(step))
+    assert ("metrics.measures", "smoothness is measured for periodic setpoints (rose, path) only, "
+            "not for step") in ineffective_settings(step)

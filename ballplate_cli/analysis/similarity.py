@@ -32,14 +32,14 @@ import numpy as np
 from numba import njit
 from scipy.spatial.distance import cdist
 
+from ballplate_cli.analysis.measure_names import SIMILARITY
 from ballplate_cli.analysis.metrics import lsed_normalized, max_error
 
 __all__ = ["MEASURES", "DEFAULT_THRESHOLD", "distance_matrix", "dtw_normalized", "frechet",
            "lcss", "edr", "measures"]
 
 #: Measure name (as in ``metrics.measures``) -> result key (a ``runs.csv`` column).
-MEASURES = {"lsed": "lsed_normalized", "dtw": "dtw_normalized", "frechet": "frechet",
-            "lcss": "lcss", "edr": "edr", "max_error": "max_error"}
+MEASURES = SIMILARITY
 #: Matching threshold of LCSS and EDR [m] when none is given.
 DEFAULT_THRESHOLD = 0.005
 

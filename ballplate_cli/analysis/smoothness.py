@@ -24,14 +24,13 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+
+from ballplate_cli.analysis.measure_names import SMOOTHNESS_KEYS
 
 __all__ = ["setpoint_frequencies", "rms_angular_jerk", "offband_energy_share", "smoothness",
-           "smoothness_claim", "smoothness_claim_from_runs", "smoothness_of_controllers",
-           "SMOOTHNESS_KEYS"]
+           "smoothness_claim", "smoothness_claim_from_runs", "smoothness_claim_runs",
+           "smoothness_of_controllers", "SMOOTHNESS_KEYS"]
 
-SMOOTHNESS_KEYS = ("rms_jerk_beta", "rms_jerk_gamma", "offband_energy_beta",
-                   "offband_energy_gamma", "offband_energy")
 _ANGLES = {"beta": 2, "gamma": 6}
 
 
@@ -64,15 +63,17 @@ def _window_grid(t: np.ndarray, start: float, end: float, fs: float) -> np.ndarr
     return start + np.arange(n) * ((end - start) / n)  # end excluded: whole periods, no repeat
 
 
-def _angle_splines(traj: Any) -> tuple[np.ndarray, CubicSpline]:
+def _angle_splines(traj: Any) -> tuple[np.ndarray, Any]:
     """One cubic spline through the angles and angle rates (columns beta, beta_dot, gamma,
     gamma_dot; a single banded solve for all four, the same values as four separate splines)."""
+    from scipy.interpolate import CubicSpline  # here: reading a runs table needs no scipy
+
     t = np.asarray(traj.t, dtype=float)
     cols = [c + k for c in _ANGLES.values() for k in (0, 1)]
     return t, CubicSpline(t, np.asarray(traj.state, dtype=float)[:, cols])
 
 
-def _jerk_rms(spline: CubicSpline, tu: np.ndarray) -> dict:
+def _jerk_rms(spline: Any, tu: np.ndarray) -> dict:
     jerk = spline(tu, 2)  # second derivative of the rate splines (columns 1, 3)
     return {f"rms_jerk_{name}": float(np.sqrt(np.mean(jerk[:, 2 * i + 1] ** 2)))
             for i, name in enumerate(_ANGLES)}
@@ -226,25 +227,46 @@ def smoothness_of_controllers(period: float = 6.0, n: int = 2, d: int = 1, r: fl
     return out
 
 
+#: The controllers the smoothness claim compares.
+CLAIM_KINDS = ("sliding_mode", "feedforward", "integral")
+
+
+def smoothness_claim_runs(df, period: float = 6.0, n: int = 2, d: int = 1,
+                          tol: float = 1e-6) -> dict:
+    """The run of a runs table that :func:`smoothness_claim_from_runs` uses per controller.
+
+    Controller kind -> the first stable run (a row of ``df``) of rose (n, d) at ``period`` [s],
+    or ``None``; it needs the columns ``controller.kind``, ``status``, ``setpoint.n``,
+    ``setpoint.d``, ``setpoint.period``, not the smoothness columns (these are what the runs
+    are picked for: :func:`ballplate_cli.study.claims.measures_needed`).
+    """
+    import pandas as pd
+
+    out: dict = {}
+    for kind in CLAIM_KINDS:
+        if not len(df):
+            out[kind] = None
+            continue
+        sel = df[(df["controller.kind"] == kind) & (df["status"] == "stable")
+                 & (pd.to_numeric(df["setpoint.n"]) == n) & (pd.to_numeric(df["setpoint.d"]) == d)
+                 & ((pd.to_numeric(df["setpoint.period"]) - period).abs() <= tol)]
+        out[kind] = sel.iloc[0] if len(sel) else None
+    return out
+
+
 def smoothness_claim_from_runs(df, period: float = 6.0, n: int = 2, d: int = 1,
                                tol: float = 1e-6, **kwargs) -> dict:
     """:func:`smoothness_claim` from a runs table that has the ``SMOOTHNESS_KEYS`` columns.
 
     Picks each controller's stable run of rose (n, d) at ``period`` [s] (the thesis compares the
-    quadrifolium at T_r = 6 s); ``n/a`` when a controller has none or the columns are missing.
+    quadrifolium at T_r = 6 s; :func:`smoothness_claim_runs`); ``n/a`` when a controller has
+    none, or its smoothness was not measured (the columns are missing or blank).
     """
-    import pandas as pd
-
     values: dict[str, dict | None] = {}
     have = all(k in df.columns for k in SMOOTHNESS_KEYS) and len(df)
-    for kind in ("sliding_mode", "feedforward", "integral"):
-        if not have:
-            values[kind] = None
-            continue
-        sel = df[(df["controller.kind"] == kind) & (df["status"] == "stable")
-                 & (pd.to_numeric(df["setpoint.n"]) == n) & (pd.to_numeric(df["setpoint.d"]) == d)
-                 & ((pd.to_numeric(df["setpoint.period"]) - period).abs() <= tol)]
-        row = sel.iloc[0] if len(sel) else None
+    runs = smoothness_claim_runs(df, period, n, d, tol) if have else dict.fromkeys(CLAIM_KINDS)
+    for kind in CLAIM_KINDS:
+        row = runs[kind]
         values[kind] = None if row is None or row[list(SMOOTHNESS_KEYS)].isna().any() else \
             {k: float(row[k]) for k in SMOOTHNESS_KEYS}
     out = smoothness_claim(values, **kwargs)

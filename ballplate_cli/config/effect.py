@@ -67,6 +67,9 @@ def ineffective_settings(cfg: Any) -> list[tuple[str, str]]:
         if "discard_periods" in cfg.metrics.model_fields_set:
             out.append(("metrics.discard_periods", f"applies to a rose setpoint; a {sp.kind} run "
                         "is measured over the last half of the run"))
+        if "smoothness" in cfg.metrics.measures:
+            out.append(("metrics.measures", f"smoothness is measured for periodic setpoints "
+                        f"(rose, path) only, not for {sp.kind}"))
     if sp.kind != "step":
         for name in _given(sp, "x", "y"):
             out.append((f"setpoint.{name}", f"is the step target, not used by a {sp.kind} "

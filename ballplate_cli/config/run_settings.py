@@ -33,7 +33,7 @@ class IntegratorConfig(_Section):
 
 
 def _check_measures(v: Any) -> Any:
-    from ballplate_cli.analysis.similarity import MEASURES
+    from ballplate_cli.analysis.measure_names import MEASURE_NAMES as MEASURES
 
     if isinstance(v, str):
         v = [v]
@@ -57,9 +57,14 @@ class MetricsConfig(_Section):
         Setpoint periods discarded at the start of a rose run (transient) before measuring;
         ignored for step and regulation runs.
     measures : list of str
-        Similarity measures of the steady state (Table 1.2) reported per run: ``lsed`` (always),
-        ``dtw``, ``frechet``, ``lcss``, ``edr`` (with ``threshold`` [m], default 0.005),
-        ``max_error``; columns ``dtw_normalized``, ``frechet``, ``lcss``, ``edr``.
+        Measures of the steady state reported per run, beyond the standard columns
+        (``lsed_normalized``, ``lsed``, ``max_error``, torque; always computed): the similarity
+        measures (Table 1.2) ``lsed`` (always), ``dtw``, ``frechet``, ``lcss``, ``edr`` (with
+        ``threshold`` [m], default 0.005), ``max_error``, columns ``dtw_normalized``,
+        ``frechet``, ``lcss``, ``edr``; and ``smoothness`` (periodic setpoints: the plate's RMS
+        angular jerk and off-band energy share, columns ``rms_jerk_beta``, ``rms_jerk_gamma``,
+        ``offband_energy_beta``, ``offband_energy_gamma``, ``offband_energy``). A measure not
+        listed is not computed and its columns are absent.
     reference : {'desired', 'smoothed'}
         Compare against the un-smoothed desired setpoint or the smoothed one (3.3).
     """

@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 
 from ballplate_cli import study as S
+from ballplate_cli.study.claims import with_measured
 from ballplate_cli.study.report import write_study_outputs
 
 PERIODS = [3.0 + 0.25 * i for i in range(29)]  # 3 .. 10 s
@@ -468,3 +469,126 @@ def test_refine_edges_must_be_a_small_positive_step(bad):
     with pytest.raises(ValueError, match="refine_edges"):
         S.study_from_dict({"name": "r", "periods": "3:4:0.5", "controllers": ["integral"],
                            "curves": [{"n": 2, "d": 1}], "refine_edges": bad})
+
+
+# --------------------------------------------------------------------------------------------
+# per-run measures the claims need: the smoothness of the three runs the smoothness claim uses
+# --------------------------------------------------------------------------------------------
+
+SMOOTH = ("rms_jerk_beta", "rms_jerk_gamma", "offband_energy_beta", "offband_energy_gamma",
+          "offband_energy")
+#: Smoothness values that satisfy the claim (sliding mode out of sync, the others in sync).
+SMOOTH_VALUES = {"sliding_mode": (47.0, 60.0, 0.04, 0.04, 0.04),
+                 "feedforward": (2.1, 2.1, 1.6e-4, 1.6e-4, 1.6e-4),
+                 "integral": (3.4, 3.4, 5.2e-4, 5.2e-4, 5.2e-4)}
+
+
+def _measured():
+    return {f"21-{kind}-6": dict(zip(SMOOTH, v)) for kind, v in SMOOTH_VALUES.items()}
+
+
+def test_the_smoothness_claim_says_which_runs_it_needs_measured(df):
+    from ballplate_cli.study.claims import measures_needed
+
+    assert measures_needed(df) == {"21-sliding_mode-6": ("smoothness",),
+                                   "21-feedforward-6": ("smoothness",),
+                                   "21-integral-6": ("smoothness",)}
+    assert measures_needed(with_measured(df, _measured())) == {}
+    assert measures_needed(df.drop(columns="run_id")) == {}
+    assert measures_needed(df[df["setpoint.n"] == 3]) == {}  # no quadrifolium: no claim
+
+
+def test_claims_evaluate_smoothness_from_the_measured_runs(df):
+    plain = S.evaluate_claims(df)
+    assert not [c for c in plain if c["claim"].startswith("sliding mode moves the plate")]
+    measured = S.evaluate_claims(df, measured=_measured())
+    smooth = [c for c in measured if c["claim"].startswith("sliding mode moves the plate")]
+    assert len(smooth) == 1 and smooth[0]["verdict"] == "agree"
+    assert smooth[0]["claim"].endswith("at T_r = 6 s") and "off-band energy share" in smooth[0]["ours"]
+    # the other claims are those of the table alone
+    assert [c for c in measured if c not in smooth] == plain
+    # the same values as columns of the table give the same claims
+    table = df.copy()
+    for rid, values in _measured().items():
+        for k, v in values.items():
+            table.loc[table["run_id"] == rid, k] = v
+    assert S.evaluate_claims(table) == measured
+
+
+def test_claim_measures_runs_just_the_needed_runs_and_checks_they_are_the_recorded_ones(df):
+    from ballplate_cli.study.measures import claim_measures
+
+    configs = {rid: {"name": rid, "controller": {"kind": rid.split("-")[1]}}
+               for rid in df["run_id"]}
+    seen, lines = [], []
+
+    def run_many(todo):
+        for index, rid, cfg in todo:
+            seen.append((rid, cfg["metrics"]["measures"]))
+            row = df[df["run_id"] == rid].iloc[0]
+            lsed = float(row["lsed_normalized"]) * (2.0 if "integral" in rid else 1.0)
+            yield index, rid, {"status": "stable", "lsed_normalized": lsed,
+                               **_measured()[rid], "dtw_normalized": 1.0}
+
+    out = claim_measures(df, configs, run_many, echo=lines.append)
+    assert sorted(seen) == sorted((rid, ["lsed", "smoothness"]) for rid in _measured())
+    # the integral re-run is not the recorded run (another LSED): said, and left out
+    assert set(out) == {"21-sliding_mode-6", "21-feedforward-6"}
+    assert out["21-feedforward-6"] == _measured()["21-feedforward-6"]  # the smoothness only
+    assert len(lines) == 1 and "21-integral-6" in lines[0] and "left out" in lines[0]
+    assert claim_measures(with_measured(df, _measured()), configs, run_many) == {}
+
+
+def _smoke_study(tmp_path, measures=None):
+    import yaml
+
+    raw = yaml.safe_load((ROOT / "studies" / "smoke.yaml").read_text(encoding="utf-8"))
+    if measures:
+        raw["base"]["metrics"] = {"measures": measures}
+    path = tmp_path / f"smoke_{len(measures or [])}.yaml"
+    path.write_text(yaml.safe_dump(raw, allow_unicode=True), encoding="utf-8")
+    return path
+
+
+def test_a_study_measures_smoothness_only_for_the_runs_its_claim_compares(tmp_path, monkeypatch):
+    """The smoke study (quadrifolium, T_r = 5 and 6 s, three controllers): its runs compute no
+    smoothness, the claim gets it for the three T_r = 6 s runs, and claims.csv is the same as
+    that of the study whose every run computes the smoothness (as every run did before)."""
+    from typer.testing import CliRunner
+
+    from ballplate_cli.analysis import smoothness as SM
+    from ballplate_cli.cli import app
+
+    calls = []
+    real = SM.smoothness
+
+    def spy(traj, setpoint, start, end, *args, **kwargs):
+        calls.append(traj.meta.get("controller"))
+        return real(traj, setpoint, start, end, *args, **kwargs)
+
+    monkeypatch.setattr(SM, "smoothness", spy)
+    cli = CliRunner()
+    res = cli.invoke(app, ["study", str(_smoke_study(tmp_path)), "--out", str(tmp_path / "on_demand"),
+                           "--backend", "serial"])
+    assert res.exit_code == 0, res.output
+    assert sorted(calls) == ["feedforward", "integral", "sliding_mode"]  # 3 of the 6 runs
+    runs = pd.read_csv(tmp_path / "on_demand" / "runs.csv")
+    assert len(runs) == 6 and not set(SMOOTH) & set(runs.columns)
+
+    calls.clear()
+    res = cli.invoke(app, ["study", str(_smoke_study(tmp_path, ["lsed", "smoothness"])),
+                           "--out", str(tmp_path / "every_run"), "--backend", "serial"])
+    assert res.exit_code == 0, res.output
+    every = pd.read_csv(tmp_path / "every_run" / "runs.csv")
+    # asked for by the config: every stable run computes it, nothing is run again
+    assert len(calls) == int((every["status"] == "stable").sum()) >= 3
+    assert set(SMOOTH) <= set(every.columns)
+    assert every.loc[every["status"] == "stable", list(SMOOTH)].notna().all().all()
+
+    a = pd.read_csv(tmp_path / "on_demand" / "claims.csv")
+    b = pd.read_csv(tmp_path / "every_run" / "claims.csv")
+    pd.testing.assert_frame_equal(a, b)
+    smooth = a[a["claim"].str.startswith("sliding mode moves the plate")]
+    assert len(smooth) == 1 and smooth["verdict"].iloc[0] == "agree"
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "on_demand" / "summary.csv"),
+                                  pd.read_csv(tmp_path / "every_run" / "summary.csv"))

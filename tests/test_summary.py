@@ -55,7 +55,7 @@ def _run_study(path: Path, out: Path, monkeypatch) -> pd.DataFrame:
 
     captured = {}
 
-    def keep_table(study, df, out_dir):
+    def keep_table(study, df, out_dir, **_):
         captured["df"] = df
         return Path(out_dir) / "report.md"
 
@@ -162,7 +162,7 @@ def test_a_full_disk_while_writing_the_report_is_one_line(tmp_path, monkeypatch)
     import ballplate_cli.study.report
     import ballplate_cli.warmup
 
-    def full_disk(study, df, out_dir):
+    def full_disk(study, df, out_dir, **_):
         raise OSError(errno.ENOSPC, "No space left on device", str(Path(out_dir) / "report.md"))
 
     monkeypatch.setattr(ballplate_cli.runner, "run_config", fake_run)

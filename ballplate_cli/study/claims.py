@@ -3,6 +3,12 @@
 "About" claims on stability edges use a tolerance of +-0.5 s (:data:`EDGE_TOLERANCE`): a claim
 "edge about c" agrees when the interval that must contain the true edge (see
 :mod:`ballplate_cli.study.summary`) meets [c - 0.5, c + 0.5].
+
+Most claims need only the standard columns of ``runs.csv`` (status, normalized LSED). The
+smoothness claim also needs the plate's smoothness, which a run computes only when its config
+asks for it (``metrics.measures``); :func:`measures_needed` says which runs it uses and what
+they lack, and :func:`ballplate_cli.study.measures.claim_measures` measures just those runs for
+:func:`evaluate_claims` (``measured``).
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ from scipy import stats
 from ballplate_cli.study.curves import curve_name, curve_rank, kind_rank
 from ballplate_cli.study.summary import require_columns, stability_edges
 
-__all__ = ["EDGE_TOLERANCE", "evaluate_claims"]
+__all__ = ["EDGE_TOLERANCE", "evaluate_claims", "measures_needed", "with_measured"]
 
 #: Tolerance [s] for the thesis's "about T_r = ..." stability-edge statements.
 EDGE_TOLERANCE = 0.5
@@ -159,17 +165,67 @@ def _ratio_claim(a: pd.DataFrame, b: pd.DataFrame, name_a: str, name_b: str, fac
     return "disagree", "Disagrees: " + txt
 
 
+def _quadrifolium_runs(df: pd.DataFrame) -> bool:
+    return bool(len(df)) and _Runs(df).has_curve(2, 1)
+
+
+def measures_needed(df: pd.DataFrame) -> dict[str, tuple[str, ...]]:
+    """The per-run measures the claims of :func:`evaluate_claims` use and ``df`` lacks.
+
+    Returns ``run_id -> measure names`` (as in ``metrics.measures``): for the smoothness claim,
+    ``("smoothness",)`` for each controller's run it compares (the quadrifolium at T_r = 6 s,
+    :func:`ballplate_cli.analysis.smoothness.smoothness_claim_runs`) whose smoothness columns
+    are missing or blank. Empty when ``df`` has no ``run_id`` column or no such run.
+    """
+    from ballplate_cli.analysis.measure_names import SMOOTHNESS, SMOOTHNESS_KEYS
+    from ballplate_cli.analysis.smoothness import smoothness_claim_runs
+
+    if "run_id" not in df.columns or not _quadrifolium_runs(df):
+        return {}
+    out: dict[str, tuple[str, ...]] = {}
+    for row in smoothness_claim_runs(df).values():
+        if row is None:
+            continue
+        have = all(k in row.index for k in SMOOTHNESS_KEYS) and not row[list(SMOOTHNESS_KEYS)].isna().any()
+        if not have:
+            out[str(row["run_id"])] = (SMOOTHNESS,)
+    return out
+
+
+def with_measured(df: pd.DataFrame, measured: dict[str, dict] | None) -> pd.DataFrame:
+    """``df`` with the values of ``measured`` (``run_id -> {column: value}``) filled in, in a
+    copy (columns added as needed; the other runs' cells of an added column are NaN)."""
+    if not measured or "run_id" not in df.columns:
+        return df
+    df = df.copy()
+    rows = df["run_id"].astype(str)
+    for rid, values in measured.items():
+        mask = (rows == rid).to_numpy()
+        for key, value in values.items():
+            if key not in df.columns:
+                df[key] = np.nan
+            df.loc[mask, key] = np.nan if value is None else value
+    return df
+
+
 def evaluate_claims(df: pd.DataFrame, *, tol: float = EDGE_TOLERANCE,
-                    include_missing: bool = True) -> list[dict]:
+                    include_missing: bool = True,
+                    measured: dict[str, dict] | None = None) -> list[dict]:
     """Check the thesis's Chapter 4 statements against a runs table.
 
     Returns a list of dicts with keys ``claim``, ``thesis`` (what the thesis says), ``ours``
     (what our runs show, with numbers) and ``verdict`` (``agree``, ``disagree``, ``partly``, or
     ``n/a`` when the runs cannot decide it). Claims about a curve that is not in ``df`` are
     reported as ``n/a`` unless ``include_missing`` is false, in which case they are omitted.
+
+    ``measured`` (``run_id -> {column: value}``) holds per-run measures that ``df`` lacks and
+    a claim uses (:func:`measures_needed`; measured by
+    :func:`ballplate_cli.study.measures.claim_measures`). The smoothness claim is evaluated
+    when the smoothness columns are in ``df`` or ``measured`` and omitted otherwise.
     """
     require_columns(df, ["controller.kind", "setpoint.n", "setpoint.d", "setpoint.period", "status",
                   "lsed_normalized"])
+    df = with_measured(df, measured)
     R = _Runs(df)
     out: list[dict] = []
 

@@ -215,8 +215,9 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
         if not interrupt_reported():  # stopped before run_sweep could say what it kept
             raise
         return interrupt_status(exc)
+    measured = _claim_measures(st, df, resolved, jobs, backend, scheduler, timeout)
     try:
-        report = write_study_outputs(st, df, out_dir)
+        report = write_study_outputs(st, df, out_dir, measured=measured)
     except OSError as exc:  # a full disk or a folder made read-only after the runs
         from ballplate_cli.study.records import os_cause
 
@@ -225,6 +226,34 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
                            "run the same command again to write the report") from None
     _echo(f"{_runs(len(df))} -> {out_dir / 'runs.csv'}; report: {report}")
     return _finish(df, out_dir, "study")
+
+
+def _claim_measures(st, df, resolved, jobs, backend, scheduler, run_timeout) -> dict:
+    """The per-run measures the study's claims need and its runs did not compute (the
+    smoothness of the runs the smoothness claim compares), run on the sweep's backend: with
+    ``loky`` on the sweep's workers, which it kept and which have the kernels loaded."""
+    if not st.claims or not len(df):
+        return {}
+    import os
+
+    from ballplate_cli.control.lqr import CONTROLLER_KINDS
+    from ballplate_cli.runner import run_config
+    from ballplate_cli.study.backends import iter_results
+    from ballplate_cli.study.grid import run_id
+    from ballplate_cli.study.measures import claim_measures
+
+    if backend == "dask" and not scheduler:  # a local cluster of its own costs more than the runs
+        backend = "serial"
+    if backend == "loky":  # as many workers as the sweep: it kept them
+        n_jobs = jobs if jobs not in (None, -1) else (os.cpu_count() or 1)
+    else:
+        n_jobs = jobs if jobs is not None else -1
+
+    def run_many(todo):
+        return iter_results(todo, run_config, backend, n_jobs, scheduler, run_timeout)
+
+    thesis = df[df["controller.kind"].isin(CONTROLLER_KINDS)]
+    return claim_measures(thesis, {run_id(c): c for c in resolved}, run_many)
 
 
 def show_command(run_dir: Path, run_id: str, as_json: bool = False) -> int:

@@ -242,8 +242,14 @@ def _curve_runs(df: pd.DataFrame, n: int, d: int) -> pd.DataFrame:
 _VERDICT_MARK = {"agree": "agree", "disagree": "**disagree**", "partly": "partly", "n/a": "n/a"}
 
 
-def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLike) -> Path:
-    """Write a study's figures, tables and ``report.md`` into ``out_dir``; return the report path."""
+def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLike,
+                        measured: dict[str, dict] | None = None) -> Path:
+    """Write a study's figures, tables and ``report.md`` into ``out_dir``; return the report path.
+
+    ``measured`` (``run_id -> {column: value}``) are the per-run measures the claims need and
+    ``df`` lacks (:func:`ballplate_cli.study.measures.claim_measures`); ``None``: measured here,
+    in this process, from the runs' configs in ``out_dir/configs.jsonl``.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     df = df.copy()
@@ -281,7 +287,14 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
     _atomic_csv(out / "summary.csv", summary)
     # the thesis's claims are about its own controllers; later ones get their own targets below
     thesis_df = df[df["controller.kind"].isin(THESIS_KINDS)]
-    claims = evaluate_claims(thesis_df, include_missing=False) if (study.claims and len(thesis_df)) else []
+    claims = []
+    if study.claims and len(thesis_df):
+        if measured is None:
+            from ballplate_cli.study.folder import read_configs
+            from ballplate_cli.study.measures import claim_measures
+
+            measured = claim_measures(thesis_df, read_configs(out))
+        claims = evaluate_claims(thesis_df, include_missing=False, measured=measured)
     if len(df) and "optimal_tracking" in study.controllers:
         from ballplate_cli.study.frontier import frontier_claims
 

@@ -6,7 +6,8 @@ pipe. It receives a batch ``[(index, run_id, config), ...]``, calls ``run_fn.pre
 if ``run_fn`` has one (the simulation loads its compiled kernels there, so a fresh worker's
 loading is not counted against its first run's time limit), sends ``("start", None)`` when it
 begins and ``("done", (index, run_id, result))`` after each run, and exits on ``None`` or
-when the pipe closes (the parent is gone). Workers are started with SIGINT blocked and then
+when the pipe closes (the parent is gone), without the interpreter's teardown (nothing is left
+to write, and it takes longer than many runs). Workers are started with SIGINT blocked and then
 ignore it: Ctrl-C is the parent's business, also while a worker is still importing.
 """
 
@@ -16,6 +17,7 @@ import collections
 import contextlib
 import os
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -77,6 +79,19 @@ def _worker_main(conn, run_fn: Callable[[dict], Mapping]) -> None:
         _serve(conn, run_fn)
     except (EOFError, OSError):  # the pipe broke: the parent is gone, no one to tell
         os._exit(0)
+    _exit_now()
+
+
+def _exit_now() -> None:
+    """Exit the worker without tearing the interpreter down: every result has been sent, and
+    the teardown of numba, llvmlite, scipy and pandas takes ~0.7 s, which the parent waits
+    for when it stops its workers (at its own exit)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (AttributeError, OSError, ValueError):
+            pass
+    os._exit(0)
 
 
 def _serve(conn, run_fn: Callable[[dict], Mapping]) -> None:

@@ -592,3 +592,29 @@ def test_a_study_measures_smoothness_only_for_the_runs_its_claim_compares(tmp_pa
     assert len(smooth) == 1 and smooth["verdict"].iloc[0] == "agree"
     pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "on_demand" / "summary.csv"),
                                   pd.read_csv(tmp_path / "every_run" / "summary.csv"))
+
+
+def test_spearman_is_scipys_to_the_last_bit():
+    """The claims' rank correlation is scipy.stats.spearmanr's value exactly (ties, constant
+    inputs, fewer than 3 points), without importing scipy.stats for the report."""
+    import warnings
+
+    from scipy import stats
+
+    from ballplate_cli.study.claims import _spearman
+
+    rng = np.random.default_rng(7)
+    for trial in range(2000):
+        n = int(rng.integers(1, 30))
+        x = np.round(rng.uniform(3, 10, n) * 4) / 4 if trial % 2 else rng.uniform(3, 10, n)
+        y = np.round(rng.uniform(0, 3, n)) if trial % 3 == 0 else rng.lognormal(-5, 1, n)
+        if trial % 7 == 0 and n:
+            y[:] = y[0]
+        if n < 3:
+            ref = math.nan
+        else:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                ref = float(stats.spearmanr(x, y).statistic)
+        got = _spearman(x, y)
+        assert got == ref or (math.isnan(got) and math.isnan(ref)), (x, y)

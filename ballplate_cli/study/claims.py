@@ -14,11 +14,9 @@ they lack, and :func:`ballplate_cli.study.measures.claim_measures` measures just
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from ballplate_cli.study.curves import curve_name, curve_rank, kind_rank
 from ballplate_cli.study.summary import require_columns, stability_edges
@@ -29,14 +27,31 @@ __all__ = ["EDGE_TOLERANCE", "evaluate_claims", "measures_needed", "with_measure
 EDGE_TOLERANCE = 0.5
 
 
+def _average_ranks(v: np.ndarray) -> np.ndarray:
+    """Ranks 1..n of ``v``, ties sharing the mean of their ranks (exact half-integers)."""
+    order = np.argsort(v, kind="mergesort")
+    sv = v[order]
+    first = np.r_[True, sv[1:] != sv[:-1]]  # where each group of equal values starts
+    group = first.cumsum()
+    bounds = np.r_[np.nonzero(first)[0], len(v)]
+    ranks = np.empty(len(v), dtype=float)
+    ranks[order] = 0.5 * (bounds[group] + bounds[group - 1] + 1)
+    return ranks
+
+
 def _spearman(x: np.ndarray, y: np.ndarray) -> float:
-    """Spearman rank correlation (average ranks for ties); NaN with < 3 points or no spread."""
-    if len(x) < 3:
+    """Spearman rank correlation (average ranks for ties); NaN with < 3 points or no spread.
+
+    The Pearson correlation (``numpy.corrcoef``) of the average ranks, computed as
+    ``scipy.stats.spearmanr`` computes it (the same value to the last bit), without importing
+    ``scipy.stats`` (over a second of the report's time).
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if len(x) < 3 or (x == x[0]).all() or (y == y[0]).all() or np.isnan(x).any() \
+            or np.isnan(y).any():
         return float("nan")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", stats.ConstantInputWarning)
-        rho = stats.spearmanr(x, y).statistic
-    return float(rho)
+    ranked = np.column_stack((_average_ranks(x), _average_ranks(y)))
+    return float(np.corrcoef(ranked, rowvar=False)[1, 0])
 
 
 def _f(v: float) -> str:

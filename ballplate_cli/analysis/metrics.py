@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline
 
 __all__ = [
     "lsed",
@@ -314,5 +313,9 @@ def hermite_resample(t, y, ydot, t_new, tol: float = 1e-9) -> np.ndarray:
     if t.size == 1:
         out = np.repeat(y2, tq.size, axis=0)
     else:
+        # imported here: a process that only reads or writes tables (the sweep's parent) does
+        # not load scipy.interpolate (~0.5 s)
+        from scipy.interpolate import CubicHermiteSpline
+
         out = CubicHermiteSpline(t, y2, yd2, axis=0, extrapolate=False)(tq)
     return out.reshape(t_new.shape + y.shape[1:])

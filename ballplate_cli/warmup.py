@@ -67,11 +67,15 @@ def prepare_runs(configs: Iterable[dict]) -> None:
 
 def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5,
             kinds: Iterable[str] | None = None, methods: Iterable[str] = ("dopri5",),
-            configs: Iterable[dict] | None = None) -> float:
+            configs: Iterable[dict] | None = None, load: bool = True) -> float:
     """Run a tiny simulation through the loops that ``kinds`` x ``methods`` use (or those of
     the resolved ``configs``; default: every registered controller with the default
     integrator), compiling several loops in parallel processes when the cache is cold; print a
     notice if that takes longer than ``threshold`` s. Returns the time taken [s].
+
+    ``load=False``: when every loop is in the on-disk cache already, do nothing (a sweep whose
+    runs go to worker processes: they load the loops themselves, and loading them here too
+    cost ~0.8 s); a loop that must compile is still compiled here, once.
 
     ``optimal_tracking`` is left to its first run (a tiny run would solve an optimal-control
     problem); its loop compiles there.
@@ -85,6 +89,8 @@ def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5,
             if k != "optimal_tracking"]
     # announce only a real compilation: loading cached loops is quiet, however long it takes
     cold = [job for job in jobs if not _is_cached(*job)]
+    if not cold and not load:
+        return time.perf_counter() - t0
     done = threading.Event()
 
     def notice() -> None:

@@ -73,3 +73,20 @@ def test_warm_up_announces_only_a_real_compilation(monkeypatch):
     monkeypatch.setattr(warmup, "_is_cached", lambda kind, method: False)
     warmup.warm_up(echo=said.append, threshold=0.0, kinds=["feedforward"])
     assert said and said[0].startswith("ballplate: compiling 1 simulation loop "), said
+
+
+def test_warm_up_without_load_leaves_cached_loops_to_the_workers(monkeypatch):
+    """A sweep whose runs go to worker processes does not load cached loops in its parent;
+    a loop that is not cached is still compiled there, once."""
+    from ballplate_cli import warmup
+
+    warmup.warm_up(echo=lambda m: None, kinds=["feedforward"])  # compiled and cached now
+    ran: list[tuple[str, str]] = []
+    monkeypatch.setattr(warmup, "_tiny_run", lambda kind, method: ran.append((kind, method)))
+    warmup.warm_up(echo=lambda m: None, kinds=["feedforward"], load=False)
+    assert ran == []
+    warmup.warm_up(echo=lambda m: None, kinds=["feedforward"])
+    assert ran == [("feedforward", "dopri5")]
+    monkeypatch.setattr(warmup, "_is_cached", lambda kind, method: False)
+    warmup.warm_up(echo=lambda m: None, kinds=["feedforward"], load=False)
+    assert ran == [("feedforward", "dopri5")] * 2

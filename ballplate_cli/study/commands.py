@@ -146,7 +146,7 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
     if dry_run:
         return _dry_run(resolved, out_dir, fields, identity, append, retry_errors)
     _check_out_dir(out_dir)
-    warm_up(configs=resolved)
+    warm_up(configs=resolved, load=backend == "serial")  # workers load their own loops
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity,
                   append, base_resolved, retry_errors)
@@ -200,7 +200,7 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
         identity["grid"] = st.grid
     prov = {"study_file": str(study_file), "base": st.base}
     _check_out_dir(out_dir)
-    warm_up(configs=resolved)
+    warm_up(configs=resolved, load=backend == "serial")  # workers load their own loops
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity, append,
                   prov, retry_errors)

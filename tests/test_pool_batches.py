@@ -137,3 +137,17 @@ def test_idle_workers_are_stopped(monkeypatch):
             except (ProcessLookupError, FileNotFoundError):
                 alive.discard(pid)
     assert not alive, "idle workers still running after KEEP_IDLE_S"
+
+
+def test_workers_kept_after_a_sweep_are_counted_and_exit_at_once_when_stopped():
+    pool.stop_idle_workers()
+    assert pool.idle_workers(fake.fake_run) == 0
+    results = list(pool.run_pool(_todo(4), fake.fake_run, 2))
+    assert len(results) == 4
+    assert pool.idle_workers(fake.fake_run) == 2  # kept for the next sweep of this process
+    kept = [w for ws in pool._parked.values() for w in ws]
+    t0 = time.monotonic()
+    pool.stop_idle_workers()
+    assert time.monotonic() - t0 < 5.0  # no interpreter teardown to wait for (~0.7 s each)
+    assert [w.proc.exitcode for w in kept] == [0, 0]
+    assert pool.idle_workers(fake.fake_run) == 0

@@ -231,23 +231,27 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
 def _claim_measures(st, df, resolved, jobs, backend, scheduler, run_timeout) -> dict:
     """The per-run measures the study's claims need and its runs did not compute (the
     smoothness of the runs the smoothness claim compares), run on the sweep's backend: with
-    ``loky`` on the sweep's workers, which it kept and which have the kernels loaded."""
+    ``loky`` on the workers the sweep kept (kernels loaded). Where there are none (every run
+    was recorded already) or a Dask cluster would have to be started, in this process:
+    cheaper for a few runs than starting workers."""
     if not st.claims or not len(df):
         return {}
-    import os
-
     from ballplate_cli.control.lqr import CONTROLLER_KINDS
     from ballplate_cli.runner import run_config
     from ballplate_cli.study.backends import iter_results
     from ballplate_cli.study.grid import run_id
     from ballplate_cli.study.measures import claim_measures
+    from ballplate_cli.study.pool import idle_workers
 
-    if backend == "dask" and not scheduler:  # a local cluster of its own costs more than the runs
+    n_jobs = jobs if jobs is not None else -1
+    if backend == "loky":
+        n_jobs = idle_workers(run_config)
+        if jobs not in (None, -1):
+            n_jobs = min(n_jobs, jobs)
+        if not n_jobs:
+            backend = "serial"
+    elif backend == "dask" and not scheduler:
         backend = "serial"
-    if backend == "loky":  # as many workers as the sweep: it kept them
-        n_jobs = jobs if jobs not in (None, -1) else (os.cpu_count() or 1)
-    else:
-        n_jobs = jobs if jobs is not None else -1
 
     def run_many(todo):
         return iter_results(todo, run_config, backend, n_jobs, scheduler, run_timeout)

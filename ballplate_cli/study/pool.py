@@ -48,7 +48,7 @@ from typing import Any
 from ballplate_cli.study.worker import Worker, execute, new_context, signal_text
 
 __all__ = ["BATCH_SECONDS", "KEEP_IDLE_S", "MAX_ATTEMPTS", "IsolatedRunner", "batch_size",
-           "execute", "run_pool", "signal_text", "stop_idle_workers"]
+           "execute", "idle_workers", "run_pool", "signal_text", "stop_idle_workers"]
 
 #: Worker deaths a run may cause before it is recorded ``crashed`` (1 = retried once).
 MAX_ATTEMPTS = 2
@@ -70,6 +70,13 @@ _timers: dict[tuple, threading.Timer] = {}
 def _reuse_key(run_fn: Callable) -> tuple:
     """What reused workers must share with a new sweep: run_fn, environment, import path."""
     return (run_fn, tuple(sorted(os.environ.items())), tuple(sys.path))
+
+
+def idle_workers(run_fn: Callable) -> int:
+    """How many live workers an earlier sweep of this process kept for ``run_fn``."""
+    with _parked_lock:
+        kept = list(_parked.get(_reuse_key(run_fn), []))
+    return sum(1 for w in kept if w.proc.is_alive())
 
 
 def _stop_all(workers: Sequence[Worker]) -> None:

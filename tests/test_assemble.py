@@ -157,3 +157,20 @@ def test_the_loop_calls_a_component_by_its_compiled_address():
     sig = SLOT_BY_NAME["actuator"].signature
     jit, wrapper = ft._get_jit_address(fn, sig), ft._get_wrapper_address(fn, sig)
     assert jit > 0 and wrapper > 0 and jit != wrapper
+
+
+def test_warm_up_without_load_leaves_cached_loops_to_the_workers(monkeypatch):
+    """A sweep whose runs go to worker processes does not load cached loops in its parent;
+    a loop that is not cached is still compiled there, once."""
+    from ballplate_cli import warmup
+
+    warmup.warm_up(echo=lambda m: None, kinds=["feedforward"])  # compiled and cached now
+    ran: list[tuple[str, str]] = []
+    monkeypatch.setattr(warmup, "_tiny_run", lambda kind, method: ran.append((kind, method)))
+    warmup.warm_up(echo=lambda m: None, kinds=["feedforward"], load=False)
+    assert ran == []
+    warmup.warm_up(echo=lambda m: None, kinds=["feedforward"])
+    assert ran == [("feedforward", "dopri5")]
+    monkeypatch.setattr(warmup, "_cold_parts", lambda kind, method: {f"{kind}:law"})
+    warmup.warm_up(echo=lambda m: None, kinds=["feedforward"], load=False)
+    assert ran == [("feedforward", "dopri5")] * 2

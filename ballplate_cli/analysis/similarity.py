@@ -36,11 +36,13 @@ from numba import njit
 from scipy.spatial.distance import cdist
 
 from ballplate_cli.analysis.metrics import lsed_normalized, max_error
-from ballplate_cli.config.run_settings import DEFAULT_THRESHOLD, MEASURES
+from ballplate_cli.config.measures import DEFAULT_THRESHOLD, SIMILARITY
 
 __all__ = ["MEASURES", "DEFAULT_THRESHOLD", "distance_matrix", "dtw_normalized", "frechet",
            "lcss", "edr", "measures"]
 
+#: Measure name (as in ``metrics.measures``) -> result key (a ``runs.csv`` column).
+MEASURES = SIMILARITY
 
 
 def _points(x, name: str) -> np.ndarray:

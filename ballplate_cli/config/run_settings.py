@@ -8,6 +8,8 @@ from pydantic import BeforeValidator, Field
 
 from ballplate_cli.config.errors import _fail, _suggest
 from ballplate_cli.config.fields import Method, PosFloat, Reference, _Section
+from ballplate_cli.config.measures import DEFAULT_THRESHOLD
+from ballplate_cli.config.measures import MEASURE_NAMES as MEASURES
 
 
 class IntegratorConfig(_Section):
@@ -30,14 +32,6 @@ class IntegratorConfig(_Section):
     rtol: Annotated[float, Field(gt=0, lt=1, strict=True, allow_inf_nan=False)] = 1e-5
     atol: Annotated[float, Field(gt=0, lt=1, strict=True, allow_inf_nan=False)] = 1e-8
     max_step: Annotated[float, Field(gt=0, le=1, strict=True, allow_inf_nan=False)] = 0.05
-
-
-#: Similarity measure name (as in ``metrics.measures``) -> result key (a ``runs.csv`` column);
-#: :mod:`ballplate_cli.analysis.similarity` computes them.
-MEASURES = {"lsed": "lsed_normalized", "dtw": "dtw_normalized", "frechet": "frechet",
-            "lcss": "lcss", "edr": "edr", "max_error": "max_error"}
-#: Matching threshold of LCSS and EDR [m] when none is given (``metrics.threshold``).
-DEFAULT_THRESHOLD = 0.005
 
 
 def _check_measures(v: Any) -> Any:
@@ -63,9 +57,14 @@ class MetricsConfig(_Section):
         Setpoint periods discarded at the start of a rose run (transient) before measuring;
         ignored for step and regulation runs.
     measures : list of str
-        Similarity measures of the steady state (Table 1.2) reported per run: ``lsed`` (always),
-        ``dtw``, ``frechet``, ``lcss``, ``edr`` (with ``threshold``), ``max_error``; columns
-        ``dtw_normalized``, ``frechet``, ``lcss``, ``edr``.
+        Measures of the steady state reported per run, beyond the standard columns
+        (``lsed_normalized``, ``lsed``, ``max_error``, torque; always computed): the similarity
+        measures (Table 1.2) ``lsed`` (always), ``dtw``, ``frechet``, ``lcss``, ``edr`` (with
+        ``threshold`` [m], default 0.005), ``max_error``, columns ``dtw_normalized``,
+        ``frechet``, ``lcss``, ``edr``; and ``smoothness`` (periodic setpoints: the plate's RMS
+        angular jerk and off-band energy share, columns ``rms_jerk_beta``, ``rms_jerk_gamma``,
+        ``offband_energy_beta``, ``offband_energy_gamma``, ``offband_energy``). A measure not
+        listed is not computed and its columns are absent.
     threshold : float
         Matching threshold [m] of the LCSS and EDR measures (default 0.005).
     reference : {'desired', 'smoothed'}

@@ -146,7 +146,7 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
     if dry_run:
         return _dry_run(resolved, out_dir, fields, identity, append, retry_errors)
     _check_out_dir(out_dir)
-    warm_up(configs=resolved)
+    warm_up(configs=resolved, load=backend == "serial")  # workers load their own loops
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity,
                   append, base_resolved, retry_errors)
@@ -200,7 +200,7 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
         identity["grid"] = st.grid
     prov = {"study_file": str(study_file), "base": st.base}
     _check_out_dir(out_dir)
-    warm_up(configs=resolved)
+    warm_up(configs=resolved, load=backend == "serial")  # workers load their own loops
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity, append,
                   prov, retry_errors)
@@ -215,8 +215,9 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
         if not interrupt_reported():  # stopped before run_sweep could say what it kept
             raise
         return interrupt_status(exc)
+    measured = _claim_measures(st, df, resolved, jobs, backend, scheduler, timeout)
     try:
-        report = write_study_outputs(st, df, out_dir)
+        report = write_study_outputs(st, df, out_dir, measured=measured)
     except OSError as exc:  # a full disk or a folder made read-only after the runs
         from ballplate_cli.study.records import os_cause
 
@@ -225,6 +226,38 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
                            "run the same command again to write the report") from None
     _echo(f"{_runs(len(df))} -> {out_dir / 'runs.csv'}; report: {report}")
     return _finish(df, out_dir, "study")
+
+
+def _claim_measures(st, df, resolved, jobs, backend, scheduler, run_timeout) -> dict:
+    """The per-run measures the study's claims need and its runs did not compute (the
+    smoothness of the runs the smoothness claim compares), run on the sweep's backend: with
+    ``loky`` on the workers the sweep kept (kernels loaded). Where there are none (every run
+    was recorded already) or a Dask cluster would have to be started, in this process:
+    cheaper for a few runs than starting workers."""
+    if not st.claims or not len(df):
+        return {}
+    from ballplate_cli.control.lqr import CONTROLLER_KINDS
+    from ballplate_cli.runner import run_config
+    from ballplate_cli.study.backends import iter_results
+    from ballplate_cli.study.grid import run_id
+    from ballplate_cli.study.measures import claim_measures
+    from ballplate_cli.study.pool import idle_workers
+
+    n_jobs = jobs if jobs is not None else -1
+    if backend == "loky":
+        n_jobs = idle_workers(run_config)
+        if jobs not in (None, -1):
+            n_jobs = min(n_jobs, jobs)
+        if not n_jobs:
+            backend = "serial"
+    elif backend == "dask" and not scheduler:
+        backend = "serial"
+
+    def run_many(todo):
+        return iter_results(todo, run_config, backend, n_jobs, scheduler, run_timeout)
+
+    thesis = df[df["controller.kind"].isin(CONTROLLER_KINDS)]
+    return claim_measures(thesis, {run_id(c): c for c in resolved}, run_many)
 
 
 def show_command(run_dir: Path, run_id: str, as_json: bool = False) -> int:

@@ -8,48 +8,25 @@ carrying our message and a sub-path), and :func:`_convert` turns pydantic's
 
 from __future__ import annotations
 
-import difflib
-import math
 import re
-import reprlib
 from collections.abc import Sequence
 from typing import Any, get_args, get_origin
 
 from pydantic import BaseModel, ValidationError
-from pydantic_core import PydanticCustomError
+
+# the message helpers live below the config layer, so a controller's own settings use them too
+from ballplate_cli.fieldtypes import (  # noqa: F401 (re-exported)
+    MAX_QUOTED,
+    SUGGEST_CUTOFF,
+    _fail,
+    _num,
+    _suggest,
+    close_match,
+    short_repr,
+)
 
 _ROOT = "<root>"
 _CLI = "<command line>"
-
-#: Longest excerpt of a value quoted in a message [characters].
-MAX_QUOTED = 40
-
-class _Short(reprlib.Repr):
-    """reprlib with head-only strings (never the tail of a long line)."""
-
-    def repr_str(self, x: str, level: int) -> str:
-        return repr(x) if len(x) <= self.maxstring else repr(x[: self.maxstring]) + "..."
-
-
-_SHORT = _Short()
-_SHORT.maxstring = _SHORT.maxother = _SHORT.maxlong = MAX_QUOTED
-_SHORT.maxlist = _SHORT.maxtuple = _SHORT.maxset = 10
-_SHORT.maxdict = 6
-_SHORT.maxlevel = 3
-#: Longest text of a value quoted in a message [characters].
-_MAX_SHOWN = 60
-
-
-def short_repr(value: Any) -> str:
-    """``repr(value)`` cut to a few dozen characters, without building the full text.
-
-    Strings show their first :data:`MAX_QUOTED` characters only; nested or shared values (YAML
-    anchors) are walked only as far as shown, so a value that would expand to gigabytes costs
-    nothing here.
-    """
-    text = _SHORT.repr(value)
-    return text if len(text) <= _MAX_SHOWN else text[: _MAX_SHOWN - 3] + "..."
-
 
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,%d}$" % (MAX_QUOTED - 1))
 
@@ -103,45 +80,6 @@ class ConfigError(Exception):
     def with_file(self, file: str) -> "ConfigError":
         """Return a copy of this error attributed to ``file``."""
         return ConfigError(file, self.field, self.message, self.line)
-
-
-def _fail(message: str, subpath: str = "") -> PydanticCustomError:
-    """A validation error with our own message; ``subpath`` is appended to pydantic's location."""
-    return PydanticCustomError("ballplate", "{message}", {"message": message, "subpath": subpath})
-
-
-def _num(v: Any) -> str:
-    """Short text for a value in a message: ``-1`` rather than ``-1.0``, strings quoted."""
-    if isinstance(v, bool) or v is None:
-        return {True: "true", False: "false", None: "null"}[v]
-    if isinstance(v, float) and math.isfinite(v) and v.is_integer() and abs(v) < 1e15:
-        return str(int(v))
-    if isinstance(v, (int, float)):
-        return repr(v) if isinstance(v, float) or v.bit_length() < 128 else "a very large integer"
-    return short_repr(v)
-
-
-#: Similarity (difflib ratio) a name must reach to be suggested; 0.6 still catches a swapped
-#: pair of letters in a short name ('tua' -> 'tau').
-SUGGEST_CUTOFF = 0.6
-
-
-def close_match(word: Any, allowed: Sequence[str]) -> str | None:
-    """The allowed name closest to a misspelt ``word`` (difflib), or ``None``.
-
-    The one "did you mean" rule of the package: config files (:func:`_suggest`), study files
-    (:func:`unknown_name`) and option values all use it.
-    """
-    if not isinstance(word, str):
-        return None
-    close = difflib.get_close_matches(word, [str(a) for a in allowed], n=1, cutoff=SUGGEST_CUTOFF)
-    return close[0] if close else None
-
-
-def _suggest(word: Any, allowed: Sequence[str]) -> str:
-    """``" (did you mean 'x'?)"`` or ``""`` (the suffix of config-file messages)."""
-    close = close_match(word, allowed)
-    return f" (did you mean '{close}'?)" if close else ""
 
 
 def unknown_name(word: Any, allowed: Sequence[str], what: str = "key",

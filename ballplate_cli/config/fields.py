@@ -4,11 +4,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Annotated, Any, Literal, get_args
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import BeforeValidator
 
 from ballplate_cli.config.errors import _fail, _num, _suggest
+from ballplate_cli.fieldtypes import (  # noqa: F401 (re-exported: the config sections' vocabulary)
+    FiniteFloat,
+    NonNegFloat,
+    PosFloat,
+    PosInt,
+    Section,
+    _choice,
+)
 from ballplate_cli.model.params import PlantParameters
 
 #: Names of the plant state components, in the order (1.2) used by :mod:`ballplate_cli.model.plant`.
@@ -54,18 +62,6 @@ LINEAR_GAIN_KINDS = ("integral", "feedforward", "feedforward_off")
 PLANT_PARAM_NAMES = tuple(f.name for f in dataclasses.fields(PlantParameters))
 
 
-def _choice(lit: Any) -> Any:
-    """Annotated Literal whose error says which values are allowed."""
-    allowed = get_args(lit)
-
-    def check(v: Any) -> Any:
-        if not isinstance(v, str) or v not in allowed:
-            raise _fail(f"unknown value {_num(v)}; allowed: {', '.join(allowed)}" + _suggest(v, allowed))
-        return v
-
-    return Annotated[lit, BeforeValidator(check)]
-
-
 PlantModel = _choice(Literal["coupled", "decoupled", "linear"])
 AxleOrder = _choice(Literal["beta_outer", "gamma_outer"])
 def _controller_kind(v: Any) -> Any:
@@ -85,31 +81,14 @@ SetpointKind = _choice(Literal["rose", "step", "regulation", "path"])
 Method = _choice(Literal["rk4", "rk2", "euler", "dopri5"])
 Reference = _choice(Literal["desired", "smoothed"])
 
-#: A positive finite number (ints accepted, bools and strings rejected).
-PosFloat = Annotated[float, Field(gt=0, strict=True, allow_inf_nan=False)]
-#: A non-negative finite number.
-NonNegFloat = Annotated[float, Field(ge=0, strict=True, allow_inf_nan=False)]
-#: A finite number.
-FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
-#: A positive integer.
-PosInt = Annotated[int, Field(gt=0, strict=True)]
-
-
 def _as_number(v: Any, what: str = "a finite number") -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ValueError(f"must be {what}, got {_num(v)}")
     return float(v)
 
 
-class _Section(BaseModel):
-    """Base of every config model: unknown fields are errors, ``null`` means all defaults."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _null_is_empty(cls, data: Any) -> Any:
-        return {} if data is None else data
+#: Base of every config model (unknown fields are errors, ``null`` means all defaults).
+_Section = Section
 
 
 def _number_list(v) -> list[float]:

@@ -201,15 +201,20 @@ def linear_model(config_or_params: Any = None) -> LinearModel:
 def controller_gains(config: Any = None, overrides: Sequence[str] = ()) -> ControllerGains:
     """The configured linear-gain controller's rows K1, K2 (labelled Series) and closed-loop poles.
 
-    Raises ``ValueError`` for ``sliding_mode``, which has no gain rows.
+    Raises ``ValueError`` for a controller without gain rows (``sliding_mode``); the rows are
+    those its registry entry computes (``gain_rows``).
     """
-    from ballplate_cli.control.labelled import controller_gains as _controller_gains
+    from ballplate_cli.control import registry
 
     cfg = load(config, overrides)
+    kind = cfg.controller.kind
+    rows = registry.get(kind).gain_rows
+    if rows is None:
+        raise ValueError(f"{kind!r} has no gain rows; linear-gain controllers: "
+                         f"{', '.join(registry.linear_gain_kinds())}")
     g = cfg.controller.gains
-    return _controller_gains(cfg.controller.kind, cfg.plant_parameters(),
-                             Q=np.array(g.Q_matrix()), R=g.R_value, K1=g.K1, K2=g.K2,
-                             axle_order=cfg.plant.axle_order)
+    return rows.gains(cfg.plant_parameters(), Q=np.array(g.Q_matrix()), R=g.R_value, K1=g.K1,
+                      K2=g.K2, axle_order=cfg.plant.axle_order)
 
 
 def state_space(config_or_params: Any = None):

@@ -79,7 +79,7 @@ def _write_figures(out_dir: Path, traj: Trajectory) -> list[Path]:
 
     out = [F.save_figure(F.time_series_figure(traj), out_dir / "time_series.png"),
            F.save_figure(F.ball_path_figure(traj), out_dir / "ball_path.png")]
-    if traj.meta.get("controller") == "sliding_mode":
+    if F.records_sliding_variables(traj.meta.get("controller", "")):
         out.append(F.save_figure(F.sliding_figure(traj), out_dir / "sliding.png"))
     return out
 

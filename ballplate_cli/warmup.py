@@ -42,12 +42,25 @@ def kinds_and_methods(configs: Iterable[dict]) -> tuple[list[str], list[str]]:
     """The controller kinds and integrator methods of resolved configs (for :func:`warm_up`)."""
     kinds, methods = {}, {}
     for c in configs:
-        kinds[c.get("controller", {}).get("kind", "feedforward")] = None
+        kinds[c.get("controller", {}).get("kind", _default_kind())] = None
         methods[c.get("integrator", {}).get("method", "dopri5")] = None
     return list(kinds), list(methods)
 
 
 _PREPARED: set[tuple[str, str]] = set()
+
+
+def _default_kind() -> str:
+    from ballplate_cli.config import ControllerConfig
+
+    return ControllerConfig.model_fields["kind"].default
+
+
+def _warms_up(kind: str) -> bool:
+    from ballplate_cli.control import registry
+
+    entry = registry.find(kind)
+    return entry is None or entry.warm_up
 
 
 def prepare_runs(configs: Iterable[dict]) -> None:
@@ -60,7 +73,7 @@ def prepare_runs(configs: Iterable[dict]) -> None:
     kinds, methods = kinds_and_methods(configs)
     for kind in kinds:
         for method in methods:
-            if kind != "optimal_tracking" and (kind, method) not in _PREPARED:
+            if _warms_up(kind) and (kind, method) not in _PREPARED:
                 _tiny_run(kind, method)
                 _PREPARED.add((kind, method))
 
@@ -73,8 +86,8 @@ def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5,
     integrator), compiling what the on-disk cache does not hold; print a notice if that takes
     longer than ``threshold`` s. Returns the time taken [s].
 
-    ``optimal_tracking`` is left to its first run (a tiny run would solve an optimal-control
-    problem); its law compiles there.
+    A controller whose entry says ``warm_up=False`` (``optimal_tracking``: a tiny run would
+    solve an optimal-control problem) is left to its first run; its law compiles there.
     """
     t0 = time.perf_counter()
     from ballplate_cli.control import registry
@@ -82,7 +95,7 @@ def warm_up(echo: Callable[[str], None] = _default_echo, threshold: float = 0.5,
     if configs is not None:
         kinds, methods = kinds_and_methods(configs)
     jobs = [(k, m) for k in (registry.kinds() if kinds is None else kinds) for m in methods
-            if k != "optimal_tracking"]
+            if _warms_up(k)]
     # announce only a real compilation: loading cached code is quiet, however long it takes
     cold = set().union(*(_cold_parts(*job) for job in jobs)) if jobs else set()
     done = threading.Event()

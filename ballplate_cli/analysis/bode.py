@@ -2,8 +2,8 @@
 
 Left: the ball-to-angle dynamics (3.49), G(s) = Theta_s / P_s, whose poles are the homogeneous
 roots +-sqrt(-gamma0/kappa). Right: the closed loop P / P_s of every linear-gain controller
-(integral (3.4), feed forward (3.33), feed forward off (3.3.3)) on the linear plant (1.21)-(1.24),
-with the configured gains. The desired curve's frequencies (both axes) are marked as vertical
+(the registered ones that declare it: integral (3.4), feed forward (3.33), feed forward off
+(3.3.3)) on the linear plant (1.21)-(1.24), with the configured gains. The desired curve's frequencies (both axes) are marked as vertical
 lines. Axis 1 (x, beta) is drawn; axis 2 (y, gamma) has the same magnitude and phase for the
 symmetric plant of Table 1.1 (a test checks it).
 """
@@ -30,7 +30,9 @@ def bode_figure(A1: np.ndarray, B1: np.ndarray, gains: dict[str, np.ndarray],
     A1, B1 : (4, 4), (4,)
         Axis 1's linear model.
     gains : dict
-        Controller kind -> gain row K1 (5,), for each closed loop to draw.
+        Controller kind -> gain row K1 (5,) of each closed loop to draw (its response from
+        :func:`~ballplate_cli.control.frequency.closed_loop_response`), or -> (response, K1)
+        with ``response(A, B, K, w)`` the controller's own (its entry's ``gain_rows``).
     setpoint_w : array
         Setpoint angular frequencies to mark [rad/s].
     title : str
@@ -46,8 +48,12 @@ def bode_figure(A1: np.ndarray, B1: np.ndarray, gains: dict[str, np.ndarray],
     _draw(ax[0, 0], ax[1, 0], w, G, "G(s) = beta_s / x_s  (3.49)", "C0")
     ax[0, 0].set_title("Ball-to-angle dynamics (3.49)")
     ax[0, 0].set_ylabel("|G| [dB re 1 rad/m]")
-    for i, (kind, K) in enumerate(gains.items()):
-        H = closed_loop_response(kind, A1, B1, K, w)
+    for i, (kind, spec) in enumerate(gains.items()):
+        if isinstance(spec, tuple):
+            response, K = spec
+            H = response(A1, B1, K, w)
+        else:
+            H = closed_loop_response(kind, A1, B1, spec, w)
         _draw(ax[0, 1], ax[1, 1], w, H, controller_label(kind), f"C{i + 1}")
     ax[0, 1].set_title("Closed loop x / x_s, linear plant")
     ax[0, 1].set_ylabel("|x / x_s| [dB]")

@@ -26,16 +26,14 @@ loading
     :func:`load_raw_config`.
 """
 
-from ballplate_cli.config.controller import ControllerConfig, GainsConfig, SlidingConfig
+from ballplate_cli.config.controller import ControllerConfig, GainsConfig
 from ballplate_cli.config.effect import effective_settings, ineffective_settings
 from ballplate_cli.config.errors import ConfigError
 from ballplate_cli.config.fields import (
-    LINEAR_GAIN_KINDS,
     PLANT_PARAM_NAMES,
     STATE_NAMES,
     THESIS_Q_DIAG,
     THESIS_R,
-    THESIS_TAU,
 )
 from ballplate_cli.config.loading import (
     apply_overrides,
@@ -76,3 +74,16 @@ __all__ = [
     "load_raw_config",
     "parse_override",
 ]
+
+
+def __getattr__(name: str):
+    # read from the controller registry on first use (importing the config loads no controller)
+    if name in ("THESIS_TAU", "LINEAR_GAIN_KINDS"):
+        from ballplate_cli.config import fields
+
+        return getattr(fields, name)
+    if name == "SlidingConfig":
+        from ballplate_cli.control.sliding_mode import SlidingSettings
+
+        return SlidingSettings
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

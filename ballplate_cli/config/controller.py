@@ -1,18 +1,21 @@
-"""The ``controller`` section: kind, setpoint smoothing, LQR weights or gains, sliding mode."""
+"""The ``controller`` section: kind, setpoint smoothing, LQR weights or gains, and the sections
+each controller declares for itself (``sliding``, ``optimal``, a plugin's own)."""
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Mapping
 from typing import Annotated, Any
 
-from pydantic import BeforeValidator, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from pydantic_core import PydanticCustomError
 
-from ballplate_cli.config.errors import _fail, _num
+from ballplate_cli.config.errors import _ROOT, _convert, _fail, _num, _suggest, shown_name
 from ballplate_cli.config.fields import (
     THESIS_Q_DIAG,
     THESIS_R,
     ControllerKind,
-    Measurement,
     NonNegFloat,
     PosFloat,
     Smoothing,
@@ -155,32 +158,62 @@ class GainsConfig(_Section):
         return m
 
 
-class SlidingConfig(_Section):
-    """SISO sliding-mode parameters (Section 3.2, Table 3.2).
+class OwnSection:
+    """Marks a field as the settings section ``controller.<key>`` that a controller's registry
+    entry declares (:class:`~ballplate_cli.control.base.Settings`): its fields, types and
+    defaults are the entry's, not this module's."""
 
-    Parameters
-    ----------
-    lam : float
-        Sliding-surface slope lambda_1 of (3.20) [1/s].
-    k_bl : float
-        Linear gain on s_1 before the unity-slope saturation [N m s/m].
-    bl_size : float
-        Boundary-layer size: the value of s_1 at which the saturation starts [m/s].
-    measurement : {'global', 'plate'}
-        How y_1 and its rate are measured: ``'global'`` = the ball centre's true base-frame
-        position from the coupled geometry (the thesis's Simulink model, ERRATA clarification),
-        ``'plate'`` = the decoupled formula y_1 = x cos(beta) + z_b sin(beta).
-    """
+    def __init__(self, key: str) -> None:
+        self.key = key
 
-    lam: PosFloat = 2.0
-    k_bl: PosFloat = 100.0
-    bl_size: PosFloat = 0.001
-    measurement: Measurement = "global"
+    def section_model(self) -> type[BaseModel] | None:
+        """The section's model class (None for a free mapping), for the key walkers of
+        :mod:`ballplate_cli.config.errors`."""
+        settings = section_settings(self.key)
+        return settings.model if settings is not None else None
 
-    @property
-    def bl_sat(self) -> float:
-        """Saturated output BL_sat = k_BL * BL_size of the boundary layer (0.1 in Table 3.2)."""
-        return self.k_bl * self.bl_size
+
+def section_settings(key: str) -> Any:
+    """The :class:`~ballplate_cli.control.base.Settings` a registered controller declares for
+    ``controller.<key>``, or None."""
+    from ballplate_cli.control import registry
+
+    found = registry.settings_sections().get(key)
+    return found[0] if found is not None else None
+
+
+def validate_section(key: str, value: Any) -> Any:
+    """``controller.<key>`` checked against the declaring entry's model (an instance of it), or
+    as a free mapping (a dict, or None) when the entry has no model."""
+    settings = section_settings(key)
+    model = settings.model if settings is not None else None
+    if model is None:
+        if value is None:
+            return None
+        if not isinstance(value, Mapping):
+            raise _fail(f"must be a mapping, got {_num(value)}")
+        for k in value:
+            if not isinstance(k, str):
+                raise _fail(f"must be a text, got {_num(k)}", f"{_num(k)}")
+        return dict(value)
+    if isinstance(value, model):
+        return value
+    try:
+        return model.model_validate(value)
+    except ValidationError as exc:
+        err = _convert(exc, "", model)
+        raise _fail(err.message, "" if err.field == _ROOT else err.field) from None
+
+
+def section_default(key: str) -> Any:
+    """The default of ``controller.<key>``: the declaring entry's model with its defaults, or
+    None for a free mapping."""
+    settings = section_settings(key)
+    return settings.model() if settings is not None and settings.model is not None else None
+
+
+def _own_section(key: str) -> Any:
+    return Annotated[Any, OwnSection(key), BeforeValidator(functools.partial(validate_section, key))]
 
 
 class ControllerConfig(_Section):
@@ -202,8 +235,9 @@ class ControllerConfig(_Section):
         clarification), in a dynamically consistent way, or not at all.
     gains : GainsConfig
         Feedback gains for the linear-gain controllers.
-    sliding : SlidingConfig
-        Sliding-mode parameters.
+    sliding : SlidingSettings
+        Sliding-mode parameters, the section the ``sliding_mode`` entry declares
+        (:class:`ballplate_cli.control.sliding_mode.SlidingSettings`).
     sample_rate : float or None
         Discrete-time controller [Hz]: sample the state and hold the torques (zero-order hold)
         every 1/sample_rate s; ``None`` = continuous time, as in the thesis.
@@ -229,7 +263,15 @@ class ControllerConfig(_Section):
     optimal : dict or None
         ``optimal_tracking`` design options: model (coupled | linear), margin (0.1),
         n_intervals (100), torque_rate_weight, tol, max_iter, transition (planned | blend).
+
+    Notes
+    -----
+    ``sliding`` and ``optimal`` are the sections of the package's own controllers; a controller
+    registered later (a plugin) may declare its own section ``controller.<key>``, which is
+    accepted and checked against its model here (read it with :meth:`section`).
     """
+
+    model_config = ConfigDict(extra="allow", frozen=True)
 
     kind: ControllerKind = "feedforward"
     sample_rate: PosFloat | None = None
@@ -239,11 +281,59 @@ class ControllerConfig(_Section):
     recovery_window: PosFloat = 0.25
     recovery_horizon: NonNegFloat = 0.2
     model_params: dict[str, float] | None = None
-    optimal: dict[str, Any] | None = None
+    optimal: _own_section("optimal") = None
     tau: PosFloat | None = None
     smoothing: Smoothing = "componentwise"
     gains: GainsConfig = Field(default_factory=GainsConfig)
-    sliding: SlidingConfig = Field(default_factory=SlidingConfig)
+    sliding: _own_section("sliding") = Field(default_factory=lambda: section_default("sliding"))
+
+    @classmethod
+    def extra_sections(cls) -> dict[str, type[BaseModel] | None]:
+        """Sections declared by registered controllers beyond this class's own fields (their
+        model class, or None for a free mapping), for the key walkers of
+        :mod:`ballplate_cli.config.errors`."""
+        from ballplate_cli.control import registry
+
+        return {key: settings.model for key, (settings, _) in registry.settings_sections().items()
+                if key not in cls.model_fields}
+
+    @model_validator(mode="after")
+    def _declared_sections(self) -> "ControllerConfig":
+        extra = self.__pydantic_extra__ or {}
+        if extra:
+            declared = self.extra_sections()
+            for key in list(extra):
+                if key not in declared:
+                    allowed = [*type(self).model_fields, *declared]
+                    name = shown_name(key)
+                    if name is None:
+                        raise _fail("unknown field: a key that is not a field name; allowed: "
+                                    + ", ".join(allowed), key)
+                    raise _fail(f"unknown field {name}; allowed: {', '.join(allowed)}"
+                                + _suggest(key, allowed), key)
+                try:
+                    extra[key] = validate_section(key, extra[key])
+                except PydanticCustomError as exc:
+                    ctx = exc.context or {}
+                    sub = ctx.get("subpath")
+                    raise _fail(ctx.get("message", str(exc)),
+                                f"{key}.{sub}" if sub not in (None, "") else key) from None
+        return self
+
+    def section(self, key: str) -> Any:
+        """``controller.<key>``: a section declared by a controller's entry (its model instance,
+        a dict, or None when not given)."""
+        if key in type(self).model_fields:
+            return getattr(self, key)
+        extra = self.__pydantic_extra__ or {}
+        return extra[key] if key in extra else section_default(key)
+
+    def own_settings(self) -> Any:
+        """The section of this config's own controller kind (None when it declares none)."""
+        from ballplate_cli.control import registry
+
+        settings = registry.get(self.kind).settings
+        return None if settings is None else self.section(settings.key)
 
     @property
     def tau_value(self) -> float:

@@ -1,9 +1,10 @@
 """Which settings of a configuration take effect, and warnings for those that do not.
 
 A setting that is valid but ignored in its context (``integrator.dt`` with the adaptive
-``dopri5``, ``controller.tau`` with ``smoothing: none``, sliding-mode parameters of a linear
-controller, ...) is not an error, but ``simulate`` warns about it (one line each, on stderr)
-and leaves it out of ``summary.json``. Only settings the user gave explicitly are warned about;
+``dopri5``, ``controller.tau`` with ``smoothing: none``, another controller's own section such
+as the sliding-mode parameters of a linear controller, ...) is not an error, but ``simulate``
+warns about it (one line each, on stderr) and leaves it out of ``summary.json``. What applies
+to which controller is its registry entry's (``settings``, ``uses_gains``). Only settings the user gave explicitly are warned about;
 a ``null`` (= default) value is not.
 """
 
@@ -32,6 +33,8 @@ def ineffective_settings(cfg: Any) -> list[tuple[str, str]]:
     list of (field, reason)
         ``field`` is the dotted path, ``reason`` one line saying why it does not apply.
     """
+    from ballplate_cli.control import registry
+
     out: list[tuple[str, str]] = []
     c, sp, integ = cfg.controller, cfg.setpoint, cfg.integrator
     if integ.method == "dopri5":
@@ -45,14 +48,17 @@ def ineffective_settings(cfg: Any) -> list[tuple[str, str]]:
     if c.smoothing == "none":
         for name in _given(c, "tau"):
             out.append((f"controller.{name}", "is ignored with controller.smoothing: none"))
-    if c.kind != "sliding_mode":
-        for name in _given(c.sliding, "lam", "k_bl", "bl_size", "measurement"):
-            out.append((f"controller.sliding.{name}", f"is used only by the sliding_mode "
-                        f"controller, not by {c.kind}"))
-    if c.kind == "sliding_mode":
+    entry = registry.get(c.kind)
+    for key, (settings, owner) in registry.settings_sections().items():
+        section = c.section(key)
+        if owner != c.kind and settings.model is not None and section is not None:
+            for name in _given(section, *type(section).model_fields):
+                out.append((f"controller.{key}.{name}", f"is used only by the {owner} "
+                            f"controller, not by {c.kind}"))
+    if not entry.uses_gains:
         for name in _given(c.gains, "Q", "R"):
             out.append((f"controller.gains.{name}", "is used only by the linear-gain "
-                        "controllers, not by sliding_mode"))
+                        f"controllers, not by {c.kind}"))
     elif c.gains.explicit:
         for name in _given(c.gains, "Q", "R"):
             out.append((f"controller.gains.{name}", "is ignored because explicit gains K1, K2 "
@@ -71,8 +77,9 @@ def ineffective_settings(cfg: Any) -> list[tuple[str, str]]:
         for name in _given(sp, "x", "y"):
             out.append((f"setpoint.{name}", f"is the step target, not used by a {sp.kind} "
                         "setpoint"))
+    own = entry.settings
     uses_geometry = cfg.plant.model == "coupled" or (
-        c.kind == "sliding_mode" and c.sliding.measurement == "global")
+        own is not None and own.reads_geometry is not None and own.reads_geometry(c.own_settings()))
     if not uses_geometry:
         for name in _given(cfg.plant, "axle_order"):
             out.append((f"plant.{name}", f"matters only for the coupled plant (or sliding mode "
@@ -87,17 +94,21 @@ def effective_settings(cfg: Any) -> dict[str, Any]:
     -------
     dict
         ``controller``, ``plant`` and ``integrator`` always; ``smoothing`` and ``tau`` [s]
-        (``tau`` only when smoothing is on); ``measurement`` for sliding mode; ``dt`` [s] for a
+        (``tau`` only when smoothing is on); what the controller's own section says takes
+        effect (its entry's ``Settings.effective``: ``measurement`` for sliding mode); ``dt`` [s] for a
         fixed-step method or ``rtol``/``atol``/``max_step`` for dopri5; ``sample_rate`` [Hz]
         of a discrete-time controller.
     """
+    from ballplate_cli.control import registry
+
     c, integ = cfg.controller, cfg.integrator
     out: dict[str, Any] = {"controller": c.kind, "plant": cfg.plant.model,
                            "smoothing": c.smoothing}
     if c.smoothing != "none":
         out["tau"] = float(c.tau_value)
-    if c.kind == "sliding_mode":
-        out["measurement"] = c.sliding.measurement
+    own = registry.get(c.kind).settings
+    if own is not None and own.effective is not None:
+        out.update(own.effective(c.own_settings()))
     if c.sample_rate is not None:
         out["sample_rate"] = float(c.sample_rate)
     out["integrator"] = integ.method

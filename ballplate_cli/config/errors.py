@@ -108,11 +108,11 @@ def first_unknown_key(data: Any, root: type[BaseModel],
     """
     if not isinstance(data, dict):
         return None
-    fields = root.model_fields
+    fields = section_fields(root)
     for key, value in data.items():
         if key not in fields:
             return [*prefix, str(key)], list(fields)
-        section = _model_class(fields[key].annotation)
+        section = fields[key]
         if section is not None:
             found = first_unknown_key(value, section, [*prefix, key])
             if found is not None:
@@ -136,11 +136,11 @@ def unknown_dotted_field(name: str, root: type[BaseModel]) -> tuple[int, list[st
             continue
         if cls is None:
             return None
-        if part not in cls.model_fields:
-            return i, list(cls.model_fields)
-        annotation = cls.model_fields[part].annotation
-        in_list = _is_list(annotation)
-        cls = _model_class(annotation)
+        fields = section_fields(cls)
+        if part not in fields:
+            return i, list(fields)
+        in_list = part in cls.model_fields and _is_list(cls.model_fields[part].annotation)
+        cls = fields[part]
     return None
 
 
@@ -150,6 +150,27 @@ def _is_list(annotation: Any) -> bool:
     if origin in (list, tuple):
         return True
     return origin is not None and any(_is_list(a) for a in get_args(annotation))
+
+
+def section_fields(cls: type[BaseModel]) -> dict[str, type[BaseModel] | None]:
+    """Field name -> the config section model it holds (None for any other field), in order.
+
+    A field marked as a controller's own section (:class:`~ballplate_cli.config.controller.
+    OwnSection`) holds the model its controller's entry declares, and a model with
+    ``extra_sections()`` (the ``controller`` section) also accepts the sections that registered
+    controllers declare beyond its own fields.
+    """
+    out: dict[str, type[BaseModel] | None] = {}
+    for name, info in cls.model_fields.items():
+        found = _model_class(info.annotation)
+        for meta in info.metadata:
+            if found is None and hasattr(meta, "section_model"):
+                found = meta.section_model()
+        out[name] = found
+    extra = getattr(cls, "extra_sections", None)
+    if extra is not None:
+        out.update(extra())
+    return out
 
 
 def _model_class(annotation: Any) -> type[BaseModel] | None:
@@ -166,9 +187,9 @@ def _model_at(root: type[BaseModel], loc: Sequence[Any]) -> type[BaseModel] | No
     """The section model at ``loc`` below ``root`` (for the allowed fields of an unknown one)."""
     cls: type[BaseModel] | None = root
     for part in loc:
-        if cls is None or not isinstance(part, str) or part not in cls.model_fields:
+        if cls is None or not isinstance(part, str):
             return None
-        cls = _model_class(cls.model_fields[part].annotation)
+        cls = section_fields(cls).get(part)
     return cls
 
 
@@ -217,12 +238,13 @@ def _convert(exc: ValidationError, source: str, root: type[BaseModel]) -> Config
     etype = err.get("type", "")
     ctx = err.get("ctx") or {}
     if etype == "ballplate":
-        field = _join(loc + ([ctx["subpath"]] if ctx.get("subpath") else []))
+        sub = ctx.get("subpath")
+        field = _join(loc + ([sub] if sub not in (None, "") else []))
         return ConfigError(source, field or _ROOT, ctx.get("message", err.get("msg", "")))
     if etype == "extra_forbidden":
         key = loc[-1] if loc else "?"
         parent = _model_at(root, loc[:-1])
-        allowed = list(parent.model_fields) if parent is not None else []
+        allowed = list(section_fields(parent)) if parent is not None else []
         name = shown_name(key)
         if name is None:  # not a field name at all: do not echo it (it may be another file's line)
             msg = "unknown field: a key that is not a field name"

@@ -32,11 +32,6 @@ THESIS_Q_DIAG = (2.5e7, 1.0e8, 1.0e6, 0.5836, 0.1111)
 #: LQR input weight R (3.15) [1/(N m)^2 relative to Q].
 THESIS_R = 93.8262
 
-#: Smoothing time constant tau of (3.3) per controller kind [s]: 1 s for the integral controller
-#: (Section 3.1.2), 2 s for sliding mode (Table 3.2), 1 s for feed forward (Section 3.3.2), and
-#: the same 1 s with the feed-forward torque turned off (Section 3.3.3).
-THESIS_TAU = {"integral": 1.0, "sliding_mode": 2.0, "feedforward": 1.0, "feedforward_off": 1.0}
-
 #: Default duration of a rose-curve run, in setpoint periods T_r.
 DEFAULT_ROSE_PERIODS = 4
 
@@ -54,9 +49,6 @@ def is_label_field(dotted: str) -> bool:
     """True for a dotted field of :data:`LABEL_FIELDS` (a run's name or folder, not an axis)."""
     return str(dotted) in LABEL_FIELDS
 
-
-#: Controller kinds whose feedback is a linear gain row per axis (K1, K2).
-LINEAR_GAIN_KINDS = ("integral", "feedforward", "feedforward_off")
 
 #: Names of the :class:`~ballplate_cli.model.params.PlantParameters` fields (the ``plant.params`` keys).
 PLANT_PARAM_NAMES = tuple(f.name for f in dataclasses.fields(PlantParameters))
@@ -76,7 +68,6 @@ def _controller_kind(v: Any) -> Any:
 
 ControllerKind = Annotated[str, BeforeValidator(_controller_kind)]
 Smoothing = _choice(Literal["componentwise", "consistent", "none"])
-Measurement = _choice(Literal["global", "plate"])
 SetpointKind = _choice(Literal["rose", "step", "regulation", "path"])
 Method = _choice(Literal["rk4", "rk2", "euler", "dopri5"])
 Reference = _choice(Literal["desired", "smoothed"])
@@ -100,3 +91,17 @@ def _number_list(v) -> list[float]:
         except ValueError as exc:
             raise _fail(str(exc), f"[{i}]") from None
     return out
+
+
+def __getattr__(name: str) -> Any:
+    """Views of the controller registry, read when asked for (importing the config does not
+    load the controllers): ``THESIS_TAU``, the smoothing time constant tau of (3.3) of each of
+    the thesis's controllers [s] (each entry's ``default_tau``: 1 s, 2 s for sliding mode), and
+    ``LINEAR_GAIN_KINDS``, the kinds with one linear gain row per axis (K1, K2)."""
+    if name in ("THESIS_TAU", "LINEAR_GAIN_KINDS"):
+        from ballplate_cli.control import registry
+
+        if name == "THESIS_TAU":
+            return {e.kind: e.default_tau for e in registry.entries() if e.thesis}
+        return registry.linear_gain_kinds()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

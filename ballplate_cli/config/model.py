@@ -16,7 +16,6 @@ from ballplate_cli.config.fields import (
     DEFAULT_FIXED_DURATION,
     DEFAULT_INITIAL_STATE,
     DEFAULT_ROSE_PERIODS,
-    LINEAR_GAIN_KINDS,
     STATE_NAMES,
     PosFloat,
     _as_number,
@@ -137,10 +136,12 @@ class SimulationConfig(_Section):
             raise _fail(f"the desired path leaves the plate: the rose reaches |x| = r = "
                         f"{_num(sp.r)} m > half_width = {_num(hw)} m (set "
                         "plant.allow_offplate_setpoint: true to allow it)", "setpoint.r")
-        if self.controller.kind == "sliding_mode" and self.controller.gains.explicit:
+        if self.controller.gains.explicit and not _entry(self.controller.kind).uses_gains:
+            from ballplate_cli.control import registry
+
             raise _fail("explicit gains are only used by the linear-gain controllers ("
-                        f"{', '.join(LINEAR_GAIN_KINDS)}), not by sliding_mode",
-                        "controller.gains.K1")
+                        f"{', '.join(registry.linear_gain_kinds())}), not by "
+                        f"{self.controller.kind}", "controller.gains.K1")
         if self.plant.plate_edge:
             for axis, idx in (("x", 0), ("y", 4)):
                 value = self.initial_state[idx]
@@ -261,8 +262,11 @@ class SimulationConfig(_Section):
         dict
             Plain dicts, lists, str, int, float, bool and None only.
         """
+        from ballplate_cli.control import registry
+
         c = self.controller
         sp = self.setpoint
+        sections = registry.settings_sections()
         return {
             "name": self.name_value,
             "plant": {
@@ -286,15 +290,15 @@ class SimulationConfig(_Section):
                     "K1": None if c.gains.K1 is None else [float(v) for v in c.gains.K1],
                     "K2": None if c.gains.K2 is None else [float(v) for v in c.gains.K2],
                 },
-                "sliding": {
-                    "lam": float(c.sliding.lam),
-                    "k_bl": float(c.sliding.k_bl),
-                    "bl_size": float(c.sliding.bl_size),
-                    "measurement": c.sliding.measurement,
-                },
+                # the controllers' own sections: those resolved for every kind, then the rest
+                # when given (so the run ids of configs without them stay the same)
+                **{key: _resolved_section(c.section(key)) for key, (settings, _) in sections.items()
+                   if settings.always},
                 **_non_default(c, {"delay": 0, "recovery": "none", "recovery_threshold": 0.02,
                                    "recovery_window": 0.25, "recovery_horizon": 0.2,
-                                   "model_params": None, "optimal": None}),
+                                   "model_params": None}),
+                **{key: _resolved_section(c.section(key)) for key, (settings, _) in sections.items()
+                   if not settings.always and c.section(key) is not None},
             },
             "setpoint": {
                 "kind": sp.kind,
@@ -337,6 +341,20 @@ class SimulationConfig(_Section):
         if self.disturbances:
             out["disturbances"] = list(self.disturbances)
         return out
+
+
+def _entry(kind: str) -> Any:
+    from ballplate_cli.control import registry
+
+    return registry.get(kind)
+
+
+def _resolved_section(value: Any) -> Any:
+    """A controller's own section as plain data: a model's fields in order (floats as floats),
+    a free mapping as given."""
+    if value is None or isinstance(value, Mapping):
+        return value
+    return {k: float(v) if isinstance(v, float) else v for k, v in value.model_dump().items()}
 
 
 #: Setpoint kinds with a period T_r (duration and metrics window in periods).

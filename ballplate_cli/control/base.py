@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -45,7 +46,9 @@ class DesignInputs:
     ``params`` is the model the controller is designed on (``controller.model_params``; the
     simulated plant's parameters unless configured otherwise); ``gains`` holds ``Q``, ``R``,
     ``K1``, ``K2`` (None = default) and ``sliding`` the sliding-mode settings; ``setpoint`` is the
-    :class:`~ballplate_cli.setpoints.setpoint.Setpoint` and ``setpoint_spec`` its config values.
+    :class:`~ballplate_cli.setpoints.setpoint.Setpoint` and ``setpoint_spec`` its config values;
+    ``settings`` is the controller's own config section (its entry's ``Settings``: an instance
+    of the section's model, a dict, or None when the controller declares none).
     """
 
     params: PlantParameters
@@ -56,6 +59,7 @@ class DesignInputs:
     setpoint: object | None = None
     setpoint_spec: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
+    settings: Any = None
 
 
 @dataclass(frozen=True)
@@ -77,8 +81,62 @@ class Design:
 
 
 @dataclass(frozen=True)
+class Settings:
+    """A controller's own section of the ``controller`` config, ``controller.<key>``.
+
+    Parameters
+    ----------
+    key : str
+        The section's name under ``controller`` (``sliding``, ``optimal``, ...).
+    model : pydantic model class or None
+        Its fields, types and defaults (a :class:`ballplate_cli.fieldtypes.Section`, so its
+        messages read like every other field's); ``None`` = a free mapping (or null) that the
+        controller's design checks itself.
+    always : bool
+        Whether the resolved config holds the section for every kind (the sliding-mode section
+        does, so existing run ids stay the same); otherwise only when it is given.
+    effective : callable or None
+        ``effective(section) -> dict``: the section's settings that take effect in a run of this
+        controller, added to ``summary.json``'s ``settings`` (e.g. the sliding-mode measurement).
+    reads_geometry : callable or None
+        ``reads_geometry(section) -> bool``: whether the controller uses the coupled plate
+        geometry (and so ``plant.axle_order``) even on a decoupled or linear plant.
+    """
+
+    key: str
+    model: type | None = None
+    always: bool = False
+    effective: Callable[[Any], dict] | None = None
+    reads_geometry: Callable[[Any], bool] | None = None
+
+
+@dataclass(frozen=True)
+class GainRows:
+    """What ``ballplate model`` and its Bode plot show of a controller with one linear gain row
+    per axis.
+
+    Parameters
+    ----------
+    gains : callable
+        ``gains(params, Q=, R=, K1=, K2=, axle_order=)`` ->
+        :class:`~ballplate_cli.control.labelled.ControllerGains` (labelled rows K1, K2 and the
+        closed-loop poles of each axis), from the ``controller.gains`` settings.
+    law : str
+        The law in words for the text form, e.g. ``"T = -K [components]"``.
+    closed_loop : callable or None
+        ``closed_loop(A, B, K, w) -> P/R`` of one axis (complex array), drawn in the Bode plot;
+        ``None`` = not drawn there.
+    """
+
+    gains: Callable[..., Any]
+    law: str = "T = K [components]"
+    closed_loop: Callable[..., Any] | None = None
+
+
+@dataclass(frozen=True)
 class ControllerType:
-    """A registry entry: the name users write in ``controller.kind`` and where its parts live.
+    """A registry entry: the name users write in ``controller.kind`` and everything the rest of
+    the package knows about that controller (no module outside ``control`` names a kind).
 
     Parameters
     ----------
@@ -94,6 +152,36 @@ class ControllerType:
         Whether the law tracks the consistent angle setpoint (recorded as the angle setpoint).
     summary : str
         One line for ``--help`` texts and reports.
+    label : str or None
+        Display name in figures, legends and reports; ``None`` = the kind itself.
+    color, marker : str or None
+        Matplotlib colour and marker of its curves; ``None`` = the next of a shared palette,
+        by the controller's place in the figure.
+    short : str or None
+        Name in tight spaces (the unstable band of a study figure); ``None`` = the kind.
+    thesis : bool
+        One of the thesis's controllers: its default gains and tau are the thesis's, and the
+        thesis's claims (Chapter 4) are checked on its runs.
+    settings : Settings or None
+        Its own section of the ``controller`` config.
+    uses_gains : bool
+        Whether ``controller.gains`` (LQR weights Q, R or explicit rows K1, K2) apply to it;
+        ``simulate`` warns about given gains otherwise, and explicit rows are an error.
+    gain_rows : GainRows or None
+        Its gain rows as ``ballplate model`` shows them (and its closed loop in the Bode plot);
+        ``None`` = no gain rows, and ``model`` prints ``model_note``.
+    model_note : str
+        ``ballplate model``'s line for a controller without gain rows.
+    torque_split : (str, str)
+        Names of the two torque parts ``aux[0:2]`` and ``aux[2:4]`` in the time-series figure.
+    sliding_variables : bool
+        Whether ``aux[4:6]`` are sliding variables worth their own figure (``sliding.png``).
+    warm_up : bool
+        Whether ``warm_up`` may compile it with a tiny run (False when its design is itself
+        expensive, e.g. an optimal-control solve; it then compiles on its first run).
+    report_settings : tuple of (str, str, str)
+        Rows of a study report's configuration table when it is among the study's controllers:
+        (setting, dotted config field, default text).
     """
 
     kind: str
@@ -102,6 +190,29 @@ class ControllerType:
     default_tau: float = 1.0
     uses_angle_setpoint: bool = False
     summary: str = ""
+    label: str | None = None
+    color: str | None = None
+    marker: str | None = None
+    short: str | None = None
+    thesis: bool = False
+    settings: Settings | None = None
+    uses_gains: bool = True
+    gain_rows: GainRows | None = None
+    model_note: str = "no gain rows"
+    torque_split: tuple[str, str] = ("feed-forward", "feedback")
+    sliding_variables: bool = False
+    warm_up: bool = True
+    report_settings: tuple[tuple[str, str, str], ...] = ()
+
+    @property
+    def display_label(self) -> str:
+        """``label``, or the kind itself."""
+        return self.label or self.kind
+
+    @property
+    def has_style(self) -> bool:
+        """Whether it has its own colour and marker (else it takes the shared palette's)."""
+        return self.color is not None and self.marker is not None
 
 
 @njit(cache=True, inline="always")

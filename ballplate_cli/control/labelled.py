@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ballplate_cli.control.lqr import closed_loop_poles, design_gains
+from ballplate_cli.control.lqr import AUGMENTED_MODEL, closed_loop_poles, design_gains
 from ballplate_cli.model.params import PlantParameters
 from ballplate_cli.model.plant import linear_matrices
 
@@ -22,8 +22,6 @@ from ballplate_cli.model.plant import linear_matrices
 STATE_NAMES = ("x", "x_dot", "beta", "beta_dot", "y", "y_dot", "gamma", "gamma_dot")
 #: Plant inputs (1.3), the u-joint torques [N m].
 INPUT_NAMES = ("T_beta", "T_gamma")
-#: Controllers with gain rows K1, K2.
-LINEAR_KINDS = ("integral", "feedforward", "feedforward_off")
 
 
 def sorted_eigenvalues(A: np.ndarray) -> np.ndarray:
@@ -39,12 +37,14 @@ def gain_components(kind: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     ``feedforward``/``feedforward_off`` (3.33): T_i = T_hat_i + K_i [int e_p, e_p, e_p_dot,
     e_theta, e_theta_dot]; e = setpoint minus response (Table 3.1).
     """
-    if kind not in LINEAR_KINDS:
+    if AUGMENTED_MODEL.get(kind) is None:
+        from ballplate_cli.control import registry
+
         raise ValueError(f"{kind!r} has no gain rows; linear-gain controllers: "
-                         f"{', '.join(LINEAR_KINDS)}")
+                         f"{', '.join(registry.linear_gain_kinds())}")
     out = []
     for p, th in (("x", "beta"), ("y", "gamma")):
-        if kind == "integral":
+        if AUGMENTED_MODEL[kind] == "integral":
             out.append((f"int_e_{p}", f"e_{p}", f"e_{p}_dot", th, f"{th}_dot"))
         else:
             out.append((f"int_e_{p}", f"e_{p}", f"e_{p}_dot", f"e_{th}", f"e_{th}_dot"))
@@ -110,9 +110,10 @@ class ControllerGains:
     @property
     def table(self) -> pd.DataFrame:
         """Both rows, index ``K1``, ``K2``; columns the axis-neutral component names."""
+        absolute = AUGMENTED_MODEL.get(self.kind) == "integral"  # regulates the angle to zero
         cols = ["int_e_p", "e_p", "e_p_dot",
-                "theta" if self.kind == "integral" else "e_theta",
-                "theta_dot" if self.kind == "integral" else "e_theta_dot"]
+                "theta" if absolute else "e_theta",
+                "theta_dot" if absolute else "e_theta_dot"]
         return pd.DataFrame([self.K1.to_numpy(), self.K2.to_numpy()], index=["K1", "K2"],
                             columns=cols)
 

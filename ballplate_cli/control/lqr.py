@@ -26,11 +26,10 @@ import scipy.linalg
 from ballplate_cli.model.params import PlantParameters
 from ballplate_cli.model.plant import axis_matrices
 
-#: The thesis's controller kinds (more can be registered in :mod:`.registry`).
-CONTROLLER_KINDS = ("integral", "sliding_mode", "feedforward", "feedforward_off")
-KIND_CODES = {"integral": 0, "sliding_mode": 1, "feedforward": 2, "feedforward_off": 3}
-#: Thesis smoothing time constants tau [s] (Sections 3.1.2, Table 3.2, 3.3.2).
-DEFAULT_TAU = {"integral": 1.0, "sliding_mode": 2.0, "feedforward": 1.0, "feedforward_off": 1.0}
+#: The laws this module designs gains for -> the augmented model their LQR uses (None: no gain
+#: rows). Which controllers exist, and which show gain rows, is the registry's (:mod:`.registry`).
+AUGMENTED_MODEL = {"integral": "integral", "sliding_mode": None, "feedforward": "feedforward",
+                   "feedforward_off": "feedforward"}
 
 #: Q (3.14) and R (3.15) as tuned in the thesis (design inputs, not results).
 THESIS_Q_DIAG = (2.5e7, 1e8, 1e6, 0.5836, 0.1111)
@@ -98,15 +97,15 @@ def design_gains(kind: str, params: PlantParameters | None = None, Q=None, R=Non
     ``feedforward_off`` use (3.39)/(3.40) and reproduce (3.53)/(3.54). ``sliding_mode`` has no
     gain rows (returns zeros).
     """
-    if kind not in KIND_CODES:
-        raise ValueError(f"unknown controller kind {kind!r}; allowed: {', '.join(CONTROLLER_KINDS)}")
-    if kind == "sliding_mode":
+    if kind not in AUGMENTED_MODEL:
+        raise ValueError(f"unknown controller kind {kind!r}; allowed: {', '.join(AUGMENTED_MODEL)}")
+    if AUGMENTED_MODEL[kind] is None:
         return Gains(np.zeros(5), np.zeros(5), "none")
     if K1 is not None and K2 is not None:
         return Gains(np.asarray(K1, float), np.asarray(K2, float), "explicit")
     Qm = _as_Q(THESIS_Q_DIAG if Q is None else Q)
     Rv = THESIS_R if R is None else float(R)
-    Ka, Kb = _lqr_gains_cached("integral" if kind == "integral" else "feedforward",
+    Ka, Kb = _lqr_gains_cached(AUGMENTED_MODEL[kind],
                                params or PlantParameters(), tuple(map(tuple, Qm)), Rv, axle_order)
     return Gains(np.array(Ka), np.array(Kb), "lqr")
 
@@ -124,7 +123,7 @@ def closed_loop_poles(kind: str, gains: Gains, params: PlantParameters | None = 
                       axle_order: str = "beta_outer") -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues of A_a - B_a K for each axis [1/s]."""
     A1, B1, A2, B2 = axis_matrices(params, axle_order)
-    aug = integral_augmented if kind == "integral" else feedforward_augmented
+    aug = integral_augmented if AUGMENTED_MODEL.get(kind) == "integral" else feedforward_augmented
     out = []
     for (A, B), K in (((A1, B1), gains.K1), ((A2, B2), gains.K2)):
         Aa, Ba = aug(A, B)

@@ -1,19 +1,29 @@
-"""``controller.kind`` -> the module holding that controller (one entry per controller).
+"""``controller.kind`` -> everything about that controller (one :class:`ControllerType` each).
 
-Adding a controller is one new module in this package (see :mod:`.base` for what it provides)
-plus one :func:`register` call here, or from user code before the config is loaded.
+Adding a controller is one module (see :mod:`.base` for what it provides) plus one
+:class:`ControllerType` entry: registered here for the package's own, or by :func:`register`
+from user code before the config is loaded.
+The entry is the one place that knows the controller's settings section, which generic
+settings apply to it, its label, colour and short name, and what ``ballplate model`` shows;
+the rest of the package reads it (``kinds()``, ``entries()``, ``get(kind)``) and names no kind.
 """
 
 from __future__ import annotations
 
+import functools
+
 from ballplate_cli.control import feedforward, integral, sliding_mode
-from ballplate_cli.control.base import ControllerType
+from ballplate_cli.control.base import ControllerType, GainRows, Settings
+from ballplate_cli.control.frequency import closed_loop_response
+from ballplate_cli.control.labelled import controller_gains
 
 _REGISTRY: dict[str, ControllerType] = {}
 
 
 def register(entry: ControllerType, *, replace: bool = False) -> ControllerType:
     """Add a controller; ``replace`` allows redefining an existing kind (tests, notebooks)."""
+    if not isinstance(entry, ControllerType):
+        raise TypeError(f"expected a ControllerType, got {type(entry).__name__}")
     if entry.kind in _REGISTRY and not replace:
         raise ValueError(f"controller kind {entry.kind!r} is already registered")
     _REGISTRY[entry.kind] = entry
@@ -37,18 +47,74 @@ def kinds() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
+def entries() -> tuple[ControllerType, ...]:
+    """Registered entries, in registration order."""
+    return tuple(_REGISTRY.values())
+
+
+def thesis_kinds() -> tuple[str, ...]:
+    """The thesis's controllers (their gains, tau and Chapter 4 claims are the thesis's)."""
+    return tuple(e.kind for e in entries() if e.thesis)
+
+
+def linear_gain_kinds() -> tuple[str, ...]:
+    """Kinds with one linear gain row per axis (shown by ``ballplate model``)."""
+    return tuple(e.kind for e in entries() if e.gain_rows is not None)
+
+
+def settings_sections() -> dict[str, tuple[Settings, str]]:
+    """``controller.<key>`` -> (its :class:`Settings`, the kind owning it), registration order."""
+    return {e.settings.key: (e.settings, e.kind) for e in entries() if e.settings is not None}
+
+
+def find(kind: str) -> ControllerType | None:
+    """The registry entry for ``kind``, or None (for outputs that also show unknown kinds)."""
+    return _REGISTRY.get(str(kind))
+
+
+def label(kind: str) -> str:
+    """Display name of ``kind`` (the kind itself when it has none or is not registered)."""
+    entry = find(kind)
+    return entry.display_label if entry is not None else str(kind)
+
+
+# --------------------------------------------------------------------------------------------
+# the package's controllers
+# --------------------------------------------------------------------------------------------
+
+_LINEAR_WORDS = "T = T_hat + K [components]"
+_NONLINEAR = "no gain rows (the sliding-mode law is nonlinear, Section 3.2)"
+
+
+def _rows(kind: str, law: str, bode: bool = True) -> GainRows:
+    return GainRows(functools.partial(controller_gains, kind), law,
+                    functools.partial(closed_loop_response, kind) if bode else None)
+
+
+_SLIDING_REPORT = (("sliding-mode output measurement", "controller.sliding.measurement", "global"),
+                   ("sliding-mode boundary layer BL_size [m/s]", "controller.sliding.bl_size",
+                    "0.001"))
+
 register(ControllerType(
     "integral", "ballplate_cli.control.integral", integral.design, default_tau=1.0,
-    summary="FSFB with integral action (Section 3.1)"))
+    summary="FSFB with integral action (Section 3.1)", label="FSFB with integral action",
+    color="tab:blue", marker="o", short="integral", thesis=True,
+    gain_rows=_rows("integral", "T = -K [components]")))
 register(ControllerType(
     "sliding_mode", "ballplate_cli.control.sliding_mode", sliding_mode.design, default_tau=2.0,
-    summary="SISO sliding mode (Section 3.2)"))
+    summary="SISO sliding mode (Section 3.2)", label="SISO sliding mode", color="tab:green",
+    marker="s", short="sliding", thesis=True, settings=sliding_mode.SETTINGS, uses_gains=False,
+    model_note=_NONLINEAR, torque_split=("nullifying", "switching"), sliding_variables=True,
+    report_settings=_SLIDING_REPORT))
 register(ControllerType(
     "feedforward", "ballplate_cli.control.feedforward", feedforward.design, default_tau=1.0,
-    uses_angle_setpoint=True, summary="FSFB with feed-forward (Section 3.3)"))
+    uses_angle_setpoint=True, summary="FSFB with feed-forward (Section 3.3)",
+    label="FSFB with feed forward", color="tab:purple", marker="^", short="feed-fwd", thesis=True,
+    gain_rows=_rows("feedforward", _LINEAR_WORDS)))
 register(ControllerType(
     "feedforward_off", "ballplate_cli.control.feedforward", feedforward.design_off, default_tau=1.0,
-    uses_angle_setpoint=True, summary="FSFB with the feed-forward torque off (Section 3.3.3)"))
+    uses_angle_setpoint=True, summary="FSFB with the feed-forward torque off (Section 3.3.3)",
+    thesis=True, gain_rows=_rows("feedforward_off", _LINEAR_WORDS)))
 
 
 def _optimal_design(inputs):
@@ -60,4 +126,6 @@ def _optimal_design(inputs):
 
 register(ControllerType(
     "optimal_tracking", "ballplate_cli.control.optimal_tracking.controller", _optimal_design,
-    default_tau=1.0, summary="torque-aware optimal periodic reference + LQR feedback (beyond the thesis)"))
+    default_tau=1.0, summary="torque-aware optimal periodic reference + LQR feedback (beyond the thesis)",
+    # design options: a free mapping its design checks (controller.optimal_tracking.controller.DEFAULTS)
+    settings=Settings("optimal"), model_note=_NONLINEAR, warm_up=False))

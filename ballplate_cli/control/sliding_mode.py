@@ -12,11 +12,14 @@ coupled geometry, ``plate`` uses the decoupled formula.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 from numba import njit
 
-from ballplate_cli.control.base import Design, DesignInputs
+from ballplate_cli.control.base import Design, DesignInputs, Settings
 from ballplate_cli.control.base import position_error_integral as state_rate  # noqa: F401
+from ballplate_cli.fieldtypes import PosFloat, Section, _choice
 from ballplate_cli.model.plant import (
     AXLE_CODES,
     ball_global,
@@ -26,8 +29,46 @@ from ballplate_cli.model.plant import (
     sliding_terms_axis2,
 )
 
+Measurement = _choice(Literal["global", "plate"])
+
+
+class SlidingSettings(Section):
+    """SISO sliding-mode parameters (Section 3.2, Table 3.2), the ``controller.sliding`` section.
+
+    Parameters
+    ----------
+    lam : float
+        Sliding-surface slope lambda_1 of (3.20) [1/s].
+    k_bl : float
+        Linear gain on s_1 before the unity-slope saturation [N m s/m].
+    bl_size : float
+        Boundary-layer size: the value of s_1 at which the saturation starts [m/s].
+    measurement : {'global', 'plate'}
+        How y_1 and its rate are measured: ``'global'`` = the ball centre's true base-frame
+        position from the coupled geometry (the thesis's Simulink model, ERRATA clarification),
+        ``'plate'`` = the decoupled formula y_1 = x cos(beta) + z_b sin(beta).
+    """
+
+    lam: PosFloat = 2.0
+    k_bl: PosFloat = 100.0
+    bl_size: PosFloat = 0.001
+    measurement: Measurement = "global"
+
+    @property
+    def bl_sat(self) -> float:
+        """Saturated output BL_sat = k_BL * BL_size of the boundary layer (0.1 in Table 3.2)."""
+        return self.k_bl * self.bl_size
+
+
 #: Table 3.2 defaults.
-DEFAULTS = {"lam": 2.0, "k_bl": 100.0, "bl_size": 0.001, "measurement": "global"}
+DEFAULTS = SlidingSettings().model_dump()
+
+#: The entry's ``controller.sliding`` section (:class:`~ballplate_cli.control.base.Settings`):
+#: resolved for every kind (run ids); the measurement takes effect, and a global measurement
+#: reads the coupled geometry (``plant.axle_order``) on any plant.
+SETTINGS = Settings("sliding", SlidingSettings, always=True,
+                    effective=lambda s: {"measurement": s.measurement},
+                    reads_geometry=lambda s: s.measurement == "global")
 
 
 def design(inputs: DesignInputs) -> Design:

@@ -156,7 +156,7 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                   design_params: PlantParameters | None = None, recovery: str = "none",
                   recovery_threshold: float = 0.02, recovery_window: float = 0.25,
                   recovery_horizon: float = 0.2, optimal: dict | None = None,
-                  path_file: str | None = None) -> Scenario:
+                  path_file: str | None = None, settings: object = None) -> Scenario:
     """Build a scenario from plain values (defaults: the thesis's quadrifolium at T_r = 6 s).
 
     ``sample_rate`` [Hz] makes the controller discrete-time: it samples the state every
@@ -171,7 +171,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     by the velocity error exceeds its running mean (time constant ``recovery_window`` [s]) by
     ``recovery_threshold`` [m].
     ``optimal`` holds the ``optimal_tracking`` controller's design options
-    (:data:`ballplate_cli.control.optimal_tracking.controller.DEFAULTS`).
+    (:data:`ballplate_cli.control.optimal_tracking.controller.DEFAULTS`); ``settings`` is the
+    controller's own config section (``DesignInputs.settings``: a model instance, a dict or None).
     """
     if sample_rate is not None and not sample_rate > 0:
         raise ValueError("sample_rate must be > 0 Hz (or None for a continuous-time controller)")
@@ -212,7 +213,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
         params=dparams, axle_order=axle_order, gains={"Q": Q, "R": R, "K1": K1, "K2": K2}, sliding=smc,
         sample_rate=sample_rate, setpoint=sp,
         setpoint_spec={"kind": setpoint, "n": n, "d": d, "r": r, "period": T, "x": step_x, "y": step_y},
-        extra={"plant_model": model, "x0": x0, "tau": tau, "optimal": optimal or {}}))
+        extra={"plant_model": model, "x0": x0, "tau": tau, "optimal": optimal or {}},
+        settings=settings))
     info = {
         "controller": kind, "plant": model, "axle_order": axle_order, "smoothing": smoothing, "tau": tau,
         "measurement": measurement if kind == "sliding_mode" else None,
@@ -281,7 +283,7 @@ def scenario_from_config(cfg) -> Scenario:
         recovery=c.recovery, recovery_threshold=c.recovery_threshold,
         recovery_window=c.recovery_window, recovery_horizon=c.recovery_horizon,
         optimal=c.optimal,
-        path_file=sp.file,
+        path_file=sp.file, settings=c.own_settings(),
     )
     if cfg.plant.randomize:
         scn.meta["params"] = params.as_dict()

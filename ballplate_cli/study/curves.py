@@ -32,7 +32,6 @@ def curve_name(n: int, d: int) -> str:
 
 
 _CURVE_ORDER = list(ROSE_NAMES)
-_KIND_ORDER = ["integral", "sliding_mode", "feedforward", "feedforward_off"]
 
 
 def curve_rank(n: int, d: int) -> tuple:
@@ -43,6 +42,10 @@ def curve_rank(n: int, d: int) -> tuple:
 
 
 def kind_rank(kind: str) -> tuple:
-    """Sort key of a controller kind: integral, sliding_mode, feedforward, then the rest."""
-    return (_KIND_ORDER.index(kind) if kind in _KIND_ORDER else len(_KIND_ORDER), str(kind))
+    """Sort key of a controller kind: the thesis's controllers in registration order (integral,
+    sliding_mode, feedforward, feedforward_off), then the rest by name."""
+    from ballplate_cli.control import registry
+
+    order = registry.thesis_kinds()
+    return (order.index(kind) if kind in order else len(order), str(kind))
 

@@ -25,7 +25,7 @@ import pandas as pd
 
 from ballplate_cli.analysis import figures as F
 from ballplate_cli.atomic import atomic_write_text
-from ballplate_cli.control.lqr import CONTROLLER_KINDS as THESIS_KINDS
+from ballplate_cli.control import registry
 from ballplate_cli.study.claims import evaluate_claims
 from ballplate_cli.study.curves import curve_name
 from ballplate_cli.study.dotted import deep_merge, get_dotted
@@ -92,19 +92,16 @@ def _resolve(base: dict, kind: str) -> dict | None:
 
 def _gains_text(kinds: list[str]) -> str:
     """Where each controller's default gains come from: the thesis's, or the controller's own."""
-    from ballplate_cli.control import registry
-
+    thesis_kinds = registry.thesis_kinds()
     parts = []
-    thesis = [k for k in kinds if k in THESIS_KINDS]
+    thesis = [k for k in kinds if k in thesis_kinds]
     if thesis:
         parts.append(", ".join(thesis) + ": thesis gains (LQR with Q (3.14), R (3.15); "
                      "sliding mode Table 3.2)")
     for k in kinds:
-        if k not in THESIS_KINDS:
-            try:
-                summary = registry.get(k).summary
-            except ValueError:
-                summary = ""
+        if k not in thesis_kinds:
+            entry = registry.find(k)
+            summary = entry.summary if entry is not None else ""
             parts.append(f"{k}: its own design, not from the thesis"
                          + (f" ({summary})" if summary else ""))
     return "; ".join(parts)
@@ -168,7 +165,7 @@ def config_facts(study: Study, df: pd.DataFrame | None = None) -> list[tuple[str
             r = resolved.get(k)
             t = _get(r, "controller.tau") if r else None
             parts.append(f"{k} {_cell(t) if t is not None else 'per-kind default'}")
-        own = [k for k in kinds if k not in THESIS_KINDS]
+        own = [k for k in kinds if k not in registry.thesis_kinds()]
         rows.append(("smoothing time constant tau [s]", ", ".join(parts) + (
             " (per-kind default; the thesis's for its controllers)" if own
             else " (per-kind thesis default)"), "default"))
@@ -176,11 +173,10 @@ def config_facts(study: Study, df: pd.DataFrame | None = None) -> list[tuple[str
     rows.append(("controller gains",
                  "overridden in study file: " + _cell(gains) if gains else _gains_text(kinds),
                  "study file" if gains else "default"))
-    if "sliding_mode" in kinds:
-        rows.append(("sliding-mode output measurement", *value("controller.sliding.measurement",
-                                                               "global")))
-        rows.append(("sliding-mode boundary layer BL_size [m/s]",
-                     *value("controller.sliding.bl_size", "0.001")))
+    for k in kinds:  # the rows each controller's entry asks for, when it is in the study
+        entry = registry.find(k)
+        for setting, dotted, default in (entry.report_settings if entry is not None else ()):
+            rows.append((setting, *value(dotted, default)))
     rows.append(("integrator", *value("integrator.method", "dopri5")))
     method = _get(base, "integrator.method") or (_get(any_res, "integrator.method") if any_res else None)
     if method == "dopri5":
@@ -280,12 +276,12 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
     summary = summarize(df, labels=labels, axes=swept_fields(study))
     _atomic_csv(out / "summary.csv", summary)
     # the thesis's claims are about its own controllers; later ones get their own targets below
-    thesis_df = df[df["controller.kind"].isin(THESIS_KINDS)]
+    thesis_df = df[df["controller.kind"].isin(registry.thesis_kinds())]
     claims = evaluate_claims(thesis_df, include_missing=False) if (study.claims and len(thesis_df)) else []
-    if len(df) and "optimal_tracking" in study.controllers:
-        from ballplate_cli.study.frontier import frontier_claims
+    from ballplate_cli.study import frontier
 
-        claims = claims + frontier_claims(df)
+    if len(df) and frontier.KIND in study.controllers:  # the frontier study's own targets
+        claims = claims + frontier.frontier_claims(df)
     claims_df = pd.DataFrame(claims, columns=["claim", "thesis", "ours", "verdict"])
     if study.claims:
         _atomic_csv(out / "claims.csv", claims_df)

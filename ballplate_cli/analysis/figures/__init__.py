@@ -20,11 +20,17 @@ from ballplate_cli.analysis.figures.study import (
     rose_points,
     setpoint_curve_figure,
 )
-from ballplate_cli.analysis.figures.style import CONTROLLER_STYLES, controller_label, save_figure
+from ballplate_cli.analysis.figures.style import (
+    controller_label,
+    controller_styles,
+    records_sliding_variables,
+    save_figure,
+)
 
 __all__ = [
-    "CONTROLLER_STYLES",
     "controller_label",
+    "controller_styles",
+    "records_sliding_variables",
     "save_figure",
     "time_series_figure",
     "ball_path_figure",

@@ -26,6 +26,7 @@ from ballplate_cli.analysis.figures.style import (
     _new_figure,
     _robust_ylim,
     _title,
+    torque_split_names,
 )
 
 __all__ = ["time_series_figure", "ball_path_figure", "sliding_figure", "steady_state_window"]
@@ -82,10 +83,7 @@ def time_series_figure(traj: Any, lsed: float | None = None) -> Figure:
     use_des = has_des and _reference(meta) == "desired"
     show_split = bool(np.any(np.abs(tff[np.isfinite(tff)]) > 0))
 
-    if _controller_kind(meta) == "sliding_mode":
-        ff_name, fb_name = "nullifying", "switching"
-    else:
-        ff_name, fb_name = "feed-forward", "feedback"
+    ff_name, fb_name = torque_split_names(_controller_kind(meta))
 
     n_rows = 5 if show_split else 4
     fig = _new_figure((14.0, 2.2 * n_rows + 0.6))

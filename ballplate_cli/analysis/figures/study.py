@@ -15,9 +15,10 @@ from matplotlib.transforms import blended_transform_factory
 
 from ballplate_cli.analysis.figures.style import (
     _UNSTABLE_COLOR,
-    CONTROLLER_STYLES,
     _new_figure,
     _style,
+    controller_short,
+    controller_styles,
 )
 
 __all__ = ["lsed_study_figure", "setpoint_curve_figure", "rose_points", "MEASURE_LABELS"]
@@ -84,7 +85,7 @@ def lsed_study_figure(df: pd.DataFrame, curve_label: str, *, figure_label: str |
                     zorder=6)
             unstable_label_used = True
             # inside the axes (right end of the band), so no margin can clip it
-            ax.text(0.995, yrow, _short(kind), transform=ax.transAxes, color=style["color"],
+            ax.text(0.995, yrow, controller_short(kind), transform=ax.transAxes, color=style["color"],
                     fontsize=7, va="center", ha="right",
                     bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 0.5})
 
@@ -117,14 +118,12 @@ def lsed_study_figure(df: pd.DataFrame, curve_label: str, *, figure_label: str |
     return fig
 
 
-def _short(kind: str) -> str:
-    return {"integral": "integral", "sliding_mode": "sliding", "feedforward": "feed-fwd"}.get(kind, kind)
-
-
 def _ordered_kinds(col: pd.Series) -> list[str]:
+    """The controllers with their own style first (registration order), then the rest by name."""
     present = list(dict.fromkeys(str(k) for k in col))
-    known = [k for k in CONTROLLER_STYLES if k in present]
-    return known + sorted(k for k in present if k not in CONTROLLER_STYLES)
+    styled = controller_styles()
+    known = [k for k in styled if k in present]
+    return known + sorted(k for k in present if k not in styled)
 
 
 def _rose_closing_angle(n: int, d: int) -> float:

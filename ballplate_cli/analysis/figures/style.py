@@ -21,12 +21,8 @@ from matplotlib.transforms import blended_transform_factory  # noqa: E402
 
 from ballplate_cli.atomic import atomic_write  # noqa: E402
 
-#: Colour, marker and display name per controller kind (fixed, so every study looks the same).
-CONTROLLER_STYLES: dict[str, dict[str, str]] = {
-    "integral": {"color": "tab:blue", "marker": "o", "label": "FSFB with integral action"},
-    "sliding_mode": {"color": "tab:green", "marker": "s", "label": "SISO sliding mode"},
-    "feedforward": {"color": "tab:purple", "marker": "^", "label": "FSFB with feed forward"},
-}
+#: Colours and markers of the controllers that declare none in their registry entry, taken by
+#: the controller's place in the figure.
 _EXTRA_STYLES = [("tab:orange", "D"), ("tab:brown", "v"), ("tab:pink", "P"), ("tab:olive", "*")]
 _UNSTABLE_COLOR = "red"
 _DPI = 120
@@ -38,15 +34,52 @@ _DPI = 120
 
 
 def controller_label(kind: str) -> str:
-    """Human-readable name of a controller kind (the kind itself when unknown)."""
-    return CONTROLLER_STYLES.get(str(kind), {}).get("label", str(kind))
+    """Human-readable name of a controller kind: its registry entry's label (the kind itself
+    when it has none or is unknown)."""
+    from ballplate_cli.control import registry
+
+    return registry.label(str(kind))
+
+
+def controller_styles() -> dict[str, dict[str, str]]:
+    """Colour, marker and display name of each registered controller that declares its own
+    (fixed, so every study looks the same), in registration order."""
+    from ballplate_cli.control import registry
+
+    return {e.kind: {"color": e.color, "marker": e.marker, "label": e.display_label}
+            for e in registry.entries() if e.has_style}
+
+
+def controller_short(kind: str) -> str:
+    """A controller's name in tight spaces: its entry's ``short`` (the kind itself otherwise)."""
+    from ballplate_cli.control import registry
+
+    entry = registry.find(str(kind))
+    return entry.short if entry is not None and entry.short else str(kind)
+
+
+def torque_split_names(kind: str) -> tuple[str, str]:
+    """Names of a controller's two torque parts (its entry's ``torque_split``)."""
+    from ballplate_cli.control import registry
+
+    entry = registry.find(str(kind))
+    return entry.torque_split if entry is not None else ("feed-forward", "feedback")
+
+
+def records_sliding_variables(kind: str) -> bool:
+    """Whether a controller's runs get the sliding-variable figure (its entry says so)."""
+    from ballplate_cli.control import registry
+
+    entry = registry.find(str(kind))
+    return entry is not None and entry.sliding_variables
 
 
 def _style(kind: str, index: int) -> dict[str, str]:
-    if kind in CONTROLLER_STYLES:
-        return CONTROLLER_STYLES[kind]
+    styles = controller_styles()
+    if kind in styles:
+        return styles[kind]
     color, marker = _EXTRA_STYLES[index % len(_EXTRA_STYLES)]
-    return {"color": color, "marker": marker, "label": str(kind)}
+    return {"color": color, "marker": marker, "label": controller_label(kind)}
 
 
 def save_figure(fig: Figure, path: str | os.PathLike) -> Path:

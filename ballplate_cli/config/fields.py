@@ -60,9 +60,10 @@ def _controller_kind(v: Any) -> Any:
     """``controller.kind``: any kind in the controller registry (:mod:`ballplate_cli.control.registry`)."""
     from ballplate_cli.control import registry
 
-    allowed = registry.kinds()
+    allowed = registry.kinds()  # loads the plugins first
     if not isinstance(v, str) or v not in allowed:
-        raise _fail(f"unknown value {_num(v)}; allowed: {', '.join(allowed)}" + _suggest(v, allowed))
+        raise _fail(f"unknown value {_num(v)}; allowed: {', '.join(allowed)}" + _suggest(v, allowed)
+                    + registry.plugin_errors_text())
     return v
 
 

@@ -1,8 +1,9 @@
 """``controller.kind`` -> everything about that controller (one :class:`ControllerType` each).
 
 Adding a controller is one module (see :mod:`.base` for what it provides) plus one
-:class:`ControllerType` entry: registered here for the package's own, or by :func:`register`
-from user code before the config is loaded.
+:class:`ControllerType` entry: registered here for the package's own, by :func:`register` from
+user code before the config is loaded, or from an installed package through the
+``ballplate.controllers`` entry-point group (:func:`load_plugins`, run on the first look-up).
 The entry is the one place that knows the controller's settings section, which generic
 settings apply to it, its label, colour and short name, and what ``ballplate model`` shows;
 the rest of the package reads it (``kinds()``, ``entries()``, ``get(kind)``) and names no kind.
@@ -11,13 +12,22 @@ the rest of the package reads it (``kinds()``, ``entries()``, ``get(kind)``) and
 from __future__ import annotations
 
 import functools
+import sys
+from collections.abc import Callable
 
 from ballplate_cli.control import feedforward, integral, sliding_mode
 from ballplate_cli.control.base import ControllerType, GainRows, Settings
 from ballplate_cli.control.frequency import closed_loop_response
 from ballplate_cli.control.labelled import controller_gains
 
+#: Entry-point group of controller plugins: each entry point loads a :class:`ControllerType`
+#: (or a callable returning one, or a list of them).
+PLUGIN_GROUP = "ballplate.controllers"
+
 _REGISTRY: dict[str, ControllerType] = {}
+_PLUGINS_LOADED = False
+#: Entry-point name -> one-line reason, for each plugin that could not be loaded.
+_PLUGIN_ERRORS: dict[str, str] = {}
 
 
 def register(entry: ControllerType, *, replace: bool = False) -> ControllerType:
@@ -36,19 +46,23 @@ def unregister(kind: str) -> None:
 
 def get(kind: str) -> ControllerType:
     """The registry entry for ``kind``; ValueError naming the allowed kinds otherwise."""
+    load_plugins()
     try:
         return _REGISTRY[kind]
     except KeyError:
-        raise ValueError(f"unknown controller kind {kind!r}; allowed: {', '.join(_REGISTRY)}") from None
+        raise ValueError(f"unknown controller kind {kind!r}; allowed: {', '.join(_REGISTRY)}"
+                         + plugin_errors_text()) from None
 
 
 def kinds() -> tuple[str, ...]:
-    """Registered kinds, in registration order (the thesis's first)."""
+    """Registered kinds, in registration order (the thesis's first, then plugins)."""
+    load_plugins()
     return tuple(_REGISTRY)
 
 
 def entries() -> tuple[ControllerType, ...]:
     """Registered entries, in registration order."""
+    load_plugins()
     return tuple(_REGISTRY.values())
 
 
@@ -69,6 +83,7 @@ def settings_sections() -> dict[str, tuple[Settings, str]]:
 
 def find(kind: str) -> ControllerType | None:
     """The registry entry for ``kind``, or None (for outputs that also show unknown kinds)."""
+    load_plugins()
     return _REGISTRY.get(str(kind))
 
 
@@ -76,6 +91,76 @@ def label(kind: str) -> str:
     """Display name of ``kind`` (the kind itself when it has none or is not registered)."""
     entry = find(kind)
     return entry.display_label if entry is not None else str(kind)
+
+
+# --------------------------------------------------------------------------------------------
+# plugins
+# --------------------------------------------------------------------------------------------
+
+
+def _entry_points():
+    from importlib.metadata import entry_points
+
+    return entry_points(group=PLUGIN_GROUP)
+
+
+def _report(line: str) -> None:
+    """Where a plugin's load failure is told (one line on stderr; replaceable in tests)."""
+    print(line, file=sys.stderr)
+
+
+def load_plugins(*, report: Callable[[str], None] | None = None) -> dict[str, str]:
+    """Register the controllers of the ``ballplate.controllers`` entry points, once per process.
+
+    Each entry point may load a :class:`ControllerType`, a callable returning one, or a list or
+    tuple of them. A plugin that cannot be loaded (import error, wrong object, a kind that is
+    already registered) is skipped: one line naming it goes to stderr, the other controllers
+    and commands are unaffected, and a config naming one of its kinds fails with the usual
+    unknown-kind error, which repeats the reason. Returns entry-point name -> reason for the
+    plugins that failed.
+    """
+    global _PLUGINS_LOADED
+    if _PLUGINS_LOADED:
+        return dict(_PLUGIN_ERRORS)
+    _PLUGINS_LOADED = True  # first, so a plugin that looks kinds up while loading does not recurse
+    tell = report or _report
+    try:
+        eps = list(_entry_points())
+    except Exception as exc:  # a broken metadata directory on sys.path
+        eps = []
+        _PLUGIN_ERRORS["<entry points>"] = f"{type(exc).__name__}: {exc}"
+        tell(f"ballplate: controller plugins not loaded: {_PLUGIN_ERRORS['<entry points>']}")
+    for ep in sorted(eps, key=lambda e: e.name):
+        try:
+            found = ep.load()
+            if callable(found) and not isinstance(found, ControllerType):
+                found = found()
+            items = list(found) if isinstance(found, (list, tuple)) else [found]
+            for item in items:
+                if not isinstance(item, ControllerType):
+                    raise TypeError(f"{ep.value} gives {type(item).__name__}, not a ControllerType")
+                if item.kind in _REGISTRY:
+                    raise ValueError(f"controller kind {item.kind!r} is already registered")
+            for item in items:
+                register(item)
+        except Exception as exc:
+            reason = " ".join(f"{type(exc).__name__}: {exc}".split())
+            _PLUGIN_ERRORS[ep.name] = reason
+            tell(f"ballplate: controller plugin {ep.name!r} ({ep.value}) not loaded: {reason}")
+    return dict(_PLUGIN_ERRORS)
+
+
+def plugin_errors_text() -> str:
+    """``"; controller plugin 'x' not loaded: ..."`` for each failed plugin (or ``""``)."""
+    return "".join(f"; controller plugin {name!r} not loaded: {reason}"
+                   for name, reason in _PLUGIN_ERRORS.items())
+
+
+def reset_plugins() -> None:
+    """Forget that plugins were loaded (tests); their kinds stay registered."""
+    global _PLUGINS_LOADED
+    _PLUGINS_LOADED = False
+    _PLUGIN_ERRORS.clear()
 
 
 # --------------------------------------------------------------------------------------------

@@ -287,7 +287,10 @@ def study_from_dict(raw: Any, *, source: str = "<study>") -> Study:
         if not isinstance(c, str) or not _KIND_RE.match(c):
             raise _err(src, f"controllers[{i}]", f"not a controller kind: {c!r}")
         if c not in kinds:
-            raise _err(src, f"controllers[{i}]", unknown_name(c, kinds, f"controller kind {c!r}"))
+            from ballplate_cli.control import registry
+
+            raise _err(src, f"controllers[{i}]", unknown_name(c, kinds, f"controller kind {c!r}")
+                       + registry.plugin_errors_text())
     if len(set(ctrls)) != len(ctrls):
         raise _err(src, "controllers", f"duplicate entries in {ctrls}")
 

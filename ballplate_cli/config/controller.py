@@ -328,6 +328,12 @@ class ControllerConfig(_Section):
         extra = self.__pydantic_extra__ or {}
         return extra[key] if key in extra else section_default(key)
 
+    def section_given(self, key: str) -> bool:
+        """Whether ``controller.<key>`` was given (and not null) in the config."""
+        if key in type(self).model_fields:
+            return key in self.model_fields_set and getattr(self, key) is not None
+        return (self.__pydantic_extra__ or {}).get(key) is not None
+
     def own_settings(self) -> Any:
         """The section of this config's own controller kind (None when it declares none)."""
         from ballplate_cli.control import registry

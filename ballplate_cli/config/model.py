@@ -298,7 +298,7 @@ class SimulationConfig(_Section):
                                    "recovery_window": 0.25, "recovery_horizon": 0.2,
                                    "model_params": None}),
                 **{key: _resolved_section(c.section(key)) for key, (settings, _) in sections.items()
-                   if not settings.always and c.section(key) is not None},
+                   if not settings.always and c.section_given(key)},
             },
             "setpoint": {
                 "kind": sp.kind,

@@ -7,6 +7,9 @@ there) are checked together. Conventions (an HTML comment on the line before a f
 * ``<!-- slow: reason -->``: run only by the slow tests (``make test-slow``).
 * ``<!-- file: PATH -->`` / ``<!-- append: PATH -->``: a recipe step; the block is written to
   (appended to) PATH of a copy of the package.
+* ``<!-- plugin: PATH -->``: a file of the controller plugin package of
+  docs/adding-a-controller.md, written to PATH of a temporary plugin folder and installed by
+  ``tests/test_plugins.py``.
 
 ``python`` blocks with ``>>>`` are doctests (``tests/test_readme.py``). A ``bash`` block is run
 line by line (``\\`` continues a line, ``#`` starts a comment) in a temporary folder holding
@@ -29,7 +32,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 _FENCE = re.compile(r"^```(\w*)\n(.*?)^```$", re.M | re.S)
-_MARK = re.compile(r"<!-- (not-run|slow|file|append): (.+?) -->\s*$")
+_MARK = re.compile(r"<!-- (not-run|slow|file|append|plugin): (.+?) -->\s*$")
 _COMMANDS = ("ballplate ", "dask ", "make ", "python ", "pip ")
 DOC_FILES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 

@@ -13,8 +13,9 @@ Modules
 errors
     :class:`ConfigError`, "did you mean" suggestions, pydantic error conversion.
 fields
-    Shared field types, thesis constants (Q (3.14), R (3.15), tau per controller) and the
-    section base class.
+    Shared field types (from :mod:`ballplate_cli.fieldtypes`), thesis constants (Q (3.14),
+    R (3.15); tau per controller is each registry entry's ``default_tau``) and the section base
+    class.
 plant, controller, setpoint, run_settings
     The sections (``run_settings``: integrator, metrics, output).
 effect

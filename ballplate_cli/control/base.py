@@ -1,6 +1,6 @@
-"""What every controller module provides, and the inputs its design step receives.
+"""What every controller module provides, the inputs its design step receives, and its entry.
 
-A controller is one module in this package holding
+A controller is one module (in this package or any other) holding
 
 * ``design(inputs: DesignInputs) -> Design``: Python-side, run once per simulation; turns the
   configuration into a flat float64 parameter vector ``Design.cp`` for the compiled law;
@@ -14,7 +14,8 @@ A controller is one module in this package holding
 * ``state_rate(t, z, ref, cp, dz)``: compiled; writes the controller states' derivatives
   ``dz[8:10]`` (forward-Euler increments per second for a sampled controller);
 
-and one :class:`ControllerType` entry in :mod:`.registry`. The loop's source names no controller:
+and one :class:`ControllerType` entry, registered in :mod:`.registry` (or from an installed
+package through the ``ballplate.controllers`` entry points). The loop's source names no controller:
 it is assembled with the chosen module's ``law`` and ``state_rate`` in its controller slot
 (:mod:`ballplate_cli.loop.assemble`).
 """

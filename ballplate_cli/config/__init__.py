@@ -13,8 +13,9 @@ Modules
 errors
     :class:`ConfigError`, "did you mean" suggestions, pydantic error conversion.
 fields
-    Shared field types, thesis constants (Q (3.14), R (3.15), tau per controller) and the
-    section base class.
+    Shared field types (from :mod:`ballplate_cli.fieldtypes`), thesis constants (Q (3.14),
+    R (3.15); tau per controller is each registry entry's ``default_tau``) and the section base
+    class.
 plant, controller, setpoint, run_settings
     The sections (``run_settings``: integrator, metrics, output).
 effect
@@ -26,16 +27,14 @@ loading
     :func:`load_raw_config`.
 """
 
-from ballplate_cli.config.controller import ControllerConfig, GainsConfig, SlidingConfig
+from ballplate_cli.config.controller import ControllerConfig, GainsConfig
 from ballplate_cli.config.effect import effective_settings, ineffective_settings
 from ballplate_cli.config.errors import ConfigError
 from ballplate_cli.config.fields import (
-    LINEAR_GAIN_KINDS,
     PLANT_PARAM_NAMES,
     STATE_NAMES,
     THESIS_Q_DIAG,
     THESIS_R,
-    THESIS_TAU,
 )
 from ballplate_cli.config.loading import (
     apply_overrides,
@@ -76,3 +75,16 @@ __all__ = [
     "load_raw_config",
     "parse_override",
 ]
+
+
+def __getattr__(name: str):
+    # read from the controller registry on first use (importing the config loads no controller)
+    if name in ("THESIS_TAU", "LINEAR_GAIN_KINDS"):
+        from ballplate_cli.config import fields
+
+        return getattr(fields, name)
+    if name == "SlidingConfig":
+        from ballplate_cli.control.sliding_mode import SlidingSettings
+
+        return SlidingSettings
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -8,48 +8,25 @@ carrying our message and a sub-path), and :func:`_convert` turns pydantic's
 
 from __future__ import annotations
 
-import difflib
-import math
 import re
-import reprlib
 from collections.abc import Sequence
 from typing import Any, get_args, get_origin
 
 from pydantic import BaseModel, ValidationError
-from pydantic_core import PydanticCustomError
+
+# the message helpers live below the config layer, so a controller's own settings use them too
+from ballplate_cli.fieldtypes import (  # noqa: F401 (re-exported)
+    MAX_QUOTED,
+    SUGGEST_CUTOFF,
+    _fail,
+    _num,
+    _suggest,
+    close_match,
+    short_repr,
+)
 
 _ROOT = "<root>"
 _CLI = "<command line>"
-
-#: Longest excerpt of a value quoted in a message [characters].
-MAX_QUOTED = 40
-
-class _Short(reprlib.Repr):
-    """reprlib with head-only strings (never the tail of a long line)."""
-
-    def repr_str(self, x: str, level: int) -> str:
-        return repr(x) if len(x) <= self.maxstring else repr(x[: self.maxstring]) + "..."
-
-
-_SHORT = _Short()
-_SHORT.maxstring = _SHORT.maxother = _SHORT.maxlong = MAX_QUOTED
-_SHORT.maxlist = _SHORT.maxtuple = _SHORT.maxset = 10
-_SHORT.maxdict = 6
-_SHORT.maxlevel = 3
-#: Longest text of a value quoted in a message [characters].
-_MAX_SHOWN = 60
-
-
-def short_repr(value: Any) -> str:
-    """``repr(value)`` cut to a few dozen characters, without building the full text.
-
-    Strings show their first :data:`MAX_QUOTED` characters only; nested or shared values (YAML
-    anchors) are walked only as far as shown, so a value that would expand to gigabytes costs
-    nothing here.
-    """
-    text = _SHORT.repr(value)
-    return text if len(text) <= _MAX_SHOWN else text[: _MAX_SHOWN - 3] + "..."
-
 
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,%d}$" % (MAX_QUOTED - 1))
 
@@ -105,45 +82,6 @@ class ConfigError(Exception):
         return ConfigError(file, self.field, self.message, self.line)
 
 
-def _fail(message: str, subpath: str = "") -> PydanticCustomError:
-    """A validation error with our own message; ``subpath`` is appended to pydantic's location."""
-    return PydanticCustomError("ballplate", "{message}", {"message": message, "subpath": subpath})
-
-
-def _num(v: Any) -> str:
-    """Short text for a value in a message: ``-1`` rather than ``-1.0``, strings quoted."""
-    if isinstance(v, bool) or v is None:
-        return {True: "true", False: "false", None: "null"}[v]
-    if isinstance(v, float) and math.isfinite(v) and v.is_integer() and abs(v) < 1e15:
-        return str(int(v))
-    if isinstance(v, (int, float)):
-        return repr(v) if isinstance(v, float) or v.bit_length() < 128 else "a very large integer"
-    return short_repr(v)
-
-
-#: Similarity (difflib ratio) a name must reach to be suggested; 0.6 still catches a swapped
-#: pair of letters in a short name ('tua' -> 'tau').
-SUGGEST_CUTOFF = 0.6
-
-
-def close_match(word: Any, allowed: Sequence[str]) -> str | None:
-    """The allowed name closest to a misspelt ``word`` (difflib), or ``None``.
-
-    The one "did you mean" rule of the package: config files (:func:`_suggest`), study files
-    (:func:`unknown_name`) and option values all use it.
-    """
-    if not isinstance(word, str):
-        return None
-    close = difflib.get_close_matches(word, [str(a) for a in allowed], n=1, cutoff=SUGGEST_CUTOFF)
-    return close[0] if close else None
-
-
-def _suggest(word: Any, allowed: Sequence[str]) -> str:
-    """``" (did you mean 'x'?)"`` or ``""`` (the suffix of config-file messages)."""
-    close = close_match(word, allowed)
-    return f" (did you mean '{close}'?)" if close else ""
-
-
 def unknown_name(word: Any, allowed: Sequence[str], what: str = "key",
                  suggestion: str | None = None) -> str:
     """Message for a name that is not allowed, as study files word it.
@@ -170,11 +108,11 @@ def first_unknown_key(data: Any, root: type[BaseModel],
     """
     if not isinstance(data, dict):
         return None
-    fields = root.model_fields
+    fields = section_fields(root)
     for key, value in data.items():
         if key not in fields:
             return [*prefix, str(key)], list(fields)
-        section = _model_class(fields[key].annotation)
+        section = fields[key]
         if section is not None:
             found = first_unknown_key(value, section, [*prefix, key])
             if found is not None:
@@ -198,11 +136,11 @@ def unknown_dotted_field(name: str, root: type[BaseModel]) -> tuple[int, list[st
             continue
         if cls is None:
             return None
-        if part not in cls.model_fields:
-            return i, list(cls.model_fields)
-        annotation = cls.model_fields[part].annotation
-        in_list = _is_list(annotation)
-        cls = _model_class(annotation)
+        fields = section_fields(cls)
+        if part not in fields:
+            return i, list(fields)
+        in_list = part in cls.model_fields and _is_list(cls.model_fields[part].annotation)
+        cls = fields[part]
     return None
 
 
@@ -212,6 +150,27 @@ def _is_list(annotation: Any) -> bool:
     if origin in (list, tuple):
         return True
     return origin is not None and any(_is_list(a) for a in get_args(annotation))
+
+
+def section_fields(cls: type[BaseModel]) -> dict[str, type[BaseModel] | None]:
+    """Field name -> the config section model it holds (None for any other field), in order.
+
+    A field marked as a controller's own section (:class:`~ballplate_cli.config.controller.
+    OwnSection`) holds the model its controller's entry declares, and a model with
+    ``extra_sections()`` (the ``controller`` section) also accepts the sections that registered
+    controllers declare beyond its own fields.
+    """
+    out: dict[str, type[BaseModel] | None] = {}
+    for name, info in cls.model_fields.items():
+        found = _model_class(info.annotation)
+        for meta in info.metadata:
+            if found is None and hasattr(meta, "section_model"):
+                found = meta.section_model()
+        out[name] = found
+    extra = getattr(cls, "extra_sections", None)
+    if extra is not None:
+        out.update(extra())
+    return out
 
 
 def _model_class(annotation: Any) -> type[BaseModel] | None:
@@ -228,9 +187,9 @@ def _model_at(root: type[BaseModel], loc: Sequence[Any]) -> type[BaseModel] | No
     """The section model at ``loc`` below ``root`` (for the allowed fields of an unknown one)."""
     cls: type[BaseModel] | None = root
     for part in loc:
-        if cls is None or not isinstance(part, str) or part not in cls.model_fields:
+        if cls is None or not isinstance(part, str):
             return None
-        cls = _model_class(cls.model_fields[part].annotation)
+        cls = section_fields(cls).get(part)
     return cls
 
 
@@ -279,12 +238,13 @@ def _convert(exc: ValidationError, source: str, root: type[BaseModel]) -> Config
     etype = err.get("type", "")
     ctx = err.get("ctx") or {}
     if etype == "ballplate":
-        field = _join(loc + ([ctx["subpath"]] if ctx.get("subpath") else []))
+        sub = ctx.get("subpath")
+        field = _join(loc + ([sub] if sub not in (None, "") else []))
         return ConfigError(source, field or _ROOT, ctx.get("message", err.get("msg", "")))
     if etype == "extra_forbidden":
         key = loc[-1] if loc else "?"
         parent = _model_at(root, loc[:-1])
-        allowed = list(parent.model_fields) if parent is not None else []
+        allowed = list(section_fields(parent)) if parent is not None else []
         name = shown_name(key)
         if name is None:  # not a field name at all: do not echo it (it may be another file's line)
             msg = "unknown field: a key that is not a field name"

@@ -4,11 +4,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Annotated, Any, Literal, get_args
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import BeforeValidator
 
 from ballplate_cli.config.errors import _fail, _num, _suggest
+from ballplate_cli.fieldtypes import (  # noqa: F401 (re-exported: the config sections' vocabulary)
+    FiniteFloat,
+    NonNegFloat,
+    PosFloat,
+    PosInt,
+    Section,
+    _choice,
+)
 from ballplate_cli.model.params import PlantParameters
 
 #: Names of the plant state components, in the order (1.2) used by :mod:`ballplate_cli.model.plant`.
@@ -23,11 +31,6 @@ THESIS_Q_DIAG = (2.5e7, 1.0e8, 1.0e6, 0.5836, 0.1111)
 
 #: LQR input weight R (3.15) [1/(N m)^2 relative to Q].
 THESIS_R = 93.8262
-
-#: Smoothing time constant tau of (3.3) per controller kind [s]: 1 s for the integral controller
-#: (Section 3.1.2), 2 s for sliding mode (Table 3.2), 1 s for feed forward (Section 3.3.2), and
-#: the same 1 s with the feed-forward torque turned off (Section 3.3.3).
-THESIS_TAU = {"integral": 1.0, "sliding_mode": 2.0, "feedforward": 1.0, "feedforward_off": 1.0}
 
 #: Default duration of a rose-curve run, in setpoint periods T_r.
 DEFAULT_ROSE_PERIODS = 4
@@ -47,23 +50,8 @@ def is_label_field(dotted: str) -> bool:
     return str(dotted) in LABEL_FIELDS
 
 
-#: Controller kinds whose feedback is a linear gain row per axis (K1, K2).
-LINEAR_GAIN_KINDS = ("integral", "feedforward", "feedforward_off")
-
 #: Names of the :class:`~ballplate_cli.model.params.PlantParameters` fields (the ``plant.params`` keys).
 PLANT_PARAM_NAMES = tuple(f.name for f in dataclasses.fields(PlantParameters))
-
-
-def _choice(lit: Any) -> Any:
-    """Annotated Literal whose error says which values are allowed."""
-    allowed = get_args(lit)
-
-    def check(v: Any) -> Any:
-        if not isinstance(v, str) or v not in allowed:
-            raise _fail(f"unknown value {_num(v)}; allowed: {', '.join(allowed)}" + _suggest(v, allowed))
-        return v
-
-    return Annotated[lit, BeforeValidator(check)]
 
 
 PlantModel = _choice(Literal["coupled", "decoupled", "linear"])
@@ -72,28 +60,18 @@ def _controller_kind(v: Any) -> Any:
     """``controller.kind``: any kind in the controller registry (:mod:`ballplate_cli.control.registry`)."""
     from ballplate_cli.control import registry
 
-    allowed = registry.kinds()
+    allowed = registry.kinds()  # loads the plugins first
     if not isinstance(v, str) or v not in allowed:
-        raise _fail(f"unknown value {_num(v)}; allowed: {', '.join(allowed)}" + _suggest(v, allowed))
+        raise _fail(f"unknown value {_num(v)}; allowed: {', '.join(allowed)}" + _suggest(v, allowed)
+                    + registry.plugin_errors_text())
     return v
 
 
 ControllerKind = Annotated[str, BeforeValidator(_controller_kind)]
 Smoothing = _choice(Literal["componentwise", "consistent", "none"])
-Measurement = _choice(Literal["global", "plate"])
 SetpointKind = _choice(Literal["rose", "step", "regulation", "path"])
 Method = _choice(Literal["rk4", "rk2", "euler", "dopri5"])
 Reference = _choice(Literal["desired", "smoothed"])
-
-#: A positive finite number (ints accepted, bools and strings rejected).
-PosFloat = Annotated[float, Field(gt=0, strict=True, allow_inf_nan=False)]
-#: A non-negative finite number.
-NonNegFloat = Annotated[float, Field(ge=0, strict=True, allow_inf_nan=False)]
-#: A finite number.
-FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
-#: A positive integer.
-PosInt = Annotated[int, Field(gt=0, strict=True)]
-
 
 def _as_number(v: Any, what: str = "a finite number") -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -101,15 +79,8 @@ def _as_number(v: Any, what: str = "a finite number") -> float:
     return float(v)
 
 
-class _Section(BaseModel):
-    """Base of every config model: unknown fields are errors, ``null`` means all defaults."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _null_is_empty(cls, data: Any) -> Any:
-        return {} if data is None else data
+#: Base of every config model (unknown fields are errors, ``null`` means all defaults).
+_Section = Section
 
 
 def _number_list(v) -> list[float]:
@@ -121,3 +92,17 @@ def _number_list(v) -> list[float]:
         except ValueError as exc:
             raise _fail(str(exc), f"[{i}]") from None
     return out
+
+
+def __getattr__(name: str) -> Any:
+    """Views of the controller registry, read when asked for (importing the config does not
+    load the controllers): ``THESIS_TAU``, the smoothing time constant tau of (3.3) of each of
+    the thesis's controllers [s] (each entry's ``default_tau``: 1 s, 2 s for sliding mode), and
+    ``LINEAR_GAIN_KINDS``, the kinds with one linear gain row per axis (K1, K2)."""
+    if name in ("THESIS_TAU", "LINEAR_GAIN_KINDS"):
+        from ballplate_cli.control import registry
+
+        if name == "THESIS_TAU":
+            return {e.kind: e.default_tau for e in registry.entries() if e.thesis}
+        return registry.linear_gain_kinds()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

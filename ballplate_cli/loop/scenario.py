@@ -172,7 +172,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                   design_params: PlantParameters | None = None, recovery: str = "none",
                   recovery_threshold: float = 0.02, recovery_window: float = 0.25,
                   recovery_horizon: float = 0.2, optimal: dict | None = None,
-                  path_file: str | None = None, friction: FrictionParameters | None = None) -> Scenario:
+                  path_file: str | None = None, friction: FrictionParameters | None = None,
+                  settings: object = None) -> Scenario:
     """Build a scenario from plain values (defaults: the thesis's quadrifolium at T_r = 6 s).
 
     ``sample_rate`` [Hz] makes the controller discrete-time: it samples the state every
@@ -189,7 +190,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     ``optimal`` holds the ``optimal_tracking`` controller's design options
     (:data:`ballplate_cli.control.optimal_tracking.controller.DEFAULTS`). ``friction`` adds axle
     friction and the ball's rolling resistance to the simulated plant (not to the controller's
-    model).
+    model); ``settings`` is the controller's own config section (``DesignInputs.settings``: a
+    model instance, a dict or None).
     """
     if sample_rate is not None and not sample_rate > 0:
         raise ValueError("sample_rate must be > 0 Hz (or None for a continuous-time controller)")
@@ -230,7 +232,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
         params=dparams, axle_order=axle_order, gains={"Q": Q, "R": R, "K1": K1, "K2": K2}, sliding=smc,
         sample_rate=sample_rate, setpoint=sp,
         setpoint_spec={"kind": setpoint, "n": n, "d": d, "r": r, "period": T, "x": step_x, "y": step_y},
-        extra={"plant_model": model, "x0": x0, "tau": tau, "optimal": optimal or {}}))
+        extra={"plant_model": model, "x0": x0, "tau": tau, "optimal": optimal or {}},
+        settings=settings))
     info = {
         "controller": kind, "plant": model, "axle_order": axle_order, "smoothing": smoothing, "tau": tau,
         "measurement": measurement if kind == "sliding_mode" else None,
@@ -303,6 +306,7 @@ def scenario_from_config(cfg) -> Scenario:
         optimal=c.optimal,
         path_file=sp.file,
         friction=cfg.plant.friction_parameters(),
+        settings=c.own_settings(),
     )
     if cfg.plant.randomize:
         scn.meta["params"] = params.as_dict()

@@ -236,7 +236,7 @@ def _claim_measures(st, df, resolved, jobs, backend, scheduler, run_timeout) -> 
     cheaper for a few runs than starting workers."""
     if not st.claims or not len(df):
         return {}
-    from ballplate_cli.control.lqr import CONTROLLER_KINDS
+    from ballplate_cli.control import registry
     from ballplate_cli.runner import run_config
     from ballplate_cli.study.backends import iter_results
     from ballplate_cli.study.grid import run_id
@@ -256,7 +256,7 @@ def _claim_measures(st, df, resolved, jobs, backend, scheduler, run_timeout) -> 
     def run_many(todo):
         return iter_results(todo, run_config, backend, n_jobs, scheduler, run_timeout)
 
-    thesis = df[df["controller.kind"].isin(CONTROLLER_KINDS)]
+    thesis = df[df["controller.kind"].isin(registry.thesis_kinds())]
     return claim_measures(thesis, {run_id(c): c for c in resolved}, run_many)
 
 

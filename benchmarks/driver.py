@@ -1,4 +1,4 @@
-"""Driver of ``make bench``: runs items 1-5, judges the targets, keeps the history, prints a table.
+"""Driver of ``make bench``: runs items 1-7, judges the targets, keeps the history, prints a table.
 
 ``bench.json`` keeps a ``history`` list: each time it is rewritten, the previous file's headline
 numbers (``run_s``, ``run_s_min``, ``floor_run_s``, ``overhead_vs_floor``, ``studies_warm_s``, ...)
@@ -29,18 +29,25 @@ from benchmarks.common import (
     _log,
     _timed,
 )
+from benchmarks.compile import bench_compile
 from benchmarks.rhs import bench_rhs
 from benchmarks.run import bench_run
+from benchmarks.startup import bench_startup
 from benchmarks.studies import bench_studies
 from benchmarks.sweep import bench_sweep, bench_sweep_blas1
 
 #: Targets: (key, comparison, threshold, description).
 TARGETS = {
-    "speedup_vs_baseline": (">=", 100.0, "item 2 at least 100x faster than item 3"),
-    "studies_warm_s": ("<", 30.0, "Chapter 4 + Appendix A studies, warm cache, under 30 s"),
+    "speedup_vs_baseline": (">=", 100.0, "one run at least 100x faster than the solve_ivp baseline"),
+    "studies_warm_s": ("<=", 10.0, "Chapter 4 + Appendix A studies, warm cache, at most 10 s"),
     "scaling_2_workers": (">=", 1.8, "sweep throughput with 2 workers at least 1.8x of 1"),
     "scaling_2_workers_blas1": (">=", 1.8, "the same, BLAS threads pinned to 1 (like for like)"),
-    "overhead_vs_floor": ("<=", 1.5, "item 2 at most 1.5x the bare RK4 floor"),
+    "overhead_vs_floor": ("<=", 1.3, "one run at most 1.3x the bare RK4 floor"),
+    "compile_fresh_s": ("<=", 20.0, "compiling what the thesis studies need from empty caches"),
+    "compile_new_combination_s": ("<=", 2.0, "a new combination of compiled components"),
+    "compile_new_component_s": ("<=", 15.0, "one new component"),
+    "startup_simulate_s": ("<=", 1.0, "warm `ballplate simulate`, whole command, no figures"),
+    "startup_simulate_figures_s": ("<=", 1.5, "the same with its figures"),
 }
 
 #: Keys of a bench.json copied into the next file's history.
@@ -114,13 +121,13 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
         "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(),
                     "loadavg_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None},
     }
-    _log(verbose, "1/5 right-hand sides")
+    _log(verbose, "1/7 right-hand sides")
     res.update(bench_rhs(n_calls, reps["rhs"]))
-    _log(verbose, "2/5 one closed-loop run")
+    _log(verbose, "2/7 one closed-loop run")
     run = bench_run(reps["run"])
     scn = run.pop("_scenario")
     res.update(run)
-    _log(verbose, "3/5 solve_ivp + sympy baseline (tolerance search, then timing)")
+    _log(verbose, "3/7 solve_ivp + sympy baseline (tolerance search, then timing)")
     res.update(bench_baseline(scn, res["run_lsed_normalized"], reps["baseline"], quick))
     # Ours again, right after the baseline, so the ratio compares like with like.
     from ballplate_cli.runner import run_scenario
@@ -138,17 +145,24 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
     res["run_s_baseline_tolerance"] = t_tol
     res["run_lsed_normalized_baseline_tolerance"] = m_tol["lsed_normalized"]
     res["speedup_same_tolerance"] = res["baseline_run_s"] / t_tol
-    _log(verbose, "4/5 sweep throughput")
+    _log(verbose, "4/7 sweep throughput")
     res.update(bench_sweep(periods, reps["sweep"], with_loky1=not quick))
     if not quick:
         _log(verbose, "    again with BLAS threads pinned to 1 (subprocess)")
         res.update(bench_sweep_blas1(periods, reps["sweep"]))
     if reps["studies"]:
-        _log(verbose, "5/5 studies end to end")
+        _log(verbose, "5/7 studies end to end")
         res.update(bench_studies(reps["studies"], verbose))
     else:
         why = "--quick" if quick else "--skip-studies"
         res.update({"studies_warm_s": None, "studies_cold_s": None, "studies_note": f"skipped ({why})"})
+    if quick:  # whole processes from empty caches and whole commands: not in quick mode
+        res.update({"compile_note": "skipped (--quick)", "startup_note": "skipped (--quick)"})
+    else:
+        _log(verbose, "6/7 compile costs from empty caches")
+        res.update(bench_compile())
+        _log(verbose, "7/7 warm start-up of a command")
+        res.update(bench_startup(5))
     res["machine"]["loadavg_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
     res["bench_wall_s"] = time.perf_counter() - t_start
     res["targets"] = verdicts(res)
@@ -237,6 +251,14 @@ def format_table(res: dict) -> str:
     row("   same, cold (numba cache deleted)", res["studies_cold_s"], ".1f", "s",
         f"{r['studies'] or ''}")
     add(f"   note: {res['studies_note']}")
+    row("6. compile from empty caches: what the thesis studies need", res.get("compile_fresh_s"), ".1f", "s", "1")
+    row("   then a new combination of compiled components", res.get("compile_new_combination_s"), ".2f", "s", "1")
+    row("   then one new component (DC motor actuator)", res.get("compile_new_component_s"), ".2f", "s", "1")
+    add(f"   note: {res.get('compile_note')}")
+    reps7 = "" if res["quick"] else 5
+    row("7. warm `ballplate simulate`, whole command, no figures", res.get("startup_simulate_s"), ".2f", "s", f"{reps7}")
+    row("   the same with its figures", res.get("startup_simulate_figures_s"), ".2f", "s", f"{reps7}")
+    add(f"   note: {res.get('startup_note')}")
     add("")
     add("baseline tolerance search (atol = 1e-3 rtol; loosest that agrees within 0.5 % is used):")
     for s in b["search"]:

@@ -1,8 +1,10 @@
-"""Item 5: ``ballplate study`` of Chapter 4 + Appendix A end to end, warm and cold numba cache."""
+"""Item 5: ``ballplate study`` of Chapter 4 + Appendix A end to end, warm, and cold (the
+package's numba caches deleted and an empty ``BALLPLATE_CACHE_DIR``)."""
 
 from __future__ import annotations
 
 import importlib.util
+import os
 import statistics
 import subprocess
 import sys
@@ -40,7 +42,7 @@ def numba_cache_files() -> list[Path]:
                   if "__pycache__" in p.parts)
 
 
-def _studies_once() -> float:
+def _studies_once(env: dict | None = None) -> float:
     """Both studies as subprocesses into a temp dir; wall time [s]."""
     cmd = _study_command()
     with tempfile.TemporaryDirectory(prefix="ballplate_bench_study_") as tmp:
@@ -48,7 +50,7 @@ def _studies_once() -> float:
         for f in STUDY_FILES:
             out = Path(tmp) / Path(f).stem
             r = subprocess.run(cmd + ["study", f, "--out", str(out)], capture_output=True,
-                               text=True, cwd=REPO_ROOT)
+                               text=True, cwd=REPO_ROOT, env=env)
             if r.returncode != 0:
                 raise RuntimeError(f"`ballplate study {f}` failed (exit {r.returncode}): "
                                    + (r.stderr or r.stdout)[-500:])
@@ -73,7 +75,8 @@ def bench_studies(reps: int, verbose: bool) -> dict:
             for p in files:
                 p.unlink(missing_ok=True)
             deleted.append(len(files))
-            cold.append(_studies_once())
+            with tempfile.TemporaryDirectory(prefix="ballplate_bench_cache_") as cache:
+                cold.append(_studies_once(dict(os.environ, BALLPLATE_CACHE_DIR=cache)))
             _log(verbose, f"  studies cold {k + 1}/{reps}: {cold[-1]:.1f} s "
                           f"({len(files)} cache files deleted)")
     except RuntimeError as exc:

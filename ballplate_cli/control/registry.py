@@ -18,7 +18,6 @@ from collections.abc import Callable
 from ballplate_cli.control import feedforward, integral, sliding_mode
 from ballplate_cli.control.base import ControllerType, GainRows, Settings
 from ballplate_cli.control.frequency import closed_loop_response
-from ballplate_cli.control.labelled import controller_gains
 
 #: Entry-point group of controller plugins: each entry point loads a :class:`ControllerType`
 #: (or a callable returning one, or a list of them).
@@ -171,8 +170,15 @@ _LINEAR_WORDS = "T = T_hat + K [components]"
 _NONLINEAR = "no gain rows (the sliding-mode law is nonlinear, Section 3.2)"
 
 
+def _controller_gains(kind: str, *args, **kwargs):
+    # imported on first use: the labelled tables need pandas, which a run does not
+    from ballplate_cli.control.labelled import controller_gains
+
+    return controller_gains(kind, *args, **kwargs)
+
+
 def _rows(kind: str, law: str, bode: bool = True) -> GainRows:
-    return GainRows(functools.partial(controller_gains, kind), law,
+    return GainRows(functools.partial(_controller_gains, kind), law,
                     functools.partial(closed_loop_response, kind) if bode else None)
 
 

@@ -32,9 +32,9 @@ def _cold_parts(kind: str, method: str) -> set[str]:
     ``method`` would compile because the on-disk cache does not hold them."""
     from ballplate_cli.loop.assemble import assemble
     from ballplate_cli.loop.scenario import make_scenario
-    from ballplate_cli.loop.simulation import _inputs
+    from ballplate_cli.loop.simulation import loop_inputs
 
-    loop = assemble(_inputs(make_scenario(kind=kind, period=1.0, duration=0.004, method=method))["slots"])
+    loop = assemble(loop_inputs(make_scenario(kind=kind, period=1.0, duration=0.004, method=method))[0])
     return loop.cold_parts("run_adaptive" if method == "dopri5" else "run_fixed")
 
 

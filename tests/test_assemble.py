@@ -42,10 +42,10 @@ _SCRIPT = """
 import json, sys
 from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.scenario import make_scenario
-from ballplate_cli.loop.simulation import _inputs, simulate
+from ballplate_cli.loop.simulation import loop_inputs, simulate
 scn = make_scenario(kind="integral", period=1.0, duration=0.004)
 simulate(scn)
-fn = assemble(_inputs(scn)["slots"]).kernel.run_adaptive
+fn = assemble(loop_inputs(scn)[0]).kernel.run_adaptive
 print(json.dumps({"hits": sum(fn.stats.cache_hits.values()),
                   "misses": sum(fn.stats.cache_misses.values())}))
 """
@@ -81,7 +81,7 @@ def test_one_compiled_loop_serves_every_combination_of_components():
     from ballplate_cli.loop.assemble import assemble
     from ballplate_cli.loop.hardware import HardwareSpec
     from ballplate_cli.loop.scenario import make_scenario
-    from ballplate_cli.loop.simulation import _inputs, simulate
+    from ballplate_cli.loop.simulation import loop_inputs, simulate
 
     barrier = dict(hardware=HardwareSpec(edge="barrier"))
     a = make_scenario(kind="feedforward", period=1.0, duration=0.004, **barrier)
@@ -89,7 +89,7 @@ def test_one_compiled_loop_serves_every_combination_of_components():
     for scn in (a, b):
         assert simulate(scn).status == "stable"
     new = make_scenario(kind="integral", period=1.0, duration=0.004, **barrier)
-    loops = [assemble(_inputs(s)["slots"]) for s in (a, b, new)]
+    loops = [assemble(loop_inputs(s)[0]) for s in (a, b, new)]
     assert len({lp.slots for lp in loops}) == 3
     assert loops[2].cold_parts("run_adaptive") == set()
     assert simulate(new).status == "stable"
@@ -104,7 +104,7 @@ def test_a_component_depends_on_the_sources_it_imports_and_on_no_others():
     assert {"control/feedforward.py", "control/base.py", "control/lqr.py", "model/params.py"} <= names
     assert not any(n.startswith(("hardware/", "study/", "loop/")) for n in names), names
     kernel = {str(p.relative_to(PACKAGE_DIR)) for p in source_closure("ballplate_cli.loop.kernel")}
-    assert kernel == {"loop/kernel.py", "setpoints/compiled.py"}
+    assert kernel == {"loop/kernel.py", "loop/slots.py", "setpoints/compiled.py"}
 
 
 def test_import_scanning_finds_relative_parenthesized_and_function_level_imports(tmp_path):

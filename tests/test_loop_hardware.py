@@ -11,7 +11,7 @@ import pytest
 from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.hardware import HardwareSpec
 from ballplate_cli.loop.scenario import make_scenario
-from ballplate_cli.loop.simulation import _inputs, simulate
+from ballplate_cli.loop.simulation import loop_inputs, simulate
 from ballplate_cli.runner import run_scenario
 
 NOISY = {"position": {"noise": 0.001}}
@@ -139,12 +139,12 @@ def _python_fixed(method, t_poke, dt=1e-3, duration=1.0):
     scn = make_scenario(method=method, dt=dt, duration=duration,
                         hardware=HardwareSpec(disturbances=({"kind": "poke", "time": t_poke,
                                                              "velocity": list(DV)},)))
-    a = _inputs(scn)
-    loop = assemble(a["slots"])
+    slots, inputs = loop_inputs(scn)
+    loop = assemble(slots)
 
     def f(t, z):
         dz = np.empty(10)
-        loop.closed_loop_rhs(t, z, a["sp"], a["pp"], a["cp"], a["ap"], a["dp"], dz)
+        loop.closed_loop_rhs(t, z, inputs, dz)
         return dz
 
     def step(t, z, h):

@@ -34,9 +34,9 @@ from types import ModuleType
 
 from numba.core.errors import NumbaExperimentalFeatureWarning
 
-from ballplate_cli.loop.slots import SLOT_BY_NAME, SLOTS, Slots
+from ballplate_cli.loop.slots import SLOT_BY_NAME, SLOTS, LoopInputs, Slots
 
-__all__ = ["Loop", "Slots", "assemble", "cache_dir", "first_call_lock", "loop_is_cached"]
+__all__ = ["Loop", "LoopInputs", "Slots", "assemble", "cache_dir", "first_call_lock", "loop_is_cached"]
 
 PACKAGE = "ballplate_cli"
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
@@ -320,17 +320,25 @@ class Loop:
         with first_call_lock(self.kernel, entry):
             return getattr(self.kernel, entry)(*self.functions, *args)
 
-    def run_adaptive(self, *args):
-        return self._call("run_adaptive", args)
+    def run_adaptive(self, z0, inputs: LoopInputs, t_end: float, rtol: float, atol: float, h_max: float,
+                     max_steps: int, ts: float, n_delay: int):
+        """Adaptive Dormand-Prince 5(4) from ``z0`` to ``t_end`` [s] (:func:`~ballplate_cli.loop.kernel.run_adaptive`)."""
+        return self._call("run_adaptive", (z0, *inputs, float(t_end), float(rtol), float(atol), float(h_max),
+                                           int(max_steps), float(ts), int(n_delay)))
 
-    def run_fixed(self, *args):
-        return self._call("run_fixed", args)
+    def run_fixed(self, z0, inputs: LoopInputs, dt: float, nsteps: int, method: int, ts: float, n_delay: int):
+        """Fixed steps of ``dt`` [s] (:func:`~ballplate_cli.loop.kernel.run_fixed`)."""
+        return self._call("run_fixed", (z0, *inputs, float(dt), int(nsteps), int(method), float(ts), int(n_delay)))
 
-    def closed_loop_rhs(self, *args):
-        return self._call("closed_loop_rhs", args)
+    def closed_loop_rhs(self, t: float, z, inputs: LoopInputs, dz):
+        """The continuous-time closed loop's dz/dt at (t, z), into ``dz``."""
+        i = inputs
+        return self._call("closed_loop_rhs", (float(t), z, i.sp, i.pp, i.cp, i.ap, i.dp, dz))
 
-    def control_record(self, *args):
-        return self._call("control_record", args)
+    def control_record(self, t: float, z, inputs: LoopInputs, U, CMD, FF, FB, S, n: int):
+        """Torques and controller outputs of the continuous-time law at (t, z), into row ``n``."""
+        i = inputs
+        return self._call("control_record", (float(t), z, i.sp, i.cp, i.ap, U, CMD, FF, FB, S, int(n)))
 
 
 @functools.lru_cache(maxsize=64)

@@ -26,6 +26,20 @@ import math
 import numpy as np
 from numba import njit
 
+from ballplate_cli.loop.slots import (
+    REC_ACTIVE,
+    REC_ARMED,
+    REC_DELTA,
+    REC_HORIZON,
+    REC_MEAN,
+    REC_MEAN_T,
+    REC_MODE,
+    REC_SIZE,
+    REC_T,
+    REC_TAU,
+    REC_THRESHOLD,
+    REC_WINDOW,
+)
 from ballplate_cli.setpoints.compiled import SCRATCH, setpoint_eval
 
 N_EXT = 10
@@ -46,51 +60,52 @@ _E1, _E3, _E4, _E5, _E6, _E7 = 71 / 57600, -71 / 16695, 71 / 1920, -17253 / 3392
 @njit(cache=True, inline="always")
 def _setpoint(t, sp, rec, ref, ws):
     """The setpoint at t, plus the decaying offset of the last recovery re-smoothing (if any):
-    ref_j(t) += delta_j exp(-(t - t_r) / tau) (rec = [mode, threshold, tau, active, t_r, armed,
-    delta (12), window, mean error, its time, horizon])."""
+    ref_j(t) += delta_j exp(-(t - t_r) / tau) (``rec``: the ``REC_*`` layout of
+    :mod:`ballplate_cli.loop.slots`)."""
     setpoint_eval(t, sp, ref, ws)
-    if rec[3] > 0.0:
-        e = math.exp(-(t - rec[4]) / rec[2])
+    if rec[REC_ACTIVE] > 0.0:
+        e = math.exp(-(t - rec[REC_T]) / rec[REC_TAU])
         for j in range(12):
-            ref[j] += rec[6 + j] * e
+            ref[j] += rec[REC_DELTA + j] * e
 
 
 @njit(cache=True)
 def _recover(t, x, sp, rec, ref, ws):
     """Recovery law ``resmooth`` (thesis Section 5.5: re-apply the smoothing (3.3) from the
     disturbed state): when the tracking error e = |p_s - p + h (v_s - v)| (the position error
-    extrapolated h = rec[21] [s] ahead by the velocity error) exceeds its running mean e_m by
-    rec[1] [m], the position, velocity, angle and angle-rate setpoints of both axes restart from
-    the state x (seen by the controller) and decay onto the desired ones with time constant
-    rec[2]; re-armed once e < e_m + rec[1] / 2. e_m (rec[19], at time rec[20]) follows e with
-    time constant rec[18] [s] while armed and is frozen during a recovery, so the controller's
+    extrapolated h = rec[REC_HORIZON] [s] ahead by the velocity error) exceeds its running mean
+    e_m by rec[REC_THRESHOLD] [m], the position, velocity, angle and angle-rate setpoints of both
+    axes restart from the state x (seen by the controller) and decay onto the desired ones with
+    time constant rec[REC_TAU]; re-armed once e < e_m + threshold / 2. e_m (rec[REC_MEAN], at
+    time rec[REC_MEAN_T]) follows e with time constant rec[REC_WINDOW] [s] while armed and is
+    frozen during a recovery, so the controller's
     normal tracking error and its start-up transient do not trigger it. Returns True when it
     re-smoothed."""
-    if rec[0] == 0.0:
+    if rec[REC_MODE] == 0.0:
         return False
     _setpoint(t, sp, rec, ref, ws)
-    h = rec[21]
+    h = rec[REC_HORIZON]
     err = math.sqrt((ref[0] - x[0] + h * (ref[1] - x[1])) ** 2
                     + (ref[6] - x[4] + h * (ref[7] - x[5])) ** 2)
-    mean = rec[19]
-    if rec[5] > 0.0:
-        if t > rec[20]:
-            rec[19] += (1.0 - math.exp(-(t - rec[20]) / rec[18])) * (err - mean)
-            rec[20] = t
-        if err > mean + rec[1]:
+    mean = rec[REC_MEAN]
+    if rec[REC_ARMED] > 0.0:
+        if t > rec[REC_MEAN_T]:
+            rec[REC_MEAN] += (1.0 - math.exp(-(t - rec[REC_MEAN_T]) / rec[REC_WINDOW])) * (err - mean)
+            rec[REC_MEAN_T] = t
+        if err > mean + rec[REC_THRESHOLD]:
             setpoint_eval(t, sp, ref, ws)
             for i in range(2):
                 for c in range(4):  # pos, vel (components 0, 1) and ang, ang_rate (3, 4)
                     j = 6 * i + (c if c < 2 else c + 1)
-                    rec[6 + j] = x[4 * i + c] - ref[j]
-            rec[3] = 1.0
-            rec[4] = t
-            rec[5] = 0.0
-            rec[19] = mean
+                    rec[REC_DELTA + j] = x[4 * i + c] - ref[j]
+            rec[REC_ACTIVE] = 1.0
+            rec[REC_T] = t
+            rec[REC_ARMED] = 0.0
+            rec[REC_MEAN] = mean
             return True
-    elif err < mean + 0.5 * rec[1]:
-        rec[5] = 1.0
-        rec[20] = t
+    elif err < mean + 0.5 * rec[REC_THRESHOLD]:
+        rec[REC_ARMED] = 1.0
+        rec[REC_MEAN_T] = t
     return False
 
 
@@ -198,8 +213,8 @@ def _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, C
 
 @njit(cache=True)
 def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-                 apply_event, contact, z0, t_end, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim,
-                 rtol, atol, h_max, max_steps, ts, n_delay, rec0):
+                 apply_event, contact, z0, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, rec0,
+                 t_end, rtol, atol, h_max, max_steps, ts, n_delay):
     """Integrate the closed loop with Dormand-Prince 5(4), error control on all 10 states.
 
     Records every accepted step. Returns (T, Z, U, CMD, FF, FB, S, status, n_recorded,
@@ -382,8 +397,8 @@ def _fixed_step(fns, method, t, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u
 
 @njit(cache=True)
 def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-                 apply_event, contact, z0, dt, nsteps, method, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt,
-                 evd, lim, ts, n_delay, rec0):
+                 apply_event, contact, z0, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, rec0,
+                 dt, nsteps, method, ts, n_delay):
     """Integrate with a fixed step dt [s] (method 0 Euler, 1 midpoint RK2, 2 classic RK4).
 
     A sampled controller samples at the first step start at or after each sample instant.
@@ -479,7 +494,7 @@ def closed_loop_rhs(plant_rhs, control_law, control_state_rate, actuate, measure
     fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
            apply_event, contact)
     _stage(fns, t, z, sp, pp, cp, ap, dp, 0.0, np.zeros(8), np.empty(12), np.empty(2), np.empty(2),
-           np.empty(6), dz, np.empty(WS), np.zeros(18))
+           np.empty(6), dz, np.empty(WS), np.zeros(REC_SIZE))
 
 
 @njit(cache=True)
@@ -489,4 +504,4 @@ def control_record(plant_rhs, control_law, control_state_rate, actuate, measure,
     fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
            apply_event, contact)
     _record_control(fns, t, z, sp, cp, ap, 0.0, np.zeros(8), np.empty(12), np.empty(2), np.empty(2),
-                    np.empty(6), np.empty(WS), U, CMD, FF, FB, S, n, np.zeros(18))
+                    np.empty(6), np.empty(WS), U, CMD, FF, FB, S, n, np.zeros(REC_SIZE))

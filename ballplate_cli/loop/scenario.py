@@ -13,6 +13,7 @@ import numpy as np
 
 from ballplate_cli.control import registry
 from ballplate_cli.control.base import ControllerType, Design, DesignInputs
+from ballplate_cli.loop import slots as S
 from ballplate_cli.loop.assemble import Slots
 from ballplate_cli.loop.hardware import HardwareSpec, Resolved, resolve
 from ballplate_cli.model.params import FrictionParameters, PlantParameters
@@ -121,8 +122,9 @@ class Scenario:
         return plant_vector(self.model, self.params, self.axle_order)
 
     def recovery_vector(self) -> np.ndarray:
-        """``rec`` of the loop: [mode, threshold [m], tau [s], active, t_r, armed, offsets (12),
-        window [s], mean error [m], time of the mean [s], horizon [s]]."""
+        """``rec`` of the loop (layout: the ``REC_*`` offsets of :mod:`ballplate_cli.loop.slots`):
+        [mode, threshold [m], tau [s], active, t_r, armed, offsets (12), window [s], mean error
+        [m], time of the mean [s], horizon [s]]."""
         if self.recovery not in RECOVERY_LAWS:
             raise ValueError(f"controller.recovery: unknown value {self.recovery!r}; allowed: "
                              f"{', '.join(RECOVERY_LAWS)}")
@@ -131,13 +133,13 @@ class Scenario:
         if not self.recovery_horizon >= 0:
             raise ValueError(f"controller.recovery_horizon must be >= 0 s, got "
                              f"{self.recovery_horizon}")
-        rec = np.zeros(22)
-        rec[0] = RECOVERY_LAWS.index(self.recovery)
-        rec[1] = self.recovery_threshold
-        rec[2] = self.tau
-        rec[5] = 1.0
-        rec[18] = self.recovery_window
-        rec[21] = self.recovery_horizon
+        rec = np.zeros(S.REC_SIZE)
+        rec[S.REC_MODE] = RECOVERY_LAWS.index(self.recovery)
+        rec[S.REC_THRESHOLD] = self.recovery_threshold
+        rec[S.REC_TAU] = self.tau
+        rec[S.REC_ARMED] = 1.0
+        rec[S.REC_WINDOW] = self.recovery_window
+        rec[S.REC_HORIZON] = self.recovery_horizon
         return rec
 
     def setpoint_vector(self) -> np.ndarray:

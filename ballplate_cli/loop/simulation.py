@@ -17,6 +17,7 @@ import numpy as np
 
 from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.scenario import Scenario
+from ballplate_cli.loop.slots import LoopInputs, Slots
 from ballplate_cli.loop.trajectory import Trajectory
 
 METHODS = {"euler": 0, "rk2": 1, "rk4": 2, "dopri5": 3}
@@ -43,16 +44,13 @@ def _setpoint_state(tab: np.ndarray, uses_angles: bool) -> np.ndarray:
     return out
 
 
-def _inputs(scn: Scenario) -> dict:
-    """The loop's plain inputs for ``scn`` (component parameter vectors, events, limits)."""
+def loop_inputs(scn: Scenario) -> tuple[Slots, LoopInputs]:
+    """The loop's components and data for ``scn`` (parameter vectors, events, limits)."""
     hw = scn.hardware_inputs()
-    arrays = dict(sp=scn.setpoint_vector(), pp=scn.plant_vector(), cp=scn.design.cp, ap=hw.ap, dp=hw.dp,
-                  snp=hw.snp, sns0=hw.sns0, ep=hw.ep, xe0=hw.xe0, evt=hw.evt, evd=hw.evd, lim=hw.lim,
-                  rec=scn.recovery_vector())
-    # the slots' calling convention: one-dimensional, C-contiguous float64 (loop/slots.py)
-    out = {k: np.ascontiguousarray(v, dtype=np.float64).reshape(-1) for k, v in arrays.items()}
-    out["slots"] = scn.slots(hw)
-    return out
+    return scn.slots(hw), LoopInputs.of(
+        sp=scn.setpoint_vector(), pp=scn.plant_vector(), cp=scn.design.cp, ap=hw.ap, dp=hw.dp,
+        snp=hw.snp, sns0=hw.sns0, ep=hw.ep, xe0=hw.xe0, evt=hw.evt, evd=hw.evd, lim=hw.lim,
+        rec=scn.recovery_vector())
 
 
 def _trajectory(scn: Scenario, out, t0: float) -> Trajectory:
@@ -73,23 +71,17 @@ def _trajectory(scn: Scenario, out, t0: float) -> Trajectory:
 def simulate(scn: Scenario) -> Trajectory:
     """Run one closed-loop simulation (adaptive ``dopri5`` or a fixed-step method)."""
     t0 = time.perf_counter()
-    a = _inputs(scn)
-    loop = assemble(a["slots"])
+    slots, inputs = loop_inputs(scn)
+    loop = assemble(slots)
     z0 = np.zeros(N_EXT)
     z0[:8] = scn.x0
     ts = scn.sample_period
-    lim = a["lim"]
     if scn.method == "dopri5":
-        out = loop.run_adaptive(z0, float(scn.duration), a["sp"], a["pp"], a["cp"], a["ap"], a["dp"], a["snp"],
-                                a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, float(scn.rtol),
-                                float(scn.atol), float(scn.max_step), MAX_STEPS, float(ts), int(scn.delay),
-                                a["rec"])
+        out = loop.run_adaptive(z0, inputs, scn.duration, scn.rtol, scn.atol, scn.max_step, MAX_STEPS, ts,
+                                scn.delay)
     else:
         nsteps = int(round(scn.duration / scn.dt))
-        dt = scn.duration / nsteps
-        out = loop.run_fixed(z0, float(dt), nsteps, METHODS[scn.method], a["sp"], a["pp"], a["cp"], a["ap"],
-                             a["dp"], a["snp"], a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, float(ts),
-                             int(scn.delay), a["rec"])
+        out = loop.run_fixed(z0, inputs, scn.duration / nsteps, nsteps, METHODS[scn.method], ts, scn.delay)
     return _trajectory(scn, out, t0)
 
 
@@ -105,13 +97,12 @@ def simulate_reference(scn: Scenario, rtol: float = 1e-10, atol: float = 1e-12, 
 
     if scn.sample_rate is not None:
         raise ValueError("simulate_reference supports continuous-time controllers only")
-    a = _inputs(scn)
-    loop = assemble(a["slots"])
-    sp, pp, cp, ap, dp = a["sp"], a["pp"], a["cp"], a["ap"], a["dp"]
+    slots, inputs = loop_inputs(scn)
+    loop = assemble(slots)
 
     def fun(t, z):
         dz = np.empty(N_EXT)
-        loop.closed_loop_rhs(float(t), np.ascontiguousarray(z, dtype=np.float64), sp, pp, cp, ap, dp, dz)
+        loop.closed_loop_rhs(t, np.ascontiguousarray(z, dtype=np.float64), inputs, dz)
         return dz
 
     if t_eval is None:
@@ -127,7 +118,7 @@ def simulate_reference(scn: Scenario, rtol: float = 1e-10, atol: float = 1e-12, 
     n = len(t)
     U, CMD, FF, FB, S = (np.empty((n, 2)) for _ in range(5))
     for j in range(n):
-        loop.control_record(float(t[j]), np.ascontiguousarray(Z[j]), sp, cp, ap, U, CMD, FF, FB, S, j)
+        loop.control_record(t[j], np.ascontiguousarray(Z[j]), inputs, U, CMD, FF, FB, S, j)
     status = "stable" if sol.success else "solver_failed"
     traj = Trajectory(t=t, state=Z[:, :8].copy(), integral=Z[:, 8:].copy(), torque=U, torque_cmd=CMD,
                       torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab, scn.controller.uses_angle_setpoint),

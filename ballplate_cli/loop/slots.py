@@ -35,7 +35,9 @@ slot                      call                                          does
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
+import numpy as np
 from numba import types
 
 _A = types.float64[::1]
@@ -95,3 +97,56 @@ class Slots:
                 raise ValueError(f"slot {f.name}: expected 'module:function', got {spec!r}")
             chosen[f.name] = (mod, fn)
         return {s.name: chosen[s.name] for s in SLOTS}
+
+
+# Layout of the recovery vector ``rec`` (:attr:`LoopInputs.rec`): the law's settings, then its
+# state, which the loop updates in its own copy.
+REC_MODE = 0          #: recovery law (0 none, 1 resmooth)
+REC_THRESHOLD = 1     #: tracking error above its running mean that triggers it [m]
+REC_TAU = 2           #: time constant of the re-smoothing [s]
+REC_ACTIVE = 3        #: 1 while a re-smoothing offset decays
+REC_T = 4             #: time of the last re-smoothing [s]
+REC_ARMED = 5         #: 1 when a new recovery may trigger
+REC_DELTA = 6         #: 12 offsets of the setpoint components at REC_T (6..17)
+REC_WINDOW = 18       #: time constant of the error's running mean [s]
+REC_MEAN = 19         #: the running mean of the tracking error [m]
+REC_MEAN_T = 20       #: its time [s]
+REC_HORIZON = 21      #: look-ahead of the velocity error in the tracking error [s]
+REC_SIZE = 22
+
+
+class LoopInputs(NamedTuple):
+    """The loop's data besides its slot functions: every entry point of
+    :mod:`ballplate_cli.loop.kernel` takes these, in this order, after the initial state.
+
+    All are one-dimensional C-contiguous float64 arrays; each component reads its own vector.
+    """
+
+    #: the packed setpoint (:mod:`ballplate_cli.setpoints.compiled`)
+    sp: np.ndarray
+    #: the plant slot's parameters (:func:`ballplate_cli.model.plant.plant_vector`)
+    pp: np.ndarray
+    #: the controller's compiled parameters (``Design.cp``)
+    cp: np.ndarray
+    #: the actuator's parameters (ap[0] = torque_max for the ideal actuator)
+    ap: np.ndarray
+    #: the disturbance's parameters (the event data for torque pulses)
+    dp: np.ndarray
+    #: the sensor's parameters and its initial state
+    snp: np.ndarray
+    sns0: np.ndarray
+    #: the estimator's parameters and its initial state
+    ep: np.ndarray
+    xe0: np.ndarray
+    #: event times [s] (sorted) and their data, one flat row per event
+    evt: np.ndarray
+    evd: np.ndarray
+    #: contact limits: [half-width [m], edge mode, restitution, angle limit [rad], angle restitution]
+    lim: np.ndarray
+    #: the recovery law's parameters and state (:meth:`ballplate_cli.loop.scenario.Scenario.recovery_vector`)
+    rec: np.ndarray
+
+    @classmethod
+    def of(cls, **arrays) -> "LoopInputs":
+        """From keyword arrays, made one-dimensional C-contiguous float64 (the slots' convention)."""
+        return cls(**{k: np.ascontiguousarray(v, dtype=np.float64).reshape(-1) for k, v in arrays.items()})

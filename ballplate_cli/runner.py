@@ -30,7 +30,10 @@ from ballplate_cli.loop.simulation import simulate
 from ballplate_cli.loop.trajectory import Trajectory
 
 METRIC_KEYS = ("status", "failure_time", "lsed_normalized", "lsed", "max_error", "peak_torque",
-               "saturated_fraction", "n_samples", "wall_time")
+               "saturated_fraction", "torque_rms", "torque_tv_per_s", "torque_cmd_rms", "n_samples",
+               "wall_time")
+#: The effort columns of :data:`METRIC_KEYS` (over the whole run; see :func:`effort_metrics`).
+EFFORT_KEYS = ("peak_torque", "saturated_fraction", "torque_rms", "torque_tv_per_s", "torque_cmd_rms")
 
 
 def steady_state_window(scn: Scenario, discard_periods: float) -> tuple[float, float, float]:
@@ -45,6 +48,40 @@ def steady_state_window(scn: Scenario, discard_periods: float) -> tuple[float, f
     return T, discard_periods * T, n_periods * T
 
 
+def effort_metrics(traj: Trajectory, scn: Scenario) -> dict:
+    """What the run asked of the actuators, over the whole recorded run ``[0, t_end]`` (up to
+    the failure for a run that failed), like ``peak_torque``: :data:`EFFORT_KEYS`.
+
+    The applied torques ``traj.torque`` are read as linear between the integrator's samples for
+    a continuous-time controller and as held from each sample to the next for a sampled one
+    (``controller.sample_rate``: at a controller sample the recorded torque is already the new
+    command, held until the next; points between samples repeat it), so every measure is a time
+    average (:mod:`ballplate_cli.analysis.metrics`), not a sample average:
+
+    * ``peak_torque`` [N m]: the largest applied torque, any axis;
+    * ``saturated_fraction`` [-]: the share of time at least one axis is at the limit the
+      actuator applied (:func:`ballplate_cli.loop.hardware.applied_torque_limit`: ``torque_max``,
+      or a hardware actuator's envelope at the recorded state);
+    * ``torque_rms`` [N m]: RMS of the applied torque, pooled over both axes (per-axis scale);
+    * ``torque_tv_per_s`` [N m/s]: total variation of the applied torque per second, the mean of
+      the two axes' (chatter: a torque switching between the two limits k times a second gives
+      2 torque_max k);
+    * ``torque_cmd_rms`` [N m]: RMS of the commanded torque before the actuator; above
+      ``torque_rms`` by as much as the controller asks for more than it gets.
+    """
+    from ballplate_cli.loop.hardware import applied_torque_limit
+
+    hold = scn.sample_rate is not None
+    limit = applied_torque_limit(scn.hardware, scn.params, traj.torque_cmd, traj.state)
+    return {
+        "peak_torque": M.peak_torque(traj.torque),
+        "saturated_fraction": M.saturated_fraction(traj.torque, limit, t=traj.t, hold=hold),
+        "torque_rms": M.torque_rms(traj.torque, traj.t, hold=hold),
+        "torque_tv_per_s": M.torque_tv_per_s(traj.torque, traj.t),
+        "torque_cmd_rms": M.torque_rms(traj.torque_cmd, traj.t, hold=hold),
+    }
+
+
 def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.0,
                        discard_periods: float = 2, reference: str = "desired",
                        measures: tuple = ("lsed",), threshold: float = DEFAULT_THRESHOLD) -> dict:
@@ -52,7 +89,8 @@ def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.
 
     Returns a dict with ``status``, ``failure_time`` [s], ``lsed_normalized`` (2.4) [m],
     ``lsed`` (1.25) [m], ``max_error`` [m] (all NaN unless the run is stable), and over the whole
-    run ``peak_torque`` [N m] and ``saturated_fraction``; the further similarity ``measures``
+    run the effort (:func:`effort_metrics`: ``peak_torque``, ``saturated_fraction``,
+    ``torque_rms``, ``torque_tv_per_s``, ``torque_cmd_rms``); the further similarity ``measures``
     (:mod:`ballplate_cli.analysis.similarity`) on the same samples, and, when ``measures``
     holds ``"smoothness"`` and the setpoint is periodic, the plate's smoothness
     (:data:`SMOOTHNESS_KEYS`, :mod:`ballplate_cli.analysis.smoothness`; NaN unless stable);
@@ -63,12 +101,7 @@ def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.
     smooth = SMOOTHNESS in measures and scn.period is not None
     measures = tuple(m for m in measures if m != SMOOTHNESS)
     T, start, end = steady_state_window(scn, discard_periods)
-    out = {
-        "status": traj.status,
-        "failure_time": traj.failure_time,
-        "peak_torque": M.peak_torque(traj.torque),
-        "saturated_fraction": M.saturated_fraction(traj.torque, scn.params.torque_max),
-    }
+    out = {"status": traj.status, "failure_time": traj.failure_time, **effort_metrics(traj, scn)}
     if traj.status == "stable":
         ts = M.steady_state_times(T, n_periods=end / T, discard_periods=start / T, sample_rate=sample_rate)
         ts = ts[ts <= traj.t[-1] + 1e-12]
@@ -157,8 +190,9 @@ def run_summary(cfg, metrics: dict, out_dir=None) -> dict:
     """The ``simulate --json`` / ``summary.json`` record of one run.
 
     Keys: ``name``, the metrics (``status``, ``failure_time`` [s], ``lsed_normalized``,
-    ``lsed``, ``max_error`` [m] - ``None`` unless stable -, ``peak_torque`` [N m],
-    ``saturated_fraction``, ``n_samples``, ``wall_time`` [s]), ``metrics_reference``, the
+    ``lsed``, ``max_error`` [m] - ``None`` unless stable -, the effort ``peak_torque`` [N m],
+    ``saturated_fraction``, ``torque_rms`` [N m], ``torque_tv_per_s`` [N m/s],
+    ``torque_cmd_rms`` [N m] (:func:`effort_metrics`), ``n_samples``, ``wall_time`` [s]), ``metrics_reference``, the
     settings that took effect (:func:`ballplate_cli.config.effective_settings`), ``output_rate``
     [Hz] when ``output.rate`` is set, and ``out_dir`` (``None`` when nothing was written).
     """

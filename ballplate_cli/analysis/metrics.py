@@ -7,6 +7,11 @@ Trajectories are ``(n, d)`` arrays: ``n`` time samples of a ``d``-dimensional po
 for the ball position ``(x, y)`` on the plate). A 1-D array of length ``n`` is accepted where a
 trajectory is expected and treated as ``d = 1``.
 
+The effort metrics (:func:`torque_rms`, :func:`torque_tv_per_s` and, given the sample instants,
+:func:`saturated_fraction`) are *time* averages over non-uniform samples: a recorded torque is
+read either as linear between samples (a continuous-time controller, ``hold=False``) or as held
+from its sample to the next one (a sampled controller's zero-order hold, ``hold=True``).
+
 The comparison metrics are *lock-step*: sample ``i`` of one trajectory is compared with sample
 ``i`` of the other, so both must be sampled at the same instants. :func:`steady_state_times`
 builds such a common time grid and :func:`hermite_resample` evaluates a variable-step solver
@@ -25,6 +30,8 @@ __all__ = [
     "max_error",
     "peak_torque",
     "saturated_fraction",
+    "torque_rms",
+    "torque_tv_per_s",
     "steady_state_times",
     "hermite_resample",
 ]
@@ -158,39 +165,168 @@ def peak_torque(torque) -> float:
     return float(np.max(np.abs(_as_torque(torque))))
 
 
-def saturated_fraction(torque, torque_max: float, rtol: float = 1e-9) -> float:
-    """Fraction of time samples at which at least one axis is at the torque limit.
+def _sample_instants(t, n: int) -> np.ndarray:
+    t = np.asarray(t, dtype=float)
+    if t.shape != (n,):
+        raise ValueError(f"t must have shape ({n},) to match the torque history, got {t.shape}")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
+        raise ValueError("t must be finite and non-decreasing")
+    return t
 
-    A sample counts as saturated when :math:`|T_j| \\ge T_{max} (1 - rtol)` for any axis ``j``;
+
+def _time_weights(t: np.ndarray, hold: bool) -> np.ndarray:
+    """Weight [s] of each sample in a time integral over ``[t_0, t_end]``: the interval it holds
+    for (``hold``: left rectangles, the last sample weighs nothing) or the trapezoid rule."""
+    dt = np.diff(t)
+    w = np.zeros(t.size)
+    if hold:
+        w[:-1] = dt
+    else:
+        w[:-1] += 0.5 * dt
+        w[1:] += 0.5 * dt
+    return w
+
+
+def saturated_fraction(torque, torque_max, rtol: float = 1e-9, t=None, hold: bool = False) -> float:
+    """Fraction of the run during which at least one axis is at its torque limit.
+
+    A sample counts as saturated when :math:`|T_j| \\ge T_{max,j} (1 - rtol)` for any axis ``j``;
     ``rtol`` absorbs the rounding of a clipped value.
+
+    With the sample instants ``t`` the fraction is *time-weighted*: a held torque (``hold``, a
+    sampled controller) counts for the interval from its sample to the next, otherwise the
+    saturated indicator is integrated by the trapezoid rule (an interval whose ends disagree
+    counts half). Without ``t`` it is the fraction of samples, which equals the fraction of
+    time only on a uniform grid (the adaptive integrator's steps are not uniform: it takes short
+    steps where the torque saturates).
 
     Parameters
     ----------
     torque : array_like, shape (n, n_axes)
         Torque history [N m]. Each row is one time sample.
-    torque_max : float
-        Saturation limit, > 0 [N m] (1.33 in the thesis).
+    torque_max : float or array_like broadcastable to (n, n_axes)
+        Saturation limit [N m] (1.33 in the thesis): a number > 0, or per sample and axis the
+        torque the actuator could deliver at most (>= 0; ``inf`` where it cannot saturate).
     rtol : float, optional
         Relative tolerance below the limit that still counts as saturated [-].
+    t : array_like, shape (n,), optional
+        Sample instants [s], non-decreasing.
+    hold : bool, optional
+        Read each sample as held until the next one (zero-order hold) instead of linear.
 
     Returns
     -------
     float
-        Saturated fraction in ``[0, 1]`` [-]. It is a fraction of *samples*, equal to a
-        fraction of time only on a uniform time grid.
+        Saturated fraction in ``[0, 1]`` [-].
 
     Raises
     ------
     ValueError
-        If the history is empty, ``torque_max <= 0`` or ``rtol`` is outside ``[0, 1)``.
+        If the history is empty, ``torque_max`` is not > 0 (a number) or >= 0 (an array),
+        ``rtol`` is outside ``[0, 1)`` or ``t`` does not match the history.
     """
     arr = _as_torque(torque)
-    if not torque_max > 0:
-        raise ValueError(f"torque_max must be > 0, got {torque_max!r}")
+    if np.ndim(torque_max) == 0:
+        if not torque_max > 0:
+            raise ValueError(f"torque_max must be > 0, got {torque_max!r}")
+    else:
+        tmax = np.asarray(torque_max, dtype=float)
+        if tmax.ndim == 1 and arr.shape[1] > 1 and tmax.shape[0] == arr.shape[0]:
+            tmax = tmax[:, None]  # one limit per sample, the same on every axis
+        if np.isnan(tmax).any() or (tmax < 0).any():
+            raise ValueError("torque_max must be >= 0 (and not NaN) everywhere")
+        torque_max = np.broadcast_to(tmax, arr.shape)
     if not 0 <= rtol < 1:
         raise ValueError(f"rtol must be in [0, 1), got {rtol!r}")
-    at_limit = np.abs(arr) >= torque_max * (1.0 - rtol)
-    return float(np.mean(np.any(at_limit, axis=1)))
+    at_limit = np.any(np.abs(arr) >= torque_max * (1.0 - rtol), axis=1).astype(float)
+    if t is None:
+        return float(np.mean(at_limit))
+    t = _sample_instants(t, arr.shape[0])
+    span = t[-1] - t[0]
+    if not span > 0:
+        return float(np.mean(at_limit))
+    return float(np.dot(_time_weights(t, hold), at_limit) / span)
+
+
+def torque_rms(torque, t, hold: bool = False) -> float:
+    """Root mean square of the torque over time and axes.
+
+    .. math:: T_{rms} = \\sqrt{\\frac{1}{m (t_{end} - t_0)} \\sum_{j=1}^{m}
+              \\int_{t_0}^{t_{end}} T_j(t)^2 \\, dt}
+
+    pooled over the ``m`` axes, so it reads on the scale of one axis' limit: a constant ``c``
+    on every axis gives ``|c|``, a sine of amplitude ``A`` on every axis ``A / sqrt(2)``; with
+    one axis idle the value is that axis' RMS over ``sqrt(m)``. The integral is exact for the
+    torque as read: linear between samples (``hold=False``: ``(a^2 + a b + b^2) / 3`` per
+    interval) or held from each sample to the next (``hold=True``: ``a^2`` per interval).
+
+    Parameters
+    ----------
+    torque : array_like, shape (n, n_axes)
+        Torque history [N m].
+    t : array_like, shape (n,)
+        Sample instants [s], non-decreasing, not necessarily uniform.
+    hold : bool, optional
+        Zero-order hold (a sampled controller's held command) instead of linear.
+
+    Returns
+    -------
+    float
+        RMS torque [N m]; for a history of one instant (no duration) the RMS of its samples.
+
+    Raises
+    ------
+    ValueError
+        If the history is empty or ``t`` does not match it.
+    """
+    arr = _as_torque(torque)
+    t = _sample_instants(t, arr.shape[0])
+    span = t[-1] - t[0]
+    if not span > 0:
+        return float(np.sqrt(np.mean(arr**2)))
+    dt = np.diff(t)[:, None]
+    a, b = arr[:-1], arr[1:]
+    per_interval = a**2 if hold else (a * a + a * b + b * b) / 3.0
+    return float(np.sqrt(np.sum(per_interval * dt) / (arr.shape[1] * span)))
+
+
+def torque_tv_per_s(torque, t) -> float:
+    """Total variation of the torque per second, averaged over the axes (chatter).
+
+    .. math:: \\mathrm{TV}/s = \\frac{1}{m (t_{end} - t_0)} \\sum_{j=1}^{m}
+              \\sum_{i=1}^{n-1} |T_{j,i+1} - T_{j,i}|
+
+    This is the exact total variation of the torque read either way, linear between samples
+    or held from each sample to the next (its jumps are the differences between consecutive
+    held values), so it does not depend on how many integrator points lie inside a hold
+    interval; for a smooth torque sampled finely enough that it turns at most once between
+    samples it is the true total variation up to the turns' overshoot, O(h^2). A sine of
+    amplitude ``A`` and frequency ``f`` gives ``4 A f``; a square wave between ``+-A``
+    switching ``k`` times per second ``2 A k``. Per axis and averaged, like :func:`torque_rms`.
+
+    Parameters
+    ----------
+    torque : array_like, shape (n, n_axes)
+        Torque history [N m].
+    t : array_like, shape (n,)
+        Sample instants [s], non-decreasing.
+
+    Returns
+    -------
+    float
+        [N m/s]; NaN for a history of one instant (no duration).
+
+    Raises
+    ------
+    ValueError
+        If the history is empty or ``t`` does not match it.
+    """
+    arr = _as_torque(torque)
+    t = _sample_instants(t, arr.shape[0])
+    span = t[-1] - t[0]
+    if not span > 0:
+        return math.nan
+    return float(np.sum(np.abs(np.diff(arr, axis=0))) / (arr.shape[1] * span))
 
 
 def steady_state_times(

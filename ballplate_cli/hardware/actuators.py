@@ -274,3 +274,23 @@ def actuate(u_cmd, x, ap, u):
             w = n * x[3 + 4 * i] / ap[AP_NOLOAD]
             tm = min(ap[AP_STALL] * (1.0 - w), max(ap[AP_STALL] * (-1.0 - w), tm))
         u[i] = n * tm
+
+
+@njit(cache=True)
+def torque_envelope(direction, X, ap, out):
+    """The largest axle torque [N m] the actuators could deliver at each recorded state in the
+    commanded direction: out[k, i] = |actuate(+-big, X[k])|[i] with the sign of direction[k, i]
+    (direction (n, 2) commands or their signs, X (n, >= 8) plant states, out (n, 2)); +inf where
+    the direction is 0 (nothing asked for, nothing to saturate)."""
+    cmd = np.empty(2)
+    u = np.empty(2)
+    x = np.empty(8)
+    for k in range(X.shape[0]):
+        for j in range(8):
+            x[j] = X[k, j]
+        for i in range(2):
+            d = direction[k, i]
+            cmd[i] = 0.0 if d == 0.0 else math.copysign(1e12, d)
+        actuate(cmd, x, ap, u)
+        for i in range(2):
+            out[k, i] = math.inf if direction[k, i] == 0.0 else abs(u[i])

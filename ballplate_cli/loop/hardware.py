@@ -65,6 +65,32 @@ class Resolved:
     lim: np.ndarray
 
 
+def actuator_vector(hw: HardwareSpec, params) -> np.ndarray | None:
+    """The parameter vector of ``hw``'s actuator model, or None for the thesis's plain
+    saturation at ``params.torque_max`` (the default ``saturate`` component)."""
+    act = hw.actuator or {}
+    if act and (act.get("model", "gear_ratio") != "gear_ratio" or act.get("torque_speed")):
+        return actuators.design_actuator(act, params)
+    return None
+
+
+def applied_torque_limit(hw: HardwareSpec, params, torque_cmd, state):
+    """The torque limit the run's actuators applied [N m]: ``params.torque_max`` (a number) for
+    the thesis's saturation, else per recorded sample and axis the most the actuator model
+    could deliver in the commanded direction at that state (the linkage's ratio at the plate
+    angle, the torque-speed line or the DC motor's voltage and current limits at the plate
+    rate; :func:`ballplate_cli.hardware.actuators.torque_envelope`), an ``(n, 2)`` array,
+    ``inf`` where the command is 0."""
+    ap = actuator_vector(hw, params)
+    if ap is None:
+        return float(params.torque_max)
+    cmd = np.ascontiguousarray(torque_cmd, dtype=np.float64)
+    X = np.ascontiguousarray(np.asarray(state, dtype=np.float64)[:, :8])
+    out = np.empty((X.shape[0], 2))
+    actuators.torque_envelope(cmd, X, np.ascontiguousarray(ap, dtype=np.float64), out)
+    return out
+
+
 def resolve(hw: HardwareSpec, *, params, design_A, design_B, sample_rate, duration) -> Resolved:
     """Components and parameter vectors for ``hw``.
 
@@ -95,11 +121,11 @@ def resolve(hw: HardwareSpec, *, params, design_A, design_B, sample_rate, durati
         xe0 = estimators.design_estimator_state(ep)
         slots["estimator"] = "ballplate_cli.hardware.estimators:estimate_from_start"
     # actuator
-    ap = np.array([params.torque_max])
-    act = hw.actuator or {}
-    if act and (act.get("model", "gear_ratio") != "gear_ratio" or act.get("torque_speed")):
-        ap = actuators.design_actuator(act, params)
+    ap = actuator_vector(hw, params)
+    if ap is not None:
         slots["actuator"] = "ballplate_cli.hardware.actuators:actuate"
+    else:
+        ap = np.array([params.torque_max])
     # disturbances
     dp, evt, evd = empty, np.zeros(0), np.zeros(0)
     if hw.disturbances:

@@ -174,3 +174,37 @@ def test_a_full_disk_while_writing_the_report_is_one_line(tmp_path, monkeypatch)
     message = str(info.value)
     assert "report.md: no space left on device" in message and "\n" not in message
     assert (tmp_path / "o" / "records.jsonl").stat().st_size > 0
+
+
+def test_summary_reports_the_effort_at_the_reference_period_after_the_old_columns():
+    from ballplate_cli.study.grid_summary import grid_summary
+    from ballplate_cli.study.summary import EFFORT_SUMMARY
+
+    rows = []
+    for kind, base in (("feedforward", 0.2), ("integral", 0.3)):
+        for period in (4.0, 5.0, 6.0, 7.0):
+            stable = period >= 5.0 or kind == "feedforward"
+            rows.append({"controller.kind": kind, "setpoint.n": 2, "setpoint.d": 1, "setpoint.period": period,
+                         "status": "stable" if stable else "diverged",
+                         "lsed_normalized": 1e-3 * period if stable else np.nan,
+                         "torque_rms": base / period, "torque_tv_per_s": 10 * base / period,
+                         "saturated_fraction": 0.01 * period})
+    runs = pd.DataFrame(rows)
+    old = summarize(runs.drop(columns=list(EFFORT_SUMMARY)))
+    new = summarize(runs)
+    added = [f"{c}_at_{REFERENCE_PERIOD:g}s" for c in EFFORT_SUMMARY]
+    assert new.columns.tolist() == old.columns.tolist() + added
+    pd.testing.assert_frame_equal(new[old.columns], old)
+    ff = new[new["controller"] == "feedforward"].iloc[0]
+    assert ff["torque_rms_at_6s"] == pytest.approx(0.2 / 6) and ff["saturated_fraction_at_6s"] == 0.06
+    # no stable run at the reference period: no effort either
+    runs.loc[(runs["setpoint.period"] == 6.0) & (runs["controller.kind"] == "integral"), "status"] = "off_plate"
+    integral = summarize(runs).set_index("controller").loc["integral"]
+    assert math.isnan(integral["torque_rms_at_6s"]) and math.isnan(integral["torque_tv_per_s_at_6s"])
+    # the grid summary: the median over a setting's stable runs at the reference period
+    runs["seed"] = [0, 1] * 4
+    runs["setpoint.period"] = 6.0
+    runs["status"] = "stable"
+    table = grid_summary(runs, ["seed"]).set_index("controller")
+    assert table.loc["feedforward", "torque_rms"] == pytest.approx(np.median([0.2 / p for p in (4, 5, 6, 7)]))
+    assert table.columns.tolist()[-3:] == list(EFFORT_SUMMARY)

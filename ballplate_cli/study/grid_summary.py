@@ -7,7 +7,10 @@ with more than one period the ``fastest_stable_period`` and ``stable_edge`` [s]
 (:func:`ballplate_cli.study.summary.stability_edges`); at the reference period the normalized
 LSED [m] of the stable runs (``lsed`` = median; with draws also ``lsed_min``, ``lsed_p10``,
 ``lsed_p90``, ``lsed_max``) and, when the runs have them, the median ``peak_deviation`` [m] and
-``recovery_time`` [s] (NaN when any run of the group did not recover).
+``recovery_time`` [s] (NaN when any run of the group did not recover), and last, when the runs
+have them, the median effort of the same stable runs: ``torque_rms`` [N m], ``torque_tv_per_s``
+[N m/s] and ``saturated_fraction`` [-] (:data:`ballplate_cli.study.summary.EFFORT_SUMMARY`,
+over the whole run).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from ballplate_cli.study.curves import curve_name, curve_rank, kind_rank
-from ballplate_cli.study.summary import REFERENCE_PERIOD, stability_edges
+from ballplate_cli.study.summary import EFFORT_SUMMARY, REFERENCE_PERIOD, stability_edges
 
 __all__ = ["DRAW_FIELDS", "grid_summary", "reference_period", "setting_fields"]
 
@@ -75,6 +78,10 @@ def grid_summary(df: pd.DataFrame, grid_fields: list[str],
             row["peak_deviation"] = float(np.nanmedian(pk)) if np.isfinite(pk).any() else np.nan
             row["recovery_time"] = (float(np.median(rt)) if rt.size and np.isfinite(rt).all()
                                     else np.nan)
+        for c in EFFORT_SUMMARY:
+            if c in sub.columns:
+                ev = pd.to_numeric(ok[c], errors="coerce").dropna().to_numpy(float)
+                row[c] = float(np.median(ev)) if ev.size else np.nan
         rows.append(row)
     out = pd.DataFrame(rows)
     order = sorted(range(len(out)), key=lambda i: (

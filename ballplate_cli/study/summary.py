@@ -9,6 +9,11 @@ Definitions
     slowest run is unstable). Below the edge lies the *last unstable period*. Because the sweep
     is a grid, the true edge lies in (last unstable period, edge]; when every run is stable it
     lies at or below the fastest period swept.
+  * *effort at the reference period*: what the stable run at ``ref_period`` asked of the
+    motors, beside its LSED (the same run): ``torque_rms_at_<ref>``, ``torque_tv_per_s_at_<ref>``
+    and ``saturated_fraction_at_<ref>`` (:data:`EFFORT_SUMMARY`; over the whole run, see
+    :func:`ballplate_cli.runner.effort_metrics`). Only for a runs table that has those columns
+    (tables written before them are summarized as before).
 """
 
 from __future__ import annotations
@@ -21,10 +26,12 @@ import pandas as pd
 from ballplate_cli.config.fields import is_label_field
 from ballplate_cli.study.curves import curve_name, curve_rank, kind_rank
 
-__all__ = ["REFERENCE_PERIOD", "require_columns", "stability_edges", "summarize"]
+__all__ = ["EFFORT_SUMMARY", "REFERENCE_PERIOD", "require_columns", "stability_edges", "summarize"]
 
 #: Period [s] at which the summary compares controllers (the period of Figs 3.7, 3.12, 3.28).
 REFERENCE_PERIOD = 6.0
+#: Effort columns of a runs table reported at the reference period (when the table has them).
+EFFORT_SUMMARY = ("torque_rms", "torque_tv_per_s", "saturated_fraction")
 
 
 def require_columns(df: pd.DataFrame, cols: list[str]) -> None:
@@ -66,11 +73,12 @@ def _at_period(sub: pd.DataFrame, period: float) -> pd.DataFrame:
     return sub[np.isclose(sub["setpoint.period"].astype(float), period, atol=1e-6)]
 
 
-def _lsed_at(sub: pd.DataFrame, period: float) -> float:
-    """Normalized LSED of the stable run at ``period`` (NaN if absent, unstable or not finite)."""
+def _lsed_at(sub: pd.DataFrame, period: float, column: str = "lsed_normalized") -> float:
+    """``column`` (the normalized LSED) of the stable run at ``period`` (NaN if absent, unstable
+    or not finite)."""
     rows = _at_period(sub, period)
     rows = rows[rows["status"] == "stable"]
-    vals = pd.to_numeric(rows["lsed_normalized"], errors="coerce").dropna()
+    vals = pd.to_numeric(rows[column], errors="coerce").dropna()
     return float(vals.iloc[0]) if len(vals) else float("nan")
 
 
@@ -117,7 +125,9 @@ def summarize(df: pd.DataFrame, *, ref_period: float = REFERENCE_PERIOD,
     every T_r >= this), ``last_unstable_period``, ``monotone_stability``, ``lsed_at_<ref>s``,
     ``ratio_to_feedforward_<ref>s`` and ``ratio_to_sliding_mode_<ref>s`` (this controller's LSED
     over the other's at ``ref_period``, both stable; so integral/feedforward, sliding_mode/
-    feedforward and integral/sliding_mode are all in the table).
+    feedforward and integral/sliding_mode are all in the table), then, when the table has the
+    effort columns, ``torque_rms_at_<ref>s`` [N m], ``torque_tv_per_s_at_<ref>s`` [N m/s] and
+    ``saturated_fraction_at_<ref>s`` [-] of the stable run at ``ref_period`` (NaN otherwise).
     """
     require_columns(df, ["controller.kind", "setpoint.n", "setpoint.d", "setpoint.period", "status",
                   "lsed_normalized"])
@@ -125,12 +135,15 @@ def summarize(df: pd.DataFrame, *, ref_period: float = REFERENCE_PERIOD,
     lsed_col = f"lsed_at_{tag}"
     extra = _axis_cols(df, axes)
     keys = ["setpoint.n", "setpoint.d", *extra, "controller.kind"]
+    effort = [c for c in EFFORT_SUMMARY if c in df.columns]
+    effort_cols = [f"{c}_at_{tag}" for c in effort]
     rows = []
     if len(df) == 0:
         empty = pd.DataFrame(columns=["curve", "n", "d", *extra, "controller", "runs", "stable",
                                       "unstable", "fastest_stable_period", "stable_edge",
                                       "last_unstable_period", "monotone_stability", lsed_col,
-                                      f"ratio_to_feedforward_{tag}", f"ratio_to_sliding_mode_{tag}"])
+                                      f"ratio_to_feedforward_{tag}", f"ratio_to_sliding_mode_{tag}",
+                                      *effort_cols])
         empty.attrs["axes"] = extra
         return empty
     for key, sub in df.groupby(keys, sort=True, dropna=False):
@@ -151,6 +164,7 @@ def summarize(df: pd.DataFrame, *, ref_period: float = REFERENCE_PERIOD,
             "last_unstable_period": e["last_unstable"],
             "monotone_stability": bool(e["monotone"] == 1.0) if not np.isnan(e["monotone"]) else None,
             lsed_col: _lsed_at(sub, ref_period),
+            **{col: _lsed_at(sub, ref_period, c) for c, col in zip(effort, effort_cols)},
         }
         rows.append(row)
     out = pd.DataFrame(rows)
@@ -173,6 +187,8 @@ def summarize(df: pd.DataFrame, *, ref_period: float = REFERENCE_PERIOD,
             else:
                 vals.append(float(r[lsed_col] / ref.iloc[0]))
         out[col] = vals
+    # the effort columns go after every existing column, so those keep their places and values
+    out = out[[c for c in out.columns if c not in effort_cols] + effort_cols]
     out.attrs["axes"] = extra
     return out
 

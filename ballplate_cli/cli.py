@@ -10,6 +10,7 @@ in :mod:`ballplate_cli.errors` (0 ok, 1 internal error with a log file, 2 usage,
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 from typing import List, Optional
@@ -494,6 +495,10 @@ def tune(
     param: List[str] = typer.Option(..., "--param", help="Field to tune, FIELD or FIELD=lo:hi (repeatable)."),
     periods: str = typer.Option("4:8", "--periods", help="T_r values of every trial."),
     objective: str = typer.Option("mean_lsed", "--objective", help="mean_lsed | max_lsed | fastest_stable_period."),
+    effort_weight: float = typer.Option(
+        0.0, "--effort-weight",
+        help="Minimize objective + W * mean torque_rms [N m] over the periods (W in the objective's unit "
+             "per N m; 0: the objective alone)."),
     trials: int = typer.Option(200, "--trials", help="Total trials (a rerun continues the study)."),
     jobs: int = typer.Option(1, "--jobs", help="Parallel runs within a trial (joblib)."),
     seed: int = typer.Option(0, "--seed", help="Sampler seed."),
@@ -513,6 +518,8 @@ def tune(
             raise UsageFailure(f"--objective: unknown value {objective!r}; allowed: {', '.join(T.OBJECTIVES)}")
         if trials < 1 or jobs < 1:
             raise UsageFailure("--trials and --jobs must be >= 1")
+        if not (math.isfinite(effort_weight) and effort_weight >= 0):
+            raise UsageFailure(f"--effort-weight must be a finite number >= 0, got {effort_weight!r}")
         grid = _periods_option(periods)
         resolved = cfg.resolved()
         try:
@@ -526,11 +533,13 @@ def tune(
         out_dir = Path(out) if out else Path(f"results/{cfg.name_value}_tune")
         warm_up(kinds=[cfg.controller.kind], methods=[cfg.integrator.method])
         try:
-            st = T.run_tuning(raw, specs, grid, objective, trials, out_dir, jobs=jobs, seed=seed)
+            st = T.run_tuning(raw, specs, grid, objective, trials, out_dir, jobs=jobs, seed=seed,
+                              effort_weight=effort_weight)
         except ValueError as exc:
             raise UsageFailure(str(exc)) from None
         summary = T.write_outputs(st, raw, specs, out_dir)
-        typer.echo(f"{summary['n_trials']} trials; best {objective} = {summary['best_value']:.6g} "
+        name = objective if not effort_weight else f"{objective} + {effort_weight:g} x mean torque_rms"
+        typer.echo(f"{summary['n_trials']} trials; best {name} = {summary['best_value']:.6g} "
                    f"(trial {summary['best_trial']}; thesis values {summary['thesis_value']:.6g}) "
                    f"-> {out_dir / 'best_config.yaml'}")
 

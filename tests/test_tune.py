@@ -79,3 +79,56 @@ def test_evaluate_objectives_with_a_fake_runner():
     assert ev["max_lsed"] == T.UNSTABLE_LSED
     assert ev["mean_lsed"] == pytest.approx((T.UNSTABLE_LSED + 4e-3 + 5e-3) / 3)
     assert not math.isnan(ev["mean_lsed"])
+
+
+def _effort_runner(cfg):
+    """A loop whose LSED grows slowly with R and whose effort falls fast with it."""
+    L = math.log10(cfg["controller"]["gains"]["R"])
+    return {"status": "stable", "lsed_normalized": 1e-3 * (1 + 0.05 * L), "torque_rms": 0.5 / (1 + L),
+            "peak_torque": 1.0}
+
+
+def _effort_study(tmp_path, name, **kw):
+    raw = {"controller": {"gains": {"R": 10.0}}, "setpoint": {}}
+    spec = T.ParamSpec("controller.gains.R", 1.0, 1000.0, True, 10.0)
+    st = T.run_tuning(raw, [spec], [6.0], "mean_lsed", 12, tmp_path / name, seed=0, run=_effort_runner, **kw)
+    return st, T.trial_table(st)
+
+
+def test_effort_weight_zero_is_the_plain_objective(tmp_path):
+    _, plain = _effort_study(tmp_path, "plain")
+    _, zero = _effort_study(tmp_path, "zero", effort_weight=0.0)
+    pd.testing.assert_frame_equal(plain, zero)
+    assert (plain["objective"] == plain["mean_lsed"]).all()
+    assert plain["mean_torque_rms"].notna().all()
+
+
+def test_effort_weight_prefers_lower_effort(tmp_path):
+    st0, _ = _effort_study(tmp_path, "w0")
+    st1, df1 = _effort_study(tmp_path, "w1", effort_weight=0.01)
+    r0 = st0.best_trial.params["controller.gains.R"]
+    r1 = st1.best_trial.params["controller.gains.R"]
+    assert r0 < 10.0 < r1  # without the weight a smaller R tracks better; with it, a larger R is cheaper
+    best = df1.loc[df1["objective"].idxmin()]
+    assert best["objective"] == pytest.approx(best["mean_lsed"] + 0.01 * best["mean_torque_rms"], rel=1e-12)
+    assert _effort_runner({"controller": {"gains": {"R": r1}}})["torque_rms"] < \
+        _effort_runner({"controller": {"gains": {"R": r0}}})["torque_rms"]
+    # another weight is another study
+    with pytest.raises(ValueError, match="other settings"):
+        _effort_study(tmp_path, "w1", effort_weight=0.02)
+    with pytest.raises(ValueError, match="effort-weight"):
+        _effort_study(tmp_path, "bad", effort_weight=-1.0)
+
+
+def test_evaluate_reports_the_runs_effort():
+    raw = load_raw_config(CONFIG)
+    ev = T.evaluate(raw, [6.0])
+    from ballplate_cli.runner import run_config
+
+    m = run_config(T.period_configs(raw, [6.0])[0])
+    assert ev["mean_torque_rms"] == m["torque_rms"]
+    assert T.objective_value(ev, "mean_lsed", 0.0) == ev["mean_lsed"]
+    assert T.objective_value(ev, "mean_lsed", 0.5) == ev["mean_lsed"] + 0.5 * m["torque_rms"]
+    # a failed run counts its peak torque
+    fake = lambda cfg: {"status": "diverged", "lsed_normalized": math.nan, "torque_rms": 0.1, "peak_torque": 1.33}  # noqa: E731
+    assert T.evaluate({"setpoint": {}}, [3.0], fake)["mean_torque_rms"] == 1.33

@@ -13,6 +13,15 @@ joblib), and reduces the runs to one objective (minimized):
     The stability edge over the period grid: the smallest T_r such that every period >= it is
     stable [s] (``max(periods) + 1`` when the slowest period is unstable).
 
+Effort can be weighed against it (``--effort-weight W``, default 0): the trial minimizes
+``objective + W * mean_torque_rms``, where ``mean_torque_rms`` is the mean over the periods of
+each run's ``torque_rms`` [N m] (RMS applied torque over the whole run, both axes pooled;
+:func:`ballplate_cli.runner.effort_metrics`); a run that is not stable counts its
+``peak_torque`` instead, so failing early never looks cheap. ``W`` is in the objective's unit
+per N m: with ``mean_lsed`` [m], ``W = 0.01`` makes 0.1 N m of RMS torque worth 1 mm of
+normalized LSED. With ``W = 0`` the objective is exactly the unweighted one (the effort is
+recorded in ``trials.csv`` either way).
+
 Search space: a scalar field is sampled in ``[lo, hi]`` (``--param FIELD=lo:hi``) or, without
 bounds, in ``[default / 100, default * 100]``; on a log scale when both bounds are > 0 and
 ``hi / lo >= 10``, otherwise uniformly (an int default samples integers). A list field (the LQR
@@ -161,7 +170,8 @@ def period_configs(cfg: dict, periods: Sequence[float]) -> list[dict]:
 
 def evaluate(cfg: dict, periods: Sequence[float], run: Callable[[dict], dict] | None = None,
              parallel=None) -> dict:
-    """Run ``cfg`` at every period; return mean/max LSED (penalized) and the stability edge."""
+    """Run ``cfg`` at every period; return mean/max LSED (penalized), the stability edge, the
+    number of unstable runs and ``mean_torque_rms`` [N m] (NaN when a run did not report it)."""
     if run is None:
         from ballplate_cli.runner import run_config as run
     cfgs = period_configs(cfg, periods)
@@ -181,21 +191,39 @@ def evaluate(cfg: dict, periods: Sequence[float], run: Callable[[dict], dict] | 
         edge = float(p.min())
     else:
         edge = float(p[p > p[~stable].max()].min())
+    effort = np.array([m.get("torque_rms" if s else "peak_torque", math.nan) for m, s in zip(metrics, stable)],
+                      dtype=float)
     return {"mean_lsed": float(lsed.mean()), "max_lsed": float(lsed.max()),
-            "fastest_stable_period": edge, "n_unstable": int((~stable).sum())}
+            "fastest_stable_period": edge, "n_unstable": int((~stable).sum()),
+            "mean_torque_rms": float(effort.mean())}
+
+
+def objective_value(ev: dict, objective: str, effort_weight: float = 0.0) -> float:
+    """The minimized value of one trial: ``ev[objective]``, plus ``effort_weight`` times
+    ``ev["mean_torque_rms"]`` when the weight is not 0 (see the module docstring)."""
+    if not effort_weight:
+        return ev[objective]
+    effort = ev.get("mean_torque_rms", math.nan)
+    if not math.isfinite(effort):
+        raise ValueError("--effort-weight needs the runs' torque_rms, which they did not report")
+    return ev[objective] + effort_weight * effort
 
 
 def run_tuning(raw: dict, specs: Sequence[ParamSpec], periods: Sequence[float], objective: str,
                n_trials: int, out_dir: str | Path, jobs: int = 1, seed: int = 0,
-               run: Callable[[dict], dict] | None = None):
+               run: Callable[[dict], dict] | None = None, effort_weight: float = 0.0):
     """Create or resume the study in ``out_dir`` and run it up to ``n_trials`` trials.
 
-    Returns the Optuna study. Writes nothing but ``study.db``; see :func:`write_outputs`.
+    ``effort_weight`` >= 0 adds that multiple of the trial's ``mean_torque_rms`` to the
+    objective (:func:`objective_value`). Returns the Optuna study. Writes nothing but
+    ``study.db``; see :func:`write_outputs`.
     """
     import optuna
 
     if objective not in OBJECTIVES:
         raise ValueError(f"unknown objective {objective!r}; allowed: {', '.join(OBJECTIVES)}")
+    if not (math.isfinite(effort_weight) and effort_weight >= 0):
+        raise ValueError(f"--effort-weight must be a finite number >= 0, got {effort_weight!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -205,12 +233,15 @@ def run_tuning(raw: dict, specs: Sequence[ParamSpec], periods: Sequence[float], 
         sampler=optuna.samplers.TPESampler(seed=seed))
     signature = {"objective": objective, "periods": [float(p) for p in periods],
                  "params": [[sp.path, sp.lo, sp.hi, sp.log] for sp in specs]}
+    if effort_weight:  # absent at 0, so a study made before the weight existed resumes
+        signature["effort_weight"] = float(effort_weight)
     previous = study.user_attrs.get("signature")
     if previous is None:
         study.set_user_attr("signature", signature)
     elif previous != signature:
         raise ValueError(f"{out / 'study.db'} holds a study with other settings ({previous}); "
-                         "use another --out or the same --objective, --periods and --param")
+                         "use another --out or the same --objective, --periods, --param and "
+                         "--effort-weight")
     if not study.trials:
         params = {}
         for s in specs:
@@ -228,7 +259,7 @@ def run_tuning(raw: dict, specs: Sequence[ParamSpec], periods: Sequence[float], 
             ev = evaluate(apply_params(raw, specs, trial.params), periods, run, parallel)
             for k, v in ev.items():
                 trial.set_user_attr(k, v)
-            return ev[objective]
+            return objective_value(ev, objective, effort_weight)
 
         study.optimize(objective_fn, n_trials=remaining)
 
@@ -243,14 +274,16 @@ def run_tuning(raw: dict, specs: Sequence[ParamSpec], periods: Sequence[float], 
 
 
 def trial_table(study) -> pd.DataFrame:
-    """One row per finished trial: number, tuned parameters, objective, all three measures."""
+    """One row per finished trial: number, tuned parameters, objective, all three measures and
+    ``mean_torque_rms`` [N m]."""
     rows = []
     for t in study.trials:
         if not t.state.is_finished() or t.value is None:
             continue
         rows.append({"trial": t.number, **t.params, "objective": t.value,
                      **{k: t.user_attrs.get(k) for k in ("mean_lsed", "max_lsed",
-                                                          "fastest_stable_period", "n_unstable")},
+                                                          "fastest_stable_period", "n_unstable",
+                                                          "mean_torque_rms")},
                      "thesis": bool(t.user_attrs.get("thesis", False))})
     return pd.DataFrame(rows)
 

@@ -4,6 +4,7 @@ resource guard of every command that runs simulations."""
 import json
 from pathlib import Path
 
+import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
@@ -71,6 +72,15 @@ def test_tune_writes_outputs(tmp_path):
     assert "2 trials" in res.stdout
 
 
+def test_tune_effort_weight(tmp_path):
+    res = runner.invoke(app, ["tune", QUAD, "--param", "controller.gains.R", "--periods", "6",
+                              "--trials", "1", "--effort-weight", "0.01", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert "best mean_lsed + 0.01 x mean torque_rms" in res.stdout
+    row = pd.read_csv(tmp_path / "trials.csv").iloc[0]
+    assert row["objective"] == pytest.approx(row["mean_lsed"] + 0.01 * row["mean_torque_rms"], rel=1e-12)
+
+
 @pytest.mark.parametrize("args,needle", [
     (["limits", QUAD, "--periods", "5:2"], "--periods"),
     (["limits", STEP], "setpoint.kind"),
@@ -80,6 +90,7 @@ def test_tune_writes_outputs(tmp_path):
     (["tune", QUAD, "--param", "controller.gains.nope"], "unknown config field"),
     (["tune", QUAD, "--param", "controller.kind"], "not numeric"),
     (["tune", QUAD, "--param", "controller.gains.R", "--objective", "best"], "--objective"),
+    (["tune", QUAD, "--param", "controller.gains.R", "--effort-weight", "-1"], "--effort-weight"),
 ])
 def test_bad_input_is_one_line_exit_2(args, needle):
     res = runner.invoke(app, args)

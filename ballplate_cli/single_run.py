@@ -96,6 +96,10 @@ def summary_lines(summary: dict[str, Any], tau: float | None) -> list[str]:
                      f"(max error {m['max_error']:.4e} m)")
     lines.append(f"  peak torque {m['peak_torque']:.3f} N m, saturated "
                  f"{100 * m['saturated_fraction']:.1f} % of the time")
+    if m.get("torque_rms") is not None:
+        tv = m.get("torque_tv_per_s")
+        lines.append(f"  torque RMS {m['torque_rms']:.3f} N m (commanded {m['torque_cmd_rms']:.3f} N m), "
+                     f"variation {'n/a' if tv is None else f'{tv:.3g}'} N m/s")
     smoothing = f"  smoothing {m['smoothing']}" + (f" (tau = {tau} s)" if "tau" in m else "")
     if "measurement" in m:
         smoothing += f", output measurement {m['measurement']}"

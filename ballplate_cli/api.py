@@ -47,8 +47,9 @@ class RunResult:
     status : str
         ``stable``, ``diverged``, ``off_plate`` or ``solver_failed``.
     metrics : dict
-        The keys of ``ballplate simulate --json`` (``lsed_normalized`` [m] etc.; ``None`` for
-        values that do not exist, e.g. the LSED of an unstable run; ``out_dir`` is ``None``).
+        The keys of ``ballplate simulate --json`` (``lsed_normalized`` [m], the effort
+        ``torque_rms`` [N m], ``torque_tv_per_s`` [N m/s] etc.; ``None`` for values that do not
+        exist, e.g. the LSED of an unstable run; ``out_dir`` is ``None``).
     config : dict
         The fully resolved configuration.
     trajectory : Trajectory

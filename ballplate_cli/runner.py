@@ -5,7 +5,8 @@
 response is resampled at ``sample_rate`` (30 Hz) by cubic Hermite interpolation of the stored
 positions and velocities, and compared with the reference (the un-smoothed desired curve, by
 default, or the smoothed setpoint) evaluated exactly at the same instants. For step and
-regulation setpoints, which have no period, the window is the last half of the run.
+regulation setpoints, which have no period, the window is the last half of the run. The effort
+(:func:`effort_metrics`) is measured over the whole run, like the peak torque.
 
 Besides the standard columns (:data:`METRIC_KEYS`) a run computes only the measures its
 ``metrics.measures`` asks for (:mod:`ballplate_cli.config.measures`): the similarity

@@ -1,0 +1,119 @@
+"""What an export holds: the sampled controller of one config, as plain arrays.
+
+:func:`plan_from_scenario` takes everything from the objects the compiled loop itself uses -
+the scenario's :class:`~ballplate_cli.control.base.Design` (``cp``), its packed setpoint, the
+resolved hardware vectors (estimator ``ep``, actuator ``ap``) - and never re-derives a gain or a
+filter. Configs it cannot export raise :class:`ExportError` (one line naming the field and what
+is supported).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ballplate_cli.hardware import estimators as E
+from ballplate_cli.hardware import sensors as S
+from ballplate_cli.loop.scenario import Scenario
+
+#: Controller modules the C export has a port of, by the module the registry names.
+LAWS = {
+    "ballplate_cli.control.integral": "integral",
+    "ballplate_cli.control.sliding_mode": "sliding_mode",
+    "ballplate_cli.control.feedforward": "feedforward",
+}
+#: Estimator kinds the C export has a port of.
+ESTIMATORS = ("none", "finite_difference", "kalman")
+PRECISIONS = ("f64", "f32")
+
+
+class ExportError(ValueError):
+    """A config the export cannot turn into C; ``str()`` is one line naming the field."""
+
+
+@dataclass
+class Plan:
+    """The sampled controller of one config, as the C code needs it (SI units)."""
+
+    name: str
+    kind: str                 #: controller.kind (registry name)
+    law: str                  #: integral | sliding_mode | feedforward (the C port)
+    estimator: str            #: none | finite_difference | kalman
+    sample_rate: float        #: [Hz]
+    ts: float                 #: sample period [s], as the loop uses it
+    delay: int                #: [samples]
+    torque_max: float         #: actuator saturation [N m]
+    cp: np.ndarray            #: Design.cp, verbatim
+    sp: np.ndarray            #: packed setpoint (setpoints.compiled), verbatim
+    mask: np.ndarray          #: measured slots (8 bools)
+    camera_rate: float = 0.0  #: [Hz]; 0: a new camera frame at every sample
+    fd_alpha: float = 1.0     #: finite_difference velocity low-pass coefficient
+    fd_alpha_pos: float = 1.0 #: finite_difference position low-pass coefficient (1: none)
+    Ad: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    Bd: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    K: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))   #: 8 x (measured slots)
+    meas_idx: tuple[int, ...] = ()                                   #: the measured slots
+
+    @property
+    def sp_terms(self) -> int:
+        return int(self.sp[0])
+
+    @property
+    def sp_mmax(self) -> int:
+        return int(self.sp[2])
+
+
+def plan_from_scenario(scn: Scenario, name: str = "controller") -> Plan:
+    """The export plan of ``scn``; raises :class:`ExportError` for what cannot be exported."""
+    if scn.sample_rate is None:
+        raise ExportError("controller.sample_rate: the C export needs a discrete-time controller; "
+                          "set controller.sample_rate [Hz]")
+    module = scn.controller.module
+    if module not in LAWS:
+        supported = ", ".join(k for k in _supported_kinds())
+        raise ExportError(f"controller.kind {scn.kind!r} cannot be exported to C; supported: {supported}")
+    if scn.recovery != "none":
+        raise ExportError(f"controller.recovery {scn.recovery!r} cannot be exported to C; supported: none")
+    est = scn.hardware.estimator_kind
+    if est not in ESTIMATORS:  # pragma: no cover - the config validates the kind
+        raise ExportError(f"estimator.kind {est!r} cannot be exported; supported: {', '.join(ESTIMATORS)}")
+    hw = scn.hardware_inputs()
+    if "actuator" in hw.slots:
+        model = (scn.hardware.actuator or {}).get("model", "gear_ratio")
+        extra = " with torque_speed" if model == "gear_ratio" else ""
+        raise ExportError(f"actuator: model {model}{extra} cannot be exported to C; supported: "
+                          "gear_ratio without torque_speed (the torque saturation)")
+    ep = hw.ep
+    plan = Plan(name=name, kind=scn.kind, law=LAWS[module], estimator=est,
+                sample_rate=float(scn.sample_rate), ts=float(scn.sample_period), delay=int(scn.delay),
+                torque_max=float(hw.ap[0]), cp=np.asarray(scn.design.cp, dtype=float).copy(),
+                sp=np.asarray(scn.setpoint_vector(), dtype=float).copy(), mask=np.ones(8, dtype=bool))
+    if "sensor" in hw.slots:
+        plan.mask = ep[E.EP_MASK:E.EP_MASK + 8] > 0.5
+        plan.camera_rate = float(hw.snp[S.SP_CAM_RATE])
+    if est == "finite_difference":
+        if ep[E.EP_TS] != plan.ts:  # pragma: no cover - both from the same sample rate
+            raise ExportError("estimator: its sample period differs from the controller's")
+        plan.fd_alpha = float(ep[E.EP_ALPHA])
+        plan.fd_alpha_pos = float(ep[E.EP_ALPHA_POS])
+    elif est == "kalman":
+        if ep[E.EP_TV] > 0.5:
+            gain = (scn.hardware.estimator or {}).get("gain", "steady_state")
+            why = ("estimator.gain time_varying" if gain == "time_varying"
+                   else "sensors.position.rate below controller.sample_rate (it needs the time-varying gain)")
+            raise ExportError(f"{why} cannot be exported to C; supported: the steady-state Kalman gain "
+                              "with a camera frame at every sample")
+        ad, bd, kg = (int(ep[E.EP_OFF_AD]), int(ep[E.EP_OFF_BD]), int(ep[E.EP_OFF_K]))
+        plan.Ad = ep[ad:ad + 64].reshape(8, 8).copy()
+        plan.Bd = ep[bd:bd + 16].reshape(8, 2).copy()
+        idx = tuple(int(i) for i in np.flatnonzero(plan.mask))
+        plan.meas_idx = idx
+        plan.K = ep[kg:kg + 64].reshape(8, 8)[:, list(idx)].copy()
+    return plan
+
+
+def _supported_kinds() -> list[str]:
+    from ballplate_cli.control import registry
+
+    return [k for k in registry.kinds() if registry.get(k).module in LAWS]

@@ -1,0 +1,121 @@
+"""Input/output test vectors of a sampled controller, from the compiled loop's own components.
+
+:func:`controller_vectors` simulates the scenario (the compiled closed loop, unchanged), then
+replays its controller sample by sample with the same compiled slot functions - sensor,
+estimator, control law, state rate, actuator - on the states the loop recorded at its sample
+instants. The replay checks itself against the loop: its torques and integral states must equal
+the recorded ones exactly, so the vectors are what the simulated controller computed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ballplate_cli.hardware import estimators as E
+from ballplate_cli.loop.assemble import assemble
+from ballplate_cli.loop.scenario import Scenario
+from ballplate_cli.loop.simulation import simulate
+from ballplate_cli.loop.trajectory import Trajectory
+from ballplate_cli.setpoints.compiled import SCRATCH, setpoint_eval
+
+_WS = SCRATCH + 16
+
+
+@dataclass
+class Vectors:
+    """Per sample k: time t [s], measurement y (8; NaN where the sensor reads nothing) and the
+    saturated torques the controller outputs (2) [N m]."""
+
+    t: np.ndarray
+    measurement: np.ndarray
+    torques: np.ndarray
+    trajectory: Trajectory
+    rows: np.ndarray   #: the trajectory row of each sample
+    #: the controller's state before each sample, by part: k, zi (2), u_prev (2), hold (2),
+    #: queue (2 per delay slot), x (8), prev (8), age (the estimator's, hardware/estimators.py)
+    state: dict = None
+
+    def state_matrix(self, names) -> np.ndarray:
+        """The state before each sample as rows of the parts ``names``, in that order."""
+        return np.hstack([self.state[n].reshape(len(self), -1) for n in names])
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+
+def sample_rows(t: np.ndarray, ts: float, method: str, dt: float) -> np.ndarray:
+    """The rows of a recorded trajectory (times ``t``) at which the loop took its samples, by
+    the loop's own rule (at most one sample per recorded step, at the first step at or after
+    each instant; the fixed-step loop's last row is not a sample)."""
+    tol = 1e-12 * ts if method == "dopri5" else 1e-9 * dt
+    n = t.size if method == "dopri5" else t.size - 1
+    rows = []
+    next_sample = 0.0
+    for i in range(n):
+        if t[i] >= next_sample - tol:
+            rows.append(i)
+            next_sample += ts
+    return np.asarray(rows, dtype=np.int64)
+
+
+def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | None = None) -> Vectors:
+    """Simulate ``scn`` (or take its trajectory ``traj``) and replay its first ``n`` controller
+    samples (all when None); see the module docstring. Raises RuntimeError if the replay does
+    not reproduce the loop."""
+    if scn.sample_rate is None:
+        raise ValueError("controller vectors need a sampled controller (controller.sample_rate)")
+    traj = traj if traj is not None else simulate(scn)
+    hw = scn.hardware_inputs()
+    loop = assemble(scn.slots(hw))
+    f = {s: fn for s, fn in zip(("plant", "law", "rate", "actuate", "measure", "estimate"), loop.functions)}
+    ts, nd = scn.sample_period, int(scn.delay)
+    dt = scn.duration / max(1, int(round(scn.duration / scn.dt)))
+    rows = sample_rows(traj.t, ts, scn.method, dt)
+    if n is not None:
+        rows = rows[:n]
+    sp = np.ascontiguousarray(scn.setpoint_vector(), dtype=float)
+    cp = np.ascontiguousarray(scn.design.cp, dtype=float)
+    snp, sns, ep, xe = (np.ascontiguousarray(a, dtype=float).copy() for a in (hw.snp, hw.sns0, hw.ep, hw.xe0))
+    ap = np.ascontiguousarray(hw.ap, dtype=float)
+    z, zc, dzc = np.zeros(10), np.zeros(10), np.zeros(10)
+    y, u, ucmd, aux, ref, ws = np.empty(8), np.empty(2), np.empty(2), np.empty(6), np.empty(12), np.empty(_WS)
+    hold = np.zeros(8)
+    queue = np.zeros((nd + 1, 8))
+    zi = np.zeros(2)
+    T = np.empty(rows.size)
+    Y = np.empty((rows.size, 8))
+    U = np.empty((rows.size, 2))
+    parts = {"k": (1,), "zi": (2,), "u_prev": (2,), "hold": (2,), "queue": (nd + 1, 2), "x": (8,),
+             "prev": (8,), "age": (1,)}
+    state = {name: np.empty((rows.size, *shape)) for name, shape in parts.items()}
+    for k, row in enumerate(rows):
+        t = float(traj.t[row])
+        z[:8] = traj.state[row]
+        z[8:] = zi
+        f["measure"](k, t, z, snp, sns, y)
+        f["actuate"](hold, z, ap, u)
+        est = xe if xe.size >= E.XE_SIZE else np.zeros(E.XE_SIZE)  # no estimator: no state
+        for name, value in (("k", k), ("zi", zi), ("u_prev", u), ("hold", hold[:2]), ("queue", queue[:, :2]),
+                            ("x", est[E.XE_X:E.XE_X + 8]), ("prev", est[E.XE_PREV:E.XE_PREV + 8]),
+                            ("age", est[E.XE_AGE])):
+            state[name][k] = value
+        f["estimate"](k, y, u, ep, xe, zc)
+        zc[8:] = zi
+        setpoint_eval(t, sp, ref, ws)
+        f["law"](t, zc, ref, cp, ucmd, aux, ws)
+        f["rate"](t, zc, ref, cp, dzc)
+        zi[0] += ts * dzc[8]
+        zi[1] += ts * dzc[9]
+        slot = k % (nd + 1)
+        queue[slot, :2] = ucmd
+        queue[slot, 2:] = aux
+        if k >= nd:
+            hold[:] = queue[(k - nd) % (nd + 1)]
+        f["actuate"](hold, z, ap, u)
+        T[k], Y[k], U[k] = t, y, u
+        if not (np.array_equal(u, traj.torque[row]) and np.array_equal(zi, traj.integral[row])):
+            raise RuntimeError(f"the controller replay differs from the simulated loop at sample {k} "
+                               f"(t = {t:.6g} s): torques {u} vs {traj.torque[row]}")
+    return Vectors(t=T, measurement=Y, torques=U, trajectory=traj, rows=rows, state=state)

@@ -187,6 +187,45 @@ def simulate(
 
 
 # ------------------------------------------------------------------------------------------
+@app.command()
+def export(
+    config: Path = typer.Argument(..., help="Simulation config YAML with a sampled controller (controller.sample_rate)."),
+    out: Path = typer.Option(..., "--out", help="Output directory (created; the export's files in it are replaced)."),
+    target: str = typer.Option("c", "--target", help="Output language: c (portable C99)."),
+    precision: str = typer.Option("f64", "--precision", help="Arithmetic of the exported code: f64 (double) | f32 (float)."),
+    vectors: int = typer.Option(400, "--vectors", help="Samples of the simulated run in the shipped test vectors."),
+    set_: List[str] = typer.Option([], "--set", help="Override a config field, e.g. --set controller.sample_rate=500."),
+    as_json: bool = typer.Option(False, "--json", help="Print what was written and measured as one JSON object."),
+):
+    """Write the config's sampled controller as C code for the lab's hardware: bp_init/bp_step,
+    its tables, test vectors from the simulation and a README with its memory and cost."""
+    def body():
+        from ballplate_cli.config import load_config
+        from ballplate_cli.export.c import TARGETS, export_lines
+        from ballplate_cli.export.c import export as run_export
+        from ballplate_cli.export.plan import PRECISIONS, ExportError
+
+        if target not in TARGETS:
+            raise UsageFailure(f"--target: unknown value {target!r}; allowed: {', '.join(TARGETS)}")
+        if precision not in PRECISIONS:
+            raise UsageFailure(f"--precision: unknown value {precision!r}; allowed: {', '.join(PRECISIONS)}")
+        if vectors < 1:
+            raise UsageFailure(f"--vectors must be >= 1, got {vectors}")
+        cfg = load_config(config, set_)
+        try:
+            res = run_export(cfg, out, target=target, precision=precision, n_vectors=vectors,
+                             source=str(config))
+        except ExportError as exc:
+            raise UsageFailure(f"{config}: {exc}") from None
+        if as_json:
+            typer.echo(json.dumps(res.as_dict()))
+        else:
+            typer.echo("\n".join(export_lines(res)))
+
+    _guard(body, INTERRUPTED)
+
+
+# ------------------------------------------------------------------------------------------
 def _command(fn, *args, **kwargs) -> None:
     """Run a study/sweep command function; its usage errors become one-line exit-2 failures."""
     from ballplate_cli.study.commands import CommandError

@@ -26,7 +26,13 @@ import numpy as np
 
 from ballplate_cli.atomic import atomic_write
 from ballplate_cli.export import csource, toolchain
-from ballplate_cli.export.plan import PRECISIONS, ExportError, Plan, plan_from_scenario
+from ballplate_cli.export.plan import (
+    PRECISIONS,
+    ExportError,
+    Plan,
+    check_controller,
+    plan_from_scenario,
+)
 from ballplate_cli.export.vectors import Vectors, controller_vectors
 from ballplate_cli.loop.scenario import scenario_from_config
 
@@ -60,7 +66,8 @@ class ExportResult:
         return {"out": str(self.out), "kind": self.plan.kind, "estimator": self.plan.estimator,
                 "sample_rate": self.plan.sample_rate, "delay": self.plan.delay, "precision": self.precision,
                 "files": self.files, "memory": self.memory, "vectors": self.vectors, "compiler": self.compiler,
-                "object_sizes": self.sizes, "step_ns": self.step_ns, "vectors_passed": self.vectors_passed}
+                "object_sizes": self.sizes, "step_ns": self.step_ns, "vectors_passed": self.vectors_passed,
+                "vectors_output": self.vectors_output, "notes": self.notes}
 
 
 def test_vectors_h(vec: Vectors, plan: Plan, precision: str, source: str) -> str:
@@ -156,6 +163,8 @@ def export_c(cfg, out: Path, *, precision: str = "f64", n_vectors: int = N_VECTO
     if n_vectors < 1:
         raise ExportError(f"--vectors must be >= 1, got {n_vectors}")
     source = source or f"{cfg.name}.yaml"
+    c = cfg.controller
+    check_controller(c.kind, c.sample_rate, c.recovery)
     scn = scenario_from_config(cfg)
     plan = plan_from_scenario(scn, cfg.name)
     vec = controller_vectors(scn, n_vectors)
@@ -178,9 +187,10 @@ def export_c(cfg, out: Path, *, precision: str = "f64", n_vectors: int = N_VECTO
             work = Path(tmp)
             res.sizes = toolchain.object_sizes(out, work, cc)
             res.vectors_passed, res.vectors_output = toolchain.run_test_vectors(out, work, cc)
+            res.vectors_output = res.vectors_output.replace("\n", "; ")
             if not res.vectors_passed:
                 raise RuntimeError(f"the exported C code does not reproduce the test vectors: "
-                                   f"{res.vectors_output.splitlines()[-1] if res.vectors_output else '?'}")
+                                   f"{res.vectors_output or '?'}")
             res.step_ns = toolchain.step_cost(out, work, cc)
     readme = lab_readme(res, source, scn)
     atomic_write(out / "README.md", lambda fh: fh.write(readme), binary=False)
@@ -228,7 +238,7 @@ def lab_readme(res: ExportResult, source: str, scn) -> str:
         f"| control law | `{p.kind}` |",
         f"| estimator | {est} |",
         f"| sample rate | {p.sample_rate:g} Hz (call `bp_step` every {p.ts * 1e3:g} ms) |",
-        f"| delay | {p.delay} samples |",
+        f"| delay | {p.delay} sample{'' if p.delay == 1 else 's'} |",
         f"| torque limit | +-{p.torque_max:g} N m per axle |",
         f"| arithmetic | `{real}` ({res.precision}) |",
         "",
@@ -251,7 +261,14 @@ def lab_readme(res: ExportResult, source: str, scn) -> str:
         "./test_vectors",
         "```",
         "",
-        f"It passes when every torque is within {TOLERANCE[res.precision]:g} N m of the simulation's.",
+        f"It checks every sample on its own, from the simulation's controller state before it "
+        f"(`bp_set_state`), and passes when every torque is within {TOLERANCE[res.precision]:g} N m "
+        "of the simulation's. It then runs the samples in sequence from `bp_init()` and prints the "
+        "largest difference for information: fed recorded measurements, the controller runs open "
+        "loop (its torques do not move the ball), and one with an estimator may amplify the "
+        "last-bit differences of another math library or of float arithmetic from sample to "
+        "sample, which the closed loop does not."
+        + (f" On the exporting machine: {res.vectors_output}." if res.vectors_output else ""),
         "",
         "## Calling it",
         "",
@@ -323,3 +340,23 @@ def export(cfg, out: Path, *, target: str = "c", **kwargs) -> ExportResult:
     if target not in TARGETS:
         raise ExportError(f"--target: unknown value {target!r}; allowed: {', '.join(TARGETS)}")
     return export_c(cfg, out, **kwargs)
+
+
+def export_lines(res: ExportResult) -> list[str]:
+    """The text report of ``ballplate export``."""
+    p, m = res.plan, res.memory
+    lines = [f"exported {p.kind} ({p.estimator} estimator, {p.sample_rate:g} Hz, delay {p.delay}, "
+             f"{res.precision}) to {res.out}",
+             f"  files: {', '.join(res.files)}",
+             f"  memory (32-bit target): tables {m['tables']} B, state {m['state']} B, "
+             f"stack about {m['stack']} B"]
+    if res.sizes is not None:
+        s = res.sizes
+        lines.append(f"  flash (host object, {Path(res.compiler).name} -O2): code {s['code']} B + constants "
+                     f"{s['const'] + s['data']} B; per step {res.step_ns:.0f} ns on this machine")
+        lines.append(f"  test vectors: {res.vectors_output}")
+    else:
+        lines.append(f"  no C compiler found: flash and per-step cost not measured; "
+                     f"{res.vectors} test vectors written, not run")
+    lines += [f"  note: {n}" for n in res.notes]
+    return lines

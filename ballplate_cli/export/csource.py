@@ -84,7 +84,8 @@ void bp_init(void);
 void bp_step(const double measurement[BP_N_MEASUREMENT], double t, double torques[2]);
 
 /* For tests (test_vectors.c): the controller's whole state as BP_N_STATE doubles,
- * [{state_layout}]. bp_set_state() followed by bp_step() checks one sample on its own. */
+ * [{state_layout}].
+ * bp_set_state() followed by bp_step() checks one sample on its own. */
 #define BP_N_STATE {n_state}
 void bp_get_state(double state[BP_N_STATE]);
 void bp_set_state(const double state[BP_N_STATE]);
@@ -99,13 +100,14 @@ def header(plan: Plan, precision: str, source: str) -> str:
     for i in range(8):
         read = bool(plan.mask[i]) and (est != "finite_difference" or i % 2 == 0)
         notes[f"m{i}"] = "" if read else "(not read)"
-    delay = (f"; a torque computed at sample k is output at sample k + {plan.delay} "
+    delay = (f";\n *   a torque computed at sample k is output at sample k + {plan.delay} "
              f"(zeros before)" if plan.delay else "")
     layout = ", ".join(name if n == 1 else f"{name} ({n})" for _, name, n, _ in state_fields(plan))
-    return HEADER.format(state_layout=layout, n_state=state_size(plan),
+    text = HEADER.format(state_layout=layout, n_state=state_size(plan),
                          source=source, law=plan.law, estimator=est, rate=plan.sample_rate,
                          precision=precision, ts_ms=plan.ts * 1e3, rate_lit=literal(plan.sample_rate, False),
                          ts_lit=literal(plan.ts, False), tmax=plan.torque_max, delay_note=delay, **notes)
+    return "\n".join(line.rstrip() for line in text.split("\n"))
 
 
 # --- ballplate_params.h / .c --------------------------------------------------------------------

@@ -64,17 +64,24 @@ class Plan:
         return int(self.sp[2])
 
 
-def plan_from_scenario(scn: Scenario, name: str = "controller") -> Plan:
-    """The export plan of ``scn``; raises :class:`ExportError` for what cannot be exported."""
-    if scn.sample_rate is None:
+def check_controller(kind: str, sample_rate: float | None, recovery: str = "none") -> None:
+    """Refuse, before any design work, a controller the C export has no port of."""
+    from ballplate_cli.control import registry
+
+    if sample_rate is None:
         raise ExportError("controller.sample_rate: the C export needs a discrete-time controller; "
                           "set controller.sample_rate [Hz]")
-    module = scn.controller.module
-    if module not in LAWS:
+    if registry.get(kind).module not in LAWS:
         supported = ", ".join(k for k in _supported_kinds())
-        raise ExportError(f"controller.kind {scn.kind!r} cannot be exported to C; supported: {supported}")
-    if scn.recovery != "none":
-        raise ExportError(f"controller.recovery {scn.recovery!r} cannot be exported to C; supported: none")
+        raise ExportError(f"controller.kind {kind!r} cannot be exported to C; supported: {supported}")
+    if recovery != "none":
+        raise ExportError(f"controller.recovery {recovery!r} cannot be exported to C; supported: none")
+
+
+def plan_from_scenario(scn: Scenario, name: str = "controller") -> Plan:
+    """The export plan of ``scn``; raises :class:`ExportError` for what cannot be exported."""
+    check_controller(scn.kind, scn.sample_rate, scn.recovery)
+    module = scn.controller.module
     est = scn.hardware.estimator_kind
     if est not in ESTIMATORS:  # pragma: no cover - the config validates the kind
         raise ExportError(f"estimator.kind {est!r} cannot be exported; supported: {', '.join(ESTIMATORS)}")

@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow lint bench reproduce smoke codegen docs clean chromium
+.PHONY: install test test-slow lint bench reproduce smoke codegen docs clean chromium cc
 
 # uv (from PyPI) resolves and installs the same requirements as pip in a fraction of the time;
 # plain pip is the fallback wherever uv cannot be had. --compile-bytecode writes the .pyc files
@@ -24,7 +24,7 @@ lint: $(STAMP)
 
 # Two processes (pytest-xdist), whole test files to each, so a file's compiled kernels and
 # module fixtures stay in one process.
-test: $(STAMP) lint
+test: $(STAMP) lint cc
 	$(BIN)/python -m compileall -q ballplate_cli tests >/dev/null
 	$(BIN)/pytest -q -n 2 --dist loadfile
 
@@ -39,6 +39,15 @@ chromium:
 	{ if [ "$$(id -u)" = 0 ]; then \
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; \
 	  else echo "chromium is missing and this is not root: the browser test will be skipped"; fi; }
+
+# A C compiler for the export tests (tests/test_export.py compiles the exported controller),
+# from the system packages; does nothing when one is installed. Without root it only warns: the
+# tests then skip locally, and fail under CI=true.
+cc:
+	@command -v cc >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 || command -v clang >/dev/null 2>&1 || \
+	{ if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq gcc libc6-dev; \
+	  else echo "no C compiler and this is not root: the export tests will be skipped"; fi; }
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks

@@ -173,6 +173,7 @@ def export_c(cfg, out: Path, *, precision: str = "f64", n_vectors: int = N_VECTO
     files["test_vectors.c"] = TEST_VECTORS_C
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    build = out.resolve()
     for name, text in files.items():
         atomic_write(out / name, lambda fh, text=text: fh.write(text), binary=False)
     res = ExportResult(out=out, plan=plan, precision=precision, files=sorted(files) + ["README.md"],
@@ -185,13 +186,13 @@ def export_c(cfg, out: Path, *, precision: str = "f64", n_vectors: int = N_VECTO
         res.compiler = cc
         with tempfile.TemporaryDirectory(prefix="ballplate-export-") as tmp:
             work = Path(tmp)
-            res.sizes = toolchain.object_sizes(out, work, cc)
-            res.vectors_passed, res.vectors_output = toolchain.run_test_vectors(out, work, cc)
+            res.sizes = toolchain.object_sizes(build, work, cc)
+            res.vectors_passed, res.vectors_output = toolchain.run_test_vectors(build, work, cc)
             res.vectors_output = res.vectors_output.replace("\n", "; ")
             if not res.vectors_passed:
                 raise RuntimeError(f"the exported C code does not reproduce the test vectors: "
                                    f"{res.vectors_output or '?'}")
-            res.step_ns = toolchain.step_cost(out, work, cc)
+            res.step_ns = toolchain.step_cost(build, work, cc)
     readme = lab_readme(res, source, scn)
     atomic_write(out / "README.md", lambda fh: fh.write(readme), binary=False)
     atomic_write(out / "export.json", lambda fh: fh.write(json.dumps(res.as_dict(), indent=2) + "\n"),

@@ -46,6 +46,7 @@ def shared_library(src: Path, out: Path, cc: str | None = None) -> Path:
     cc = cc or find_compiler()
     if cc is None:
         raise BuildFailed("no C compiler found (set CC or install cc)")
+    src, out = Path(src).resolve(), Path(out).resolve()
     _run([cc, *CFLAGS, "-shared", "-fPIC", "-o", str(out), *SOURCES, "-lm"], src)
     return out
 
@@ -53,6 +54,7 @@ def shared_library(src: Path, out: Path, cc: str | None = None) -> Path:
 def executable(src: Path, main: str, out: Path, cc: str | None = None, extra_include: Path | None = None) -> Path:
     """Build the program ``main`` (a .c file) with the exported controller in ``src``."""
     cc = cc or find_compiler()
+    src = Path(src).resolve()
     inc = ["-I", str(src)] + (["-I", str(extra_include)] if extra_include else [])
     _run([cc, *CFLAGS, *inc, "-o", str(out), main, *(str(src / s) for s in SOURCES), "-lm"], src)
     return out
@@ -62,6 +64,7 @@ def object_sizes(src: Path, workdir: Path, cc: str | None = None) -> dict[str, i
     """Section sizes [bytes] of the exported controller compiled for this host (-O2, no unwind
     tables): ``code`` (.text), ``const`` (.rodata), ``data`` (.data) and ``bss`` (.bss)."""
     cc = cc or find_compiler()
+    src = Path(src).resolve()
     sizes = {"code": 0, "const": 0, "data": 0, "bss": 0}
     for s in SOURCES:
         obj = workdir / (Path(s).stem + ".o")
@@ -147,6 +150,7 @@ def step_cost(src: Path, workdir: Path, cc: str | None = None) -> float:
 
 def run_test_vectors(src: Path, workdir: Path, cc: str | None = None) -> tuple[bool, str]:
     """Compile and run the export's ``test_vectors.c``: (passed, its output)."""
+    src = Path(src).resolve()
     exe = executable(src, str(src / "test_vectors.c"), workdir / "test_vectors", cc)
     res = subprocess.run([str(exe)], cwd=workdir, capture_output=True, text=True)
     return res.returncode == 0, res.stdout.strip()

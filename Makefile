@@ -28,7 +28,7 @@ test: $(STAMP) lint cc
 	$(BIN)/python -m compileall -q ballplate_cli tests >/dev/null
 	$(BIN)/pytest -q -n 2 --dist loadfile
 
-test-slow: $(STAMP) chromium
+test-slow: $(STAMP) chromium cc
 	$(BIN)/pytest -q -m slow
 
 # Headless Chromium for the report.html browser test (tests/test_report_html.py, in test-slow),

@@ -118,7 +118,8 @@ class SympyBaseline:
         sol = solve_ivp(fun, (0.0, scn.duration), z0, method="RK45", rtol=rtol, atol=atol,
                         t_eval=t_eval)
         Z = sol.y.T
-        traj = SimpleNamespace(t=sol.t, state=Z[:, :8], torque=self.torques(scn, sol.t, Z),
+        torque = self.torques(scn, sol.t, Z)
+        traj = SimpleNamespace(t=sol.t, state=Z[:, :8], torque=torque, torque_cmd=torque,
                                status="stable" if sol.success else "solver_failed",
                                failure_time=None if sol.success else float(sol.t[-1]))
         m = trajectory_metrics(traj, scn)

@@ -137,8 +137,8 @@ def floor_lsed(scn, nsteps: int) -> float:
     Z, D = floor_trajectory(*floor_arguments(scn, nsteps))
     t = np.linspace(0.0, scn.duration, nsteps + 1)
     # trajectory_metrics resamples positions with their velocities (state columns 1 and 5).
-    traj = SimpleNamespace(t=t, state=Z[:, :8], torque=np.zeros((t.size, 2)), status="stable",
-                           failure_time=None)
+    traj = SimpleNamespace(t=t, state=Z[:, :8], torque=np.zeros((t.size, 2)),
+                           torque_cmd=np.zeros((t.size, 2)), status="stable", failure_time=None)
     return float(trajectory_metrics(traj, scn)["lsed_normalized"])
 
 

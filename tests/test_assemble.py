@@ -104,7 +104,7 @@ def test_a_component_depends_on_the_sources_it_imports_and_on_no_others():
     assert {"control/feedforward.py", "control/base.py", "control/lqr.py", "model/params.py"} <= names
     assert not any(n.startswith(("hardware/", "study/", "loop/")) for n in names), names
     kernel = {str(p.relative_to(PACKAGE_DIR)) for p in source_closure("ballplate_cli.loop.kernel")}
-    assert kernel == {"loop/kernel.py", "setpoints/compiled.py"}
+    assert kernel == {"loop/kernel.py", "model/state.py", "setpoints/compiled.py"}
 
 
 def test_import_scanning_finds_relative_parenthesized_and_function_level_imports(tmp_path):

@@ -30,9 +30,7 @@ import numpy as np
 from numba import njit
 
 from ballplate_cli.model.params import PlantParameters
-
-#: Length of the loop's extended state: plant (8) + controller states (2).
-N_EXT = 10
+from ballplate_cli.model.state import N_EXT  # noqa: F401 (re-exported: the layout of ``z`` above)
 
 
 class DesignFailed(RuntimeError):

@@ -26,9 +26,9 @@ import math
 import numpy as np
 from numba import njit
 
+from ballplate_cli.model.state import N_EXT
 from ballplate_cli.setpoints.compiled import SCRATCH, setpoint_eval
 
-N_EXT = 10
 WS = SCRATCH + 16
 MAX_DELAY = 16
 

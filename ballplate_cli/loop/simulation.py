@@ -18,10 +18,10 @@ import numpy as np
 from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.scenario import Scenario
 from ballplate_cli.loop.trajectory import Trajectory
+from ballplate_cli.model.state import N_EXT
 
 METHODS = {"euler": 0, "rk2": 1, "rk4": 2, "dopri5": 3}
 STATUS_NAMES = ("stable", "diverged", "off_plate", "solver_failed")
-N_EXT = 10  # 8 plant states + 2 controller states
 #: Step budget of the adaptive integrator before a run is ``solver_failed``.
 MAX_STEPS = 2_000_000
 

@@ -1,0 +1,14 @@
+"""The state layout shared by the whole package: the plant state (1.2) and the loop's extended state.
+
+Names only, no imports: the compiled loop (:mod:`ballplate_cli.loop.kernel`) reads
+:data:`N_EXT` as a compile-time constant, so this module is part of the sources the loop's
+compiled code depends on.
+"""
+
+#: Plant state components, in the order (1.2) every model right-hand side takes them
+#: [m, m/s, rad, rad/s, m, m/s, rad, rad/s].
+STATE_NAMES = ("x", "x_dot", "beta", "beta_dot", "y", "y_dot", "gamma", "gamma_dot")
+
+#: Length of the loop's extended state ``z``: the plant state (8) in ``z[0:8]`` and the
+#: controller's own states (2) in ``z[8:10]``.
+N_EXT = len(STATE_NAMES) + 2

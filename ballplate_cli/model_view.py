@@ -10,8 +10,9 @@ from typing import Any
 import numpy as np
 
 from ballplate_cli.control import registry
-from ballplate_cli.control.labelled import INPUT_NAMES, STATE_NAMES, linear_model
+from ballplate_cli.control.labelled import INPUT_NAMES, linear_model
 from ballplate_cli.model.params import UNITS
+from ballplate_cli.model.state import STATE_NAMES
 
 
 def _pairs(values: np.ndarray) -> list[list[float]]:

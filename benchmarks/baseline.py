@@ -38,7 +38,7 @@ class SympyBaseline:
         import sympy as sp
 
         from ballplate_cli.model import derivation as d
-        from ballplate_cli.model.codegen import STATE_NAMES
+        from ballplate_cli.model.state import STATE_NAMES
 
         params = params or PlantParameters()
         t0 = time.perf_counter()

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ballplate_cli.model import codegen
 from ballplate_cli.model import derivation as d
 from ballplate_cli.model.params import PlantParameters
+from ballplate_cli.model.state import STATE_NAMES
 
 AXLE_ORDERS = d.AXLE_ORDERS
-STATE_SYMS = sp.symbols(codegen.STATE_NAMES)
+STATE_SYMS = sp.symbols(STATE_NAMES)
 U_SYMS = (d.T_beta, d.T_gamma)
 
 # Sampling ranges of the random-state tests: plate-frame positions within the plate (|x|, |y|

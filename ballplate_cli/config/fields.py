@@ -18,9 +18,7 @@ from ballplate_cli.fieldtypes import (  # noqa: F401 (re-exported: the config se
     _choice,
 )
 from ballplate_cli.model.params import PlantParameters
-
-#: Names of the plant state components, in the order (1.2) used by :mod:`ballplate_cli.model.plant`.
-STATE_NAMES = ("x", "x_dot", "beta", "beta_dot", "y", "y_dot", "gamma", "gamma_dot")
+from ballplate_cli.model.state import STATE_NAMES  # noqa: F401 (re-exported by ballplate_cli.config)
 
 #: Default initial state (Chapter 3 intro): ball at rest at x0 = y0 = 0.075 m, plate level.
 DEFAULT_INITIAL_STATE = {"x": 0.075, "y": 0.075}

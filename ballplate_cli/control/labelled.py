@@ -17,9 +17,8 @@ import pandas as pd
 from ballplate_cli.control.lqr import AUGMENTED_MODEL, closed_loop_poles, design_gains
 from ballplate_cli.model.params import PlantParameters
 from ballplate_cli.model.plant import linear_matrices
+from ballplate_cli.model.state import STATE_NAMES
 
-#: Plant states (1.2) [m, m/s, rad, rad/s, m, m/s, rad, rad/s].
-STATE_NAMES = ("x", "x_dot", "beta", "beta_dot", "y", "y_dot", "gamma", "gamma_dot")
 #: Plant inputs (1.3), the u-joint torques [N m].
 INPUT_NAMES = ("T_beta", "T_gamma")
 
@@ -58,9 +57,9 @@ class LinearModel:
     Attributes
     ----------
     A : pandas.DataFrame
-        8 x 8, index and columns :data:`STATE_NAMES` (row = derivative of that state) [1/s ...].
+        8 x 8, index and columns :data:`~ballplate_cli.model.state.STATE_NAMES` (row = derivative of that state) [1/s ...].
     B : pandas.DataFrame
-        8 x 2, index :data:`STATE_NAMES`, columns :data:`INPUT_NAMES`.
+        8 x 2, index :data:`~ballplate_cli.model.state.STATE_NAMES`, columns :data:`INPUT_NAMES`.
     params : PlantParameters
     axle_order : str
     """

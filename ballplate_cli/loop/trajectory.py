@@ -12,10 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from ballplate_cli.atomic import atomic_write
+from ballplate_cli.model.state import STATE_NAMES
 
 STATUSES = ("stable", "diverged", "off_plate", "solver_failed")
-#: Plant state names in the order (1.2).
-STATE_COLUMNS = ("x", "x_dot", "beta", "beta_dot", "y", "y_dot", "gamma", "gamma_dot")
 #: Export formats of :meth:`Trajectory.export`.
 EXPORT_FORMATS = ("csv", "parquet")
 ARRAY_FIELDS = ("t", "state", "integral", "torque", "torque_cmd", "torque_ff", "torque_fb",
@@ -80,14 +79,14 @@ class Trajectory:
         import pandas as pd
 
         cols: dict[str, np.ndarray] = {"t": self.t}
-        for i, name in enumerate(STATE_COLUMNS):
+        for i, name in enumerate(STATE_NAMES):
             cols[name] = self.state[:, i]
         for prefix, arr in (("T", self.torque), ("T", self.torque_cmd), ("T_hat", self.torque_ff),
                             ("T_tilde", self.torque_fb)):
             suffix = "_cmd" if arr is self.torque_cmd else ""
             cols[f"{prefix}_beta{suffix}"] = arr[:, 0]
             cols[f"{prefix}_gamma{suffix}"] = arr[:, 1]
-        for i, name in enumerate(STATE_COLUMNS):
+        for i, name in enumerate(STATE_NAMES):
             head, _, tail = name.partition("_")
             cols[f"{head}_s" + (f"_{tail}" if tail else "")] = self.setpoint[:, i]
         cols["x_d"], cols["y_d"] = self.desired[:, 0], self.desired[:, 1]

@@ -15,11 +15,11 @@ from pathlib import Path
 import sympy as sp
 
 from ballplate_cli.model import derivation as d
+from ballplate_cli.model.state import STATE_NAMES
 
 GENERATED_DIR = Path(__file__).parent / "_generated"
 GENERATED_FILE = GENERATED_DIR / "plant_code.py"
 
-STATE_NAMES = ("x", "x_dot", "beta", "beta_dot", "y", "y_dot", "gamma", "gamma_dot")
 PARAM_NAMES = ("r_b", "m_b", "z_b", "z_p", "m_p", "I_p", "I_pzz", "g")
 
 

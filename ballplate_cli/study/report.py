@@ -26,6 +26,7 @@ import pandas as pd
 from ballplate_cli.analysis import figures as F
 from ballplate_cli.atomic import atomic_write_text
 from ballplate_cli.control import registry
+from ballplate_cli.model.state import STATE_NAMES
 from ballplate_cli.study.claims import evaluate_claims
 from ballplate_cli.study.curves import curve_name
 from ballplate_cli.study.dotted import deep_merge, get_dotted
@@ -199,16 +200,13 @@ def config_facts(study: Study, df: pd.DataFrame | None = None) -> list[tuple[str
     return rows
 
 
-_STATE_NAMES = ("x", "x_dot", "beta", "beta_dot", "y", "y_dot", "gamma", "gamma_dot")
-
-
 def _state_text(x0: Any) -> str:
     if x0 is None:
         return "ball at rest at x0 = y0 = 0.075 m, plate level"
     if isinstance(x0, dict):
         return ", ".join(f"{k} = {_cell(v)}" for k, v in x0.items()) + " (others default)"
     if isinstance(x0, (list, tuple)) and len(x0) == 8:
-        nz = [f"{n} = {_cell(float(v))}" for n, v in zip(_STATE_NAMES, x0) if float(v) != 0.0]
+        nz = [f"{n} = {_cell(float(v))}" for n, v in zip(STATE_NAMES, x0) if float(v) != 0.0]
         return (", ".join(nz) if nz else "all zero") + "; all other states 0 (at rest)"
     return _cell(x0)
 

@@ -17,11 +17,10 @@ import numpy as np
 
 from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.scenario import Scenario
-from ballplate_cli.loop.trajectory import Trajectory
+from ballplate_cli.loop.trajectory import STATUSES, Trajectory
 from ballplate_cli.model.state import N_EXT
 
 METHODS = {"euler": 0, "rk2": 1, "rk4": 2, "dopri5": 3}
-STATUS_NAMES = ("stable", "diverged", "off_plate", "solver_failed")
 #: Step budget of the adaptive integrator before a run is ``solver_failed``.
 MAX_STEPS = 2_000_000
 
@@ -61,7 +60,7 @@ def _trajectory(scn: Scenario, out, t0: float) -> Trajectory:
     traj = Trajectory(
         t=T, state=Z[:, :8].copy(), integral=Z[:, 8:].copy(), torque=U, torque_cmd=CMD,
         torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab, scn.controller.uses_angle_setpoint),
-        desired=scn.setpoint.desired_xy(T), sliding=S, status=STATUS_NAMES[status],
+        desired=scn.setpoint.desired_xy(T), sliding=S, status=STATUSES[status],
         failure_time=float(T[-1]) if status else None, meta=dict(scn.meta),
     )
     traj.meta["wall_time"] = time.perf_counter() - t0

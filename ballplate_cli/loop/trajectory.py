@@ -14,6 +14,8 @@ import numpy as np
 from ballplate_cli.atomic import atomic_write
 from ballplate_cli.model.state import STATE_NAMES
 
+#: Statuses of a simulated run, indexed by the compiled loop's status code (0 ``stable``; 1, 2, 3
+#: the failures of :mod:`ballplate_cli.loop.kernel`).
 STATUSES = ("stable", "diverged", "off_plate", "solver_failed")
 #: Export formats of :meth:`Trajectory.export`.
 EXPORT_FORMATS = ("csv", "parquet")

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ballplate_cli.study.records import RUNS_FILE
+from ballplate_cli.study.records import RUNS_FILE, UNFINISHED
 
 __all__ = ["Progress", "format_duration"]
 
@@ -152,7 +152,7 @@ class Progress:
         self.done += 1
         if status == "error":
             self.errors += 1
-        elif status in ("crashed", "timeout"):
+        elif status in UNFINISHED:  # crashed, timeout
             self.unfinished[status] = self.unfinished.get(status, 0) + 1
         elif isinstance(wall_time, (int, float)) and math.isfinite(wall_time) and wall_time >= 0:
             self._wall_sum += float(wall_time)

@@ -25,11 +25,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ballplate_cli.loop.trajectory import STATUSES as SIMULATION_STATUSES
 from ballplate_cli.study.dotted import get_dotted
 
 __all__ = [
     "RECORDS_FILE",
+    "RETRIED",
     "RUNS_FILE",
+    "RUN_STATUSES",
+    "UNFINISHED",
     "OutputFolderError",
     "RecordLog",
     "build_table",
@@ -45,6 +49,14 @@ __all__ = [
 RECORDS_FILE = "records.jsonl"
 #: Name of the results table inside ``out_dir``.
 RUNS_FILE = "runs.csv"
+
+#: Statuses of runs that did not produce a simulation result: ``error`` (``run_fn`` raised),
+#: ``crashed`` (the run killed its worker process twice), ``timeout`` (stopped at ``run_timeout``).
+UNFINISHED = ("error", "crashed", "timeout")
+#: Unfinished statuses that a rerun always runs again (the rest only with ``retry_errors``).
+RETRIED = ("crashed", "timeout")
+#: Every status a run's record can have: the simulator's, then the unfinished ones.
+RUN_STATUSES = SIMULATION_STATUSES + UNFINISHED
 
 #: Result columns placed right after the swept fields in ``runs.csv``; ``wall_time`` goes last.
 _LEADING_RESULT_COLUMNS = ("status", "failure_time", "lsed_normalized")

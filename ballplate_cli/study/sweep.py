@@ -12,9 +12,10 @@ Output files in ``out_dir``: ``records.jsonl`` and ``runs.csv``
 ``.sweep.lock`` (:mod:`ballplate_cli.study.lock`), which stops two sweeps writing into the same
 directory at the same time.
 
-Run statuses: the simulator's ``stable``, ``diverged``, ``off_plate``, ``solver_failed``;
-``error`` (``run_fn`` raised), ``crashed`` (the run killed its worker process twice) and
-``timeout`` (stopped at ``run_timeout``). :data:`UNFINISHED` lists the last three. A rerun
+Run statuses (:data:`ballplate_cli.study.records.RUN_STATUSES`): the simulator's ``stable``,
+``diverged``, ``off_plate``, ``solver_failed``; ``error`` (``run_fn`` raised), ``crashed`` (the
+run killed its worker process twice) and ``timeout`` (stopped at ``run_timeout``).
+:data:`UNFINISHED` lists the last three. A rerun
 runs ``crashed`` and ``timeout`` runs again (:data:`RETRIED`: faults of the machine, such as a
 worker killed by the OOM killer or a run slowed by load, not of the run); ``error`` runs only
 with ``retry_errors``.
@@ -49,7 +50,9 @@ from ballplate_cli.study.lock import SweepLock
 from ballplate_cli.study.progress import Progress
 from ballplate_cli.study.records import (
     RECORDS_FILE,
+    RETRIED,
     RUNS_FILE,
+    UNFINISHED,
     RecordLog,
     build_table,
     json_value,
@@ -59,11 +62,6 @@ from ballplate_cli.study.records import (
 )
 
 __all__ = ["RETRIED", "UNFINISHED", "SweepPlan", "plan_sweep", "run_sweep"]
-
-#: Statuses of runs that did not produce a simulation result.
-UNFINISHED = ("error", "crashed", "timeout")
-#: Unfinished statuses that a rerun always runs again (the rest only with ``retry_errors``).
-RETRIED = ("crashed", "timeout")
 
 
 def _to_retry(records: Mapping[str, Mapping], wanted: set[str],

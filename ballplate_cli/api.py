@@ -144,13 +144,14 @@ def sweep(config: Any = None, periods: str | Sequence[float] | None = None,
         ``lsed_normalized``, ... (the columns of ``runs.csv``).
     """
     from ballplate_cli.runner import run_config
+    from ballplate_cli.study import BACKENDS
     from ballplate_cli.study.grid import expand, parse_grid
     from ballplate_cli.study.guard import resolve_all
     from ballplate_cli.study.periods import parse_periods
     from ballplate_cli.study.sweep import run_sweep
 
-    if backend not in ("serial", "loky", "dask"):
-        raise ValueError(f"backend: unknown value {backend!r}; allowed: serial, loky, dask")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: unknown value {backend!r}; allowed: {', '.join(BACKENDS)}")
     # expand the raw mapping (not the resolved one) so per-kind defaults such as tau follow
     # the grid; a loaded SimulationConfig only has its resolved form
     base = load(config, overrides)

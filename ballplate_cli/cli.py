@@ -25,6 +25,7 @@ from ballplate_cli.errors import (
     UsageFailure,
     run_guarded,
 )
+from ballplate_cli.study import BACKENDS
 from ballplate_cli.warmup import warm_up
 
 
@@ -209,7 +210,7 @@ def sweep(
     grid: List[str] = typer.Option([], "--grid", help="Extra axis FIELD=V1,V2,... e.g. --grid controller.kind=integral,feedforward."),
     set_: List[str] = typer.Option([], "--set", help="Override a base config field."),
     jobs: Optional[int] = typer.Option(None, "--jobs", help="Parallel workers (default: all cores)."),
-    backend: str = typer.Option("loky", "--backend", help="serial | loky (worker processes) | dask."),
+    backend: str = typer.Option("loky", "--backend", help=f"{' | '.join(BACKENDS)} (loky: worker processes on this machine)."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address for --backend dask, e.g. tcp://127.0.0.1:8786."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<name>_sweep)."),
     run_timeout: Optional[float] = typer.Option(None, "--run-timeout", help="Stop a run after SECONDS and record it as timeout."),
@@ -231,7 +232,7 @@ def sweep(
 def study(
     study_file: Path = typer.Argument(..., help="Study YAML, e.g. studies/chapter4.yaml."),
     jobs: Optional[int] = typer.Option(None, "--jobs", help="Parallel workers (default: all cores)."),
-    backend: str = typer.Option("loky", "--backend", help="serial | loky | dask."),
+    backend: str = typer.Option("loky", "--backend", help=f"{' | '.join(BACKENDS)}."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<study name>)."),
     run_timeout: Optional[float] = typer.Option(None, "--run-timeout", help="Stop a run after SECONDS (overrides the study file's run_timeout)."),

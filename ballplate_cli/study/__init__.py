@@ -13,10 +13,14 @@ Modules, one concept each: ``dotted`` (nested field access), ``periods`` (the pe
 (study -> runs), ``summary``, ``claims``, ``report`` (study outputs).
 """
 
+#: Accepted values of ``run_sweep(backend=...)`` and ``--backend`` (the execution is in
+#: ``backends``). Defined here, in the package's light module, so that the command line names
+#: them in its help without importing the sweep machinery.
+BACKENDS = ("serial", "loky", "dask")
+
 #: Where each public name lives (imported on first access, PEP 562, so that a worker
 #: process importing one submodule does not pay for pandas/matplotlib of the others).
 _WHERE = {
-    "BACKENDS": "backends",
     "Curve": "spec",
     "EDGE_TOLERANCE": "claims",
     "RECORDS_FILE": "records",
@@ -50,7 +54,7 @@ _WHERE = {
     "write_study_outputs": "report",
 }
 
-__all__ = sorted(_WHERE)
+__all__ = sorted([*_WHERE, "BACKENDS"])
 
 
 def __getattr__(name: str):

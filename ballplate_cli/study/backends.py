@@ -31,12 +31,10 @@ import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
+from ballplate_cli.study import BACKENDS
 from ballplate_cli.study.pool import MAX_ATTEMPTS, IsolatedRunner, execute, run_pool
 
 __all__ = ["BACKENDS", "execute", "iter_results"]
-
-#: Accepted values of ``run_sweep(backend=...)``.
-BACKENDS = ("serial", "loky", "dask")
 
 _RUNNERS: dict[Any, IsolatedRunner] = {}
 

@@ -19,6 +19,7 @@ from typing import Any
 import click
 
 from ballplate_cli.errors import interrupt_reported, interrupt_status
+from ballplate_cli.study import BACKENDS
 from ballplate_cli.study.guard import resolve_all
 
 __all__ = ["EXIT_UNFINISHED", "CommandError", "show_command", "study_command", "sweep_command"]
@@ -41,8 +42,8 @@ def _runs(n: int) -> str:
 
 def _check_common(backend: str, scheduler: str | None, jobs: int | None,
                   run_timeout: float | None, need_scheduler: bool = True) -> None:
-    if backend not in ("serial", "loky", "dask"):
-        raise CommandError(f"--backend: unknown value {backend!r}; allowed: serial, loky, dask")
+    if backend not in BACKENDS:
+        raise CommandError(f"--backend: unknown value {backend!r}; allowed: {', '.join(BACKENDS)}")
     if backend == "dask" and not scheduler and need_scheduler:
         raise CommandError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
     if jobs is not None and jobs < 1:

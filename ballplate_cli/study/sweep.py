@@ -34,7 +34,8 @@ from typing import Any
 import pandas as pd
 
 from ballplate_cli.errors import Terminated, mark_interrupt_reported
-from ballplate_cli.study.backends import BACKENDS, iter_results
+from ballplate_cli.study import BACKENDS
+from ballplate_cli.study.backends import iter_results
 from ballplate_cli.study.dotted import get_dotted
 from ballplate_cli.study.folder import (
     OutputFolderError,

@@ -11,6 +11,11 @@ from ballplate_cli.config.fields import Method, PosFloat, Reference, _Section
 from ballplate_cli.config.measures import DEFAULT_THRESHOLD
 from ballplate_cli.config.measures import MEASURE_NAMES as MEASURES
 
+#: Accepted-step budget of the adaptive integrator (``dopri5``): a run that needs more ends
+#: ``solver_failed``. Not a config field; the loop applies it and the resource guard of the
+#: sweeps (:mod:`ballplate_cli.study.guard`) counts with it.
+ADAPTIVE_MAX_STEPS = 2_000_000
+
 
 class IntegratorConfig(_Section):
     """Fixed-step integration of the closed loop.

@@ -15,14 +15,13 @@ import time
 
 import numpy as np
 
+from ballplate_cli.config.run_settings import ADAPTIVE_MAX_STEPS
 from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.scenario import Scenario
 from ballplate_cli.loop.trajectory import STATUSES, Trajectory
 from ballplate_cli.model.state import N_EXT
 
 METHODS = {"euler": 0, "rk2": 1, "rk4": 2, "dopri5": 3}
-#: Step budget of the adaptive integrator before a run is ``solver_failed``.
-MAX_STEPS = 2_000_000
 
 
 def _setpoint_state(tab: np.ndarray, uses_angles: bool) -> np.ndarray:
@@ -81,7 +80,7 @@ def simulate(scn: Scenario) -> Trajectory:
     if scn.method == "dopri5":
         out = loop.run_adaptive(z0, float(scn.duration), a["sp"], a["pp"], a["cp"], a["ap"], a["dp"], a["snp"],
                                 a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], lim, float(scn.rtol),
-                                float(scn.atol), float(scn.max_step), MAX_STEPS, float(ts), int(scn.delay),
+                                float(scn.atol), float(scn.max_step), ADAPTIVE_MAX_STEPS, float(ts), int(scn.delay),
                                 a["rec"])
     else:
         nsteps = int(round(scn.duration / scn.dt))

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from ballplate_cli.config import ConfigError, SimulationConfig
+from ballplate_cli.config.run_settings import ADAPTIVE_MAX_STEPS
 from ballplate_cli.study.dotted import get_dotted
 
 __all__ = [
@@ -53,8 +54,6 @@ __all__ = [
     "resolve_all",
 ]
 
-#: Accepted-step cap of the adaptive kernel (``loop.simulation._simulate_adaptive``).
-ADAPTIVE_MAX_STEPS = 2_000_000
 #: Default limit on integrator steps per run.
 DEFAULT_MAX_STEPS = 10_000_000
 #: Default limit on the estimated peak memory of one run [GiB].

@@ -82,6 +82,40 @@ def test_resampling_at_the_integrators_own_instants_is_interpolation_free():
         np.testing.assert_array_equal(getattr(sub, name), getattr(traj, name)[idx], err_msg=name)
 
 
+def test_resampling_a_record_that_ends_in_non_finite_values_or_a_repeated_instant():
+    """The dense output is the metrics' spline (hermite_resample); a diverged run's non-finite
+    last sample spoils only its own interval, and a repeated last instant counts once."""
+    from ballplate_cli.analysis.metrics import hermite_resample
+    from ballplate_cli.loop.trajectory import Trajectory
+
+    t = np.linspace(0.0, 1.0, 11)
+    n = t.size
+    state = np.zeros((n, 8))
+    state[:, 0], state[:, 1] = np.sin(t), np.cos(t)
+    state[:, 4], state[:, 5] = t**3, 3 * t**2
+
+    def traj(t, state):
+        z2 = np.zeros((t.size, 2))
+        return Trajectory(t=t, state=state, integral=z2, torque=z2, torque_cmd=z2, torque_ff=z2,
+                          torque_fb=z2, setpoint=np.zeros_like(state), desired=z2, sliding=z2)
+
+    tq = np.linspace(0.0, 1.0, 41)
+    smooth = traj(t, state).at(tq).state
+    np.testing.assert_allclose(smooth[:, 4], tq**3, atol=1e-15)  # exact for a cubic
+    np.testing.assert_array_equal(smooth[:, [0, 4]][tq < 1.0],
+                                  hermite_resample(t, state[:, [0, 4]], state[:, [1, 5]], tq)[tq < 1.0])
+    bad = state.copy()
+    bad[-1, 0], bad[-1, 1] = np.inf, np.nan  # x diverged in the last step
+    out = traj(t, bad).at(tq).state
+    inside = tq < t[-2]
+    np.testing.assert_array_equal(out[inside], smooth[inside])
+    assert np.isnan(out[(tq > t[-2]) & (tq < 1.0), 0]).all()
+    assert out[-1, 0] == np.inf  # the recorded value at the recorded instant
+    np.testing.assert_array_equal(out[:, 4], smooth[:, 4])  # the other columns are untouched
+    again = traj(np.append(t, 1.0), np.vstack([state, state[-1:]])).at(tq).state
+    np.testing.assert_array_equal(again, smooth)
+
+
 def test_resampled_dopri5_agrees_with_a_fine_rk4_run_at_the_same_instants():
     """Dense output at 50 Hz of the adaptive run vs RK4 at 1 ms, whose steps include the 50 Hz
     instants (so its resample is the integrator's own values there)."""

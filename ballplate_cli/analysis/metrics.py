@@ -10,7 +10,7 @@ trajectory is expected and treated as ``d = 1``.
 The comparison metrics are *lock-step*: sample ``i`` of one trajectory is compared with sample
 ``i`` of the other, so both must be sampled at the same instants. :func:`steady_state_times`
 builds such a common time grid and :func:`hermite_resample` evaluates a variable-step solver
-output on it.
+output on it (the dense output of :mod:`ballplate_cli.loop.trajectory`, re-exported here).
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from ballplate_cli.loop.trajectory import hermite_resample
 
 __all__ = [
     "lsed",
@@ -251,71 +253,3 @@ def steady_state_times(
     k_start = math.ceil(k_start_f - 1e-9 * max(1.0, abs(k_start_f)))
     k_end = math.floor(k_end_f + 1e-9 * max(1.0, abs(k_end_f)))
     return np.arange(k_start, k_end + 1, dtype=float) / sample_rate
-
-
-def hermite_resample(t, y, ydot, t_new, tol: float = 1e-9) -> np.ndarray:
-    """Cubic Hermite interpolation of samples with known derivatives.
-
-    On each interval ``[t_i, t_{i+1}]`` the interpolant is the unique cubic matching ``y`` and
-    ``ydot`` at both ends, so it is exact for cubic polynomials and C1 overall. This is the
-    natural dense output for ODE solver samples, where ``ydot`` is the state derivative.
-    Evaluated by :class:`scipy.interpolate.CubicHermiteSpline`.
-
-    Parameters
-    ----------
-    t : array_like, shape (N,)
-        Strictly increasing sample instants [s], ``N >= 1``.
-    y : array_like, shape (N,) or (N, d)
-        Sample values (any unit ``U``).
-    ydot : array_like, same shape as ``y``
-        Time derivatives of ``y`` at ``t`` [U/s].
-    t_new : array_like
-        Evaluation instants [s], any shape, within ``[t[0], t[-1]]``.
-    tol : float, optional
-        Instants outside the range by at most ``tol`` are clamped to the end point instead of
-        rejected, to absorb solver rounding of the final time [s].
-
-    Returns
-    -------
-    numpy.ndarray, shape ``t_new.shape + y.shape[1:]``
-        Interpolated values [U].
-
-    Raises
-    ------
-    ValueError
-        If shapes disagree, ``t`` is not strictly increasing, or any ``t_new`` is non-finite or
-        outside ``[t[0] - tol, t[-1] + tol]``.
-    """
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    ydot = np.asarray(ydot, dtype=float)
-    t_new = np.asarray(t_new, dtype=float)
-    if t.ndim != 1 or t.size == 0:
-        raise ValueError(f"t must be a non-empty 1-D array, got shape {t.shape}")
-    if y.ndim not in (1, 2) or y.shape[0] != t.size:
-        raise ValueError(f"y must have shape (N,) or (N, d) with N={t.size}, got {y.shape}")
-    if ydot.shape != y.shape:
-        raise ValueError(f"ydot must have the shape of y {y.shape}, got {ydot.shape}")
-    if not np.all(np.isfinite(t)):
-        raise ValueError("t must be finite")
-    if np.any(np.diff(t) <= 0):
-        raise ValueError("t must be strictly increasing")
-    if not np.all(np.isfinite(t_new)):
-        raise ValueError("t_new must be finite")
-    if t_new.size and (t_new.min() < t[0] - tol or t_new.max() > t[-1] + tol):
-        raise ValueError(
-            f"t_new spans [{t_new.min()!r}, {t_new.max()!r}], outside the sampled range "
-            f"[{t[0]!r}, {t[-1]!r}]; extrapolation is not supported"
-        )
-    tq = np.clip(t_new.reshape(-1), t[0], t[-1])
-    y2 = y.reshape(t.size, -1)
-    yd2 = ydot.reshape(t.size, -1)
-    if t.size == 1:
-        out = np.repeat(y2, tq.size, axis=0)
-    else:
-        # imported here: a process that only reads or writes tables (the sweep's parent) does
-        # not load scipy.interpolate (~0.5 s)
-        from scipy.interpolate import CubicHermiteSpline
-
-        out = CubicHermiteSpline(t, y2, yd2, axis=0, extrapolate=False)(tq)
-    return out.reshape(t_new.shape + y.shape[1:])

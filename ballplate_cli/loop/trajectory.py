@@ -122,9 +122,9 @@ class Trajectory:
 
         Dense output: every position-like signal with a recorded derivative is interpolated by
         the cubic Hermite polynomial of its values and derivatives at the two neighbouring
-        integrator samples (the plant state pairs (x, x_dot), (beta, beta_dot), ... of (1.2),
-        the smoothed setpoint pairs, and the integrated errors, whose derivative is the
-        error); each velocity is the derivative of that cubic, so it stays consistent with its
+        integrator samples (the spline of :func:`hermite_resample`: the plant state pairs (x,
+        x_dot), (beta, beta_dot), ... of (1.2), the smoothed setpoint pairs, and the integrated
+        errors, whose derivative is the error); each velocity is the derivative of that cubic, so it stays consistent with its
         position and equals the recorded velocity at the samples. Torques and sliding variables
         (no derivative recorded; the torque may saturate) are interpolated linearly, as are the
         integrated errors of a discrete-time controller (``controller.sample_rate``). At an
@@ -187,24 +187,103 @@ class Trajectory:
         return cls(**arrays, status=meta["status"], failure_time=meta["failure_time"], meta=meta["meta"])
 
 
-def _hermite(t, y, ydot, tq):
-    """Cubic Hermite interpolant of (y, ydot) on the grid t and its derivative at tq.
+def hermite_resample(t, y, ydot, t_new, tol: float = 1e-9) -> np.ndarray:
+    """Cubic Hermite interpolation of samples with known derivatives.
 
-    Returns (value, derivative), each of shape (len(tq), y.shape[1]). At a grid instant the
-    value is the recorded one exactly (the basis weights are exactly 1 and 0 there).
+    On each interval ``[t_i, t_{i+1}]`` the interpolant is the unique cubic matching ``y`` and
+    ``ydot`` at both ends, so it is exact for cubic polynomials and C1 overall. This is the
+    natural dense output for ODE solver samples, where ``ydot`` is the state derivative.
+    Evaluated by :class:`scipy.interpolate.CubicHermiteSpline`; the run metrics resample the
+    response with it and :meth:`Trajectory.resample` is built on it.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Strictly increasing sample instants [s], ``N >= 1``.
+    y : array_like, shape (N,) or (N, d)
+        Sample values (any unit ``U``).
+    ydot : array_like, same shape as ``y``
+        Time derivatives of ``y`` at ``t`` [U/s].
+    t_new : array_like
+        Evaluation instants [s], any shape, within ``[t[0], t[-1]]``.
+    tol : float, optional
+        Instants outside the range by at most ``tol`` are clamped to the end point instead of
+        rejected, to absorb solver rounding of the final time [s].
+
+    Returns
+    -------
+    numpy.ndarray, shape ``t_new.shape + y.shape[1:]``
+        Interpolated values [U].
+
+    Raises
+    ------
+    ValueError
+        If shapes disagree, ``t`` is not strictly increasing, or any ``t_new`` is non-finite or
+        outside ``[t[0] - tol, t[-1] + tol]``.
     """
-    i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, max(t.size - 2, 0))
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    ydot = np.asarray(ydot, dtype=float)
+    t_new = np.asarray(t_new, dtype=float)
+    if t.ndim != 1 or t.size == 0:
+        raise ValueError(f"t must be a non-empty 1-D array, got shape {t.shape}")
+    if y.ndim not in (1, 2) or y.shape[0] != t.size:
+        raise ValueError(f"y must have shape (N,) or (N, d) with N={t.size}, got {y.shape}")
+    if ydot.shape != y.shape:
+        raise ValueError(f"ydot must have the shape of y {y.shape}, got {ydot.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("t must be finite")
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("t must be strictly increasing")
+    if not np.all(np.isfinite(t_new)):
+        raise ValueError("t_new must be finite")
+    if t_new.size and (t_new.min() < t[0] - tol or t_new.max() > t[-1] + tol):
+        raise ValueError(
+            f"t_new spans [{t_new.min()!r}, {t_new.max()!r}], outside the sampled range "
+            f"[{t[0]!r}, {t[-1]!r}]; extrapolation is not supported"
+        )
+    tq = np.clip(t_new.reshape(-1), t[0], t[-1])
+    value, _ = _spline(t, y.reshape(t.size, -1), ydot.reshape(t.size, -1), tq, derivative=False)
+    return value.reshape(t_new.shape + y.shape[1:])
+
+
+def _spline(t, y, ydot, tq, derivative: bool):
+    """The cubic Hermite spline of (y, ydot) (N, k) on the strictly increasing t at tq: its value
+    and, with ``derivative``, its derivative (else None)."""
     if t.size == 1:
-        return np.repeat(y[:1], tq.size, axis=0), np.repeat(ydot[:1], tq.size, axis=0)
-    h = (t[i + 1] - t[i])[:, None]
-    s = ((tq - t[i]) / (t[i + 1] - t[i]))[:, None]
-    y0, y1, d0, d1 = y[i], y[i + 1], ydot[i], ydot[i + 1]
-    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-    value = h00 * y0 + h10 * h * d0 + h01 * y1 + h11 * h * d1
-    g00, g10, g01, g11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
-    deriv = (g00 * y0 + g01 * y1) / h + g10 * d0 + g11 * d1
-    exact = s[:, 0] == 0.0
-    value[exact], deriv[exact] = y0[exact], d0[exact]
+        return np.repeat(y, tq.size, axis=0), np.repeat(ydot, tq.size, axis=0) if derivative else None
+    # imported here: a process that only reads or writes tables (the sweep's parent) does not
+    # load scipy.interpolate (~0.5 s)
+    from scipy.interpolate import CubicHermiteSpline
+
+    spline = CubicHermiteSpline(t, y, ydot, axis=0, extrapolate=False)
+    return spline(tq), spline(tq, 1) if derivative else None
+
+
+def _hermite(t, y, ydot, tq):
+    """The dense output of :meth:`Trajectory.at`: the cubic Hermite interpolant of (y, ydot)
+    (N, k) on the record's instants t, and its derivative, at tq (the spline of
+    :func:`hermite_resample`).
+
+    At a recorded instant both are the recorded values exactly. A record may repeat its last
+    instant (a run that stops there); the last record of an instant counts. The record of a run
+    that diverged ends in non-finite values: between a non-finite sample and its neighbour the
+    result is NaN, and every other interval is unaffected (each cubic depends only on its two
+    ends).
+    """
+    last = np.append(t[1:] > t[:-1], True)  # the last record of each instant
+    t, y, ydot = t[last], y[last], ydot[last]
+    bad = ~(np.isfinite(y) & np.isfinite(ydot))
+    if bad.any():
+        value, deriv = _spline(t, np.where(bad, 0.0, y), np.where(bad, 0.0, ydot), tq, derivative=True)
+        i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, max(t.size - 2, 0))
+        near = bad[i] | bad[np.minimum(i + 1, t.size - 1)]
+        value[near], deriv[near] = np.nan, np.nan
+    else:
+        value, deriv = _spline(t, y, ydot, tq, derivative=True)
+    k = np.minimum(np.searchsorted(t, tq), t.size - 1)
+    hit = t[k] == tq
+    value[hit], deriv[hit] = y[k[hit]], ydot[k[hit]]
     return value, deriv
 
 

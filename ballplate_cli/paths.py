@@ -1,4 +1,5 @@
-"""Safe file names for run and study names, and a check that a path stays inside a folder.
+"""Safe file names for run and study names, a check that a path stays inside a folder, and the
+root of the on-disk caches.
 
 A config's ``name`` is free text (``name: ../../../somewhere`` is valid YAML); it becomes part
 of a default output path only through :func:`safe_name`, which keeps ASCII letters, digits,
@@ -12,10 +13,12 @@ import re
 import unicodedata
 from pathlib import Path
 
-__all__ = ["MAX_NAME_LENGTH", "inside", "safe_name"]
+__all__ = ["CACHE_ENV", "MAX_NAME_LENGTH", "cache_dir", "inside", "safe_name"]
 
 #: Longest name kept [characters]; file systems allow 255 bytes per component.
 MAX_NAME_LENGTH = 100
+#: Environment variable naming the root of the on-disk caches (default ``~/.cache/ballplate``).
+CACHE_ENV = "BALLPLATE_CACHE_DIR"
 
 
 def safe_name(text: object, default: str = "unnamed") -> str:
@@ -46,3 +49,14 @@ def inside(path: str | os.PathLike, folder: str | os.PathLike) -> bool:
     p = Path(path).resolve()
     f = Path(folder).resolve()
     return p == f or f in p.parents
+
+
+def cache_dir() -> Path:
+    """Root of ballplate's on-disk caches: ``$BALLPLATE_CACHE_DIR``, else ``~/.cache/ballplate``.
+
+    Each cache is a subfolder of it: ``kernels`` (the compiled loop and components,
+    :mod:`ballplate_cli.loop.assemble`) and ``optimal`` (the optimal-control solutions,
+    :mod:`ballplate_cli.control.optimal_tracking.solver`).
+    """
+    env = os.environ.get(CACHE_ENV)
+    return Path(env) if env else Path.home() / ".cache" / "ballplate"

@@ -15,6 +15,7 @@ from ballplate_cli.control.optimal_tracking import (
 )
 from ballplate_cli.control.optimal_tracking import solver as S
 from ballplate_cli.model.plant import axis_matrices, rhs
+from ballplate_cli.paths import CACHE_ENV
 from ballplate_cli.setpoints.setpoint import AxisFilters, build_setpoint, rose_curve
 
 N = 60
@@ -107,22 +108,23 @@ def test_reference_table_and_lookup(saturated):
 
 def test_cache_hit_does_not_resolve(tmp_path, monkeypatch):
     d = TrackingDesign(period=6.0, model="linear", n_intervals=16)
-    first = solve_reference(d, directory=tmp_path)
+    folder = tmp_path / "optimal"
+    first = solve_reference(d, directory=folder)
     assert first.ok and not first.from_cache
-    assert (tmp_path / f"{d.key()}.npz").exists()
+    assert (folder / f"{d.key()}.npz").exists()
 
     def boom(*a, **k):
         raise AssertionError("the cache hit solved again")
 
     monkeypatch.setattr(S, "solve_uncached", boom)
-    second = solve_reference(d, directory=tmp_path)
+    second = solve_reference(d, directory=folder)
     assert second.from_cache and second.message == first.message
     np.testing.assert_array_equal(second.state, first.state)
     np.testing.assert_array_equal(second.torque, first.torque)
-    monkeypatch.setenv(S.CACHE_ENV, str(tmp_path))
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))  # the root of the caches; solutions in optimal/
     assert solve_reference(d).from_cache
     with pytest.raises(AssertionError):  # any change of an input is a different key
-        solve_reference(d.replace(margin=0.2), directory=tmp_path)
+        solve_reference(d.replace(margin=0.2), directory=folder)
 
 
 def test_solver_failure_is_a_status_not_an_exception():

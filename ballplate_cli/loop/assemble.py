@@ -35,6 +35,7 @@ from types import ModuleType
 from numba.core.errors import NumbaExperimentalFeatureWarning
 
 from ballplate_cli.loop.slots import SLOT_BY_NAME, SLOTS, Slots
+from ballplate_cli.paths import cache_dir
 
 __all__ = ["Loop", "Slots", "assemble", "cache_dir", "first_call_lock", "loop_is_cached"]
 
@@ -44,12 +45,6 @@ KERNEL_MODULE = "ballplate_cli.loop.kernel"
 #: The loop's entry points (each compiled once per machine).
 ENTRY_POINTS = ("run_adaptive", "run_fixed", "closed_loop_rhs", "control_record")
 
-
-
-def cache_dir() -> Path:
-    """Root of ballplate's on-disk caches (``BALLPLATE_CACHE_DIR`` or ``~/.cache/ballplate``)."""
-    env = os.environ.get("BALLPLATE_CACHE_DIR")
-    return Path(env) if env else Path.home() / ".cache" / "ballplate"
 
 
 def _kernel_folder() -> Path:

@@ -39,20 +39,19 @@ from ballplate_cli.control.limits import linear_exact
 from ballplate_cli.control.optimal_tracking.design import OptimalReference, TrackingDesign
 from ballplate_cli.control.optimal_tracking.dynamics import implicit_residual
 from ballplate_cli.model.params import PlantParameters
+from ballplate_cli.paths import cache_dir
 from ballplate_cli.setpoints.setpoint import rose_curve
 
-#: Environment variable naming the cache directory (default ~/.cache/ballplate/optimal).
-CACHE_ENV = "BALLPLATE_CACHE_DIR"
+#: Subfolder of the cache root (:func:`ballplate_cli.paths.cache_dir`) holding the solutions.
+CACHE_SUBFOLDER = "optimal"
 #: Bounds that keep IPOPT in the physical region: |x|, |y| [m] and |beta|, |gamma| [rad].
 _POS_BOUND, _ANG_BOUND = 0.5, 1.2
 
 
-def cache_dir(path: str | os.PathLike | None = None) -> Path:
-    """The cache directory: ``path``, else $BALLPLATE_CACHE_DIR, else ~/.cache/ballplate/optimal."""
-    if path is not None:
-        return Path(path)
-    env = os.environ.get(CACHE_ENV)
-    return Path(env) if env else Path.home() / ".cache" / "ballplate" / "optimal"
+def solutions_dir(path: str | os.PathLike | None = None) -> Path:
+    """The folder of cached solutions: ``path``, else ``$BALLPLATE_CACHE_DIR/optimal`` (default
+    ``~/.cache/ballplate/optimal``)."""
+    return Path(path) if path is not None else cache_dir() / CACHE_SUBFOLDER
 
 
 @functools.lru_cache(maxsize=8)
@@ -220,12 +219,12 @@ def solve_reference(design: TrackingDesign, warm: OptimalReference | None = None
         consistent trajectory (3.47)-(3.50) with the torque clipped to the bound. If the warm
         solve fails, the design is solved again from the default guess.
     use_cache : bool
-        Read and write ``<cache dir>/<design.key()>.npz``. Failed solves are cached too (the
+        Read and write ``<solutions dir>/<design.key()>.npz``. Failed solves are cached too (the
         solve is deterministic for a given design and initial guess).
     directory : path, optional
-        Cache directory (see :func:`cache_dir`).
+        Folder of the cached solutions (default :func:`solutions_dir`).
     """
-    path = cache_dir(directory) / f"{design.key()}.npz"
+    path = solutions_dir(directory) / f"{design.key()}.npz"
     if use_cache and path.exists():
         hit = _load(path)
         if hit is not None:

@@ -26,7 +26,7 @@ from ballplate_cli.control.optimal_tracking.solver import (
     _grid,
     _np_reshape,
     _split,
-    cache_dir,
+    solutions_dir,
 )
 from ballplate_cli.control.optimal_tracking.table import (
     HEADER,
@@ -80,7 +80,7 @@ def solve_transition(design: TrackingDesign, orbit: OptimalReference, x0,
     """Transition of the module docstring; never raises (failures are ``status="failed"``)."""
     from ballplate_cli.control.optimal_tracking.solver import _load, _save
 
-    path = cache_dir(directory) / f"transition_{transition_key(design, x0)}.npz"
+    path = solutions_dir(directory) / f"transition_{transition_key(design, x0)}.npz"
     if use_cache and path.exists():
         hit = _load(path)
         if hit is not None:

@@ -105,7 +105,12 @@ def law(t, z, ref, cp, u, aux, ws):
 
 @njit(cache=True)
 def state_rate(t, z, ref, cp, dz):
-    """d/dt int e_p = p_ref(t) - p on both axes."""
+    """d/dt int e_p = p_ref(t) - p on both axes.
+
+    Not :func:`ballplate_cli.control.base.position_error_integral`: that one integrates the
+    error to the setpoint ``ref``, this one to the stored optimal reference p_ref (which leaves
+    the setpoint where the torque limit is active).
+    """
     ws = np.empty(10)
     _reference(t, cp, ws)
     dz[8] = ws[0] - z[0]

@@ -521,9 +521,10 @@ def tune(
         except ValueError as exc:
             raise UsageFailure(f"{config}: {exc}") from None
         from ballplate_cli.study.guard import resolve_all
+        from ballplate_cli.study.periods import with_period
 
         first = T.apply_params(raw, specs, {n: v for s in specs for n, v in s.default_params().items()})
-        resolve_all(T.period_configs(first, grid), str(config))  # the first trial's runs
+        resolve_all([with_period(first, p) for p in grid], str(config))  # the first trial's runs
         out_dir = Path(out) if out else Path(f"results/{cfg.name_value}_tune")
         warm_up(kinds=[cfg.controller.kind], methods=[cfg.integrator.method])
         try:
@@ -561,8 +562,9 @@ def edge(
             raise UsageFailure("--tol and --step must be > 0 and --jobs >= 1")
         if scan_below is not None and not 0 < scan_below < float("inf"):
             raise UsageFailure(f"--scan-below: must be a step > 0 in seconds, got {scan_below:g}")
-        from ballplate_cli.study.edge import coarse_grid, find_edges, with_period
+        from ballplate_cli.study.edge import coarse_grid, find_edges
         from ballplate_cli.study.guard import resolve_all
+        from ballplate_cli.study.periods import with_period
 
         raw = load_raw_config(config, set_)
         # every run lies in [lo, hi], and a run's cost grows with its period

@@ -14,11 +14,11 @@ periods below the edge are scanned at a finer step (``scan_below``, ``ballplate 
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+from ballplate_cli.study.periods import with_period
 from ballplate_cli.study.summary import stability_edges
 
 
@@ -121,15 +121,6 @@ def stable_islands(runs: dict[float, str], below: float) -> list[dict]:
     if current:
         islands.append(current)
     return [{"lower": g[0], "upper": g[-1], "runs": len(g)} for g in islands]
-
-
-def with_period(raw: dict, period: float) -> dict:
-    """A copy of ``raw`` at T_r = ``period`` [s] (``duration`` follows the period)."""
-    cfg = copy.deepcopy(raw)
-    cfg.setdefault("setpoint", {})["period"] = float(period)
-    if cfg.get("duration") is not None:
-        cfg["duration"] = None  # follow the period (4 periods), as the sweeps do
-    return cfg
 
 
 def _evaluate(raw: dict, periods: Sequence[float], run: Callable[[dict], dict], jobs: int

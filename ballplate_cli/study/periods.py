@@ -17,11 +17,13 @@ and drops duplicates (:func:`ballplate_cli.study.spec.study_from_dict`).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from decimal import Decimal, InvalidOperation
 from typing import Any
 
-__all__ = ["DEFAULT_PERIOD_STEP", "MAX_RANGE_VALUES", "parse_periods"]
+from ballplate_cli.study.dotted import set_dotted
+
+__all__ = ["DEFAULT_PERIOD_STEP", "MAX_RANGE_VALUES", "parse_periods", "with_period"]
 
 #: Default step of a ``start:stop`` period range [s].
 DEFAULT_PERIOD_STEP = "0.25"
@@ -136,3 +138,11 @@ def parse_periods(spec: str | float | Sequence[float | str]) -> list[float]:
     if bad:
         raise ValueError(f"invalid period spec {spec!r}: periods must be > 0, got {bad[0]:g}")
     return values
+
+
+def with_period(cfg: Mapping, period: float) -> dict:
+    """A copy of ``cfg`` at setpoint period T_r = ``period`` [s], its ``duration`` following the
+    period (the default, 4 periods), as in the sweeps; ``cfg`` is not modified."""
+    out = set_dotted(cfg, "setpoint.period", float(period))
+    out["duration"] = None
+    return out

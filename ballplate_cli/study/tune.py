@@ -40,6 +40,7 @@ import numpy as np
 import pandas as pd
 
 from ballplate_cli.study.dotted import get_dotted, set_dotted
+from ballplate_cli.study.periods import with_period
 
 OBJECTIVES = ("mean_lsed", "max_lsed", "fastest_stable_period")
 #: LSED [m] an unstable run counts as in mean_lsed / max_lsed.
@@ -136,35 +137,12 @@ def apply_params(raw: dict, specs: Sequence[ParamSpec], params: dict) -> dict:
     return cfg
 
 
-def period_configs(cfg: dict, periods: Sequence[float]) -> list[dict]:
-    """The run configs of one trial: ``cfg`` at every period.
-
-    Parameters
-    ----------
-    cfg : dict
-        Config with the tuned fields set.
-    periods : sequence of float
-        Setpoint periods T_r [s]; ``duration`` follows each (4 periods).
-
-    Returns
-    -------
-    list of dict
-        One config per period (copies; ``cfg`` is not modified).
-    """
-    cfgs = []
-    for T in periods:
-        c = set_dotted(cfg, "setpoint.period", float(T))
-        c["duration"] = None
-        cfgs.append(c)
-    return cfgs
-
-
 def evaluate(cfg: dict, periods: Sequence[float], run: Callable[[dict], dict] | None = None,
              parallel=None) -> dict:
     """Run ``cfg`` at every period; return mean/max LSED (penalized) and the stability edge."""
     if run is None:
         from ballplate_cli.runner import run_config as run
-    cfgs = period_configs(cfg, periods)
+    cfgs = [with_period(cfg, T) for T in periods]  # one trial's runs
     if parallel is None:
         metrics = [run(c) for c in cfgs]
     else:

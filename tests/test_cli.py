@@ -1,8 +1,10 @@
 """End-to-end CLI tests: model, simulate on every Chapter 3 config, errors, sweep, smoke study."""
 
 import json
+import re
 import subprocess
 import sys
+from html import unescape
 from pathlib import Path
 
 import numpy as np
@@ -113,6 +115,29 @@ def test_sweep_periods_and_grid(tmp_path):
     pd.testing.assert_frame_equal(df.drop(columns="wall_time"), df2.drop(columns="wall_time"))
 
 
+#: Words about how the package was made, which have no place in what a study writes: a tracker
+#: reference ("issue 12", "issue #12"), goal talk ("target", "missed") and branch labels ("h3",
+#: "H4"). Whole words only, so "targeted" or "h34" would not count and "<h4>" headings are
+#: stripped with the other markup first.
+PROCESS_WORDS = re.compile(r"\bissues?\s*#?\s*\d+\b|\btargets?\b|\bmissed\b|\bh[34]\b", re.IGNORECASE)
+
+
+def _visible_text(html: str) -> str:
+    """The text of an HTML page: no style sheet, embedded images (base64) or tags."""
+    html = re.sub(r"<style\b.*?</style>", " ", html, flags=re.DOTALL | re.IGNORECASE)
+    html = re.sub(r"data:[\w/+.-]+;base64,[A-Za-z0-9+/=]+", " ", html)
+    return unescape(re.sub(r"<[^>]*>", " ", html))
+
+
+def test_process_words_pattern():
+    for text in ("see issue 12", "Issue #3", "the target", "missed it", "branch h3", "(H4)"):
+        assert PROCESS_WORDS.search(text), text
+    for text in ("targeted", "issues", "h34", "th3", "dismissed", "T_r = 3.75 s", "Fig 4.1"):
+        assert not PROCESS_WORDS.search(text), text
+    assert not PROCESS_WORDS.search(_visible_text('<h4>Fig 4.1</h4><style>h3 {}</style>'
+                                                  '<img src="data:image/png;base64,a/h3/b+==">'))
+
+
 def test_smoke_study_end_to_end(tmp_path):
     res = runner.invoke(app, ["study", str(ROOT / "studies" / "smoke.yaml"), "--out", str(tmp_path / "smoke"), "--jobs", "2"])
     assert res.exit_code == 0, res.output
@@ -121,6 +146,12 @@ def test_smoke_study_end_to_end(tmp_path):
     df = pd.read_csv(tmp_path / "smoke" / "runs.csv")
     assert len(df) == 6
     assert (df.loc[df["controller.kind"] == "feedforward", "status"] == "stable").all()
+    for name in ("report.md", "report.html", "claims.csv", "summary.csv"):
+        text = (tmp_path / "smoke" / name).read_text(encoding="utf-8")
+        if name.endswith(".html"):
+            text = _visible_text(text)
+        found = [m.group(0) for m in PROCESS_WORDS.finditer(text)]
+        assert not found, f"{name}: {found}"
 
 
 def test_sweep_expands_the_raw_config_so_per_kind_defaults_follow_the_grid():

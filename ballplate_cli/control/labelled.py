@@ -57,7 +57,8 @@ class LinearModel:
     Attributes
     ----------
     A : pandas.DataFrame
-        8 x 8, index and columns :data:`~ballplate_cli.model.state.STATE_NAMES` (row = derivative of that state) [1/s ...].
+        8 x 8, index and columns :data:`~ballplate_cli.model.state.STATE_NAMES` (row =
+        derivative of that state) [1/s ...].
     B : pandas.DataFrame
         8 x 2, index :data:`~ballplate_cli.model.state.STATE_NAMES`, columns :data:`INPUT_NAMES`.
     params : PlantParameters

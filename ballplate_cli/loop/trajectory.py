@@ -124,11 +124,12 @@ class Trajectory:
         the cubic Hermite polynomial of its values and derivatives at the two neighbouring
         integrator samples (the spline of :func:`hermite_resample`: the plant state pairs (x,
         x_dot), (beta, beta_dot), ... of (1.2), the smoothed setpoint pairs, and the integrated
-        errors, whose derivative is the error); each velocity is the derivative of that cubic, so it stays consistent with its
-        position and equals the recorded velocity at the samples. Torques and sliding variables
-        (no derivative recorded; the torque may saturate) are interpolated linearly, as are the
-        integrated errors of a discrete-time controller (``controller.sample_rate``). At an
-        integrator sample instant every value is the recorded one, without interpolation.
+        errors, whose derivative is the error); each velocity is the derivative of that cubic,
+        so it stays consistent with its position and equals the recorded velocity at the
+        samples. Torques and sliding variables (no derivative recorded; the torque may
+        saturate) are interpolated linearly, as are the integrated errors of a discrete-time
+        controller (``controller.sample_rate``). At an integrator sample instant every value is
+        the recorded one, without interpolation.
 
         Parameters
         ----------

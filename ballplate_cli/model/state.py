@@ -1,4 +1,4 @@
-"""The state layout shared by the whole package: the plant state (1.2) and the loop's extended state.
+"""The state layout the whole package shares: the plant state (1.2) and the loop's extended state.
 
 Names only, no imports: the compiled loop (:mod:`ballplate_cli.loop.kernel`) reads
 :data:`N_EXT` as a compile-time constant, so this module is part of the sources the loop's

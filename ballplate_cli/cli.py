@@ -26,6 +26,7 @@ from ballplate_cli.errors import (
     UsageFailure,
     run_guarded,
 )
+from ballplate_cli.study import BACKENDS
 from ballplate_cli.warmup import warm_up
 
 
@@ -249,7 +250,7 @@ def sweep(
     grid: List[str] = typer.Option([], "--grid", help="Extra axis FIELD=V1,V2,... e.g. --grid controller.kind=integral,feedforward."),
     set_: List[str] = typer.Option([], "--set", help="Override a base config field."),
     jobs: Optional[int] = typer.Option(None, "--jobs", help="Parallel workers (default: all cores)."),
-    backend: str = typer.Option("loky", "--backend", help="serial | loky (worker processes) | dask."),
+    backend: str = typer.Option("loky", "--backend", help=f"{' | '.join(BACKENDS)} (loky: worker processes on this machine)."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address for --backend dask, e.g. tcp://127.0.0.1:8786."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<name>_sweep)."),
     run_timeout: Optional[float] = typer.Option(None, "--run-timeout", help="Stop a run after SECONDS and record it as timeout."),
@@ -271,7 +272,7 @@ def sweep(
 def study(
     study_file: Path = typer.Argument(..., help="Study YAML, e.g. studies/chapter4.yaml."),
     jobs: Optional[int] = typer.Option(None, "--jobs", help="Parallel workers (default: all cores)."),
-    backend: str = typer.Option("loky", "--backend", help="serial | loky | dask."),
+    backend: str = typer.Option("loky", "--backend", help=f"{' | '.join(BACKENDS)}."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<study name>)."),
     run_timeout: Optional[float] = typer.Option(None, "--run-timeout", help="Stop a run after SECONDS (overrides the study file's run_timeout)."),
@@ -566,9 +567,10 @@ def tune(
         except ValueError as exc:
             raise UsageFailure(f"{config}: {exc}") from None
         from ballplate_cli.study.guard import resolve_all
+        from ballplate_cli.study.periods import with_period
 
         first = T.apply_params(raw, specs, {n: v for s in specs for n, v in s.default_params().items()})
-        resolve_all(T.period_configs(first, grid), str(config))  # the first trial's runs
+        resolve_all([with_period(first, p) for p in grid], str(config))  # the first trial's runs
         out_dir = Path(out) if out else Path(f"results/{cfg.name_value}_tune")
         warm_up(kinds=[cfg.controller.kind], methods=[cfg.integrator.method])
         try:
@@ -608,8 +610,9 @@ def edge(
             raise UsageFailure("--tol and --step must be > 0 and --jobs >= 1")
         if scan_below is not None and not 0 < scan_below < float("inf"):
             raise UsageFailure(f"--scan-below: must be a step > 0 in seconds, got {scan_below:g}")
-        from ballplate_cli.study.edge import coarse_grid, find_edges, with_period
+        from ballplate_cli.study.edge import coarse_grid, find_edges
         from ballplate_cli.study.guard import resolve_all
+        from ballplate_cli.study.periods import with_period
 
         raw = load_raw_config(config, set_)
         # every run lies in [lo, hi], and a run's cost grows with its period

@@ -40,9 +40,9 @@ from ballplate_cli.loop.slots import (
     REC_THRESHOLD,
     REC_WINDOW,
 )
+from ballplate_cli.model.state import N_EXT
 from ballplate_cli.setpoints.compiled import SCRATCH, setpoint_eval
 
-N_EXT = 10
 WS = SCRATCH + 16
 MAX_DELAY = 16
 

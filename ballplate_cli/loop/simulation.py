@@ -15,16 +15,14 @@ import time
 
 import numpy as np
 
+from ballplate_cli.config.run_settings import ADAPTIVE_MAX_STEPS
 from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.scenario import Scenario
 from ballplate_cli.loop.slots import LoopInputs, Slots
-from ballplate_cli.loop.trajectory import Trajectory
+from ballplate_cli.loop.trajectory import STATUSES, Trajectory
+from ballplate_cli.model.state import N_EXT
 
 METHODS = {"euler": 0, "rk2": 1, "rk4": 2, "dopri5": 3}
-STATUS_NAMES = ("stable", "diverged", "off_plate", "solver_failed")
-N_EXT = 10  # 8 plant states + 2 controller states
-#: Step budget of the adaptive integrator before a run is ``solver_failed``.
-MAX_STEPS = 2_000_000
 
 
 def _setpoint_state(tab: np.ndarray, uses_angles: bool) -> np.ndarray:
@@ -59,7 +57,7 @@ def _trajectory(scn: Scenario, out, t0: float) -> Trajectory:
     traj = Trajectory(
         t=T, state=Z[:, :8].copy(), integral=Z[:, 8:].copy(), torque=U, torque_cmd=CMD,
         torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab, scn.controller.uses_angle_setpoint),
-        desired=scn.setpoint.desired_xy(T), sliding=S, status=STATUS_NAMES[status],
+        desired=scn.setpoint.desired_xy(T), sliding=S, status=STATUSES[status],
         failure_time=float(T[-1]) if status else None, meta=dict(scn.meta),
     )
     traj.meta["wall_time"] = time.perf_counter() - t0
@@ -77,7 +75,7 @@ def simulate(scn: Scenario) -> Trajectory:
     z0[:8] = scn.x0
     ts = scn.sample_period
     if scn.method == "dopri5":
-        out = loop.run_adaptive(z0, inputs, scn.duration, scn.rtol, scn.atol, scn.max_step, MAX_STEPS, ts,
+        out = loop.run_adaptive(z0, inputs, scn.duration, scn.rtol, scn.atol, scn.max_step, ADAPTIVE_MAX_STEPS, ts,
                                 scn.delay)
     else:
         nsteps = int(round(scn.duration / scn.dt))

@@ -124,8 +124,9 @@ def test_evaluate_reports_the_runs_effort():
     raw = load_raw_config(CONFIG)
     ev = T.evaluate(raw, [6.0])
     from ballplate_cli.runner import run_config
+    from ballplate_cli.study.periods import with_period
 
-    m = run_config(T.period_configs(raw, [6.0])[0])
+    m = run_config(with_period(raw, 6.0))
     assert ev["mean_torque_rms"] == m["torque_rms"]
     assert T.objective_value(ev, "mean_lsed", 0.0) == ev["mean_lsed"]
     assert T.objective_value(ev, "mean_lsed", 0.5) == ev["mean_lsed"] + 0.5 * m["torque_rms"]

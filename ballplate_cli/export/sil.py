@@ -83,23 +83,19 @@ def simulate_sil(scn: Scenario, lib: Path) -> Trajectory:
     if scn.sample_rate is None:
         raise ValueError("software in the loop needs a sampled controller (controller.sample_rate)")
     t0 = time.perf_counter()
-    a = simulation._inputs(scn)
-    slots = dataclasses.replace(a["slots"], controller=controller_module(lib), estimator=PASS_THROUGH)
+    slots, inputs = simulation.loop_inputs(scn)
+    slots = dataclasses.replace(slots, controller=controller_module(lib), estimator=PASS_THROUGH)
     loop = assemble(slots)
     ctypes.CDLL(str(Path(lib).resolve())).bp_init()
     z0 = simulation.np.zeros(simulation.N_EXT)
     z0[:8] = scn.x0
-    rec = a["rec"]
     with warnings.catch_warnings():  # a ctypes call cannot be cached on disk; numba says so
         warnings.simplefilter("ignore")
-        if scn.method == "dopri5":
-            out = loop.run_adaptive(z0, float(scn.duration), a["sp"], a["pp"], a["cp"], a["ap"], a["dp"], a["snp"],
-                                    a["sns0"], a["ep"], a["xe0"], a["evt"], a["evd"], a["lim"], float(scn.rtol),
-                                    float(scn.atol), float(scn.max_step), simulation.MAX_STEPS,
-                                    float(scn.sample_period), 0, rec)
+        if scn.method == "dopri5":  # the delay line is the exported controller's: n_delay 0 here
+            out = loop.run_adaptive(z0, inputs, scn.duration, scn.rtol, scn.atol, scn.max_step,
+                                    simulation.ADAPTIVE_MAX_STEPS, scn.sample_period, 0)
         else:
             nsteps = int(round(scn.duration / scn.dt))
-            out = loop.run_fixed(z0, float(scn.duration / nsteps), nsteps, simulation.METHODS[scn.method], a["sp"],
-                                 a["pp"], a["cp"], a["ap"], a["dp"], a["snp"], a["sns0"], a["ep"], a["xe0"],
-                                 a["evt"], a["evd"], a["lim"], float(scn.sample_period), 0, rec)
+            out = loop.run_fixed(z0, inputs, scn.duration / nsteps, nsteps, simulation.METHODS[scn.method],
+                                 scn.sample_period, 0)
     return simulation._trajectory(scn, out, t0)

@@ -19,7 +19,6 @@ from ballplate_cli.loop.hardware import HardwareSpec, Resolved, resolve
 from ballplate_cli.model.params import FrictionParameters, PlantParameters
 from ballplate_cli.model.plant import (
     AXLE_CODES,
-    MODEL_CODES,
     PLANT_MODELS,
     axis_matrices,
     friction_plant_vector,
@@ -145,10 +144,6 @@ class Scenario:
     def setpoint_vector(self) -> np.ndarray:
         """The setpoint packed for the compiled loop (:mod:`ballplate_cli.setpoints.compiled`)."""
         return self.setpoint.packed
-
-    @property
-    def model_code(self) -> int:
-        return MODEL_CODES[self.model]
 
     @property
     def axle_code(self) -> int:

@@ -19,7 +19,6 @@ from ballplate_cli.model._generated import plant_code as gen
 from ballplate_cli.model.params import FrictionParameters, PlantParameters
 
 PLANT_MODELS = ("coupled", "decoupled", "linear")
-MODEL_CODES = {"coupled": 0, "decoupled": 1, "linear": 2}
 AXLE_CODES = {"beta_outer": 0, "gamma_outer": 1}
 
 _mf_beta = njit(cache=True)(gen.coupled_mass_forcing_beta_outer)

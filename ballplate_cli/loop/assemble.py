@@ -37,13 +37,11 @@ from numba.core.errors import NumbaExperimentalFeatureWarning
 from ballplate_cli.loop.slots import SLOT_BY_NAME, SLOTS, LoopInputs, Slots
 from ballplate_cli.paths import cache_dir
 
-__all__ = ["Loop", "LoopInputs", "Slots", "assemble", "cache_dir", "first_call_lock", "loop_is_cached"]
+__all__ = ["Loop", "LoopInputs", "Slots", "assemble", "cache_dir", "first_call_lock"]
 
 PACKAGE = "ballplate_cli"
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 KERNEL_MODULE = "ballplate_cli.loop.kernel"
-#: The loop's entry points (each compiled once per machine).
-ENTRY_POINTS = ("run_adaptive", "run_fixed", "closed_loop_rhs", "control_record")
 
 
 
@@ -304,11 +302,6 @@ class Loop:
             cold.add(f"{KERNEL_MODULE}:{entry}")
         return cold
 
-    def is_cached(self, entry: str) -> bool:
-        """True when the entry point ``entry`` and every component load from the on-disk cache
-        (nothing compiles on the first call)."""
-        return not self.cold_parts(entry)
-
     def _call(self, entry: str, args):
         for f in self.functions:
             f.compile()
@@ -359,8 +352,3 @@ def first_call_lock(module, name: str):
     with _compile_lock(f"{module.__name__}.{name}"), warnings.catch_warnings():
         warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
         yield
-
-
-def loop_is_cached(loop: Loop, name: str) -> bool:
-    """True when calling ``loop.name`` loads everything from the on-disk cache."""
-    return loop.is_cached(name)

@@ -188,6 +188,24 @@ def test_hermite_exact_on_cubics_nonuniform_grid():
     np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-10)
 
 
+def test_hermite_equals_scipy_cubic_hermite_spline_bit_for_bit():
+    """The numpy evaluation does scipy's arithmetic: values and derivatives equal
+    CubicHermiteSpline's exactly, at random instants, at the knots and at both ends."""
+    from scipy.interpolate import CubicHermiteSpline
+
+    from ballplate_cli.loop.trajectory import _spline
+
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(1e-3, 0.2, 400))
+    y, ydot = rng.normal(size=(t.size, 4)), rng.normal(size=(t.size, 4)) * 30
+    tq = np.concatenate([rng.uniform(t[0], t[-1], 3000), t, [t[0], t[-1]]])
+    value, deriv = _spline(t, y, ydot, tq, derivative=True)
+    ref = CubicHermiteSpline(t, y, ydot, axis=0, extrapolate=False)
+    np.testing.assert_array_equal(value, ref(tq))
+    np.testing.assert_array_equal(deriv, ref(tq, 1))
+    np.testing.assert_array_equal(_spline(t, y, ydot, tq, derivative=False)[0], ref(tq))
+
+
 def test_hermite_reproduces_knots_and_1d_shape():
     t = np.array([0.0, 0.5, 2.0])
     y = np.array([1.0, -1.0, 3.0])

@@ -194,7 +194,7 @@ def hermite_resample(t, y, ydot, t_new, tol: float = 1e-9) -> np.ndarray:
     On each interval ``[t_i, t_{i+1}]`` the interpolant is the unique cubic matching ``y`` and
     ``ydot`` at both ends, so it is exact for cubic polynomials and C1 overall. This is the
     natural dense output for ODE solver samples, where ``ydot`` is the state derivative.
-    Evaluated by :class:`scipy.interpolate.CubicHermiteSpline`; the run metrics resample the
+    Evaluated as :class:`scipy.interpolate.CubicHermiteSpline` does; the run metrics resample the
     response with it and :meth:`Trajectory.resample` is built on it.
 
     Parameters
@@ -250,15 +250,27 @@ def hermite_resample(t, y, ydot, t_new, tol: float = 1e-9) -> np.ndarray:
 
 def _spline(t, y, ydot, tq, derivative: bool):
     """The cubic Hermite spline of (y, ydot) (N, k) on the strictly increasing t at tq: its value
-    and, with ``derivative``, its derivative (else None)."""
+    and, with ``derivative``, its derivative (else None).
+
+    The arithmetic is that of :class:`scipy.interpolate.CubicHermiteSpline` (the same piecewise
+    coefficients, summed by increasing power of the local coordinate), so its values equal that
+    class's to the last bit (``tests/test_metrics.py`` checks it); written in numpy because
+    importing scipy.interpolate costs a command ~0.5 s.
+    """
     if t.size == 1:
         return np.repeat(y, tq.size, axis=0), np.repeat(ydot, tq.size, axis=0) if derivative else None
-    # imported here: a process that only reads or writes tables (the sweep's parent) does not
-    # load scipy.interpolate (~0.5 s)
-    from scipy.interpolate import CubicHermiteSpline
-
-    spline = CubicHermiteSpline(t, y, ydot, axis=0, extrapolate=False)
-    return spline(tq), spline(tq, 1) if derivative else None
+    dt = np.diff(t)[:, None]
+    slope = np.diff(y, axis=0) / dt
+    curv = (ydot[:-1] + ydot[1:] - 2 * slope) / dt
+    c3, c2 = curv / dt, (slope - ydot[:-1]) / dt - curv  # coefficients of s**3 and s**2
+    # the interval [t_i, t_i+1) holding each instant; the last instant belongs to the last one
+    i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, t.size - 2)
+    s = (tq - t[i])[:, None]
+    s2 = s * s
+    value = y[:-1][i] + ydot[:-1][i] * s + c2[i] * s2 + c3[i] * (s2 * s)
+    if not derivative:
+        return value, None
+    return value, ydot[:-1][i] + c2[i] * s * 2 + c3[i] * s2 * 3
 
 
 def _hermite(t, y, ydot, tq):

@@ -150,8 +150,6 @@ def simulate(
     def body():  # imports inside, so an interrupt while importing is reported too
         from ballplate_cli.config import ineffective_settings, load_config
         from ballplate_cli.loop.trajectory import EXPORT_FORMATS
-        from ballplate_cli.runner import run_simulation_config, run_summary
-        from ballplate_cli.single_run import summary_lines, write_run_outputs
 
         for fmt in export:
             if fmt not in EXPORT_FORMATS:
@@ -165,6 +163,10 @@ def simulate(
         resolve_all([cfg], str(config))  # years of simulated time: refuse up front
         for field, why in ineffective_settings(cfg):
             typer.echo(f"warning: {config}: {field} {why}", err=True)
+        # imported once the config is known to be good: a refused config does not load them
+        from ballplate_cli.runner import run_simulation_config, run_summary
+        from ballplate_cli.single_run import summary_lines, write_run_outputs
+
         warm_up(kinds=[cfg.controller.kind], methods=[cfg.integrator.method])
         scn, traj, m = run_simulation_config(cfg)
         written = traj if cfg.output.rate is None else traj.resample(cfg.output.rate, scn.setpoint.desired_xy)

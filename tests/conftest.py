@@ -59,6 +59,26 @@ class SymbolicCoupled:
         return np.linalg.solve(M, F)
 
 
+#: The test files that derive the model symbolically: one pytest-xdist worker runs them all, so
+#: the (lru_cached) derivations are done once, not once per worker.
+SYMBOLIC_FILES = ("tests/test_derivation.py", "tests/test_codegen.py", "tests/test_params.py")
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config, log):
+    """``--dist loadfile`` with the symbolic test files as one unit (see :data:`SYMBOLIC_FILES`)."""
+    if config.getoption("dist") != "loadfile":
+        return None
+    from xdist.scheduler import LoadFileScheduling
+
+    class SymbolicFilesTogether(LoadFileScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            scope = super()._split_scope(nodeid)
+            return SYMBOLIC_FILES[0] if scope in SYMBOLIC_FILES else scope
+
+    return SymbolicFilesTogether(config, log)
+
+
 @pytest.fixture(scope="session")
 def params() -> PlantParameters:
     return PlantParameters()
@@ -88,5 +108,5 @@ def newton_euler_numeric(kane_models):
 
 @pytest.fixture(scope="session")
 def linear_coupled_sym():
-    """{axle_order: (A, B)} symbolic Jacobians of the coupled model (not cached by the library)."""
+    """{axle_order: (A, B)} symbolic Jacobians of the coupled model."""
     return {o: d.linearize_coupled(o) for o in AXLE_ORDERS}

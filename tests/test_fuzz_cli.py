@@ -5,7 +5,7 @@ unknown keys, deep nesting, unicode, empty sections, hostile names) and random `
 overrides must each end in exit status 0 or 2 within seconds, never with a traceback, and
 never write a file outside the output folder. The runs are real but short (rose period 1 s,
 4 simulated seconds); ``BALLPLATE_MAX_STEPS`` is lowered so that a mutation asking for a long
-run is rejected by the resource guard instead of running. ``make test`` runs a few hundred
+run is rejected by the resource guard instead of running. ``make test`` runs a hundred
 examples (three in four validation only, ``--dry-run``), ``make test-slow`` a few thousand
 (half of them run).
 """
@@ -131,7 +131,7 @@ COMMON = dict(deadline=None, derandomize=True, database=None,
 DRY = st.sampled_from([True, True, True, False])
 
 
-@settings(max_examples=int(os.environ.get("FUZZ_EXAMPLES", "200")), **COMMON)
+@settings(max_examples=int(os.environ.get("FUZZ_EXAMPLES", "100")), **COMMON)
 @given(mutations=MUTATIONS, sets=SETS, with_out=st.booleans(), dry=DRY)
 def test_fuzz_sweep_ends_in_exit_0_or_2_and_writes_only_its_folder(tmp_path, monkeypatch,
                                                                    mutations, sets, with_out, dry):

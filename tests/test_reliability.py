@@ -77,6 +77,7 @@ def test_serial_with_a_time_limit_runs_in_a_child_and_survives_a_kill(tmp_path, 
     assert list(df["status"]) == ["crashed", "timeout", "ok"]
 
 
+@pytest.mark.slow  # the temporary-cluster test below checks the same retry in make test
 def test_dask_local_cluster_with_a_killed_worker(tmp_path, monkeypatch):
     """Dask resubmits a lost worker's task; with allowed-failures = 1 the second loss is a
     KilledWorker, which the sweep records as crashed and goes on."""

@@ -123,6 +123,12 @@ def riccati_residual(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray,
     return float(np.abs(res).max() / scale) if scale > 0 else float(np.abs(res).max())
 
 
+#: Designs already solved in this process, by the bytes of (Ad, C, Q, R): a config is validated
+#: in the parent and again in its worker, and the runs of a sweep share a few filters.
+_GAIN_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_GAIN_CACHE_SIZE = 256
+
+
 def steady_state_gain(Ad, C, Q, R) -> tuple[np.ndarray, np.ndarray]:
     """Steady-state a-priori covariance P (discrete Riccati equation) and gain
     K = P C^T (C P C^T + R)^-1 of the filter x = x- + K (y - C x-).
@@ -130,7 +136,20 @@ def steady_state_gain(Ad, C, Q, R) -> tuple[np.ndarray, np.ndarray]:
     SciPy's solver first; its answer is kept when its relative Riccati residual is at most
     :data:`RICCATI_RTOL`. Otherwise (it raised, or on some machines it returns an inaccurate P
     without raising on the badly scaled filters) :func:`riccati_doubling` solves it, and the
-    more accurate of the two is used."""
+    more accurate of the two is used. A design repeated in one process is solved once (the
+    result is a pure function of the four matrices); the caller gets its own copies."""
+    arrays = [np.ascontiguousarray(m, dtype=float) for m in (Ad, C, Q, R)]
+    key = tuple((m.shape, m.tobytes()) for m in arrays)
+    hit = _GAIN_CACHE.get(key)
+    if hit is None:
+        hit = _solve_steady_state_gain(*arrays)
+        if len(_GAIN_CACHE) >= _GAIN_CACHE_SIZE:
+            _GAIN_CACHE.pop(next(iter(_GAIN_CACHE)))
+        _GAIN_CACHE[key] = hit
+    return hit[0].copy(), hit[1].copy()
+
+
+def _solve_steady_state_gain(Ad, C, Q, R) -> tuple[np.ndarray, np.ndarray]:
     a, b = Ad.T, C.T
     try:
         P = scipy.linalg.solve_discrete_are(a, b, Q, R)

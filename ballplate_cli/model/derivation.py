@@ -275,8 +275,11 @@ def _state_order_accelerations(M, F, q, qd):
     return M0inv * dFdq, M0inv * dFdqd, M0inv * dFdu
 
 
-def linearize_coupled(axle_order: str = "beta_outer") -> tuple[sp.Matrix, sp.Matrix]:
-    """A (8x8) and B (8x2) of (1.19)-(1.20), symbolic in the parameters, state order (1.2)."""
+@functools.lru_cache(maxsize=None)
+def linearize_coupled(axle_order: str = "beta_outer") -> tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]:
+    """A (8x8) and B (8x2) of (1.19)-(1.20), symbolic in the parameters, state order (1.2).
+
+    Derived once per process (the code generator and the tests share it), hence immutable."""
     model = derive_coupled_kane(axle_order)
     t = me.dynamicsymbols._t
     # Replace dynamic symbols by plain symbols for differentiation.
@@ -291,7 +294,8 @@ def linearize_coupled(axle_order: str = "beta_outer") -> tuple[sp.Matrix, sp.Mat
     F = model.F.subs(rep)
     del t
     Aq, Aqd, Bu = _state_order_accelerations(M, F, qs, qds)
-    return _assemble_AB(Aq, Aqd, Bu)
+    A, B = _assemble_AB(Aq, Aqd, Bu)
+    return sp.ImmutableMatrix(A), sp.ImmutableMatrix(B)
 
 
 def _assemble_AB(Aq, Aqd, Bu):

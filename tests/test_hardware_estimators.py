@@ -284,9 +284,25 @@ def test_the_fallback_is_chosen_by_the_residual_not_by_an_exception(monkeypatch,
     Ad, C, Q, R = _filter_problem(TS, [1e-3, 1e-4, 1e-3, 1e-4])
     exact = est.riccati_doubling(Ad.T, C.T, Q, R)
     monkeypatch.setattr(est.scipy.linalg, "solve_discrete_are", _poor_scipy(factor))
+    monkeypatch.setattr(est, "_GAIN_CACHE", {})  # solve it here, with the spoiled solver
     P, _ = est.steady_state_gain(Ad, C, Q, R)
     assert est.riccati_residual(Ad.T, C.T, Q, R, P) <= est.RICCATI_RTOL
     np.testing.assert_array_equal(P, exact)
+
+
+def test_a_repeated_design_is_solved_once_and_handed_out_as_copies(monkeypatch):
+    Ad, C, Q, R = _filter_problem(TS, [1e-3, 1e-4, 1e-3, 1e-4])
+    monkeypatch.setattr(est, "_GAIN_CACHE", {})
+    calls = []
+    real = est._solve_steady_state_gain
+    monkeypatch.setattr(est, "_solve_steady_state_gain", lambda *a: calls.append(1) or real(*a))
+    P1, K1 = est.steady_state_gain(Ad, C, Q, R)
+    P1[0, 0] = K1[0, 0] = np.nan  # a caller's change does not reach the next caller
+    P2, K2 = est.steady_state_gain(Ad.copy(), C, Q, R)
+    assert len(calls) == 1 and np.isfinite(P2[0, 0]) and np.isfinite(K2[0, 0])
+    np.testing.assert_array_equal(P2, real(Ad, C, Q, R)[0])
+    est.steady_state_gain(Ad, C, Q, 2 * R)  # another design is solved
+    assert len(calls) == 2
 
 
 def test_an_accurate_scipy_solution_is_kept():

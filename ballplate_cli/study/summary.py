@@ -69,17 +69,21 @@ def stability_edges(periods: Any, stable: Any) -> dict[str, float]:
                 min_period=float(p[0]), max_period=float(p[-1]), monotone=monotone)
 
 
-def _at_period(sub: pd.DataFrame, period: float) -> pd.DataFrame:
-    return sub[np.isclose(sub["setpoint.period"].astype(float), period, atol=1e-6)]
+def _stable_at(sub: pd.DataFrame, period: float) -> pd.DataFrame:
+    """The stable runs of ``sub`` at ``period``."""
+    rows = sub[np.isclose(sub["setpoint.period"].astype(float), period, atol=1e-6)]
+    return rows[rows["status"] == "stable"]
 
 
-def _lsed_at(sub: pd.DataFrame, period: float, column: str = "lsed_normalized") -> float:
-    """``column`` (the normalized LSED) of the stable run at ``period`` (NaN if absent, unstable
-    or not finite)."""
-    rows = _at_period(sub, period)
-    rows = rows[rows["status"] == "stable"]
+def _first_value(rows: pd.DataFrame, column: str) -> float:
+    """``column`` of the first of ``rows`` where it is a finite number (NaN if none)."""
     vals = pd.to_numeric(rows[column], errors="coerce").dropna()
     return float(vals.iloc[0]) if len(vals) else float("nan")
+
+
+def _group_key(row: pd.Series, cols: list[str]) -> tuple:
+    """A row's values of ``cols`` as a dict key; every missing value is the same key (None)."""
+    return tuple(None if pd.isna(row[c]) else row[c] for c in cols)
 
 
 def _extra_group_cols(df: pd.DataFrame) -> list[str]:
@@ -151,6 +155,7 @@ def summarize(df: pd.DataFrame, *, ref_period: float = REFERENCE_PERIOD,
         kind = key[-1]
         stable = (sub["status"] == "stable").to_numpy()
         e = stability_edges(sub["setpoint.period"], stable)
+        at_ref = _stable_at(sub, ref_period)
         row = {
             "curve": (labels or {}).get((n, d), curve_name(n, d)),
             "n": n, "d": d,
@@ -163,8 +168,8 @@ def summarize(df: pd.DataFrame, *, ref_period: float = REFERENCE_PERIOD,
             "stable_edge": e["edge"],
             "last_unstable_period": e["last_unstable"],
             "monotone_stability": bool(e["monotone"] == 1.0) if not np.isnan(e["monotone"]) else None,
-            lsed_col: _lsed_at(sub, ref_period),
-            **{col: _lsed_at(sub, ref_period, c) for c, col in zip(effort, effort_cols)},
+            lsed_col: _first_value(at_ref, "lsed_normalized"),
+            **{col: _first_value(at_ref, c) for c, col in zip(effort, effort_cols)},
         }
         rows.append(row)
     out = pd.DataFrame(rows)
@@ -173,19 +178,21 @@ def summarize(df: pd.DataFrame, *, ref_period: float = REFERENCE_PERIOD,
         tuple(str(out.at[i, c]) for c in extra), kind_rank(out.at[i, "controller"])))
     out = out.iloc[order].reset_index(drop=True)
     grp = ["n", "d", *extra]
+    keys_of = [_group_key(r, grp) for _, r in out.iterrows()]
     for other in ("feedforward", "sliding_mode"):
         col = f"ratio_to_{other}_{tag}"
+        ref_of: dict[tuple, float] = {}  # group -> LSED of ``other`` (its first row)
+        for key, kind, lsed in zip(keys_of, out["controller"], out[lsed_col]):
+            if kind == other:
+                ref_of.setdefault(key, lsed)
         vals = []
-        for _, r in out.iterrows():
-            mask = (out["controller"] == other)
-            for g in grp:
-                mask &= (out[g] == r[g]) | (out[g].isna() & pd.isna(r[g]))
-            ref = out.loc[mask, lsed_col]
-            if r["controller"] == other or ref.empty or not np.isfinite(ref.iloc[0]) \
-                    or not np.isfinite(r[lsed_col]) or ref.iloc[0] <= 0:
+        for key, kind, lsed in zip(keys_of, out["controller"], out[lsed_col]):
+            ref = ref_of.get(key)
+            if kind == other or ref is None or not np.isfinite(ref) or not np.isfinite(lsed) \
+                    or ref <= 0:
                 vals.append(float("nan"))
             else:
-                vals.append(float(r[lsed_col] / ref.iloc[0]))
+                vals.append(float(lsed / ref))
         out[col] = vals
     # the effort columns go after every existing column, so those keep their places and values
     out = out[[c for c in out.columns if c not in effort_cols] + effort_cols]

@@ -143,6 +143,7 @@ def simulate(
     as_json: bool = typer.Option(False, "--json", help="Print the summary as one JSON object on stdout."),
     figures: bool = typer.Option(True, "--figures/--no-figures", help="Write the figures."),
     export: List[str] = typer.Option([], "--export", help="Also write the trajectory as trajectory.csv or trajectory.parquet (repeatable)."),
+    export_measured: bool = typer.Option(False, "--export-measured", help="Also write measured.csv: what the sensors read at each controller sample (x, y, beta, gamma) and the applied torques, the log a rig records (needs controller.sample_rate)."),
     strict: bool = typer.Option(False, "--strict", help="Exit with status 3 when the run is not stable."),
     animate: bool = typer.Option(False, "--animate", help="Also render animation.mp4 and animation.gif of the run."),
 ):
@@ -157,6 +158,9 @@ def simulate(
             if fmt not in EXPORT_FORMATS:
                 raise UsageFailure(f"--export: unknown format {fmt!r}; allowed: {', '.join(EXPORT_FORMATS)}")
         cfg = load_config(config, set_)
+        if export_measured and cfg.controller.sample_rate is None:
+            raise UsageFailure(f"--export-measured: {config}: controller.sample_rate is not set; the "
+                               "sensors are read at the controller's samples, so set it [Hz]")
         if out is not None:  # the real folder goes into config.resolved.yaml and the metadata
             cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"dir": str(out)})})
         out_dir = cfg.output_dir
@@ -169,7 +173,14 @@ def simulate(
         scn, traj, m = run_simulation_config(cfg)
         written = traj if cfg.output.rate is None else traj.resample(cfg.output.rate, scn.setpoint.desired_xy)
         summary = run_summary(cfg, m, out_dir)
-        write_run_outputs(out_dir, cfg.resolved(), summary, traj, written, figures, export)
+        measured = None
+        if export_measured:
+            from ballplate_cli.loop.hardware import measured_record
+
+            measured = measured_record(scn.hardware, scn.hardware_inputs().snp, scn.sample_rate,
+                                       traj.t, traj.state, traj.torque)
+        write_run_outputs(out_dir, cfg.resolved(), summary, traj, written, figures, export,
+                          measured=measured)
         if as_json:
             typer.echo(json.dumps(summary))
         else:

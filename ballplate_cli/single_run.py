@@ -12,14 +12,14 @@ import json
 from pathlib import Path
 from typing import Any, Sequence
 
-from ballplate_cli.atomic import atomic_write_text
+from ballplate_cli.atomic import atomic_write, atomic_write_text
 from ballplate_cli.loop.trajectory import Trajectory
 from ballplate_cli.provenance import PROVENANCE_FILE, write_provenance
 
 FIGURE_FILES = ("time_series.png", "ball_path.png", "sliding.png")
 #: Every file ``simulate`` may write into its folder.
-OWNED_FILES = ("trajectory.npz", "trajectory.csv", "trajectory.parquet", "summary.json",
-               "config.resolved.yaml", PROVENANCE_FILE, *FIGURE_FILES)
+OWNED_FILES = ("trajectory.npz", "trajectory.csv", "trajectory.parquet", "measured.csv",
+               "summary.json", "config.resolved.yaml", PROVENANCE_FILE, *FIGURE_FILES)
 
 
 def clear_owned_files(out_dir: Path) -> list[Path]:
@@ -35,7 +35,8 @@ def clear_owned_files(out_dir: Path) -> list[Path]:
 
 def write_run_outputs(out_dir: Path, resolved: dict, summary: dict, recorded: Trajectory,
                       written: Trajectory, figures: bool = True, exports: Sequence[str] = (),
-                      command: list[str] | None = None) -> list[Path]:
+                      command: list[str] | None = None,
+                      measured: dict | None = None) -> list[Path]:
     """Replace the folder's owned files by this run's; the paths written.
 
     Parameters
@@ -56,6 +57,10 @@ def write_run_outputs(out_dir: Path, resolved: dict, summary: dict, recorded: Tr
         Also write ``trajectory.csv`` / ``trajectory.parquet`` (labelled columns).
     command : list of str or None
         For ``provenance.json`` (``None`` = ``sys.argv``).
+    measured : dict or None
+        Columns of ``measured.csv`` (``simulate --export-measured``): what the sensors read at
+        the controller's samples and the applied torques
+        (:func:`ballplate_cli.loop.hardware.measured_record`); ``None`` writes none.
     """
     import yaml
 
@@ -65,6 +70,8 @@ def write_run_outputs(out_dir: Path, resolved: dict, summary: dict, recorded: Tr
     paths = [written.save(out_dir / "trajectory.npz")]
     for fmt in dict.fromkeys(exports):
         paths.append(written.export(out_dir / f"trajectory.{fmt}", fmt))
+    if measured is not None:
+        paths.append(write_measured_csv(out_dir / "measured.csv", measured))
     paths.append(atomic_write_text(out_dir / "config.resolved.yaml",
                                    yaml.safe_dump(resolved, sort_keys=False)))
     paths.append(atomic_write_text(out_dir / "summary.json", json.dumps(summary, indent=2)))
@@ -72,6 +79,14 @@ def write_run_outputs(out_dir: Path, resolved: dict, summary: dict, recorded: Tr
     if figures:
         paths += _write_figures(out_dir, recorded)
     return paths
+
+
+def write_measured_csv(path: Path, columns: dict) -> Path:
+    """Write the columns of a measured record (name -> 1-D array) as CSV, atomically."""
+    import pandas as pd
+
+    df = pd.DataFrame(columns)
+    return atomic_write(path, lambda fh: df.to_csv(fh, index=False), binary=False)
 
 
 def _write_figures(out_dir: Path, traj: Trajectory) -> list[Path]:

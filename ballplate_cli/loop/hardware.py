@@ -142,3 +142,58 @@ def resolve(hw: HardwareSpec, *, params, design_A, design_B, sample_rate, durati
     if hw.edge == "barrier" or hw.angle_limit is not None:
         slots["contact"] = f"{_C}:edge_contact"
     return Resolved(slots, snp, sns0, ep, xe0, ap, dp, evt, evd, lim)
+
+
+def measured_record(hw: HardwareSpec, snp: np.ndarray, sample_rate: float, t, state, torque) -> dict:
+    """What the rig's computer records: the sensors' reading at every controller sample of a
+    run, with the torque applied from that sample on.
+
+    The sensors are replayed after the run: their noise is pre-drawn per sample index
+    (:func:`ballplate_cli.hardware.sensors.design_sensor`), so reading the recorded true state at
+    each sample instant with the run's sensor vector ``snp`` gives exactly what the controller
+    read (held camera frames and latency included). An ideal sensor (no ``sensors`` section)
+    reads the true state.
+
+    Parameters
+    ----------
+    hw : HardwareSpec
+        The run's hardware (whether its sensor is ideal).
+    snp : ndarray
+        The run's sensor parameter vector (:attr:`Resolved.snp`).
+    sample_rate : float
+        Controller sample rate [Hz] (> 0).
+    t, state, torque : ndarray
+        The run's record at the integrator's steps: instants (N,) [s], plant state (N, >= 8)
+        and applied torques (N, 2) [N m]; the adaptive integrator lands on every sample instant.
+
+    Returns
+    -------
+    dict of str to ndarray
+        Columns ``t`` [s], ``x``, ``y`` [m], ``beta``, ``gamma`` [rad] (measured), ``T_beta``,
+        ``T_gamma`` [N m] (applied from the sample until the next), one row per sample.
+    """
+    t = np.asarray(t, dtype=float)
+    state = np.asarray(state, dtype=float)
+    torque = np.asarray(torque, dtype=float)
+    ts = 1.0 / float(sample_rate)
+    n_samples = int(np.floor(t[-1] / ts + 1e-9)) + 1
+    tk = np.arange(n_samples) * ts
+    # the last record at each sample instant: the state the sensors saw, the torque held after it
+    idx = np.searchsorted(t, tk + 1e-9 * ts, side="right") - 1
+    hit = np.abs(t[np.clip(idx, 0, None)] - tk) <= 1e-6 * ts
+    idx, tk = idx[hit], tk[hit]
+    ideal = sensors.is_ideal(hw.sensors)
+    ss = None if ideal else sensors.design_sensor_state(snp)
+    if ss is not None:
+        sensors.sensor_init(snp, ss)
+    y = np.empty(8)
+    out = np.empty((idx.size, 4))
+    for row, (k, i) in enumerate(zip(np.round(tk / ts).astype(np.int64), idx)):
+        x = np.ascontiguousarray(state[i, :8])
+        if ideal:
+            y[:] = x
+        else:
+            sensors.measure(int(k), float(tk[row]), x, snp, ss, y)
+        out[row] = y[0], y[4], y[2], y[6]
+    return {"t": tk, "x": out[:, 0], "y": out[:, 1], "beta": out[:, 2], "gamma": out[:, 3],
+            "T_beta": torque[idx, 0], "T_gamma": torque[idx, 1]}

@@ -421,6 +421,66 @@ def compare(
 # --- end of commands added by h6 ----------------------------------------------------------
 
 
+# ------------------------------------------------------------------------------------------
+@app.command()
+def identify(
+    log: Path = typer.Argument(..., help="Rig log CSV: columns t, x, y, beta, gamma, T_beta, T_gamma (SI units), e.g. a simulate folder's measured.csv or trajectory.csv."),
+    out: Path = typer.Option(..., "--out", help="Output directory (created; fitted.yaml, fit.json, report.md, fit.png, residuals.png in it are replaced)."),
+    fit: str = typer.Option("m_b,I_p", "--fit", help="Comma-separated parameters to fit: Table 1.1's (r_b, m_b, z_b, z_p, m_p, I_p, I_pzz, g), friction (viscous_beta, coulomb_beta, rolling, ...), torque_gain_beta, torque_offset_beta, ... and sensor offsets offset_x, offset_y, offset_beta, offset_gamma."),
+    config: Optional[Path] = typer.Option(None, "--config", "-c", help="Config whose plant (model, axle order, parameters, friction) the fit starts from and keeps for everything not fitted; default: the thesis's coupled plant."),
+    window: float = typer.Option(0.5, "--window", help="Length of each replay window [s]; each window starts from its own fitted state."),
+    max_gap: Optional[float] = typer.Option(None, "--max-gap", help="Longest interval between rows that is not a gap [s] (default: 5 x the median interval); windows never span a gap."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object {params, ci95} (SI units; ci95 the half-width of the 95 % interval) on stdout."),
+):
+    """Fit plant parameters to a rig log by replaying its torques through the plant in short
+    windows; write the fitted values as a config fragment, a report with 95 % intervals and figures."""
+    def body():
+        from ballplate_cli.analysis.rig_log import LogError, read_log
+        from ballplate_cli.identify import FitInputError, Plant, fit_log
+        from ballplate_cli.identify.fit import check_fit_names
+        from ballplate_cli.identify.report import write_identify_outputs
+
+        try:
+            names = check_fit_names(fit.split(","))
+        except FitInputError as exc:
+            raise UsageFailure(f"--fit: {exc}") from None
+        if out.exists() and not out.is_dir():
+            raise UsageFailure(f"--out: {str(out)!r} exists and is not a folder")
+        plant = Plant()
+        if config is not None:
+            from ballplate_cli.config import load_config
+
+            cfg = load_config(config)
+            bias = ((cfg.sensors or {}).get("position") or {}).get("bias", 0.0)
+            bx, by = (bias, bias) if isinstance(bias, (int, float)) else bias
+            plant = Plant(model=cfg.plant.model, axle_order=cfg.plant.axle_order,
+                          params=cfg.plant_parameters(), friction=cfg.plant.friction.parameters(),
+                          sensor_offset=(float(bx), float(by), 0.0, 0.0))
+        try:
+            data = read_log(log)
+        except LogError as exc:
+            where = "" if exc.field in ("file", "rows") else f"{exc.field}: "
+            raise UsageFailure(f"{log}: {where}{exc}") from None
+        try:
+            result = fit_log(data, names, plant, window=window, max_gap=max_gap)
+        except FitInputError as exc:
+            option = {"window": "--window", "max_gap": "--max-gap"}.get(exc.field)
+            raise UsageFailure(f"{option}: {exc}" if option else f"{log}: {exc}") from None
+        write_identify_outputs(result, out, str(log))
+        if as_json:
+            typer.echo(json.dumps(result.as_dict()))
+            return
+        for k in result.names:
+            c = result.ci95[k]
+            interval = "not determined" if not math.isfinite(c) else f"+- {c:.4g}"
+            typer.echo(f"  {k:20s} {result.values[k]:.6g} {interval}  (start {result.nominal[k]:.6g})")
+        for w in result.warnings:
+            typer.echo(f"warning: {w}", err=True)
+        typer.echo(f"wrote {out}/fitted.yaml, report.md, fit.png, residuals.png, fit.json")
+
+    _guard(body, INTERRUPTED)
+
+
 def main() -> None:
     """The ``ballplate`` entry point: ``app()``, plus one line for a Ctrl-C that arrives while
     Typer builds the command (before any command runs)."""

@@ -402,10 +402,10 @@ def plot(
 
 @app.command()
 def compare(
-    run_dirs: List[Path] = typer.Argument(..., help="`ballplate simulate` output folders."),
+    run_dirs: List[Path] = typer.Argument(..., help="`ballplate simulate` output folders, and rig log CSVs (t, x, y, beta, gamma, T_beta, T_gamma) to draw beside them."),
     out: Path = typer.Option(Path("compare.png"), "--out", help="PNG to write."),
 ):
-    """Overlay the trajectories (x, y, ball path, torques) of several simulate folders."""
+    """Overlay the trajectories (x, y, ball path, torques) of several simulate folders and logs."""
     def body():
         from ballplate_cli.analysis.figures import save_figure
         from ballplate_cli.analysis.figures.compare import ComparisonInputError, compare_figure

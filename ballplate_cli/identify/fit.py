@@ -563,3 +563,44 @@ def _parameter_covariance(J, prob: _Problem) -> np.ndarray:
 def measured_names() -> tuple[str, ...]:
     """The logged channels the fit compares: x, y, beta, gamma."""
     return MEASURED_COLUMNS
+
+
+def predict_log(log: RigLog, plant: Plant, *, window: float = DEFAULT_WINDOW,
+                max_gap: float | None = None, step: float = DEFAULT_STEP) -> tuple[np.ndarray, np.ndarray]:
+    """Replay a log through a fixed plant: only each window's start state is fitted.
+
+    The check of a fit on a log it was not fitted to: with the plant's parameters held, how
+    closely does the replay follow the log within each window?
+
+    Parameters
+    ----------
+    log : RigLog
+    plant : Plant
+        The plant to replay (e.g. :attr:`FitResult.plant`).
+    window, max_gap, step : float
+        As for :func:`fit_log` [s].
+
+    Returns
+    -------
+    predicted : ndarray (N, 4)
+        Replayed x, y [m], beta, gamma [rad] (NaN outside the windows).
+    rms : ndarray (4,)
+        RMS of replayed minus logged, per channel [m, m, rad, rad].
+    """
+    from scipy.optimize import least_squares
+
+    windows = make_windows(log.t, window, max_gap)
+    if len(windows) == 0:
+        raise FitInputError("rows", f"no window of {window:g} s holds {MIN_WINDOW_ROWS} rows")
+    prob = _Problem(log, [], plant, windows, step)
+    prob.weights = _noise_from_differences(log.t, log.measured, windows)
+    theta0 = _start_states(log.t, log.measured, windows, plant).ravel()
+    res = least_squares(prob, theta0, jac_sparsity=prob.sparsity(), x_scale=np.tile(_STATE_SCALE, prob.W),
+                        method="trf", ftol=1e-10, xtol=1e-10, gtol=1e-10)
+    _, pred = prob.predict(res.x)
+    predicted = pred[:, list(MEASURED_STATE_INDEX)] + np.array(plant.sensor_offset)
+    inside = np.zeros(log.t.size, dtype=bool)
+    for i0, i1 in windows:
+        inside[i0:i1 + 1] = True
+    predicted[~inside] = np.nan
+    return predicted, _channel_rms(prob, prob.errors(res.x))

@@ -24,8 +24,8 @@ from ballplate_cli.analysis.figures.style import _UNSTABLE_COLOR, _new_figure, _
 from ballplate_cli.config.fields import is_label_field
 from ballplate_cli.errors import plural
 
-__all__ = ["ComparisonInputError", "RunFolder", "runs_plot_figure", "load_run_folders",
-           "differing_fields", "compare_figure"]
+__all__ = ["ComparisonInputError", "RunFolder", "LoggedRun", "runs_plot_figure", "load_run_folders",
+           "load_compared", "differing_fields", "compare_figure"]
 
 _LINESTYLES = ("-", "--", ":", "-.")
 _COMPARE_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
@@ -235,6 +235,42 @@ def load_run_folders(folders: Sequence[str | os.PathLike]) -> list[RunFolder]:
     return loaded
 
 
+@dataclass
+class LoggedRun:
+    """A rig log (:mod:`ballplate_cli.analysis.rig_log`) drawn beside simulated runs."""
+
+    path: Path
+    log: Any
+
+
+def load_compared(paths: Sequence[str | os.PathLike]) -> list[RunFolder | LoggedRun]:
+    """Load each path as a ``simulate`` folder (:func:`load_run_folders`) or, for a ``.csv``
+    file, as a rig log (:func:`~ballplate_cli.analysis.rig_log.read_log`), in the order given.
+
+    Raises
+    ------
+    ComparisonInputError
+        ``option`` = the path, for a folder as in :func:`load_run_folders` or a log that cannot
+        be used (the message names the column).
+    """
+    from ballplate_cli.analysis.rig_log import LogError, read_log
+
+    if not paths:
+        raise ComparisonInputError("DIRS", "give at least one simulate output folder or log CSV")
+    out: list[RunFolder | LoggedRun] = []
+    for p in paths:
+        path = Path(p)
+        if path.suffix.lower() == ".csv" and not path.is_dir():
+            try:
+                out.append(LoggedRun(path=path, log=read_log(path)))
+            except LogError as exc:
+                where = "" if exc.field in ("file", "rows") else f"{exc.field}: "
+                raise ComparisonInputError(str(path), f"{where}{exc}") from None
+        else:
+            out.extend(load_run_folders([path]))
+    return out
+
+
 def _flatten(obj: Any, prefix: str = "") -> dict[str, Any]:
     if isinstance(obj, dict):
         out: dict[str, Any] = {}
@@ -288,8 +324,8 @@ def _torque_limit(runs: Sequence[RunFolder]) -> float | None:
     return float(tmax) if tmax is not None and np.isfinite(float(tmax)) else None
 
 
-def compare_figure(folders: Sequence[str | os.PathLike] | Sequence[RunFolder]) -> Figure:
-    """Trajectories of several ``simulate`` folders overlaid on one figure.
+def compare_figure(folders: Sequence[str | os.PathLike] | Sequence[RunFolder | LoggedRun]) -> Figure:
+    """Trajectories of several ``simulate`` folders, and rig logs, overlaid on one figure.
 
     Panels: the ball path y [m] against x [m] on the plate (the plate's edge as a grey square,
     every distinct desired curve dashed black, each run's start as a dot), x(t) and y(t) [m]
@@ -298,16 +334,20 @@ def compare_figure(folders: Sequence[str | os.PathLike] | Sequence[RunFolder]) -
     colour per folder; the legend (below the panels) names each folder by the config fields
     that differ between the folders (e.g. ``controller.kind=integral``; ``output.*`` left out),
     by its folder name when the configs are equal, and gives the status of a run that is not
-    stable, whose failure instant is a dotted line in its colour.
+    stable, whose failure instant is a dotted line in its colour. A rig log (a ``.csv`` path,
+    :func:`load_compared`) is drawn on the same axes in its own colour, its measured position as
+    points (lines with ``gid`` ``"log"``), labelled by its file name.
 
     Raises
     ------
     ComparisonInputError
-        From :func:`load_run_folders`.
+        From :func:`load_compared`.
     """
-    runs = (list(folders) if folders and all(isinstance(f, RunFolder) for f in folders)
-            else load_run_folders(folders))  # type: ignore[arg-type]
-    labels, fields = _labels(runs)
+    items = (list(folders) if folders and all(isinstance(f, (RunFolder, LoggedRun)) for f in folders)
+             else load_compared(folders))  # type: ignore[arg-type]
+    runs = [r for r in items if isinstance(r, RunFolder)]
+    logs = [r for r in items if isinstance(r, LoggedRun)]
+    labels, fields = _labels(runs) if runs else ([], [])
     fig = _new_figure((13.0, 7.6))
     grid = fig.add_gridspec(2, 3, width_ratios=(1.25, 1.0, 1.0))
     ax_path = fig.add_subplot(grid[:, 0])
@@ -339,7 +379,19 @@ def compare_figure(folders: Sequence[str | os.PathLike] | Sequence[RunFolder]) -
         if tr.status != "stable" and tr.failure_time is not None:
             for ax in (ax_x, ax_y, ax_tb, ax_tg):
                 ax.axvline(float(tr.failure_time), color=color, ls=":", lw=1.2)
-    tmax = _torque_limit(runs)
+    for j, lg in enumerate(logs):
+        color = _COMPARE_COLORS[(len(runs) + j) % len(_COMPARE_COLORS)]
+        t, m, tq = lg.log.t, lg.log.measured, lg.log.torque
+        kw = {"ls": "none", "marker": ".", "ms": 2.0, "color": color, "gid": "log", "zorder": 1}
+        ax_path.plot(m[:, 0], m[:, 1], label=f"{lg.path.name} (log)", **kw)
+        ax_x.plot(t, m[:, 0], **kw)
+        ax_y.plot(t, m[:, 1], **kw)
+        ax_tb.step(t, tq[:, 0], where="post", color=color, lw=1.0, gid="log", zorder=1)
+        ax_tg.step(t, tq[:, 1], where="post", color=color, lw=1.0, gid="log", zorder=1)
+        finite = m[:, :2][np.isfinite(m[:, :2])]
+        if finite.size and not runs:
+            extent = max(extent, float(np.max(np.abs(finite))))
+    tmax = _torque_limit(runs) if runs else None
     if tmax is not None:
         for ax in (ax_tb, ax_tg):
             for sgn in (1.0, -1.0):
@@ -371,8 +423,12 @@ def compare_figure(folders: Sequence[str | os.PathLike] | Sequence[RunFolder]) -
     ax_tb.set_xlabel("t [s]")
     ax_tg.set_xlabel("t [s]")
     ax_path.grid(True, alpha=0.3)
-    fig.suptitle(f"{len(runs)} runs compared" + (f"; differing: {', '.join(fields)}" if fields
-                                                  else "; configs are identical"), fontsize=11)
+    title = f"{plural(len(runs), 'run')} compared" + (f"; differing: {', '.join(fields)}" if fields else
+                                             "; configs are identical" if len(runs) > 1 else "")
+    if logs:
+        title = (f"{title} with {plural(len(logs), 'log')}" if runs else
+                 f"{plural(len(logs), 'log')} compared")
+    fig.suptitle(title, fontsize=11)
     handles, labs = ax_path.get_legend_handles_labels()
     order = sorted(range(len(labs)), key=lambda k: labs[k] in ("desired curve", "plate edge"))
     fig.legend([handles[k] for k in order], [labs[k] for k in order], loc="outside lower center",

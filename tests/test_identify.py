@@ -1,0 +1,220 @@
+"""``ballplate identify``: plant parameters fitted to a rig log by multiple shooting.
+
+The logs are synthetic: the lab's sampled loop (200 Hz, a camera with 1 mm of noise and a
+frame at every sample, 4096-count encoders) runs on a hidden plant drawn by
+``plant.randomize``, and the log is what its sensors read (``measured_record``, the
+``simulate --export-measured`` file). The fit must recover the hidden values within the 95 %
+intervals it states.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from ballplate_cli.analysis.rig_log import LOG_COLUMNS, log_from_columns
+from ballplate_cli.cli import app
+from ballplate_cli.config import config_from_dict, load_config, load_raw_config
+from ballplate_cli.identify import Plant, fit_log
+from ballplate_cli.identify.fit import FIT_NAMES, predict_log
+from ballplate_cli.identify.report import config_fragment
+from ballplate_cli.loop.hardware import measured_record
+from ballplate_cli.runner import run_simulation_config
+from ballplate_cli.study.dotted import deep_merge
+
+ROOT = Path(__file__).resolve().parents[1]
+LAB = ROOT / "configs" / "lab_feedforward_kalman_200hz.yaml"
+runner = CliRunner()
+
+
+def synthetic_log(randomize: str | None, duration: float, seed: int, extra=()):
+    """(columns of the rig log, hidden plant parameters) of the lab loop on a hidden plant
+    (drawn by ``plant.randomize``, or given in ``extra`` as ``plant.params`` overrides)."""
+    draw = [f"plant.randomize={randomize}"] if randomize else []
+    cfg = load_config(LAB, [f"duration={duration}", "metrics.discard_periods=0", f"seed={seed}",
+                            "sensors.position.rate=200", *draw, *extra])
+    scn, traj, m = run_simulation_config(cfg)
+    assert m["status"] == "stable"
+    cols = measured_record(scn.hardware, scn.hardware_inputs().snp, scn.sample_rate, traj.t,
+                           traj.state, traj.torque)
+    return cols, scn.params
+
+
+def _write_csv(path: Path, cols: dict) -> Path:
+    import pandas as pd
+
+    pd.DataFrame(cols).to_csv(path, index=False)
+    return path
+
+
+@pytest.fixture(scope="module")
+def short_log():
+    """3 s of the lab loop on a plant whose I_p is drawn 10 % around Table 1.1's."""
+    return synthetic_log("{I_p: 0.1}", 3.0, seed=3)
+
+
+def test_measured_record_is_the_noisy_camera_at_the_controller_samples(short_log):
+    cols, _ = short_log
+    t = cols["t"]
+    np.testing.assert_allclose(np.diff(t), 1 / 200, rtol=1e-9)
+    cfg = load_config(LAB, ["duration=3.0", "metrics.discard_periods=0", "seed=3",
+                            "plant.randomize={I_p: 0.1}", "sensors.position.rate=200"])
+    _, traj, _ = run_simulation_config(cfg)
+    true_x = np.interp(t, traj.t, traj.state[:, 0])
+    noise = cols["x"] - true_x
+    assert 0.8e-3 < np.std(noise) < 1.2e-3  # the configured 1 mm camera noise, not the true state
+    q = 2 * np.pi / 4096
+    np.testing.assert_allclose(cols["beta"] / q, np.round(cols["beta"] / q), atol=1e-6)  # encoder counts
+
+
+def test_fit_recovers_the_hidden_plate_inertia_within_its_interval(short_log):
+    cols, hidden = short_log
+    res = fit_log(log_from_columns(cols), ["I_p"])
+    nominal = Plant().value("I_p")
+    assert res.success
+    assert abs(res.values["I_p"] - hidden.I_p) <= res.ci95["I_p"]
+    # the log holds the information: the starting value lies outside the interval
+    assert abs(nominal - hidden.I_p) > 3 * res.ci95["I_p"]
+    assert 0.9 < res.residual_scale < 1.1
+    np.testing.assert_allclose(res.noise_std[:2], 1e-3, rtol=0.15)  # camera noise, m
+
+
+def test_cli_identify_json_prints_params_and_ci95_only_and_writes_a_mergeable_fragment(short_log, tmp_path):
+    log = _write_csv(tmp_path / "log.csv", short_log[0])
+    out = tmp_path / "fit"
+    r = runner.invoke(app, ["identify", str(log), "--fit", "I_p", "--out", str(out), "--json"])
+    assert r.exit_code == 0, r.output
+    obj = json.loads(r.stdout)
+    assert set(obj) == {"params", "ci95"} and set(obj["params"]) == {"I_p"}
+    assert abs(obj["params"]["I_p"] - short_log[1].I_p) <= obj["ci95"]["I_p"]
+    for name in ("fitted.yaml", "fit.json", "report.md", "fit.png", "residuals.png"):
+        assert (out / name).is_file(), name
+    frag = yaml.safe_load((out / "fitted.yaml").read_text())
+    assert frag == {"plant": {"params": {"I_p": obj["params"]["I_p"]}}}
+    merged = config_from_dict(deep_merge(load_raw_config(LAB), frag), "merged")
+    assert merged.plant_parameters().I_p == obj["params"]["I_p"]
+    assert "95 % interval" in (out / "report.md").read_text()
+
+
+def test_fragment_puts_friction_and_camera_offsets_where_the_config_has_them(short_log):
+    res = fit_log(log_from_columns(short_log[0]), ["I_p", "viscous_beta", "offset_x"], window=0.5)
+    frag = config_fragment(res)
+    assert set(frag["plant"]) == {"params", "friction"}
+    assert frag["plant"]["friction"]["viscous"][1] == 0.0  # the axle not fitted keeps its value
+    assert frag["sensors"]["position"]["bias"][0] == res.values["offset_x"]
+    raw = deep_merge(load_raw_config(LAB), frag)
+    cfg = config_from_dict(raw, "merged")  # valid: every key is a config field
+    assert cfg.plant.friction.viscous[0] == res.values["viscous_beta"]
+
+
+# --- one-line errors, exit status 2, nothing written -------------------------------------------
+
+def _cli_error(args, out: Path) -> str:
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2, r.output
+    assert "Traceback" not in r.output
+    assert not out.exists()  # nothing half-written
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ")
+    return lines[0]
+
+
+def test_unknown_fit_name_lists_the_allowed_ones_and_suggests_the_closest(short_log, tmp_path):
+    log = _write_csv(tmp_path / "log.csv", short_log[0])
+    out = tmp_path / "out"
+    msg = _cli_error(["identify", str(log), "--fit", "I_p,m_bb", "--out", str(out)], out)
+    assert "--fit" in msg and "'m_bb'" in msg and "did you mean 'm_b'" in msg
+    assert all(n in msg for n in FIT_NAMES)
+
+
+@pytest.mark.parametrize("case, expected", [
+    ("missing", "column 'T_gamma' is missing"),
+    ("decreasing", "column 't' decreases at row 6"),
+    ("short", "a log needs at least 20"),
+    ("text", "column 'x': row 3 is 'lost'"),
+])
+def test_a_bad_log_is_one_line_naming_the_file_and_the_column(case, expected, short_log, tmp_path):
+    cols = {k: np.asarray(v, dtype=object) for k, v in short_log[0].items()}
+    if case == "missing":
+        cols.pop("T_gamma")
+    elif case == "decreasing":
+        cols["t"] = cols["t"].copy()
+        cols["t"][5] = -1.0
+    elif case == "short":
+        cols = {k: v[:12] for k, v in cols.items()}
+    else:
+        cols["x"] = cols["x"].copy()
+        cols["x"][2] = "lost"
+    log = _write_csv(tmp_path / "log.csv", cols)
+    out = tmp_path / "out"
+    msg = _cli_error(["identify", str(log), "--out", str(out)], out)
+    assert str(log) in msg and expected in msg, msg
+
+
+def test_a_log_too_short_for_its_unknowns_and_a_bad_window_are_usage_errors(short_log, tmp_path):
+    cols = {k: v[:25] for k, v in short_log[0].items()}
+    log = _write_csv(tmp_path / "log.csv", cols)
+    out = tmp_path / "out"
+    msg = _cli_error(["identify", str(log), "--out", str(out), "--window", "0.02"], out)
+    assert "no window" in msg and "--window" in msg
+    msg = _cli_error(["identify", str(log), "--out", str(out), "--window", "-1"], out)
+    assert msg.startswith("error: --window:")
+
+
+def test_the_log_columns_are_the_ones_simulate_exports(tmp_path):
+    """trajectory.csv of ``simulate --export csv`` and measured.csv are both valid logs."""
+    out = tmp_path / "run"
+    r = runner.invoke(app, ["simulate", str(LAB), "--out", str(out), "--export", "csv",
+                            "--export-measured", "--no-figures", "--set", "duration=0.5",
+                            "--set", "metrics.discard_periods=0"])
+    assert r.exit_code == 0, r.output
+    import pandas as pd
+
+    for name in ("trajectory.csv", "measured.csv"):
+        df = pd.read_csv(out / name)
+        assert set(LOG_COLUMNS) <= set(df.columns), name
+    assert list(pd.read_csv(out / "measured.csv").columns) == list(LOG_COLUMNS)
+
+
+def test_export_measured_needs_a_sampled_controller(tmp_path):
+    out = tmp_path / "run"
+    r = runner.invoke(app, ["simulate", str(ROOT / "configs" / "fig3_28_feedforward_quadrifolium_6s.yaml"),
+                            "--out", str(out), "--export-measured"])
+    assert r.exit_code == 2 and "controller.sample_rate" in r.stderr and not out.exists()
+
+
+# --- several seeds, and a held-out curve ------------------------------------------------------
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_fit_recovers_ball_mass_and_plate_inertia_for_several_seeds(seed):
+    cols, hidden = synthetic_log("{m_b: 0.1, I_p: 0.1}", 6.0, seed)
+    res = fit_log(log_from_columns(cols), ["m_b", "I_p"])
+    for k in ("m_b", "I_p"):
+        assert abs(res.values[k] - getattr(hidden, k)) <= res.ci95[k], (k, res.values[k], getattr(hidden, k))
+
+
+@pytest.mark.slow
+def test_a_fit_on_the_quadrifolium_predicts_a_trifolium_log():
+    """Fitted on a quadrifolium log, the plant replays a log of another rose (the trifolium,
+    same hidden plant) down to the sensor noise, and better than the starting plant."""
+    hidden = "{m_b: 0.2, I_p: 0.2, z_p: 0.1}"
+    cols, params = synthetic_log(hidden, 6.0, seed=5)
+    res = fit_log(log_from_columns(cols), ["m_b", "I_p", "z_p"])
+    for k in ("m_b", "I_p", "z_p"):
+        assert abs(res.values[k] - getattr(params, k)) <= res.ci95[k], k
+    same_plant = tuple(f"plant.params.{k}={getattr(params, k)!r}" for k in ("m_b", "I_p", "z_p"))
+    other, params_other = synthetic_log(None, 6.0, seed=5, extra=("setpoint.n=3", *same_plant))
+    assert params_other == params  # the same hidden plant drives the held-out log
+    held_out = log_from_columns(other)
+    _, rms_fitted = predict_log(held_out, res.plant, window=1.0)
+    _, rms_start = predict_log(held_out, Plant(), window=1.0)
+    np.testing.assert_allclose(rms_fitted[:2], 1e-3, rtol=0.1)  # down to the camera noise
+    assert np.all(rms_fitted[2:] < 0.5e-3)  # encoder quantization: 1.5 mrad / sqrt(12)
+    assert np.all(rms_fitted < rms_start)
+    assert np.max(rms_start[:2]) > 1.5e-3  # the starting plant visibly misses

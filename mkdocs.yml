@@ -69,6 +69,7 @@ nav:
       - Reproducing the thesis: reproduction.md
       - Tracking at the torque limit: frontier.md
       - Hardware realism: hardware.md
+      - Identifying the plant: identify.md
       - Exporting a controller to C: export.md
       - Beyond the thesis: beyond.md
       - Reliability: reliability.md

@@ -195,3 +195,40 @@ def test_compare_folder_without_trajectory_is_one_line_exit_2(two_runs, tmp_path
     assert len(lines) == 1 and lines[0] == (f"error: {empty}: no trajectory.npz (not a "
                                             "`ballplate simulate` output folder)")
     assert not out.exists()
+
+
+def _log_of(folder: Path, path: Path, drop: str | None = None) -> Path:
+    """A rig log CSV from a simulate folder's trajectory (the columns of --export csv)."""
+    df = Trajectory.load(folder / "trajectory.npz").to_pandas()
+    cols = ["t", "x", "y", "beta", "gamma", "T_beta", "T_gamma"]
+    df[[c for c in cols if c != drop]].to_csv(path, index=False)
+    return path
+
+
+def test_compare_draws_a_log_csv_on_the_same_axes_as_the_runs(two_runs, tmp_path):
+    log = _log_of(two_runs[1], tmp_path / "rig.csv")
+    fig = compare_figure([two_runs[0], log])
+    traj = Trajectory.load(two_runs[1] / "trajectory.npz")
+    path_ax = next(ax for ax in fig.axes if ax.get_title() == "ball path on the plate")
+    (logged,) = [ln for ln in path_ax.get_lines() if ln.get_gid() == "log"]
+    assert logged.get_label() == "rig.csv (log)"
+    np.testing.assert_allclose(logged.get_xdata(), traj.state[:, 0][np.append(traj.t[1:] > traj.t[:-1], True)])
+    run_line = next(ln for ln in path_ax.get_lines() if ln.get_label().startswith(two_runs[0].name))
+    assert run_line.get_color() != logged.get_color()
+    torque_axes = [ax for ax in fig.axes if ax.get_title().startswith("applied torque")]
+    assert all(any(ln.get_gid() == "log" for ln in ax.get_lines()) for ax in torque_axes)
+    assert "with 1 log" in fig._suptitle.get_text()
+    out = tmp_path / "cmp.png"
+    res = runner.invoke(app, ["compare", str(two_runs[0]), str(log), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert out.read_bytes()[:8] == PNG_MAGIC
+
+
+def test_compare_log_without_a_column_is_one_line_exit_2_naming_it(two_runs, tmp_path):
+    log = _log_of(two_runs[0], tmp_path / "rig.csv", drop="gamma")
+    out = tmp_path / "cmp.png"
+    res = runner.invoke(app, ["compare", str(two_runs[0]), str(log), "--out", str(out)])
+    assert res.exit_code == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {log}: gamma: column 'gamma' is missing")
+    assert not out.exists()

@@ -31,9 +31,20 @@ from typing import Sequence
 
 import numpy as np
 
-from ballplate_cli.analysis.rig_log import MEASURED_COLUMNS, MEASURED_STATE_INDEX, MEASURED_UNITS, RigLog
+from ballplate_cli.analysis.rig_log import (
+    MEASURED_COLUMNS,
+    MEASURED_STATE_INDEX,
+    MEASURED_UNITS,
+    RigLog,
+)
 from ballplate_cli.fieldtypes import close_match
-from ballplate_cli.model.params import PARAM_BOUNDS, PARAM_ORDER, UNITS, FrictionParameters, PlantParameters
+from ballplate_cli.model.params import (
+    PARAM_BOUNDS,
+    PARAM_ORDER,
+    UNITS,
+    FrictionParameters,
+    PlantParameters,
+)
 from ballplate_cli.model.plant import AXLE_CODES, PLANT_MODELS, friction_plant_vector
 
 #: Default window length [s].

@@ -102,7 +102,8 @@ def test_cli_identify_json_prints_params_and_ci95_only_and_writes_a_mergeable_fr
 
 
 def test_fragment_puts_friction_and_camera_offsets_where_the_config_has_them(short_log):
-    res = fit_log(log_from_columns(short_log[0]), ["I_p", "viscous_beta", "offset_x"], window=0.5)
+    first_half = {k: v[:300] for k, v in short_log[0].items()}  # 1.5 s
+    res = fit_log(log_from_columns(first_half), ["I_p", "viscous_beta", "offset_x"])
     frag = config_fragment(res)
     assert set(frag["plant"]) == {"params", "friction"}
     assert frag["plant"]["friction"]["viscous"][1] == 0.0  # the axle not fitted keeps its value

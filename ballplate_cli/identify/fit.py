@@ -380,12 +380,16 @@ class _Problem:
 
     def predict(self, theta) -> tuple[Plant, np.ndarray]:
         """(plant, replayed states (N, 8); NaN outside the windows)."""
-        plant, x0s = self.unpack(theta)
-        pred = np.full((self.t.size, 8), np.nan)
         from ballplate_cli.identify.replay import replay_windows
 
-        replay_windows(plant.vector(), np.ascontiguousarray(x0s), self.t,
-                       plant.applied_torque(self.log.torque), self.first, self.last, self.h_max, pred)
+        key = tuple(float(v) for v in theta[:self.P])
+        if getattr(self, "_key", None) != key:  # the Jacobian's state columns keep the plant
+            plant = self.plant.with_values(dict(zip(self.names, key)))
+            self._key, self._cached = key, (plant, plant.vector(), plant.applied_torque(self.log.torque))
+        plant, pp, torque = self._cached
+        x0s = np.ascontiguousarray(theta[self.P:].reshape(self.W, 8))
+        pred = np.full((self.t.size, 8), np.nan)
+        replay_windows(pp, x0s, self.t, torque, self.first, self.last, self.h_max, pred)
         return plant, pred
 
     def errors(self, theta) -> np.ndarray:

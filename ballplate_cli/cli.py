@@ -143,6 +143,7 @@ def simulate(
     as_json: bool = typer.Option(False, "--json", help="Print the summary as one JSON object on stdout."),
     figures: bool = typer.Option(True, "--figures/--no-figures", help="Write the figures."),
     export: List[str] = typer.Option([], "--export", help="Also write the trajectory as trajectory.csv or trajectory.parquet (repeatable)."),
+    export_measured: bool = typer.Option(False, "--export-measured", help="Also write measured.csv: what the sensors read at each controller sample (x, y, beta, gamma) and the applied torques, the log a rig records (needs controller.sample_rate)."),
     strict: bool = typer.Option(False, "--strict", help="Exit with status 3 when the run is not stable."),
     animate: bool = typer.Option(False, "--animate", help="Also render animation.mp4 and animation.gif of the run."),
 ):
@@ -155,6 +156,9 @@ def simulate(
             if fmt not in EXPORT_FORMATS:
                 raise UsageFailure(f"--export: unknown format {fmt!r}; allowed: {', '.join(EXPORT_FORMATS)}")
         cfg = load_config(config, set_)
+        if export_measured and cfg.controller.sample_rate is None:
+            raise UsageFailure(f"--export-measured: {config}: controller.sample_rate is not set; the "
+                               "sensors are read at the controller's samples, so set it [Hz]")
         if out is not None:  # the real folder goes into config.resolved.yaml and the metadata
             cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"dir": str(out)})})
         out_dir = cfg.output_dir
@@ -171,7 +175,14 @@ def simulate(
         scn, traj, m = run_simulation_config(cfg)
         written = traj if cfg.output.rate is None else traj.resample(cfg.output.rate, scn.setpoint.desired_xy)
         summary = run_summary(cfg, m, out_dir)
-        write_run_outputs(out_dir, cfg.resolved(), summary, traj, written, figures, export)
+        measured = None
+        if export_measured:
+            from ballplate_cli.loop.hardware import measured_record
+
+            measured = measured_record(scn.hardware, scn.hardware_inputs().snp, scn.sample_rate,
+                                       traj.t, traj.state, traj.torque)
+        write_run_outputs(out_dir, cfg.resolved(), summary, traj, written, figures, export,
+                          measured=measured)
         if as_json:
             typer.echo(json.dumps(summary))
         else:
@@ -393,10 +404,10 @@ def plot(
 
 @app.command()
 def compare(
-    run_dirs: List[Path] = typer.Argument(..., help="`ballplate simulate` output folders."),
+    run_dirs: List[Path] = typer.Argument(..., help="`ballplate simulate` output folders, and rig log CSVs (t, x, y, beta, gamma, T_beta, T_gamma) to draw beside them."),
     out: Path = typer.Option(Path("compare.png"), "--out", help="PNG to write."),
 ):
-    """Overlay the trajectories (x, y, ball path, torques) of several simulate folders."""
+    """Overlay the trajectories (x, y, ball path, torques) of several simulate folders and logs."""
     def body():
         from ballplate_cli.analysis.figures import save_figure
         from ballplate_cli.analysis.figures.compare import ComparisonInputError, compare_figure
@@ -410,6 +421,66 @@ def compare(
 
     _guard(body, INTERRUPTED)
 # --- end of commands added by h6 ----------------------------------------------------------
+
+
+# ------------------------------------------------------------------------------------------
+@app.command()
+def identify(
+    log: Path = typer.Argument(..., help="Rig log CSV: columns t, x, y, beta, gamma, T_beta, T_gamma (SI units), e.g. a simulate folder's measured.csv or trajectory.csv."),
+    out: Path = typer.Option(..., "--out", help="Output directory (created; fitted.yaml, fit.json, report.md, fit.png, residuals.png in it are replaced)."),
+    fit: str = typer.Option("m_b,I_p", "--fit", help="Comma-separated parameters to fit: Table 1.1's (r_b, m_b, z_b, z_p, m_p, I_p, I_pzz, g), friction (viscous_beta, coulomb_beta, rolling, ...), torque_gain_beta, torque_offset_beta, ... and sensor offsets offset_x, offset_y, offset_beta, offset_gamma."),
+    config: Optional[Path] = typer.Option(None, "--config", "-c", help="Config whose plant (model, axle order, parameters, friction) the fit starts from and keeps for everything not fitted; default: the thesis's coupled plant."),
+    window: float = typer.Option(0.5, "--window", help="Length of each replay window [s]; each window starts from its own fitted state."),
+    max_gap: Optional[float] = typer.Option(None, "--max-gap", help="Longest interval between rows that is not a gap [s] (default: 5 x the median interval); windows never span a gap."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object {params, ci95} (SI units; ci95 the half-width of the 95 % interval) on stdout."),
+):
+    """Fit plant parameters to a rig log by replaying its torques through the plant in short
+    windows; write the fitted values as a config fragment, a report with 95 % intervals and figures."""
+    def body():
+        from ballplate_cli.analysis.rig_log import LogError, read_log
+        from ballplate_cli.identify import FitInputError, Plant, fit_log
+        from ballplate_cli.identify.fit import check_fit_names
+        from ballplate_cli.identify.report import write_identify_outputs
+
+        try:
+            names = check_fit_names(fit.split(","))
+        except FitInputError as exc:
+            raise UsageFailure(f"--fit: {exc}") from None
+        if out.exists() and not out.is_dir():
+            raise UsageFailure(f"--out: {str(out)!r} exists and is not a folder")
+        plant = Plant()
+        if config is not None:
+            from ballplate_cli.config import load_config
+
+            cfg = load_config(config)
+            bias = ((cfg.sensors or {}).get("position") or {}).get("bias", 0.0)
+            bx, by = (bias, bias) if isinstance(bias, (int, float)) else bias
+            plant = Plant(model=cfg.plant.model, axle_order=cfg.plant.axle_order,
+                          params=cfg.plant_parameters(), friction=cfg.plant.friction.parameters(),
+                          sensor_offset=(float(bx), float(by), 0.0, 0.0))
+        try:
+            data = read_log(log)
+        except LogError as exc:
+            where = "" if exc.field in ("file", "rows") else f"{exc.field}: "
+            raise UsageFailure(f"{log}: {where}{exc}") from None
+        try:
+            result = fit_log(data, names, plant, window=window, max_gap=max_gap)
+        except FitInputError as exc:
+            option = {"window": "--window", "max_gap": "--max-gap"}.get(exc.field)
+            raise UsageFailure(f"{option}: {exc}" if option else f"{log}: {exc}") from None
+        write_identify_outputs(result, out, str(log))
+        if as_json:
+            typer.echo(json.dumps(result.as_dict()))
+            return
+        for k in result.names:
+            c = result.ci95[k]
+            interval = "not determined" if not math.isfinite(c) else f"+- {c:.4g}"
+            typer.echo(f"  {k:20s} {result.values[k]:.6g} {interval}  (start {result.nominal[k]:.6g})")
+        for w in result.warnings:
+            typer.echo(f"warning: {w}", err=True)
+        typer.echo(f"wrote {out}/fitted.yaml, report.md, fit.png, residuals.png, fit.json")
+
+    _guard(body, INTERRUPTED)
 
 
 def main() -> None:

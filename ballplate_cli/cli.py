@@ -336,7 +336,6 @@ def rerun(
         raise typer.Exit(code)
 
 
-# --- commands added by h3 ---------------------------------------------------------------
 @app.command()
 def animate(
     run_dir: Path = typer.Argument(..., help="A `ballplate simulate` output folder (its trajectory.npz)."),
@@ -357,10 +356,8 @@ def animate(
         typer.echo(f"wrote {path}")
 
     _guard(body)
-# --- end of commands added by h3 --------------------------------------------------------
 
 
-# --- commands added by h6 (plot, compare) -------------------------------------------------
 def _png_out(out: Optional[Path], default: Path) -> Path:
     target = Path(out) if out is not None else default
     if target.suffix.lower() != ".png":
@@ -420,7 +417,6 @@ def compare(
         typer.echo(f"wrote {save_figure(fig, target)}")
 
     _guard(body, INTERRUPTED)
-# --- end of commands added by h6 ----------------------------------------------------------
 
 
 # ------------------------------------------------------------------------------------------

@@ -53,11 +53,11 @@ def loop_inputs(scn: Scenario) -> tuple[Slots, LoopInputs]:
 
 def _trajectory(scn: Scenario, out, t0: float) -> Trajectory:
     T, Z, U, CMD, FF, FB, S, status, m, nfev = out
-    tab = scn.setpoint.table(T)
-    traj = Trajectory(
+    uses_angles = scn.controller.uses_angle_setpoint
+    traj = Trajectory(  # the setpoint at every sample only when something reads it
         t=T, state=Z[:, :8].copy(), integral=Z[:, 8:].copy(), torque=U, torque_cmd=CMD,
-        torque_ff=FF, torque_fb=FB, setpoint=_setpoint_state(tab, scn.controller.uses_angle_setpoint),
-        desired=scn.setpoint.desired_xy(T), sliding=S, status=STATUSES[status],
+        torque_ff=FF, torque_fb=FB, setpoint=lambda: _setpoint_state(scn.setpoint.table(T), uses_angles),
+        desired=lambda: scn.setpoint.desired_xy(T), sliding=S, status=STATUSES[status],
         failure_time=float(T[-1]) if status else None, meta=dict(scn.meta),
     )
     traj.meta["wall_time"] = time.perf_counter() - t0

@@ -23,6 +23,26 @@ ARRAY_FIELDS = ("t", "state", "integral", "torque", "torque_cmd", "torque_ff", "
                 "setpoint", "desired", "sliding")
 
 
+class _Deferred:
+    """A field of :class:`Trajectory` that may be given as a zero-argument function: it is
+    called on the first read and its value kept (a sweep's run reads only what its metrics need,
+    so it never evaluates the setpoint at every integrator sample)."""
+
+    def __set_name__(self, owner, name: str) -> None:
+        self._slot = "_" + name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:  # class access: the field has no default
+            raise AttributeError(self._slot[1:])
+        value = obj.__dict__[self._slot]
+        if callable(value):
+            value = obj.__dict__[self._slot] = value()
+        return value
+
+    def __set__(self, obj, value) -> None:
+        obj.__dict__[self._slot] = value
+
+
 @dataclass
 class Trajectory:
     """Time histories of one run (N samples, one per integration step).
@@ -38,7 +58,8 @@ class Trajectory:
     torque_fb : (N, 2) T_tilde: error-feedback torque (feedforward: T = T_hat - T_tilde; integral:
         the whole law; sliding mode: switching torque, T = T_hat + T_tilde) [N m]
     setpoint : (N, 8) smoothed setpoint vector in state order [x_s, x_s_dot, beta_s, ...]
-    desired : (N, 2) un-smoothed desired ball position [m]
+        (may be given as a function returning it, evaluated on first read)
+    desired : (N, 2) un-smoothed desired ball position [m] (likewise)
     sliding : (N, 2) sliding variables s1, s2 (zeros for other controllers) [m/s]
     status : str, one of ``STATUSES``
     failure_time : float or None [s]
@@ -52,12 +73,17 @@ class Trajectory:
     torque_cmd: np.ndarray
     torque_ff: np.ndarray
     torque_fb: np.ndarray
-    setpoint: np.ndarray
-    desired: np.ndarray
+    setpoint: np.ndarray = _Deferred()
+    desired: np.ndarray = _Deferred()
     sliding: np.ndarray
     status: str = "stable"
     failure_time: float | None = None
     meta: dict = field(default_factory=dict)
+
+    def __getstate__(self) -> dict:
+        """Pickled with every deferred field evaluated."""
+        return {k: getattr(self, k[1:]) if k in ("_setpoint", "_desired") else v
+                for k, v in self.__dict__.items()}
 
     @property
     def error_xy(self) -> np.ndarray:

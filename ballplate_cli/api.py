@@ -8,7 +8,7 @@ shows them in use (its examples run as tests).
 Every function takes ``config`` as a path to a YAML file, a mapping in the config schema, or an
 already loaded :class:`~ballplate_cli.config.SimulationConfig`; ``overrides`` are ``--set``
 strings (``"controller.kind=integral"``). Invalid input, and a run over the resource limits of
-:mod:`ballplate_cli.study.guard`, raises :class:`~ballplate_cli.config.ConfigError` (one-line
+:mod:`ballplate_cli.sweep_engine.guard`, raises :class:`~ballplate_cli.config.ConfigError` (one-line
 message naming the field), before anything runs.
 """
 
@@ -99,7 +99,7 @@ def simulate(config: Any = None, overrides: Sequence[str] = ()) -> RunResult:
     RunResult
     """
     from ballplate_cli.runner import run_simulation_config, run_summary
-    from ballplate_cli.study.guard import resolve_all
+    from ballplate_cli.sweep_engine.guard import resolve_all
 
     cfg = load(config, overrides)
     resolve_all([cfg], cfg.source)  # refuse a run that would exhaust the machine
@@ -145,11 +145,11 @@ def sweep(config: Any = None, periods: str | Sequence[float] | None = None,
         ``lsed_normalized``, ... (the columns of ``runs.csv``).
     """
     from ballplate_cli.runner import run_config
-    from ballplate_cli.study import BACKENDS
-    from ballplate_cli.study.grid import expand, parse_grid
-    from ballplate_cli.study.guard import resolve_all
-    from ballplate_cli.study.periods import parse_periods
-    from ballplate_cli.study.sweep import run_sweep
+    from ballplate_cli.sweep_engine import BACKENDS
+    from ballplate_cli.sweep_engine.grid import expand, parse_grid
+    from ballplate_cli.sweep_engine.guard import resolve_all
+    from ballplate_cli.sweep_engine.periods import parse_periods
+    from ballplate_cli.sweep_engine.sweep import run_sweep
 
     if backend not in BACKENDS:
         raise ValueError(f"backend: unknown value {backend!r}; allowed: {', '.join(BACKENDS)}")

@@ -26,7 +26,7 @@ from ballplate_cli.errors import (
     UsageFailure,
     run_guarded,
 )
-from ballplate_cli.study import BACKENDS
+from ballplate_cli.sweep_engine import BACKENDS
 from ballplate_cli.warmup import warm_up
 
 
@@ -162,7 +162,7 @@ def simulate(
         if out is not None:  # the real folder goes into config.resolved.yaml and the metadata
             cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"dir": str(out)})})
         out_dir = cfg.output_dir
-        from ballplate_cli.study.guard import resolve_all
+        from ballplate_cli.sweep_engine.guard import resolve_all
 
         resolve_all([cfg], str(config))  # years of simulated time: refuse up front
         for field, why in ineffective_settings(cfg):
@@ -508,7 +508,7 @@ def _period_range(spec: str, option: str) -> tuple[float, float]:
 
 def _periods_option(spec: str) -> list[float]:
     """``--periods`` (start:stop[:step] or a list) -> the T_r values [s]."""
-    from ballplate_cli.study.periods import parse_periods
+    from ballplate_cli.sweep_engine.periods import parse_periods
 
     try:
         return parse_periods(spec)
@@ -635,8 +635,8 @@ def tune(
             specs = [T.parse_param(p, resolved) for p in param]
         except ValueError as exc:
             raise UsageFailure(f"{config}: {exc}") from None
-        from ballplate_cli.study.guard import resolve_all
-        from ballplate_cli.study.periods import with_period
+        from ballplate_cli.sweep_engine.guard import resolve_all
+        from ballplate_cli.sweep_engine.periods import with_period
 
         first = T.apply_params(raw, specs, {n: v for s in specs for n, v in s.default_params().items()})
         resolve_all([with_period(first, p) for p in grid], str(config))  # the first trial's runs
@@ -680,8 +680,8 @@ def edge(
         if scan_below is not None and not 0 < scan_below < float("inf"):
             raise UsageFailure(f"--scan-below: must be a step > 0 in seconds, got {scan_below:g}")
         from ballplate_cli.study.edge import coarse_grid, find_edges
-        from ballplate_cli.study.guard import resolve_all
-        from ballplate_cli.study.periods import with_period
+        from ballplate_cli.sweep_engine.guard import resolve_all
+        from ballplate_cli.sweep_engine.periods import with_period
 
         raw = load_raw_config(config, set_)
         # every run lies in [lo, hi], and a run's cost grows with its period

@@ -35,7 +35,7 @@ def sweep_configs(periods, controllers=("integral", "sliding_mode", "feedforward
 
 def _sweep_once(configs, backend: str, jobs: int) -> float:
     from ballplate_cli.runner import run_config
-    from ballplate_cli.study.sweep import run_sweep
+    from ballplate_cli.sweep_engine.sweep import run_sweep
 
     with tempfile.TemporaryDirectory(prefix="ballplate_bench_sweep_") as tmp:
         t0 = time.perf_counter()

@@ -1,6 +1,6 @@
-# A rig log for `ballplate identify` (docs/identify.md): the lab's loop of
-# lab_feedforward_kalman_200hz.yaml (feed-forward, 200 Hz, one sample of delay, Kalman filter)
-# on a plant that differs from Table 1.1: the ball mass and the plate inertia are drawn 10 %
+# Figure 3.28's scenario (feed-forward quadrifolium, r = 0.15 m) as a rig log for
+# `ballplate identify` (docs/identify.md): the lab's loop of lab_feedforward_kalman_200hz.yaml
+# (feed-forward, 200 Hz, one sample of delay, Kalman filter) on a plant that differs from Table 1.1: the ball mass and the plate inertia are drawn 10 %
 # around their nominal values (seeded, so the hidden plant is the same on every machine; its
 # values are in the run's trajectory.npz metadata). The camera takes a frame at every sample
 # (200 Hz) with 1 mm of noise, the encoders count 4096 per revolution. One period of the

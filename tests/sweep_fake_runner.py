@@ -23,7 +23,7 @@ import os
 import signal
 import time
 
-from ballplate_cli.study.grid import run_id
+from ballplate_cli.sweep_engine.grid import run_id
 
 KIND_OFFSET = {"integral": 0.0, "sliding_mode": 0.5}
 

@@ -157,8 +157,8 @@ def test_smoke_study_end_to_end(tmp_path):
 def test_sweep_expands_the_raw_config_so_per_kind_defaults_follow_the_grid():
     """Gridding controller.kind must give each kind its own thesis tau (1 s or 2 s)."""
     from ballplate_cli.config import load_raw_config
-    from ballplate_cli.study.grid import expand
-    from ballplate_cli.study.guard import resolve_all
+    from ballplate_cli.sweep_engine.grid import expand
+    from ballplate_cli.sweep_engine.guard import resolve_all
 
     cfg = ROOT / "configs" / "fig3_28_feedforward_quadrifolium_6s.yaml"
     raw = load_raw_config(cfg)

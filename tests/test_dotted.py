@@ -1,4 +1,4 @@
-"""Dotted field paths (``ballplate_cli.study.dotted``, ``--set``): list indices."""
+"""Dotted field paths (``ballplate_cli.sweep_engine.dotted``, ``--set``): list indices."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from ballplate_cli.config import ConfigError, apply_overrides
-from ballplate_cli.study.dotted import get_dotted, set_dotted
+from ballplate_cli.sweep_engine.dotted import get_dotted, set_dotted
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = {"controller": {"kind": "feedforward"},

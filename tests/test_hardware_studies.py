@@ -21,8 +21,8 @@ from typer.testing import CliRunner
 from ballplate_cli.cli import app
 from ballplate_cli.study.commands import resolve_all
 from ballplate_cli.study.expansion import SWEPT_FIELDS, study_configs
-from ballplate_cli.study.grid import run_id
 from ballplate_cli.study.spec import load_study, study_from_dict
+from ballplate_cli.sweep_engine.grid import run_id
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_IDS = Path(__file__).parent / "fixtures" / "study_run_ids.json"

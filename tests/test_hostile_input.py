@@ -152,8 +152,8 @@ def test_limits_in_process():
     """The same limits without a child process (fast, for the details)."""
     from ballplate_cli.config.errors import short_repr
     from ballplate_cli.model.params import PlantParameters
-    from ballplate_cli.study.grid import MAX_RUNS, expand
-    from ballplate_cli.study.periods import parse_periods
+    from ballplate_cli.sweep_engine.grid import MAX_RUNS, expand
+    from ballplate_cli.sweep_engine.periods import parse_periods
 
     assert short_repr("x" * 10_000) == repr("x" * 40) + "..."
     nested: list = ["lol"] * 9

@@ -25,7 +25,7 @@ from ballplate_cli.identify.fit import FIT_NAMES, predict_log
 from ballplate_cli.identify.report import config_fragment
 from ballplate_cli.loop.hardware import measured_record
 from ballplate_cli.runner import run_simulation_config
-from ballplate_cli.study.dotted import deep_merge
+from ballplate_cli.sweep_engine.dotted import deep_merge
 
 ROOT = Path(__file__).resolve().parents[1]
 LAB = ROOT / "configs" / "lab_feedforward_kalman_200hz.yaml"

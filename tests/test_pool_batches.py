@@ -1,4 +1,4 @@
-"""Batches of runs per worker task (ballplate_cli.study.pool): results still arrive run by run,
+"""Batches of runs per worker task (ballplate_cli.sweep_engine.pool): results still arrive run by run,
 a crash or a hang inside a batch costs only that run, and every other run is done exactly once.
 
 The batch size is fixed by monkeypatching :func:`pool.batch_size` in the parent (it is only
@@ -14,7 +14,7 @@ from collections import Counter
 import pytest
 import sweep_fake_runner as fake
 
-from ballplate_cli.study import pool, run_id
+from ballplate_cli.sweep_engine import pool, run_id
 
 
 def _todo(n: int) -> list[tuple[int, str, dict]]:

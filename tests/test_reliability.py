@@ -16,8 +16,8 @@ import pytest
 import sweep_fake_runner as fake
 
 from ballplate_cli.config import ConfigError
-from ballplate_cli.study import expand, parse_periods, read_records, run_id, run_sweep
-from ballplate_cli.study.guard import (
+from ballplate_cli.sweep_engine import expand, parse_periods, read_records, run_id, run_sweep
+from ballplate_cli.sweep_engine.guard import (
     ADAPTIVE_MAX_STEPS,
     ResourceLimits,
     check_resources,
@@ -86,7 +86,7 @@ def test_dask_local_cluster_with_a_killed_worker(tmp_path, monkeypatch):
 
     monkeypatch.setenv("SWEEP_FAKE_KILL_ON", "4.0")
     configs = _configs("3:4.5:0.5")
-    from ballplate_cli.study.backends import DASK_SETTINGS
+    from ballplate_cli.sweep_engine.backends import DASK_SETTINGS
 
     with dask.config.set(DASK_SETTINGS):  # allowed-failures 1, one task per worker
         cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
@@ -186,7 +186,7 @@ def test_remaining_time_comes_from_the_runs_that_finished():
     """Worker start-up before the first result must not inflate the estimate."""
     import math
 
-    from ballplate_cli.study.progress import Progress
+    from ballplate_cli.sweep_engine.progress import Progress
 
     p = Progress("off", total=10, done=0)
     p.start(10, "loky", "2", workers=2)

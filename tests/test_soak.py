@@ -19,7 +19,7 @@ import pandas as pd
 import pytest
 import sweep_fake_runner as fake
 
-from ballplate_cli.study import expand, parse_periods, read_records, run_sweep
+from ballplate_cli.sweep_engine import expand, parse_periods, read_records, run_sweep
 
 pytestmark = pytest.mark.slow
 
@@ -27,7 +27,7 @@ TESTS_DIR = Path(__file__).resolve().parent
 KILL_EVERY = 150
 SCRIPT = """
 import sys
-from ballplate_cli.study import expand, parse_periods, run_sweep
+from ballplate_cli.sweep_engine import expand, parse_periods, run_sweep
 from sweep_fake_runner import faulty_run
 
 axes = [("controller.kind", ["integral", "sliding_mode"]),

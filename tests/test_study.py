@@ -12,6 +12,7 @@ import pytest
 from ballplate_cli import study as S
 from ballplate_cli.study.claims import with_measured
 from ballplate_cli.study.report import write_study_outputs
+from ballplate_cli.sweep_engine import parse_periods
 
 PERIODS = [3.0 + 0.25 * i for i in range(29)]  # 3 .. 10 s
 ROOT = Path(__file__).resolve().parents[1]
@@ -362,17 +363,17 @@ def test_load_study_bad_files(tmp_path):
 
 def test_parse_periods_forms():
     """One parser for sweep and study: ranges (with or without step), lists, YAML lists, numbers."""
-    assert S.parse_periods("3:10:0.25")[-1] == 10.0
-    assert len(S.parse_periods("3:10:0.25")) == 29
-    assert S.parse_periods("3:10") == S.parse_periods("3:10:0.25")  # default step 0.25 s
-    assert S.parse_periods("6,5") == [6.0, 5.0]  # given order; a study sorts (below)
-    assert S.parse_periods([4, 4.5]) == [4.0, 4.5]
-    assert S.parse_periods(["4", 4.5]) == [4.0, 4.5]
-    assert S.parse_periods(6) == [6.0]
-    assert S.parse_periods("0.1:0.3:0.1") == [0.1, 0.2, 0.3]
+    assert parse_periods("3:10:0.25")[-1] == 10.0
+    assert len(parse_periods("3:10:0.25")) == 29
+    assert parse_periods("3:10") == parse_periods("3:10:0.25")  # default step 0.25 s
+    assert parse_periods("6,5") == [6.0, 5.0]  # given order; a study sorts (below)
+    assert parse_periods([4, 4.5]) == [4.0, 4.5]
+    assert parse_periods(["4", 4.5]) == [4.0, 4.5]
+    assert parse_periods(6) == [6.0]
+    assert parse_periods("0.1:0.3:0.1") == [0.1, 0.2, 0.3]
     for bad in (True, None, [], [1, "x"], [float("nan")], [-1], {"a": 1}):
         with pytest.raises(ValueError):
-            S.parse_periods(bad)
+            parse_periods(bad)
 
 
 @pytest.mark.parametrize("periods, expected", [

@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 from ballplate_cli import study as S
 from ballplate_cli.cli import app
 from ballplate_cli.paths import inside, safe_name
-from ballplate_cli.study.folder import find_run, write_configs
+from ballplate_cli.sweep_engine.folder import find_run, write_configs
 
 runner = CliRunner()
 

@@ -1,4 +1,4 @@
-"""Tests of ballplate_cli.study.sweep: spec parsing, expansion, ids, and resilient execution.
+"""Tests of ballplate_cli.sweep_engine.sweep: spec parsing, expansion, ids, and resilient execution.
 
 The execution tests use the fake runner in ``tests/sweep_fake_runner.py`` (importable in loky
 and dask worker processes) and real process pools: joblib/loky with 2 workers and a real
@@ -25,7 +25,7 @@ import pytest
 import sweep_fake_runner as fake
 from child_signals import default_sigint
 
-from ballplate_cli.study import (
+from ballplate_cli.sweep_engine import (
     canonical_json,
     expand,
     get_dotted,
@@ -233,7 +233,7 @@ def test_run_ids_stable_across_processes():
     code = textwrap.dedent(
         """
         import json, sys
-        from ballplate_cli.study import expand, run_id
+        from ballplate_cli.sweep_engine import expand, run_id
         base, axes = json.loads(sys.stdin.read())
         print(json.dumps([run_id(c) for c in expand(base, [tuple(a) for a in axes])]))
         """
@@ -398,7 +398,7 @@ def test_partial_last_line_is_ignored_and_repaired(tmp_path):
 
 def test_lock_rejects_concurrent_sweep(tmp_path):
     fcntl = pytest.importorskip("fcntl")
-    from ballplate_cli.study import SweepLockedError
+    from ballplate_cli.sweep_engine import SweepLockedError
 
     (tmp_path / ".sweep.lock").touch()
     with open(tmp_path / ".sweep.lock") as fh:
@@ -440,7 +440,7 @@ def test_progress_log_lines(tmp_path, capsys):
 
 SCRIPT = """
 import sys
-from ballplate_cli.study import expand, parse_periods, run_sweep
+from ballplate_cli.sweep_engine import expand, parse_periods, run_sweep
 from sweep_fake_runner import fake_run
 
 base = {"setpoint": {"period": 1.0}, "controller": {"kind": "integral"}}

@@ -90,7 +90,7 @@ def test_bad_periods_are_blamed_on_the_option(tmp_path):
 # ------------------------------------------------------------------------ folder reuse
 
 def test_second_sweep_into_a_busy_folder_says_in_use(tmp_path):
-    from ballplate_cli.study.lock import SweepLock
+    from ballplate_cli.sweep_engine.lock import SweepLock
 
     out = tmp_path / "s"
     out.mkdir()

@@ -20,8 +20,8 @@ from child_signals import default_sigint
 from typer.testing import CliRunner
 
 from ballplate_cli.cli import app
-from ballplate_cli.study import expand, parse_periods, read_records, run_id, run_sweep
-from ballplate_cli.study.records import RecordLog
+from ballplate_cli.sweep_engine import expand, parse_periods, read_records, run_id, run_sweep
+from ballplate_cli.sweep_engine.records import RecordLog
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = ROOT / "configs" / "fig3_28_feedforward_quadrifolium_6s.yaml"

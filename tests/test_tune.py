@@ -124,7 +124,7 @@ def test_evaluate_reports_the_runs_effort():
     raw = load_raw_config(CONFIG)
     ev = T.evaluate(raw, [6.0])
     from ballplate_cli.runner import run_config
-    from ballplate_cli.study.periods import with_period
+    from ballplate_cli.sweep_engine.periods import with_period
 
     m = run_config(with_period(raw, 6.0))
     assert ev["mean_torque_rms"] == m["torque_rms"]

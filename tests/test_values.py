@@ -11,8 +11,8 @@ import pytest
 from ballplate_cli.config import config_from_dict, load_raw_config, parse_override
 from ballplate_cli.config.values import load_yaml, parse_value
 from ballplate_cli.study.expansion import study_configs
-from ballplate_cli.study.grid import parse_grid
 from ballplate_cli.study.spec import load_study
+from ballplate_cli.sweep_engine.grid import parse_grid
 
 ROOT = Path(__file__).resolve().parents[1]
 Q_TEXT = "[1e7,1e8,1e6,0.5,0.1]"

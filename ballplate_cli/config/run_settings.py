@@ -13,7 +13,7 @@ from ballplate_cli.config.measures import MEASURE_NAMES as MEASURES
 
 #: Accepted-step budget of the adaptive integrator (``dopri5``): a run that needs more ends
 #: ``solver_failed``. Not a config field; the loop applies it and the resource guard of the
-#: sweeps (:mod:`ballplate_cli.study.guard`) counts with it.
+#: sweeps (:mod:`ballplate_cli.sweep_engine.guard`) counts with it.
 ADAPTIVE_MAX_STEPS = 2_000_000
 
 

@@ -19,8 +19,8 @@ from typing import Any
 import click
 
 from ballplate_cli.errors import interrupt_reported, interrupt_status
-from ballplate_cli.study import BACKENDS
-from ballplate_cli.study.guard import resolve_all
+from ballplate_cli.sweep_engine import BACKENDS
+from ballplate_cli.sweep_engine.guard import resolve_all
 
 __all__ = ["EXIT_UNFINISHED", "CommandError", "show_command", "study_command", "sweep_command"]
 
@@ -53,8 +53,8 @@ def _check_common(backend: str, scheduler: str | None, jobs: int | None,
 
 
 def _axes(periods: str | None, grid: Sequence[str]) -> list[tuple[str, list]]:
-    from ballplate_cli.study.grid import parse_grid
-    from ballplate_cli.study.periods import parse_periods
+    from ballplate_cli.sweep_engine.grid import parse_grid
+    from ballplate_cli.sweep_engine.periods import parse_periods
 
     axes: list[tuple[str, list]] = []
     from ballplate_cli.study.spec import dotted_field_error
@@ -82,7 +82,7 @@ def _axes(periods: str | None, grid: Sequence[str]) -> list[tuple[str, list]]:
 
 
 def _finish(df: Any, out_dir: Path, what: str) -> int:
-    from ballplate_cli.study.sweep import UNFINISHED
+    from ballplate_cli.sweep_engine.sweep import UNFINISHED
 
     bad = df[df["status"].isin(UNFINISHED)] if len(df) else df
     if not len(bad):
@@ -96,9 +96,9 @@ def _finish(df: Any, out_dir: Path, what: str) -> int:
 def _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity, append,
          provenance_config, retry_errors=False):
     from ballplate_cli.runner import run_config
-    from ballplate_cli.study.folder import OutputFolderError, SweepMismatchError
-    from ballplate_cli.study.lock import SweepLockedError
-    from ballplate_cli.study.sweep import run_sweep
+    from ballplate_cli.sweep_engine.folder import OutputFolderError, SweepMismatchError
+    from ballplate_cli.sweep_engine.lock import SweepLockedError
+    from ballplate_cli.sweep_engine.sweep import run_sweep
 
     try:
         return run_sweep(resolved, run_config, out_dir, jobs=jobs, backend=backend,
@@ -111,7 +111,7 @@ def _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, ident
 
 def _check_out_dir(out_dir: Path) -> None:
     """Before any work: the output folder can be created and written (one line if not)."""
-    from ballplate_cli.study.folder import OutputFolderError, prepare_out_dir
+    from ballplate_cli.sweep_engine.folder import OutputFolderError, prepare_out_dir
 
     try:
         prepare_out_dir(out_dir)
@@ -126,7 +126,7 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
     """``ballplate sweep``: validate, check resources, run (or with ``dry_run`` only count)."""
     from ballplate_cli.config import load_config, load_raw_config
     from ballplate_cli.paths import safe_name
-    from ballplate_cli.study.grid import expand
+    from ballplate_cli.sweep_engine.grid import expand
     from ballplate_cli.warmup import warm_up
 
     base = load_config(config, set_)  # validates the base config (clear errors first)
@@ -161,8 +161,8 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
 
 
 def _dry_run(resolved, out_dir: Path, fields, identity, append, retry_errors=False) -> int:
-    from ballplate_cli.study.folder import SweepMismatchError, check_identity
-    from ballplate_cli.study.sweep import plan_sweep
+    from ballplate_cli.sweep_engine.folder import SweepMismatchError, check_identity
+    from ballplate_cli.sweep_engine.sweep import plan_sweep
 
     plan = plan_sweep(resolved, out_dir, fields, retry_errors)
     line = (f"dry run: {_runs(plan.total)}; varying fields: {', '.join(plan.fields) or 'none'}; "
@@ -220,7 +220,7 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
     try:
         report = write_study_outputs(st, df, out_dir, measured=measured)
     except OSError as exc:  # a full disk or a folder made read-only after the runs
-        from ballplate_cli.study.records import os_cause
+        from ballplate_cli.sweep_engine.records import os_cause
 
         where = exc.filename or out_dir
         raise CommandError(f"{where}: {os_cause(exc)}; every run is recorded in {out_dir}, "
@@ -239,10 +239,10 @@ def _claim_measures(st, df, resolved, jobs, backend, scheduler, run_timeout) -> 
         return {}
     from ballplate_cli.control import registry
     from ballplate_cli.runner import run_config
-    from ballplate_cli.study.backends import iter_results
-    from ballplate_cli.study.grid import run_id
     from ballplate_cli.study.measures import claim_measures
-    from ballplate_cli.study.pool import idle_workers
+    from ballplate_cli.sweep_engine.backends import iter_results
+    from ballplate_cli.sweep_engine.grid import run_id
+    from ballplate_cli.sweep_engine.pool import idle_workers
 
     n_jobs = jobs if jobs is not None else -1
     if backend == "loky":
@@ -265,8 +265,8 @@ def show_command(run_dir: Path, run_id: str, as_json: bool = False) -> int:
     """``ballplate show``: the resolved config of one run (valid YAML) and its recorded result."""
     import yaml
 
-    from ballplate_cli.study.folder import find_run
-    from ballplate_cli.study.records import RECORDS_FILE, read_records
+    from ballplate_cli.sweep_engine.folder import find_run
+    from ballplate_cli.sweep_engine.records import RECORDS_FILE, read_records
 
     try:
         rid, cfg = find_run(run_dir, run_id)
@@ -295,7 +295,7 @@ def write_rerun_config(run_dir: Path, run_id: str, out: Path) -> Path:
     import yaml
 
     from ballplate_cli.atomic import atomic_write_text
-    from ballplate_cli.study.folder import find_run
+    from ballplate_cli.sweep_engine.folder import find_run
 
     try:
         rid, cfg = find_run(run_dir, run_id)

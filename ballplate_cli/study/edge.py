@@ -18,8 +18,8 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from ballplate_cli.study.periods import with_period
 from ballplate_cli.study.summary import stability_edges
+from ballplate_cli.sweep_engine.periods import with_period
 
 
 @dataclass

@@ -20,9 +20,9 @@ import math
 import numpy as np
 import pandas as pd
 
-from ballplate_cli.study.dotted import deep_merge, set_dotted
 from ballplate_cli.study.spec import Study
 from ballplate_cli.study.summary import stability_edges
+from ballplate_cli.sweep_engine.dotted import deep_merge, set_dotted
 
 __all__ = ["SWEPT_FIELDS", "grid_combinations", "refinement_configs", "study_configs", "swept_fields"]
 

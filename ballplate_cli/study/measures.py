@@ -45,7 +45,7 @@ def with_measures(cfg: Mapping, names: Sequence[str]) -> dict:
 def serial_runs(todo: Sequence[tuple[int, str, dict]]) -> Iterable[tuple[int, str, dict]]:
     """Run ``todo`` in this process (:func:`ballplate_cli.runner.run_config`)."""
     from ballplate_cli.runner import run_config
-    from ballplate_cli.study.backends import iter_results
+    from ballplate_cli.sweep_engine.backends import iter_results
 
     return iter_results(todo, run_config, "serial", 1)
 

@@ -29,10 +29,10 @@ from ballplate_cli.control import registry
 from ballplate_cli.model.state import STATE_NAMES
 from ballplate_cli.study.claims import evaluate_claims
 from ballplate_cli.study.curves import curve_name
-from ballplate_cli.study.dotted import deep_merge, get_dotted
 from ballplate_cli.study.expansion import swept_fields
 from ballplate_cli.study.spec import Study
 from ballplate_cli.study.summary import REFERENCE_PERIOD, summarize
+from ballplate_cli.sweep_engine.dotted import deep_merge, get_dotted
 
 __all__ = ["write_study_outputs", "config_facts", "markdown_table"]
 
@@ -284,8 +284,8 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
     claims = []
     if study.claims and len(thesis_df):
         if measured is None:
-            from ballplate_cli.study.folder import read_configs
             from ballplate_cli.study.measures import claim_measures
+            from ballplate_cli.sweep_engine.folder import read_configs
 
             measured = claim_measures(thesis_df, read_configs(out))
         claims = evaluate_claims(thesis_df, include_missing=False, measured=measured)

@@ -45,7 +45,7 @@ grid field becomes a ``runs.csv`` column and a grouping column of ``summary.csv`
 gets ``-<field>_<value>`` per grid field. Without ``grid`` the runs (and their ids) are exactly
 those of a study without the key.
 
-``periods`` takes every form of :func:`ballplate_cli.study.periods.parse_periods`:
+``periods`` takes every form of :func:`ballplate_cli.sweep_engine.periods.parse_periods`:
 ``"start:stop"`` (step 0.25 s), ``"start:stop:step"`` (stop inclusive), a comma list ``"5,6"``,
 a YAML list of numbers, or one number; all must be positive. They are sorted and duplicates
 dropped. A curve's ``label`` defaults to the rose's name (Quadrifolium, Dürer folium, ...),
@@ -73,8 +73,8 @@ from ballplate_cli.config.errors import (
 )
 from ballplate_cli.config.values import load_yaml_file
 from ballplate_cli.study.curves import curve_name, slugify
-from ballplate_cli.study.grid import check_run_count
-from ballplate_cli.study.periods import parse_periods
+from ballplate_cli.sweep_engine.grid import check_run_count
+from ballplate_cli.sweep_engine.periods import parse_periods
 
 __all__ = ["Curve", "Study", "load_study", "study_from_dict"]
 

@@ -48,8 +48,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ballplate_cli.study.dotted import get_dotted, set_dotted
-from ballplate_cli.study.periods import with_period
+from ballplate_cli.sweep_engine.dotted import get_dotted, set_dotted
+from ballplate_cli.sweep_engine.periods import with_period
 
 OBJECTIVES = ("mean_lsed", "max_lsed", "fastest_stable_period")
 #: LSED [m] an unstable run counts as in mean_lsed / max_lsed.

@@ -1,18 +1,18 @@
 """Parameter sweeps: resilient, resumable parallel execution of many runs (:func:`run_sweep`).
 
 A sweep is a list of fully resolved configs (usually from
-:func:`ballplate_cli.study.grid.expand`). Every run is identified by
-:func:`ballplate_cli.study.grid.run_id`, a hash of its config, so a sweep can be interrupted
+:func:`ballplate_cli.sweep_engine.grid.expand`). Every run is identified by
+:func:`ballplate_cli.sweep_engine.grid.run_id`, a hash of its config, so a sweep can be interrupted
 (Ctrl-C, ``kill -9``, a crashed machine) and restarted with the same arguments: runs already
 recorded in ``out_dir/records.jsonl`` are skipped.
 
 Output files in ``out_dir``: ``records.jsonl`` and ``runs.csv``
-(:mod:`ballplate_cli.study.records`); ``sweep.json`` and ``configs.jsonl``
-(:mod:`ballplate_cli.study.folder`); ``provenance.json`` (:mod:`ballplate_cli.provenance`);
-``.sweep.lock`` (:mod:`ballplate_cli.study.lock`), which stops two sweeps writing into the same
+(:mod:`ballplate_cli.sweep_engine.records`); ``sweep.json`` and ``configs.jsonl``
+(:mod:`ballplate_cli.sweep_engine.folder`); ``provenance.json`` (:mod:`ballplate_cli.provenance`);
+``.sweep.lock`` (:mod:`ballplate_cli.sweep_engine.lock`), which stops two sweeps writing into the same
 directory at the same time.
 
-Run statuses (:data:`ballplate_cli.study.records.RUN_STATUSES`): the simulator's ``stable``,
+Run statuses (:data:`ballplate_cli.sweep_engine.records.RUN_STATUSES`): the simulator's ``stable``,
 ``diverged``, ``off_plate``, ``solver_failed``; ``error`` (``run_fn`` raised), ``crashed`` (the
 run killed its worker process twice) and ``timeout`` (stopped at ``run_timeout``).
 :data:`UNFINISHED` lists the last three. A rerun
@@ -34,10 +34,10 @@ from typing import Any
 import pandas as pd
 
 from ballplate_cli.errors import Terminated, mark_interrupt_reported
-from ballplate_cli.study import BACKENDS
-from ballplate_cli.study.backends import iter_results
-from ballplate_cli.study.dotted import get_dotted
-from ballplate_cli.study.folder import (
+from ballplate_cli.sweep_engine import BACKENDS
+from ballplate_cli.sweep_engine.backends import iter_results
+from ballplate_cli.sweep_engine.dotted import get_dotted
+from ballplate_cli.sweep_engine.folder import (
     OutputFolderError,
     check_identity,
     folder_fields,
@@ -46,10 +46,10 @@ from ballplate_cli.study.folder import (
     record_identity,
     write_configs,
 )
-from ballplate_cli.study.grid import run_id, varying_fields
-from ballplate_cli.study.lock import SweepLock
-from ballplate_cli.study.progress import Progress
-from ballplate_cli.study.records import (
+from ballplate_cli.sweep_engine.grid import run_id, varying_fields
+from ballplate_cli.sweep_engine.lock import SweepLock
+from ballplate_cli.sweep_engine.progress import Progress
+from ballplate_cli.sweep_engine.records import (
     RECORDS_FILE,
     RETRIED,
     RUNS_FILE,
@@ -158,7 +158,7 @@ def run_sweep(
     backend : {"loky", "serial", "dask"}
         ``serial`` runs in this process; ``loky`` uses our own pool of worker processes
         (started with loky's process context); ``dask`` submits one future per run to a
-        ``dask.distributed`` cluster. See :mod:`ballplate_cli.study.backends` for what each
+        ``dask.distributed`` cluster. See :mod:`ballplate_cli.sweep_engine.backends` for what each
         does when a worker dies.
     scheduler : str or dask.distributed.Client, optional
         For ``dask``: scheduler address such as ``"tcp://127.0.0.1:8786"``, or an existing
@@ -181,7 +181,7 @@ def run_sweep(
         Time limit of one run [s]; a run past it is stopped and recorded ``timeout``.
     identity : Mapping, optional
         What this sweep is (e.g. base config and axes). When given, a folder holding a
-        different sweep is refused (:class:`~ballplate_cli.study.folder.SweepMismatchError`)
+        different sweep is refused (:class:`~ballplate_cli.sweep_engine.folder.SweepMismatchError`)
         unless ``append``; the identity is recorded in ``sweep.json``.
     append : bool, optional
         Allow adding this sweep's runs to a folder that holds another sweep.

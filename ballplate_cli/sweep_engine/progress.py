@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ballplate_cli.study.records import RUNS_FILE, UNFINISHED
+from ballplate_cli.sweep_engine.records import RUNS_FILE, UNFINISHED
 
 __all__ = ["Progress", "format_duration"]
 

@@ -41,7 +41,7 @@ from typing import Any, Mapping
 
 from ballplate_cli.config import ConfigError, SimulationConfig
 from ballplate_cli.config.run_settings import ADAPTIVE_MAX_STEPS
-from ballplate_cli.study.dotted import get_dotted
+from ballplate_cli.sweep_engine.dotted import get_dotted
 
 __all__ = [
     "ADAPTIVE_MAX_STEPS",

@@ -45,7 +45,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from multiprocessing.connection import wait
 from typing import Any
 
-from ballplate_cli.study.worker import Worker, execute, new_context, signal_text
+from ballplate_cli.sweep_engine.worker import Worker, execute, new_context, signal_text
 
 __all__ = ["BATCH_SECONDS", "KEEP_IDLE_S", "MAX_ATTEMPTS", "IsolatedRunner", "batch_size",
            "execute", "idle_workers", "run_pool", "signal_text", "stop_idle_workers"]

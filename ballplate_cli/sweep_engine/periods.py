@@ -21,7 +21,7 @@ from collections.abc import Mapping, Sequence
 from decimal import Decimal, InvalidOperation
 from typing import Any
 
-from ballplate_cli.study.dotted import set_dotted
+from ballplate_cli.sweep_engine.dotted import set_dotted
 
 __all__ = ["DEFAULT_PERIOD_STEP", "MAX_RANGE_VALUES", "parse_periods", "with_period"]
 

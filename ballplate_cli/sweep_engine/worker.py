@@ -1,4 +1,4 @@
-"""The worker processes of the sweep pool (:mod:`ballplate_cli.study.pool`) and what they run.
+"""The worker processes of the sweep pool (:mod:`ballplate_cli.sweep_engine.pool`) and what they run.
 
 A :class:`Worker` is one process started with loky's ``loky`` context (a fresh interpreter, no
 fork of the parent, no re-import of the parent's ``__main__``), connected to the parent by a
@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
-from ballplate_cli.study.records import json_value
+from ballplate_cli.sweep_engine.records import json_value
 
 __all__ = ["Worker", "execute", "new_context", "signal_text"]
 

@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from ballplate_cli.loop.trajectory import STATUSES as SIMULATION_STATUSES
-from ballplate_cli.study.dotted import get_dotted
+from ballplate_cli.sweep_engine.dotted import get_dotted
 
 __all__ = [
     "RECORDS_FILE",

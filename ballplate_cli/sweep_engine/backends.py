@@ -1,13 +1,13 @@
 """Execution backends of a sweep: ``serial`` (this process), ``loky`` (worker processes), ``dask``.
 
 Every backend yields ``(index, run_id, result)`` as runs finish, every run exactly once, and
-turns every way a run can end into a result row (:func:`ballplate_cli.study.pool.execute`):
+turns every way a run can end into a result row (:func:`ballplate_cli.sweep_engine.pool.execute`):
 
 ``serial``
     Runs in this process, one after the other. With a time limit, each run goes to one child
-    process (:class:`~ballplate_cli.study.pool.IsolatedRunner`) so it can be stopped.
+    process (:class:`~ballplate_cli.sweep_engine.pool.IsolatedRunner`) so it can be stopped.
 ``loky``
-    Our own pool of worker processes (:func:`~ballplate_cli.study.pool.run_pool`, started with
+    Our own pool of worker processes (:func:`~ballplate_cli.sweep_engine.pool.run_pool`, started with
     loky's process context): a run whose worker dies is retried once on a fresh worker, then
     recorded ``crashed``; a run past ``run_timeout`` is stopped (its worker killed and
     replaced) and recorded ``timeout``.
@@ -19,7 +19,7 @@ turns every way a run can end into a result row (:func:`ballplate_cli.study.pool
     with ``allowed-failures = 1`` (retried once, as with ``loky``; an external scheduler keeps
     its own setting, default 3), a ``KilledWorker`` becomes a ``crashed`` row instead of
     aborting the sweep, and with a time limit each Dask worker runs its runs in one child
-    process of its own (:class:`~ballplate_cli.study.pool.IsolatedRunner`), so a hung run is
+    process of its own (:class:`~ballplate_cli.sweep_engine.pool.IsolatedRunner`), so a hung run is
     stopped and a crashing run costs the child, not the Dask worker.
 """
 
@@ -31,8 +31,8 @@ import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
-from ballplate_cli.study import BACKENDS
-from ballplate_cli.study.pool import MAX_ATTEMPTS, IsolatedRunner, execute, run_pool
+from ballplate_cli.sweep_engine import BACKENDS
+from ballplate_cli.sweep_engine.pool import MAX_ATTEMPTS, IsolatedRunner, execute, run_pool
 
 __all__ = ["BACKENDS", "execute", "iter_results"]
 

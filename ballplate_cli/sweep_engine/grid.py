@@ -23,14 +23,14 @@ import numpy as np
 
 from ballplate_cli.config.fields import is_label_field
 from ballplate_cli.config.values import parse_value
-from ballplate_cli.study.dotted import set_dotted, split_path
-from ballplate_cli.study.periods import MAX_RANGE_VALUES
+from ballplate_cli.sweep_engine.dotted import set_dotted, split_path
+from ballplate_cli.sweep_engine.periods import MAX_RANGE_VALUES
 
 __all__ = ["MAX_RUNS", "canonical_json", "check_run_count", "expand", "flatten", "parse_grid",
            "run_id", "varying_fields"]
 
 #: Most runs one sweep or study may expand to: the limit of a period range
-#: (:data:`~ballplate_cli.study.periods.MAX_RANGE_VALUES`), applied to the whole product.
+#: (:data:`~ballplate_cli.sweep_engine.periods.MAX_RANGE_VALUES`), applied to the whole product.
 MAX_RUNS = MAX_RANGE_VALUES
 
 

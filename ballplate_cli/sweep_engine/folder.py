@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from ballplate_cli.atomic import atomic_write_text
-from ballplate_cli.study.grid import canonical_json, flatten
-from ballplate_cli.study.records import OutputFolderError, fsync_dir, os_cause
+from ballplate_cli.sweep_engine.grid import canonical_json, flatten
+from ballplate_cli.sweep_engine.records import OutputFolderError, fsync_dir, os_cause
 
 __all__ = [
     "CONFIGS_FILE",

@@ -20,6 +20,14 @@ and noisy; the minimum is recorded too):
 5. ``studies_warm_s`` / ``studies_cold_s`` (:mod:`benchmarks.studies`): ``ballplate study`` of
    Chapter 4 + Appendix A end to end, numba cache warm and cold.
 
+The hand-written reference loop (:mod:`benchmarks.reference`: fixed-step RK4 over the generated
+coupled RHS with the studies' controllers inline, computing the normalized LSED itself) runs the
+same work as items 2, 4 and 5: ``run_vs_reference`` (one run against the loop at equal
+accuracy, target <= 1.5), ``sweep_vs_reference`` (a sweep of 1,000 short runs, the loop's rate
+over ours on two workers, target <= 1.3; with ``scaling_2_workers_short`` >= 1.8) and
+``studies_warm_vs_reference`` (the studies warm against the loop over the same runs on two
+threads, target <= 2), each with a per-run check that the loop's LSED agrees with ours.
+
 Results are printed with the targets (PASS/MISS) and written to ``bench.json`` at the repository
 root, keeping the previous file's headline numbers in its ``history`` list
 (:mod:`benchmarks.driver`). ``--quick`` shortens everything and skips item 5.

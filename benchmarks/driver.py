@@ -30,11 +30,12 @@ from benchmarks.common import (
     _timed,
 )
 from benchmarks.compile import bench_compile
+from benchmarks.reference import bench_reference_run
 from benchmarks.rhs import bench_rhs
 from benchmarks.run import bench_run
 from benchmarks.startup import bench_startup
 from benchmarks.studies import bench_studies
-from benchmarks.sweep import bench_sweep, bench_sweep_blas1
+from benchmarks.sweep import SHORT_PERIODS, bench_sweep, bench_sweep_blas1, bench_sweep_short
 
 #: Targets: (key, comparison, threshold, description).
 TARGETS = {
@@ -43,6 +44,10 @@ TARGETS = {
     "scaling_2_workers": (">=", 1.8, "sweep throughput with 2 workers at least 1.8x of 1"),
     "scaling_2_workers_blas1": (">=", 1.8, "the same, BLAS threads pinned to 1 (like for like)"),
     "overhead_vs_floor": ("<=", 1.3, "one run at most 1.3x the bare RK4 floor"),
+    "studies_warm_vs_reference": ("<=", 2.0, "studies warm at most 2x the hand-written loop, same runs"),
+    "run_vs_reference": ("<=", 1.5, "one run at most 1.5x the hand-written loop, equal accuracy"),
+    "scaling_2_workers_short": (">=", 1.8, "1,000 short runs: 2 workers at least 1.8x of 1"),
+    "sweep_vs_reference": ("<=", 1.3, "the same within 1.3x of the hand-written loop's rate"),
     "compile_fresh_s": ("<=", 20.0, "compiling what the thesis studies need from empty caches"),
     "compile_new_combination_s": ("<=", 2.0, "a new combination of compiled components"),
     "compile_new_component_s": ("<=", 15.0, "one new component"),
@@ -53,7 +58,8 @@ TARGETS = {
 #: Keys of a bench.json copied into the next file's history.
 HISTORY_KEYS = ("run_s", "run_s_min", "run_method", "run_steps", "run_lsed_normalized",
                 "floor_run_s", "overhead_vs_floor", "baseline_run_s", "speedup_vs_baseline",
-                "studies_warm_s", "studies_cold_s", "sweep_runs_per_s_jobs1", "quick")
+                "studies_warm_s", "studies_cold_s", "sweep_runs_per_s_jobs1", "run_vs_reference",
+                "studies_warm_vs_reference", "sweep_vs_reference", "quick")
 LEGACY_LABEL = "before engine rework"
 
 
@@ -145,8 +151,12 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
     res["run_s_baseline_tolerance"] = t_tol
     res["run_lsed_normalized_baseline_tolerance"] = m_tol["lsed_normalized"]
     res["speedup_same_tolerance"] = res["baseline_run_s"] / t_tol
+    _log(verbose, "    the hand-written reference loop at equal accuracy")
+    res.update(bench_reference_run(scn, reps["run"]))
     _log(verbose, "4/7 sweep throughput")
     res.update(bench_sweep(periods, reps["sweep"], with_loky1=not quick))
+    _log(verbose, "    short runs, and the hand-written loop over them")
+    res.update(bench_sweep_short(10 if quick else SHORT_PERIODS, reps["sweep"]))
     if not quick:
         _log(verbose, "    again with BLAS threads pinned to 1 (subprocess)")
         res.update(bench_sweep_blas1(periods, reps["sweep"]))
@@ -155,7 +165,8 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
         res.update(bench_studies(reps["studies"], verbose))
     else:
         why = "--quick" if quick else "--skip-studies"
-        res.update({"studies_warm_s": None, "studies_cold_s": None, "studies_note": f"skipped ({why})"})
+        res.update({"studies_warm_s": None, "studies_cold_s": None, "studies_note": f"skipped ({why})",
+                    "reference_studies_s": None, "studies_warm_vs_reference": None})
     if quick:  # whole processes from empty caches and whole commands: not in quick mode
         res.update({"compile_note": "skipped (--quick)", "startup_note": "skipped (--quick)"})
     else:
@@ -177,6 +188,19 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
 
 def _fmt(v, spec: str) -> str:
     return "n/a" if v is None else format(v, spec)
+
+
+def _agreement_text(a: dict | None) -> str:
+    """One line of :func:`benchmarks.reference.compare_lsed`'s result."""
+    if not a:
+        return "no agreement check"
+    rd = a["rel_diff"]
+    text = (f"{a['n_same_stability']}/{a['n_matched']} runs agree on stability "
+            f"({a['n_same_status']} on the status), {a['n_within']}/{a['n_stable_both']} stable "
+            f"runs within {a['rtol']:g} relative LSED")
+    if rd["max"] is not None:
+        text += f" (median {rd['median']:.1e}, max {rd['max']:.1e})"
+    return text + (f"; {len(a['outliers'])} outliers" if a["outliers"] else "")
 
 
 def format_table(res: dict) -> str:
@@ -217,6 +241,15 @@ def format_table(res: dict) -> str:
     row("   floor LSED_norm", res["floor_lsed_normalized"] * 1e3, ".6f", "mm")
     row("   overhead: our run / floor", res["overhead_vs_floor"], ".2f", "x")
     row("   same run, fixed-step rk4 at dt = 1 ms", res["run_s_rk4_1ms"], ".4f", "s", f"{r['run']}")
+    if "run_vs_reference" in res:
+        row(f"   hand-written loop: RK4, dt = {res['reference_run_dt'] * 1e3:.3f} ms, "
+            f"{res['reference_run_steps']} steps", res["reference_run_s"], ".4f", "s", f"{r['run']}")
+        row(f"   our run in turn with it ({res['run_accepted_steps']} dopri5 steps, "
+            f"{res['run_nfev']} RHS)", res["run_s_paired"], ".4f", "s", f"{r['run']}")
+        row("   LSED_norm error vs converged: ours", res["run_lsed_error"] * 100, ".2e", "%")
+        row("   LSED_norm error vs converged: hand-written loop", res["reference_run_lsed_error"] * 100,
+            ".2e", "%")
+        row("   our run / hand-written loop (equal accuracy)", res["run_vs_reference"], ".2f", "x")
     row("   run again, after the baseline", res["run_s_after_baseline"], ".4f", "s", f"{r['run']}")
     row(f"3. baseline solve_ivp RK45 rtol={b['rtol']:g} atol={b['atol']:g}", res["baseline_run_s"],
         ".3f", "s", f"{r['baseline']}")
@@ -246,11 +279,32 @@ def format_table(res: dict) -> str:
         row("   jobs=2 (loky), BLAS threads pinned to 1", res["sweep_runs_per_s_jobs2_blas1"],
             ".2f", "runs/s", f"{r['sweep']}")
         row("   scaling, BLAS threads pinned to 1", res["scaling_2_workers_blas1"], ".2f", "x")
+    if "sweep_short_runs" in res:
+        ns = res["sweep_short_runs"]
+        row(f"   short runs: sweep of {ns}, jobs=1 (serial)", res["sweep_short_runs_per_s_jobs1"],
+            ".1f", "runs/s", f"{r['sweep']}")
+        row(f"   short runs: sweep of {ns}, jobs=2 (loky)", res["sweep_short_runs_per_s_jobs2"],
+            ".1f", "runs/s", f"{r['sweep']}")
+        row("   short runs: scaling rate(2) / rate(1)", res["scaling_2_workers_short"], ".2f", "x")
+        row(f"   short runs: hand-written loop, 2 threads ({res['reference_sweep_steps']} steps)",
+            res["reference_sweep_runs_per_s"], ".1f", "runs/s", f"{r['sweep']}")
+        row("   short runs: hand-written loop, 1 thread", res["reference_sweep_runs_per_s_jobs1"],
+            ".1f", "runs/s", f"{r['sweep']}")
+        row("   short runs: hand-written loop rate / ours (2 workers)", res["sweep_vs_reference"],
+            ".2f", "x")
+        add(f"   note: {res['sweep_short_note']}; {_agreement_text(res['reference_sweep_agreement'])}")
     row("5. studies chapter4 + appendix_a, warm cache", res["studies_warm_s"], ".1f", "s",
         f"{r['studies'] or ''}")
     row("   same, cold (numba cache deleted)", res["studies_cold_s"], ".1f", "s",
         f"{r['studies'] or ''}")
     add(f"   note: {res['studies_note']}")
+    if res.get("reference_studies_s") is not None:
+        row(f"   hand-written loop over the same {res['reference_studies_runs']} runs, 2 threads",
+            res["reference_studies_s"], ".2f", "s", f"{r['studies'] or ''}")
+        row("   studies warm / hand-written loop", res["studies_warm_vs_reference"], ".2f", "x")
+        add(f"   hand-written loop: RK4, dt = {res['reference_studies_dt'] * 1e3:.3f} ms, "
+            f"{res['reference_studies_steps']} steps in all; "
+            f"{_agreement_text(res['reference_studies_agreement'])}")
     row("6. compile from empty caches: what the thesis studies need", res.get("compile_fresh_s"), ".1f", "s", "1")
     row("   then a new combination of compiled components", res.get("compile_new_combination_s"), ".2f", "s", "1")
     row("   then one new component (DC motor actuator)", res.get("compile_new_component_s"), ".2f", "s", "1")

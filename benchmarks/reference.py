@@ -381,6 +381,8 @@ def compare_lsed(ours, project, rtol: float = LSED_RTOL) -> dict:
     with both values and ``why`` (``stability``, ``failure status`` or ``lsed``; nothing is
     dropped).
     """
+    import pandas as pd
+
     keys = ["controller.kind", "setpoint.n", "setpoint.d", "setpoint.period"]
     a = ours.copy()
     b = project.copy()
@@ -388,6 +390,7 @@ def compare_lsed(ours, project, rtol: float = LSED_RTOL) -> dict:
         df["setpoint.period"] = df["setpoint.period"].astype(float).round(9)
         df["setpoint.n"] = df["setpoint.n"].astype(int)
         df["setpoint.d"] = df["setpoint.d"].astype(int)
+        df["lsed_normalized"] = pd.to_numeric(df["lsed_normalized"], errors="coerce")
     j = a.merge(b[keys + ["status", "lsed_normalized"]], on=keys, suffixes=("_ref", "_project"))
     same = j["status_ref"] == j["status_project"]
     stable_ref = j["status_ref"] == "stable"
@@ -442,7 +445,7 @@ SHORT_KINDS = ("integral", "sliding_mode", "feedforward", "feedforward_off")
 
 def short_run_configs(n_periods: int, kinds: Sequence[str] = SHORT_KINDS, t0: float = 3.0,
                       step: float = 0.004, duration: float | None = None) -> list[dict]:
-    """Resolved configs of the short-run sweep: each of ``kinds`` x ``n_periods`` quadrifolium
+    """Resolved configs of the short-run sweep: each of ``kinds`` x ``n_periods`` circle
     periods T_r = ``t0``, ``t0 + step``, ... on the coupled plant, each simulated for one
     period (``duration`` = T_r unless given) and measured over it (``discard_periods`` 0)."""
     from ballplate_cli.config import config_from_dict
@@ -453,7 +456,7 @@ def short_run_configs(n_periods: int, kinds: Sequence[str] = SHORT_KINDS, t0: fl
             T = round(t0 + k * step, 9)
             raw = {"name": f"short_{kind}_{T:g}", "plant": {"model": "coupled"},
                    "controller": {"kind": kind, "tau": None},
-                   "setpoint": {"kind": "rose", "n": 2, "d": 1, "r": 0.15, "period": T},
+                   "setpoint": {"kind": "rose", "n": 1, "d": 1, "r": 0.15, "period": T},
                    "duration": float(duration or T), "metrics": {"discard_periods": 0}}
             out.append(config_from_dict(raw, source="<bench>").resolved())
     return out
@@ -505,3 +508,79 @@ def reference_step_study(configs: Sequence[dict], ms: Sequence[int] = (2, 3, 4, 
             "vs_project": stats([r[j] / p - 1 for p, _, r, _ in rows]),
             "vs_converged": stats([r[j] / c - 1 for _, c, r, _ in rows])}
     return out
+
+
+# ------------------------------------------------------------------------------------------
+# Timing against the project (the bench's items 2, 4 and 5)
+# ------------------------------------------------------------------------------------------
+
+def alternate(fa, fb, reps: int) -> tuple[list[float], list[float]]:
+    """Wall times [s] of ``reps`` calls of ``fa()`` and of ``fb()``, called in turn (a, b, a,
+    b, ...), so a change of the machine's load falls on both."""
+    ta, tb = [], []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fa()
+        t1 = time.perf_counter()
+        fb()
+        t2 = time.perf_counter()
+        ta.append(t1 - t0)
+        tb.append(t2 - t1)
+    return ta, tb
+
+
+def bench_run_config(kind: str, period: float) -> dict:
+    """The resolved config of the bench's one run (quadrifolium, coupled plant, defaults)."""
+    from ballplate_cli.config import config_from_dict
+
+    raw = {"name": f"bench_{kind}_{period:g}", "plant": {"model": "coupled"},
+           "controller": {"kind": kind, "tau": None},
+           "setpoint": {"kind": "rose", "n": 2, "d": 1, "r": 0.15, "period": float(period)}}
+    return config_from_dict(raw, source="<bench>").resolved()
+
+
+def equal_accuracy_steps(cfg: dict, target: float, m_max: int = 64, confirm: int = 3
+                         ) -> tuple[int, dict]:
+    """The fewest steps per 30 Hz sample ``m`` at which the loop's normalized LSED is within
+    the relative error ``target`` of the converged value (:func:`converged_lsed`) and stays
+    so for the next ``confirm`` values of ``m`` (an error crossing zero at a coarser step is
+    luck, not accuracy); ``m_max`` when none is. Returns (m, {m: relative error})."""
+    _, conv = converged_lsed(cfg)
+    errs: dict[int, float] = {}
+    for m in range(1, m_max + 1):
+        errs[m] = abs(run_reference(cfg, m)["lsed_normalized"] / conv - 1.0)
+        first = m - confirm
+        if first >= 1 and all(errs[k] <= target for k in range(first, m + 1)):
+            return first, errs
+    return m_max, errs
+
+
+def bench_reference_run(scn, reps: int) -> dict:
+    """The bench's one run against the loop at equal accuracy.
+
+    Both loops' accuracy is the relative error of the normalized LSED against the converged
+    value (the project's loop at rtol 1e-10, atol 1e-12); the loop's step is the largest that
+    is at least as accurate as the project's default run (:func:`equal_accuracy_steps`). The
+    two are then timed in turn (:func:`alternate`): ``run_vs_reference`` = the run's median /
+    the loop's median.
+    """
+    from ballplate_cli.runner import run_scenario
+
+    cfg = bench_run_config(scn.kind, scn.period)
+    traj, m_ours = run_scenario(scn)
+    _, conv = converged_lsed(cfg)
+    err_ours = abs(m_ours["lsed_normalized"] / conv - 1.0)
+    m, errs = equal_accuracy_steps(cfg, err_ours)
+    args = reference_arguments(cfg, m)
+    status, lsed, steps, _ = reference_run(*args)
+    ta, tb = alternate(lambda: run_scenario(scn), lambda: reference_run(*args), reps)
+    return {"reference_run_s": statistics.median(tb), "reference_run_s_min": min(tb),
+            "run_s_paired": statistics.median(ta), "run_s_paired_min": min(ta),
+            "run_vs_reference": statistics.median(ta) / statistics.median(tb),
+            "reference_run_steps_per_sample": m, "reference_run_dt": 1.0 / (SAMPLE_RATE * m),
+            "reference_run_steps": int(steps), "reference_run_rhs_evaluations": 4 * int(steps),
+            "reference_run_status": STATUSES[status], "reference_run_lsed_normalized": lsed,
+            "reference_run_lsed_error": errs[m], "run_lsed_error": err_ours,
+            "run_converged_lsed_normalized": conv,
+            "run_accepted_steps": int(traj.meta.get("steps", len(traj.t) - 1)),
+            "run_nfev": int(traj.meta.get("nfev", 0))}

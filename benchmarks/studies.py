@@ -1,5 +1,11 @@
 """Item 5: ``ballplate study`` of Chapter 4 + Appendix A end to end, warm, and cold (the
-package's numba caches deleted and an empty ``BALLPLATE_CACHE_DIR``)."""
+package's numba caches deleted and an empty ``BALLPLATE_CACHE_DIR``).
+
+After each warm pass the hand-written loop (:mod:`benchmarks.reference`) runs the same runs
+(the first pass's ``runs.csv`` rows, edge refinements included) on two threads:
+``studies_warm_vs_reference`` = ``studies_warm_s`` / ``reference_studies_s``, and
+``reference_studies_agreement`` compares each run's status and normalized LSED with the
+study's."""
 
 from __future__ import annotations
 
@@ -42,8 +48,9 @@ def numba_cache_files() -> list[Path]:
                   if "__pycache__" in p.parts)
 
 
-def _studies_once(env: dict | None = None) -> float:
-    """Both studies as subprocesses into a temp dir; wall time [s]."""
+def _studies_once(env: dict | None = None, tables: dict | None = None) -> float:
+    """Both studies as subprocesses into a temp dir; wall time [s]. With ``tables`` (a dict),
+    each study's ``runs.csv`` is read into it (study file -> DataFrame) after the timing."""
     cmd = _study_command()
     with tempfile.TemporaryDirectory(prefix="ballplate_bench_study_") as tmp:
         t0 = time.perf_counter()
@@ -54,7 +61,20 @@ def _studies_once(env: dict | None = None) -> float:
             if r.returncode != 0:
                 raise RuntimeError(f"`ballplate study {f}` failed (exit {r.returncode}): "
                                    + (r.stderr or r.stdout)[-500:])
-        return time.perf_counter() - t0
+        wall = time.perf_counter() - t0
+        if tables is not None:
+            import pandas as pd
+
+            for f in STUDY_FILES:
+                tables[f] = pd.read_csv(Path(tmp) / Path(f).stem / "runs.csv")
+        return wall
+
+
+def _reference_once(tables: dict) -> dict:
+    """The same runs through the hand-written loop (:func:`benchmarks.reference.reference_studies`)."""
+    from benchmarks.reference import reference_studies
+
+    return reference_studies(STUDY_FILES, tables)
 
 
 def bench_studies(reps: int, verbose: bool) -> dict:
@@ -65,10 +85,13 @@ def bench_studies(reps: int, verbose: bool) -> dict:
         _log(verbose, "  studies: warming the numba cache")
         if not numba_cache_files():
             _studies_once()  # nothing cached at all: the first pass fills the cache
-        warm = []
+        # Warm runs and the hand-written loop over the same runs, in turn (same load on both).
+        warm, ref, tables = [], [], {}
         for k in range(reps):
-            warm.append(_studies_once())
-            _log(verbose, f"  studies warm {k + 1}/{reps}: {warm[-1]:.1f} s")
+            warm.append(_studies_once(tables=tables if k == 0 else None))
+            ref.append(_reference_once(tables))
+            _log(verbose, f"  studies warm {k + 1}/{reps}: {warm[-1]:.1f} s; hand-written loop "
+                          f"over the same {ref[-1]['n_runs']} runs: {ref[-1]['wall_s']:.2f} s")
         cold, deleted = [], []
         for k in range(reps):
             files = numba_cache_files()
@@ -81,6 +104,7 @@ def bench_studies(reps: int, verbose: bool) -> dict:
                           f"({len(files)} cache files deleted)")
     except RuntimeError as exc:
         return {"studies_warm_s": None, "studies_cold_s": None, "studies_note": f"failed: {exc}"}
+    ref_s = statistics.median(r["wall_s"] for r in ref)
     return {
         "studies_warm_s": statistics.median(warm),
         "studies_cold_s": statistics.median(cold),
@@ -88,6 +112,15 @@ def bench_studies(reps: int, verbose: bool) -> dict:
         "studies_cold_all_s": cold,
         "studies_cache_files_deleted": deleted,
         "studies_note": "ballplate study " + " + ".join(STUDY_FILES) + " (default --jobs)",
+        "reference_studies_s": ref_s,
+        "reference_studies_all_s": [r["wall_s"] for r in ref],
+        "reference_studies_prepare_s": [r["prepare_all_s"][0] for r in ref],
+        "reference_studies_loop_s": [r["loop_all_s"][0] for r in ref],
+        "reference_studies_runs": ref[-1]["n_runs"],
+        "reference_studies_steps": ref[-1]["steps"],
+        "reference_studies_dt": ref[-1]["dt"],
+        "reference_studies_agreement": ref[-1].get("agreement"),
+        "studies_warm_vs_reference": statistics.median(warm) / ref_s,
     }
 
 

@@ -69,6 +69,84 @@ def test_floor_tracks_like_the_simulator():
     np.testing.assert_allclose(bench.floor_loop(*args), Z[-1], rtol=0, atol=1e-14)
 
 
+REFERENCE_KINDS = ("integral", "sliding_mode", "feedforward", "feedforward_off")
+
+
+def _circle_config(kind: str, period: float = 4.0) -> dict:
+    from ballplate_cli.config import config_from_dict
+
+    raw = {"name": f"t_{kind}", "plant": {"model": "coupled"}, "controller": {"kind": kind, "tau": None},
+           "setpoint": {"kind": "rose", "n": 1, "d": 1, "r": 0.15, "period": period}}
+    return config_from_dict(raw, source="<test>").resolved()
+
+
+@pytest.mark.parametrize("kind", REFERENCE_KINDS)
+def test_reference_loop_matches_simulate(kind):
+    """The hand-written reference loop integrates the engine's closed loop: the same dz/dt at
+    random states, and the same status and normalized LSED for a whole run (one per controller
+    it is written for)."""
+    from ballplate_cli.config import config_from_dict
+    from ballplate_cli.loop.assemble import assemble
+    from ballplate_cli.loop.scenario import scenario_from_config
+    from ballplate_cli.loop.simulation import loop_inputs
+    from ballplate_cli.runner import run_config
+    from benchmarks import reference as ref
+
+    cfg = _circle_config(kind)
+    scn = scenario_from_config(config_from_dict(cfg, source="<test>"))
+    slots, inputs = loop_inputs(scn)
+    loop = assemble(slots)
+    z0, t_end, m, fs, k0, k1, code, sp, K, smc, tmax, p, hw, rose = ref.reference_arguments(cfg)
+    rng = np.random.default_rng(5)
+    states, _ = bench.random_states(20, seed=13)
+    tab, u, dz, ws, wl = np.empty(12), np.empty(2), np.empty(10), np.empty(256), np.empty(8)
+    want = np.empty(10)
+    for s in states:
+        z = np.concatenate([0.2 * s, rng.uniform(-0.01, 0.01, 2)])
+        t = float(rng.uniform(0.0, t_end))
+        ref._closed_loop(t, z, code, sp, K, smc, tmax, p, tab, u, dz, ws, wl)
+        loop.closed_loop_rhs(t, z, inputs, want)
+        np.testing.assert_allclose(dz, want, rtol=1e-9, atol=1e-9)
+    ours = run_config(cfg)
+    got = ref.run_reference(cfg)
+    assert got["status"] == ours["status"] == "stable"
+    assert got["lsed_normalized"] == pytest.approx(ours["lsed_normalized"], rel=1e-4)
+    assert got["steps"] == math.ceil(t_end * fs * m - 1e-9)
+    assert k1 - k0 + 1 == ours["n_samples"]  # the same 30 Hz instants as the project's metric
+
+
+def test_reference_loop_sees_a_failure():
+    """A run the project sees leave the plate fails in the reference loop too (LSED NaN)."""
+    from ballplate_cli.runner import run_config
+    from benchmarks import reference as ref
+
+    cfg = _circle_config("integral", 3.0)
+    cfg["setpoint"]["n"] = 2  # quadrifolium at T_r = 3 s: the integral controller fails
+    ours, got = run_config(cfg), ref.run_reference(cfg)
+    assert ours["status"] != "stable" and got["status"] != "stable"
+    assert math.isnan(got["lsed_normalized"])
+
+
+def test_reference_comparison_flags_differences():
+    """compare_lsed counts agreement and lists every run that differs, with the reason."""
+    import pandas as pd
+
+    from benchmarks.reference import compare_lsed
+
+    keys = {"controller.kind": ["integral"] * 4, "setpoint.n": [2] * 4, "setpoint.d": [1] * 4,
+            "setpoint.period": [5.0, 6.0, 7.0, 8.0]}
+    ours = pd.DataFrame({**keys, "status": ["stable", "stable", "off_plate", "diverged"],
+                         "lsed_normalized": [0.01, 0.02, np.nan, np.nan]})
+    proj = pd.DataFrame({**keys, "status": ["stable", "stable", "stable", "off_plate"],
+                         "lsed_normalized": [0.01 * (1 + 1e-6), 0.021, 0.03, None]})
+    a = compare_lsed(ours, proj)
+    assert (a["n_matched"], a["n_same_status"], a["n_same_stability"], a["n_stable_both"],
+            a["n_within"]) == (4, 2, 3, 2, 1)
+    assert [(o["period"], o["why"]) for o in a["outliers"]] == [
+        (6.0, "lsed"), (7.0, "stability"), (8.0, "failure status")]
+    assert a["rel_diff"]["max"] == pytest.approx(0.001 / 0.021)
+
+
 def test_history_keeps_the_previous_bench(tmp_path):
     out = tmp_path / "bench.json"
     assert bench.merged_history(out) == []
@@ -110,6 +188,21 @@ def test_quick_bench_writes_complete_json(tmp_path, baseline):
     assert abs(data["floor_rhs_evaluations"] - data["run_rhs_evaluations"]) <= 4
     assert data["floor_lsed_normalized"] == pytest.approx(data["run_lsed_normalized"], rel=0.05)
     assert data["history"] == [] and "overhead_vs_floor" in data["targets"]
+    # The hand-written reference loop: one run at equal accuracy, the short-run sweep.
+    for key in ("run_vs_reference", "reference_run_s", "scaling_2_workers_short", "sweep_vs_reference",
+                "reference_sweep_runs_per_s", "sweep_short_runs_per_s_jobs2"):
+        assert _positive_finite(data[key]), (key, data[key])
+    assert data["run_vs_reference"] == pytest.approx(data["run_s_paired"] / data["reference_run_s"])
+    assert data["reference_run_lsed_error"] <= data["run_lsed_error"]
+    assert data["reference_run_rhs_evaluations"] == 4 * data["reference_run_steps"]
+    agree = data["reference_sweep_agreement"]
+    assert agree["n_matched"] == agree["n_same_stability"] == data["sweep_short_runs"]
+    assert agree["n_stable_both"] > 0 and agree["n_within"] == agree["n_stable_both"]
+    assert data["studies_warm_vs_reference"] is None  # studies skipped
+    for key in ("run_vs_reference", "studies_warm_vs_reference", "scaling_2_workers_short",
+                "sweep_vs_reference"):
+        assert key in data["targets"], key
+    assert data["targets"]["studies_warm_vs_reference"]["verdict"] == "n/a"
     text = bench.format_table(data)
     assert "PASS" in text or "MISS" in text
 

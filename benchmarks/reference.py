@@ -584,3 +584,41 @@ def bench_reference_run(scn, reps: int) -> dict:
             "run_converged_lsed_normalized": conv,
             "run_accepted_steps": int(traj.meta.get("steps", len(traj.t) - 1)),
             "run_nfev": int(traj.meta.get("nfev", 0))}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m benchmarks.reference``: the loop over the studies' runs, against a folder of
+    the project's study results, and (``--step-study``) the step-size study."""
+    import argparse
+    import json
+    from pathlib import Path
+
+    import pandas as pd
+
+    from benchmarks.common import STUDY_FILES, _clean
+
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.reference", description=main.__doc__)
+    ap.add_argument("--results", type=Path, default=None,
+                    help="folder holding <study>/runs.csv of `ballplate study` (e.g. results)")
+    ap.add_argument("--reps", type=int, default=3, help="repetitions of the timed pass")
+    ap.add_argument("--step-study", type=int, default=0, metavar="EVERY",
+                    help="also the step-size study on every EVERY-th grid run")
+    args = ap.parse_args(argv)
+    tables = None
+    if args.results is not None:
+        tables = {f: pd.read_csv(args.results / Path(f).stem / "runs.csv") for f in STUDY_FILES}
+    res = reference_studies(STUDY_FILES, tables, reps=args.reps)
+    res.pop("runs")
+    if args.step_study:
+        from ballplate_cli.study.expansion import study_configs
+        from ballplate_cli.study.guard import resolve_all
+        from ballplate_cli.study.spec import load_study
+
+        grid = [c for f in STUDY_FILES for c in resolve_all(study_configs(load_study(f))[0], f)]
+        res["step_study"] = reference_step_study(grid[::args.step_study])
+    print(json.dumps(_clean(res), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -15,8 +15,11 @@ The loop computes the normalized LSED (2.4) itself, as the studies report it: th
 ``1 / (30 m)`` s (``m`` steps per 30 Hz sample), so each sample instant k / 30 s of the
 steady-state window (the last ``n_periods - discard_periods`` periods, both ends included) is
 a step end; there the distance of the ball (x, y) from the un-smoothed rose curve (ERRATA item
-1, written inline) is summed. ``m`` = :data:`STEPS_PER_SAMPLE` (h = 1/300 s); see
-:func:`reference_step_study` for how it is chosen and how well it agrees.
+1, written inline) is summed. ``m`` = :data:`STEPS_PER_SAMPLE` (h = 1/300 s) for the studies
+and the sweep: the coarsest step at which the loop's LSED error against the converged value is,
+over the studies' runs, on par with the project's default runs (:func:`reference_step_study`
+measures both). The one-run comparison picks its step per run instead, at equal accuracy
+(:func:`equal_accuracy_steps`).
 
 The inputs of a run (setpoint coefficients, LQR gains) come from the package's scenario
 builder (:func:`ballplate_cli.loop.scenario.make_scenario`), like the floor's; their cost is
@@ -226,6 +229,7 @@ def reference_arguments(cfg: dict, m: int = STEPS_PER_SAMPLE) -> tuple:
     from ballplate_cli.loop.scenario import make_scenario
     from ballplate_cli.model.params import PlantParameters
     from ballplate_cli.runner import steady_state_window
+    from ballplate_cli.setpoints.setpoint import rose_closing_angle
 
     why = _unsupported(cfg)
     if why is not None:
@@ -246,8 +250,6 @@ def reference_arguments(cfg: dict, m: int = STEPS_PER_SAMPLE) -> tuple:
     _, start, end = steady_state_window(scn, metrics.get("discard_periods", 2))
     k0 = math.ceil(start * fs * (1.0 - 1e-9))
     k1 = math.floor(min(end, scn.duration) * fs * (1.0 + 1e-9))
-    from ballplate_cli.setpoints.setpoint import rose_closing_angle
-
     rose = np.array([sp["r"], sp["n"] / sp["d"], rose_closing_angle(sp["n"], sp["d"]) / sp["period"]])
     z0 = np.zeros(10)
     z0[:8] = scn.x0

@@ -30,7 +30,6 @@ from benchmarks.common import (
     _timed,
 )
 from benchmarks.compile import bench_compile
-from benchmarks.reference import bench_reference_run
 from benchmarks.rhs import bench_rhs
 from benchmarks.run import bench_run
 from benchmarks.startup import bench_startup
@@ -152,6 +151,9 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
     res["run_lsed_normalized_baseline_tolerance"] = m_tol["lsed_normalized"]
     res["speedup_same_tolerance"] = res["baseline_run_s"] / t_tol
     _log(verbose, "    the hand-written reference loop at equal accuracy")
+    # imported here, not with the package, so `python -m benchmarks.reference` runs cleanly
+    from benchmarks.reference import bench_reference_run
+
     res.update(bench_reference_run(scn, reps["run"]))
     _log(verbose, "4/7 sweep throughput")
     res.update(bench_sweep(periods, reps["sweep"], with_loky1=not quick))

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from ballplate_cli.control import feedforward, integral, sliding_mode
 from ballplate_cli.control.base import ControllerType, GainRows, Settings
 from ballplate_cli.control.frequency import closed_loop_response
+from ballplate_cli.control.orbit_mpc.settings import MpcSettings
 
 #: Entry-point group of controller plugins: each entry point loads a :class:`ControllerType`
 #: (or a callable returning one, or a list of them).
@@ -220,3 +221,19 @@ register(ControllerType(
     default_tau=1.0, summary="torque-aware optimal periodic reference + LQR feedback (beyond the thesis)",
     # design options: a free mapping its design checks (controller.optimal_tracking.controller.DEFAULTS)
     settings=Settings("optimal"), model_note=_NONLINEAR, warm_up=False))
+
+
+def _orbit_mpc_design(inputs):
+    # imported on first use, like optimal_tracking (CasADi)
+    from ballplate_cli.control.orbit_mpc import controller
+
+    return controller.design(inputs)
+
+
+register(ControllerType(
+    "orbit_mpc", "ballplate_cli.control.orbit_mpc.controller", _orbit_mpc_design,
+    default_tau=1.0,
+    summary="periodic orbit near the torque limit + time-varying MPC with |T| <= T_max (beyond the thesis)",
+    label="orbit MPC", color="tab:red", marker="D", short="MPC",
+    settings=Settings("mpc", MpcSettings), uses_gains=False, model_note=_NONLINEAR,
+    warm_up=False))

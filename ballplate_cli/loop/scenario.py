@@ -229,7 +229,7 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
         params=dparams, axle_order=axle_order, gains={"Q": Q, "R": R, "K1": K1, "K2": K2}, sliding=smc,
         sample_rate=sample_rate, setpoint=sp,
         setpoint_spec={"kind": setpoint, "n": n, "d": d, "r": r, "period": T, "x": step_x, "y": step_y},
-        extra={"plant_model": model, "x0": x0, "tau": tau, "optimal": optimal or {}},
+        extra={"plant_model": model, "x0": x0, "tau": tau, "optimal": optimal or {}, "delay": int(delay)},
         settings=settings))
     info = {
         "controller": kind, "plant": model, "axle_order": axle_order, "smoothing": smoothing, "tau": tau,

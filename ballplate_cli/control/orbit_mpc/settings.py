@@ -1,0 +1,62 @@
+"""``controller.mpc``: the settings section of the ``orbit_mpc`` controller (light to import: the
+controller registry reads it without loading the planner)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from ballplate_cli.fieldtypes import NonNegFloat, PosFloat, PosInt, Section, _choice
+
+Transition = _choice(Literal["planned", "blend"])
+DesignModel = _choice(Literal["coupled", "linear"])
+
+#: Default MPC step when the controller is continuous-time [s] (also the target step of a
+#: sampled one: the nearest whole number of samples).
+DEFAULT_STEP = 0.01
+#: Most samples of command delay the law can compensate (the loop allows 16).
+MAX_DELAY = 16
+
+
+class MpcSettings(Section):
+    """``controller.mpc``: design options of the ``orbit_mpc`` controller.
+
+    Parameters
+    ----------
+    margin : float
+        Planning margin: the orbit keeps |T| <= T_max (1 - margin) (the MPC then uses up to
+        T_max online). Default 0.01.
+    model : {'coupled', 'linear'} or None
+        Design model of the orbit and the linearisation; None = ``linear`` on a linear plant,
+        ``coupled`` otherwise.
+    step : float or None
+        MPC step h [s]; None = 0.01 s for a continuous-time controller, the nearest whole number
+        of samples to 0.01 s for a sampled one. The period is split into M = round(T_r / h)
+        phases.
+    horizon : int
+        Prediction horizon N [steps] (default 15: 0.15 s at h = 0.01 s).
+    q_position, q_velocity, q_angle, q_rate : float
+        State weights per axis [1/m^2, s^2/m^2, 1/rad^2, s^2/rad^2 per second of cost]; the
+        thesis's feed-forward LQR weights (3.53) without the integral state.
+    r : float
+        Torque weight [1/(N m)^2 per second] (the thesis's (3.54)).
+    max_iter : int
+        Active-set iteration cap per sample.
+    n_intervals : int
+        Collocation intervals of the planned orbit.
+    transition : {'planned', 'blend'}
+        The way onto the orbit from the initial state: the planned torque-feasible transition,
+        or the orbit blended from the initial state like (3.3).
+    """
+
+    margin: NonNegFloat = 0.01
+    model: DesignModel | None = None
+    step: PosFloat | None = None
+    horizon: PosInt = 15
+    q_position: PosFloat = 1e8
+    q_velocity: PosFloat = 1e6
+    q_angle: PosFloat = 0.5836
+    q_rate: PosFloat = 0.1111
+    r: PosFloat = 93.8262
+    max_iter: PosInt = 60
+    n_intervals: PosInt = 100
+    transition: Transition = "planned"

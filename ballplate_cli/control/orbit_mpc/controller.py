@@ -36,6 +36,7 @@ only part the law writes, see :data:`WS_LAYOUT`).
 from __future__ import annotations
 
 import math
+
 import numpy as np
 from numba import njit
 

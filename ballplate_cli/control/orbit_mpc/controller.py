@@ -44,7 +44,7 @@ from ballplate_cli.control.base import Design, DesignFailed, DesignInputs
 from ballplate_cli.control.optimal_tracking.controller import DEFAULTS as PLANNER_DEFAULTS
 from ballplate_cli.control.optimal_tracking.design import TrackingDesign
 from ballplate_cli.control.optimal_tracking.reference_loop import reference_signal
-from ballplate_cli.control.optimal_tracking.solver import solve_reference
+from ballplate_cli.control.optimal_tracking.solver import solutions_dir, solve_reference
 from ballplate_cli.control.optimal_tracking.table import reference_table
 from ballplate_cli.control.optimal_tracking.transition import solve_transition
 from ballplate_cli.control.orbit_mpc.periodic import (
@@ -125,7 +125,13 @@ def design(inputs: DesignInputs) -> Design:
     tr_table = np.zeros(0)
     transition = "blend"
     if s.transition == "planned":
-        tr = solve_transition(td, orbit, x0)
+        tm = s.margin if s.transition_margin is None else s.transition_margin
+        if not tm < 1.0:
+            raise ValueError(f"controller.mpc.transition_margin must be below 1, got {tm}")
+        # cached beside the orbit it ends on: the transition's own key names its design (with
+        # the transition margin), not the orbit it joins
+        tr = solve_transition(td.replace(margin=float(tm)), orbit, x0,
+                              directory=solutions_dir() / "onto" / td.key())
         if tr.ok:
             tr_table = reference_table(tr)
             transition = "planned"
@@ -244,6 +250,20 @@ def _predict(cp, t, z, ts, d, inflight, xp, k1, k2, k3, k4, tmp, ws_rhs):
 
 
 @njit(cache=True)
+def _held_torque(t, span, orb, tr, tau, x0, xr, ur, tmp):
+    """ur = the mean of the reference torque over [t, t + span] (Simpson's rule; the reference
+    torque is piecewise linear in t), the torque that holds the plant on the orbit to first order
+    when it is held constant over the span [s]."""
+    reference_signal(t, orb, tr, tau, x0, xr, tmp[0:2])
+    a0, a1 = tmp[0], tmp[1]
+    reference_signal(t + 0.5 * span, orb, tr, tau, x0, xr, tmp[0:2])
+    b0, b1 = tmp[0], tmp[1]
+    reference_signal(t + span, orb, tr, tau, x0, xr, tmp[0:2])
+    ur[0] = (a0 + 4.0 * b0 + tmp[0]) / 6.0
+    ur[1] = (a1 + 4.0 * b1 + tmp[1]) / 6.0
+
+
+@njit(cache=True)
 def command(t, z, cp, u, aux):
     """The MPC command of the module docstring: u[0:2] [N m], aux = [u_ref (2), dV_0 (2), 0, 0].
 
@@ -319,14 +339,21 @@ def command(t, z, cp, u, aux):
         for j in range(8):
             xp[j] = z[j]
 
-    # bounds from the reference torque along the horizon, then the reference at te
+    # bounds from the reference torque along the horizon: pointwise in continuous time; for a
+    # sampled (held) command its mean over the hold, ts for the first move and h after
     for j in range(N - 1, -1, -1):
-        reference_signal(te + j * h, orb, tr, tau, x0, xr, ur)
+        if ts > 0.0:
+            t_a = te if j == 0 else te + j * h
+            span = ts if j == 0 else h
+            _held_torque(t_a, span, orb, tr, tau, x0, xr, ur, tmp)
+        else:
+            reference_signal(te + j * h, orb, tr, tau, x0, xr, ur)
         for i in range(2):
             lo[2 * j + i] = -tmax - ur[i]
             hi[2 * j + i] = tmax - ur[i]
+    reference_signal(te, orb, tr, tau, x0, xr, tmp[0:2])
     for j in range(8):
-        xp[j] -= xr[j]  # dx_0 (xr, ur are now the reference at te)
+        xp[j] -= xr[j]  # dx_0; ur is the reference torque of the first move
     k = int(math.floor(te / h + 0.5)) % M
     oH = int(cp[_O_HQ]) + k * n * n
     Hk = cp[oH:oH + n * n].reshape((n, n))

@@ -46,6 +46,10 @@ class MpcSettings(Section):
     transition : {'planned', 'blend'}
         The way onto the orbit from the initial state: the planned torque-feasible transition,
         or the orbit blended from the initial state like (3.3).
+    transition_margin : float or None
+        Planning margin of that transition; None = ``margin``. A larger one keeps more torque
+        for the feedback during the start from rest, at the price of a longer way round (a
+        transition of one period at T_r = 3 s with 10 % leaves the plate).
     """
 
     margin: NonNegFloat = 0.01
@@ -60,3 +64,4 @@ class MpcSettings(Section):
     max_iter: PosInt = 60
     n_intervals: PosInt = 100
     transition: Transition = "planned"
+    transition_margin: NonNegFloat | None = None

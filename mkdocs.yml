@@ -68,6 +68,7 @@ nav:
   - Guide:
       - Reproducing the thesis: reproduction.md
       - Tracking at the torque limit: frontier.md
+      - "Orbit MPC: the whole torque, online": orbit-mpc.md
       - Hardware realism: hardware.md
       - Exporting a controller to C: export.md
       - Beyond the thesis: beyond.md

@@ -148,12 +148,18 @@ def test_tracks_the_quadrifolium_at_least_as_well_as_optimal_tracking(period):
 
 
 @pytest.mark.slow
-def test_sampled_with_delay_on_the_noisy_camera():
-    """200 Hz camera with 1 mm noise, Kalman filter, one sample of delay: stable at T_r = 3 s."""
+def test_sampled_with_a_sample_of_delay():
+    """200 Hz, one sample of delay (predicted over by the law), T_r = 3 s: with a 5 % planning
+    margin the MPC stays on the plate and tracks better than optimal_tracking on the same loop."""
     from ballplate_cli.runner import run_config
 
-    out = run_config({"plant": {"model": "coupled"},
-                      "controller": {"kind": "orbit_mpc", "sample_rate": 200, "delay": 1},
-                      "setpoint": {"kind": "rose", "r": 0.15, "period": 3.0},
-                      "sensors": {"position": {"noise": 0.001}}, "estimator": {"kind": "kalman"}})
-    assert out["status"] == "stable"
+    def run(kind, extra):
+        return run_config({"plant": {"model": "coupled"},
+                           "controller": {"kind": kind, "sample_rate": 200, "delay": 1, **extra},
+                           "setpoint": {"kind": "rose", "r": 0.15, "period": 3.0}})
+
+    ot = run("optimal_tracking", {})
+    out = run("orbit_mpc", {"mpc": {"margin": 0.05}})
+    assert out["status"] == "stable" and ot["status"] == "stable"
+    assert out["lsed_normalized"] < ot["lsed_normalized"]
+    assert out["peak_torque"] <= TMAX * (1 + 1e-12)

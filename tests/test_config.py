@@ -143,7 +143,7 @@ def test_initial_state_bad_entries():
 @pytest.mark.parametrize("path, allowed", [
     (("plant", "model"), "coupled, decoupled, linear"),
     (("plant", "axle_order"), "beta_outer, gamma_outer"),
-    (("controller", "kind"), "integral, sliding_mode, feedforward, feedforward_off, optimal_tracking"),
+    (("controller", "kind"), "integral, sliding_mode, feedforward, feedforward_off, optimal_tracking, orbit_mpc"),
     (("controller", "smoothing"), "componentwise, consistent, none"),
     (("controller", "sliding", "measurement"), "global, plate"),
     (("setpoint", "kind"), "rose, step, regulation, path"),
@@ -216,7 +216,7 @@ def test_unknown_fields():
     assert e.field == "controller.foo"
     assert e.message == ("unknown field 'foo'; allowed: kind, sample_rate, delay, recovery, "
                          "recovery_threshold, recovery_window, recovery_horizon, model_params, optimal, "
-                         "tau, smoothing, gains, sliding")
+                         "tau, smoothing, gains, sliding, mpc")
     e = error_of({"plnat": {}})
     assert e.field == "plnat"
     assert e.message.startswith("unknown field 'plnat'; allowed: name, plant, controller, ")

@@ -29,7 +29,7 @@ TOP = "base, claims, controllers, curves, description, grid, name, periods, refi
       "run_timeout, setpoint_panels, title"
 #: The allowed names are the schema's fields, in the schema's order.
 CONFIG_TOP = ", ".join(SimulationConfig.model_fields)
-CONTROLLER = ", ".join(ControllerConfig.model_fields)
+CONTROLLER = ", ".join([*ControllerConfig.model_fields, *ControllerConfig.extra_sections()])
 
 
 def _renamed(key: str, new: str) -> dict:

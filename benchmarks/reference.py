@@ -278,8 +278,8 @@ def study_runs(study_files: Sequence[str], tables: dict | None = None) -> list[d
     import pandas as pd
 
     from ballplate_cli.study.expansion import refinement_configs, study_configs
-    from ballplate_cli.study.guard import resolve_all
     from ballplate_cli.study.spec import load_study
+    from ballplate_cli.sweep_engine.guard import resolve_all
 
     out = []
     for f in study_files:
@@ -613,8 +613,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     res.pop("runs")
     if args.step_study:
         from ballplate_cli.study.expansion import study_configs
-        from ballplate_cli.study.guard import resolve_all
         from ballplate_cli.study.spec import load_study
+        from ballplate_cli.sweep_engine.guard import resolve_all
 
         grid = [c for f in STUDY_FILES for c in resolve_all(study_configs(load_study(f))[0], f)]
         res["step_study"] = reference_step_study(grid[::args.step_study])

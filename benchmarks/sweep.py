@@ -5,7 +5,7 @@ The short-run sweep (:func:`bench_sweep_short`) is 1,000 runs (250 in each of fo
 controllers, ``integral``, ``sliding_mode``, ``feedforward``, ``feedforward_off``): the
 circle (rose n = d = 1, r = 0.15 m) at T_r = 3.000, 3.004, ..., 3.996 s on the coupled plant (every controller is stable there), each simulated for one
 period and measured over it (``metrics.discard_periods`` 0), through the sweep engine of
-``ballplate sweep`` (:func:`ballplate_cli.study.sweep.run_sweep`, in this process: no process
+``ballplate sweep`` (:func:`ballplate_cli.sweep_engine.sweep.run_sweep`, in this process: no process
 start-up) serially and on two loky workers, and through the hand-written loop
 (:mod:`benchmarks.reference`) on two threads, the three in turn in each repetition.
 ``scaling_2_workers_short`` = rate(2) / rate(1); ``sweep_vs_reference`` = the loop's rate /

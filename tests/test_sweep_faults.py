@@ -325,3 +325,31 @@ def test_workers_of_a_killed_parent_exit_quietly(tmp_path):
     err.seek(0)
     text = err.read()
     assert "Traceback" not in text and "BrokenPipeError" not in text, text
+
+
+def test_records_are_written_at_once_and_fsynced_in_batches(tmp_path, monkeypatch):
+    """Each record is in the file as soon as it is appended (a killed sweep keeps it); the fsync
+    comes once per interval (not once per record) and at the latest on close."""
+    import time
+
+    synced = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: synced.append(fd) or real_fsync(fd))
+    path = tmp_path / "records.jsonl"
+    log = RecordLog(path, fsync_interval=0.2)
+    base = len(synced)  # the folder's fsync of a new file
+    for i in range(50):
+        log.append({"run_id": f"r{i}", "status": "stable"})
+        assert len(read_records(path)) == i + 1  # on disk for any other process at once
+    assert len(synced) == base  # none of the 50 waited for a disk sync
+    time.sleep(0.6)
+    assert len(synced) == base + 1  # the timer synced the batch
+    log.append({"run_id": "last", "status": "stable"})
+    log.close()
+    assert len(synced) == base + 2  # close syncs what the timer had not
+    every = RecordLog(tmp_path / "every.jsonl", fsync_interval=0)
+    base = len(synced)
+    for i in range(3):
+        every.append({"run_id": f"e{i}", "status": "stable"})
+    every.close()
+    assert len(synced) == base + 3

@@ -172,16 +172,27 @@ def _parse_record(raw: bytes) -> dict | None:
     return rec
 
 
+#: Longest time [s] a written record waits for its fsync. Every record is written to the file
+#: (``os.write``) as soon as its run finishes, so a crashed, killed or interrupted sweep keeps
+#: it; the fsync, which only matters if the machine itself goes down, is batched: one per
+#: record cost more than a short run does.
+FSYNC_INTERVAL = 1.0
+
+
 class RecordLog:
-    """Append-only JSONL writer: one ``os.write`` per record, then fsync, under a lock.
+    """Append-only JSONL writer: one ``os.write`` per record under a lock; fsync'ed
+    ``fsync_interval`` [s] after the first record not yet synced (a timer; 0: after every
+    record) and on :meth:`close`.
 
     Before each record it checks that ``path`` still names the file it opened (same device and
     inode): a folder deleted or moved during the sweep raises :class:`OutputFolderError` instead
     of writing records into a file nobody can find.
     """
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, fsync_interval: float = FSYNC_INTERVAL):
         self.path = path
+        self._fsync_interval = fsync_interval
+        self._timer: threading.Timer | None = None  # pending fsync of the records written
         self._lock = threading.Lock()
         existed = path.exists()
         self._fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
@@ -210,10 +221,30 @@ class RecordLog:
             while view:
                 written = os.write(self._fd, view)
                 view = view[written:]
-            os.fsync(self._fd)
+            if self._timer is None:  # the first record since the last fsync
+                if self._fsync_interval <= 0:
+                    os.fsync(self._fd)
+                    return
+                self._timer = threading.Timer(self._fsync_interval, self._timed_sync)
+                self._timer.daemon = True
+                self._timer.start()
+
+    def _timed_sync(self) -> None:
+        with self._lock:
+            self._timer = None
+            if self._fd is not None:
+                try:
+                    os.fsync(self._fd)
+                except OSError:  # the next write or the close reports what is wrong
+                    pass
 
     def close(self) -> None:
         with self._lock:
+            if self._timer is not None:
+                self._timer.cancel()
+                self._timer = None
+                if self._fd is not None:
+                    os.fsync(self._fd)
             if self._fd is not None:
                 os.close(self._fd)
                 self._fd = None

@@ -1,6 +1,6 @@
 """Performance benchmarks of the simulator (``make bench`` = ``python -m benchmarks``).
 
-Outside the package on purpose: nothing in ``ballplate_cli`` imports it. Five measurements and
+Outside the package on purpose: nothing in ``ballplate_cli`` imports it. Eight measurements and
 a floor, each reported as the median of several repetitions (the machine this runs on is shared
 and noisy; the minimum is recorded too):
 
@@ -12,13 +12,19 @@ and noisy; the minimum is recorded too):
    warm-up, with a breakdown (simulate, metrics) and the same run with fixed-step RK4 at 1 ms.
    ``floor_run_s``: a bare fixed-step RK4 loop over the generated coupled RHS with the
    feed-forward law inline and as many RHS evaluations as the default run;
-   ``overhead_vs_floor`` = ``run_s`` / ``floor_run_s`` (target <= 1.5).
+   ``overhead_vs_floor`` = ``run_s`` / ``floor_run_s`` (target <= 1.3).
 3. ``baseline_run_s`` (:mod:`benchmarks.baseline`): the same run with ``solve_ivp`` over a
    sympy-lambdified model, at the loosest tolerance that agrees with our LSED within 0.5 %.
 4. ``sweep_runs_per_s_jobs1`` / ``_jobs2`` (:mod:`benchmarks.sweep`): sweep throughput, serial
    and with two loky workers.
 5. ``studies_warm_s`` / ``studies_cold_s`` (:mod:`benchmarks.studies`): ``ballplate study`` of
    Chapter 4 + Appendix A end to end, numba cache warm and cold.
+6. ``compile_*`` (:mod:`benchmarks.compile`): compile costs from empty caches, of a new
+   combination of compiled components and of one new component.
+7. ``startup_simulate_s`` (:mod:`benchmarks.startup`): a warm ``ballplate simulate``, whole
+   command, without and with its figures.
+8. ``mpc_sample_max_us`` (:mod:`benchmarks.mpc_realtime`): the worst-case compute time of one
+   orbit-MPC controller sample (target <= 1 ms, so the lab's computer can run it at 500 Hz).
 
 The hand-written reference loop (:mod:`benchmarks.reference`: fixed-step RK4 over the generated
 coupled RHS with the studies' controllers inline, computing the normalized LSED itself) runs the
@@ -30,7 +36,7 @@ threads, target <= 2), each with a per-run check that the loop's LSED agrees wit
 
 Results are printed with the targets (PASS/MISS) and written to ``bench.json`` at the repository
 root, keeping the previous file's headline numbers in its ``history`` list
-(:mod:`benchmarks.driver`). ``--quick`` shortens everything and skips item 5.
+(:mod:`benchmarks.driver`). ``--quick`` shortens everything and skips items 5 to 7.
 """
 
 from benchmarks.baseline import LSED_AGREEMENT, SympyBaseline, build_baseline

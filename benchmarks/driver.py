@@ -52,6 +52,7 @@ TARGETS = {
     "compile_new_component_s": ("<=", 15.0, "one new component"),
     "startup_simulate_s": ("<=", 1.0, "warm `ballplate simulate`, whole command, no figures"),
     "startup_simulate_figures_s": ("<=", 1.5, "the same with its figures"),
+    "mpc_sample_max_us": ("<=", 1000.0, "worst orbit-MPC controller sample at most 1 ms"),
 }
 
 #: Keys of a bench.json copied into the next file's history.
@@ -126,13 +127,13 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
         "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(),
                     "loadavg_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None},
     }
-    _log(verbose, "1/7 right-hand sides")
+    _log(verbose, "1/8 right-hand sides")
     res.update(bench_rhs(n_calls, reps["rhs"]))
-    _log(verbose, "2/7 one closed-loop run")
+    _log(verbose, "2/8 one closed-loop run")
     run = bench_run(reps["run"])
     scn = run.pop("_scenario")
     res.update(run)
-    _log(verbose, "3/7 solve_ivp + sympy baseline (tolerance search, then timing)")
+    _log(verbose, "3/8 solve_ivp + sympy baseline (tolerance search, then timing)")
     res.update(bench_baseline(scn, res["run_lsed_normalized"], reps["baseline"], quick))
     # Ours again, right after the baseline, so the ratio compares like with like.
     from ballplate_cli.runner import run_scenario
@@ -155,7 +156,7 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
     from benchmarks.reference import bench_reference_run
 
     res.update(bench_reference_run(scn, reps["run"]))
-    _log(verbose, "4/7 sweep throughput")
+    _log(verbose, "4/8 sweep throughput")
     res.update(bench_sweep(periods, reps["sweep"], with_loky1=not quick))
     _log(verbose, "    short runs, and the hand-written loop over them")
     res.update(bench_sweep_short(10 if quick else SHORT_PERIODS, reps["sweep"]))
@@ -163,7 +164,7 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
         _log(verbose, "    again with BLAS threads pinned to 1 (subprocess)")
         res.update(bench_sweep_blas1(periods, reps["sweep"]))
     if reps["studies"]:
-        _log(verbose, "5/7 studies end to end")
+        _log(verbose, "5/8 studies end to end")
         res.update(bench_studies(reps["studies"], verbose))
     else:
         why = "--quick" if quick else "--skip-studies"
@@ -172,10 +173,14 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
     if quick:  # whole processes from empty caches and whole commands: not in quick mode
         res.update({"compile_note": "skipped (--quick)", "startup_note": "skipped (--quick)"})
     else:
-        _log(verbose, "6/7 compile costs from empty caches")
+        _log(verbose, "6/8 compile costs from empty caches")
         res.update(bench_compile())
-        _log(verbose, "7/7 warm start-up of a command")
+        _log(verbose, "7/8 warm start-up of a command")
         res.update(bench_startup(5))
+    _log(verbose, "8/8 worst-case compute time of an orbit-MPC controller sample")
+    from benchmarks.mpc_realtime import bench_mpc_realtime
+
+    res.update(bench_mpc_realtime(calls=400 if quick else 2000))
     res["machine"]["loadavg_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
     res["bench_wall_s"] = time.perf_counter() - t_start
     res["targets"] = verdicts(res)
@@ -315,6 +320,12 @@ def format_table(res: dict) -> str:
     row("7. warm `ballplate simulate`, whole command, no figures", res.get("startup_simulate_s"), ".2f", "s", f"{reps7}")
     row("   the same with its figures", res.get("startup_simulate_figures_s"), ".2f", "s", f"{reps7}")
     add(f"   note: {res.get('startup_note')}")
+    row("8. orbit MPC, worst controller sample (warm-started)", res.get("mpc_sample_max_us"), ".0f", "us")
+    row("   p99 / median", res.get("mpc_sample_p99_us"), ".0f", "us")
+    add(f"   median {res.get('mpc_sample_median_us', float('nan')):.0f} us; worst without warm start "
+        f"{res.get('mpc_sample_cold_max_us', float('nan')):.0f} us; {res.get('mpc_cap_hits')} of the "
+        f"calls stopped at the iteration cap; horizon {res.get('mpc_horizon')}, "
+        f"{res.get('mpc_phases')} phases (quadrifolium, T_r = 2 s, 200 Hz)")
     add("")
     add("baseline tolerance search (atol = 1e-3 rtol; loosest that agrees within 0.5 % is used):")
     for s in b["search"]:

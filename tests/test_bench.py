@@ -198,6 +198,9 @@ def test_quick_bench_writes_complete_json(tmp_path, baseline):
     agree = data["reference_sweep_agreement"]
     assert agree["n_matched"] == agree["n_same_stability"] == data["sweep_short_runs"]
     assert agree["n_stable_both"] > 0 and agree["n_within"] == agree["n_stable_both"]
+    # The orbit MPC's compute time per controller sample.
+    assert _positive_finite(data["mpc_sample_max_us"]) and "mpc_sample_max_us" in data["targets"]
+    assert data["mpc_sample_median_us"] <= data["mpc_sample_p99_us"] <= data["mpc_sample_max_us"]
     assert data["studies_warm_vs_reference"] is None  # studies skipped
     for key in ("run_vs_reference", "studies_warm_vs_reference", "scaling_2_workers_short",
                 "sweep_vs_reference"):

@@ -8,36 +8,35 @@ Modules: :mod:`.style` (controller styles, titles, saving), :mod:`.run` (time se
 sliding variables of one run), :mod:`.study` (LSED study figures, rose setpoint panels).
 """
 
-from ballplate_cli.analysis.figures.run import (
-    ball_path_figure,
-    sliding_figure,
-    steady_state_window,
-    time_series_figure,
-)
-from ballplate_cli.analysis.figures.study import (
-    _rose_closing_angle,
-    lsed_study_figure,
-    rose_points,
-    setpoint_curve_figure,
-)
-from ballplate_cli.analysis.figures.style import (
-    controller_label,
-    controller_styles,
-    records_sliding_variables,
-    save_figure,
-)
+#: Where each public name lives (imported on first access, PEP 562: drawing one run's figures
+#: does not import the study figures' pandas).
+_WHERE = {
+    "ball_path_figure": "run",
+    "sliding_figure": "run",
+    "steady_state_window": "run",
+    "time_series_figure": "run",
+    "_rose_closing_angle": "study",
+    "lsed_study_figure": "study",
+    "rose_points": "study",
+    "setpoint_curve_figure": "study",
+    "controller_label": "style",
+    "controller_styles": "style",
+    "records_sliding_variables": "style",
+    "save_figure": "style",
+}
 
-__all__ = [
-    "controller_label",
-    "controller_styles",
-    "records_sliding_variables",
-    "save_figure",
-    "time_series_figure",
-    "ball_path_figure",
-    "sliding_figure",
-    "steady_state_window",
-    "lsed_study_figure",
-    "setpoint_curve_figure",
-    "rose_points",
-    "_rose_closing_angle",
-]
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        import importlib
+
+        value = getattr(importlib.import_module(f"ballplate_cli.analysis.figures.{_WHERE[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'ballplate_cli.analysis.figures' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))

@@ -151,3 +151,24 @@ def test_workers_kept_after_a_sweep_are_counted_and_exit_at_once_when_stopped():
     assert time.monotonic() - t0 < 5.0  # no interpreter teardown to wait for (~0.7 s each)
     assert [w.proc.exitcode for w in kept] == [0, 0]
     assert pool.idle_workers(fake.fake_run) == 0
+
+
+def test_a_sweep_worker_imports_no_table_or_figure_library():
+    """What a sweep worker imports and runs (the worker module, the simulation's run function,
+    one run) loads neither pandas nor matplotlib nor scipy.interpolate: each would add 0.3-0.8 s
+    to every worker's start."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "import ballplate_cli.sweep_engine.worker\n"
+        "from ballplate_cli.runner import run_config\n"
+        "cfg = {'controller': {'kind': 'feedforward'},"
+        " 'setpoint': {'kind': 'rose', 'n': 2, 'd': 1, 'period': 3.0}}\n"
+        "run_config.prepare([cfg])\n"
+        "assert run_config(cfg)['status'] in ('stable', 'diverged', 'off_plate')\n"
+        "print(sorted(m for m in ('pandas', 'matplotlib', 'scipy.interpolate') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr

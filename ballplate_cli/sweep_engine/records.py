@@ -20,10 +20,12 @@ import sys
 import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:  # pandas is imported where a table is built: a worker needs none
+    import pandas as pd
 
 from ballplate_cli.loop.trajectory import STATUSES as SIMULATION_STATUSES
 from ballplate_cli.sweep_engine.dotted import get_dotted
@@ -282,6 +284,8 @@ def build_table(
         *extra,
         *_TRAILING_RESULT_COLUMNS,
     ]
+    import pandas as pd
+
     return pd.DataFrame(rows, columns=columns)
 
 

@@ -1,4 +1,4 @@
-"""Driver of ``make bench``: runs items 1-7, judges the targets, keeps the history, prints a table.
+"""Driver of ``make bench``: runs items 1-8, judges the targets, keeps the history, prints a table.
 
 ``bench.json`` keeps a ``history`` list: each time it is rewritten, the previous file's headline
 numbers (``run_s``, ``run_s_min``, ``floor_run_s``, ``overhead_vs_floor``, ``studies_warm_s``, ...)

@@ -211,3 +211,14 @@ def test_generator_refuses_an_undocumented_field():
     assert [f.path for f in fields] == ["demo.a", "demo.b"]
     assert missing == ["demo.b"]
     hooks.schema_fields()  # the real schema is fully described
+
+
+def test_command_line_page_names_the_sweep_backends_there_are():
+    """The ``--backend`` choices written in docs/cli.md are the engine's list, in its order."""
+    from ballplate_cli.sweep_engine import BACKENDS
+
+    text = (ROOT / "docs" / "cli.md").read_text(encoding="utf-8")
+    written = re.findall(r"--backend ([a-z]+(?:\\\|[a-z]+)*)", text)
+    assert written, "docs/cli.md no longer shows the --backend choices"
+    for choice in written:
+        assert tuple(choice.split("\\|")) == BACKENDS, choice

@@ -20,7 +20,9 @@ from ballplate_cli.model.state import STATE_NAMES
 GENERATED_DIR = Path(__file__).parent / "_generated"
 GENERATED_FILE = GENERATED_DIR / "plant_code.py"
 
-PARAM_NAMES = ("r_b", "m_b", "z_b", "z_p", "m_p", "I_p", "I_pzz", "g")
+#: The parameter names the generated code unpacks ``p`` into: the derivation's symbols, in
+#: their order (``PlantParameters.vector()`` must use the same; ``tests/test_params.py``).
+PARAM_NAMES = tuple(str(s) for s in d.PARAM_SYMBOLS)
 
 
 def _plain(model: d.CoupledModel):

@@ -174,17 +174,23 @@ def _check(z):
     return 0
 
 
+# The record arrays grow by copying element by element: a slice assignment (b[:n] = a) makes
+# numba compile its shape-mismatch error message, string formatting included (~6 s of a fresh
+# machine's first compile, measured), for a copy whose shapes always agree.
 @njit(cache=True)
 def _grow1(a, cap):
     b = np.empty(cap)
-    b[:a.shape[0]] = a
+    for i in range(a.shape[0]):
+        b[i] = a[i]
     return b
 
 
 @njit(cache=True)
 def _grow2(a, cap):
     b = np.empty((cap, a.shape[1]))
-    b[:a.shape[0]] = a
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            b[i, j] = a[i, j]
     return b
 
 

@@ -150,3 +150,29 @@ def test_recovery_threshold_follows_a_large_pre_event_error_and_unrecovered_is_n
     xy2 = np.column_stack([e2, np.zeros_like(e2)])
     res2 = recovery_per_event(t, xy2, np.zeros_like(xy2), [4.0])[0]
     assert math.isnan(res2["recovery_time"]) and res2["peak_deviation"] == pytest.approx(0.05)
+
+
+def test_recovery_measures_use_the_event_times_the_loop_applied(monkeypatch):
+    """A run records the disturbance start times it applied; the recovery measures read them
+    instead of designing the (random) disturbances again from the seed."""
+    from ballplate_cli.analysis import recovery
+    from ballplate_cli.hardware import disturbances
+    from ballplate_cli.loop.hardware import HardwareSpec
+    from ballplate_cli.loop.scenario import make_scenario
+    from ballplate_cli.loop.simulation import simulate
+
+    hw = HardwareSpec(disturbances=({"kind": "random_pokes", "rate": 0.5, "speed": 0.05},
+                                    {"kind": "poke", "time": 2.0, "velocity": [0.1, 0.0]}),
+                      seed=3)
+    scn = make_scenario(kind="feedforward", period=6.0, hardware=hw)
+    traj = simulate(scn)
+    applied = traj.meta["event_times"]
+    assert 2.0 in applied and applied == sorted(applied) and len(applied) >= 2
+    expected = recovery.recovery_metrics(traj, scn)
+
+    def no_redesign(*args, **kwargs):
+        raise AssertionError("the disturbances were designed again")
+
+    monkeypatch.setattr(disturbances, "design_disturbances", no_redesign)
+    got = recovery.recovery_metrics(traj, scn)
+    assert got == expected and math.isfinite(got["peak_deviation"])

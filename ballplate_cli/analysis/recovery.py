@@ -92,8 +92,14 @@ def recovery_per_event(t: np.ndarray, xy: np.ndarray, xy_desired: np.ndarray,
 RECOVERY_KEYS = ("peak_deviation", "recovery_time")
 
 
-def event_times(scn) -> np.ndarray:
-    """Start times [s] of the scenario's disturbances (pokes and pulse starts), sorted."""
+def event_times(scn, traj=None) -> np.ndarray:
+    """Start times [s] of the scenario's disturbances (pokes and pulse starts), sorted: those the
+    loop applied, as the run recorded them (``traj.meta["event_times"]``); designed again from
+    the scenario's seed only for a trajectory that does not record them (saved by an older
+    version)."""
+    recorded = _meta(traj).get("event_times")
+    if recorded is not None:
+        return np.sort(np.asarray(recorded, dtype=float))
     hw = scn.hardware
     if not hw.disturbances:
         return np.zeros(0)
@@ -101,8 +107,12 @@ def event_times(scn) -> np.ndarray:
                                         run_rng(hw.seed, hw.run_key, "disturbances"))
     if not times.size:
         return np.zeros(0)
-    rows = data.reshape(-1, D.EVENT_WIDTH)
-    return np.sort(rows[D.report_events(data), 1])
+    return D.disturbance_start_times(data)
+
+
+def _meta(traj) -> dict:
+    meta = getattr(traj, "meta", None)
+    return meta if isinstance(meta, dict) else {}
 
 
 def recovery_metrics(traj, scn) -> dict[str, float]:
@@ -112,7 +122,7 @@ def recovery_metrics(traj, scn) -> dict[str, float]:
     recovering has a finite peak deviation (up to its failure) and a NaN recovery time.
     """
     nan = {"peak_deviation": math.nan, "recovery_time": math.nan}
-    times = event_times(scn)
+    times = event_times(scn, traj)
     t = np.asarray(traj.t, float)
     times = times[times <= t[-1]] if t.size else times[:0]
     if not times.size:

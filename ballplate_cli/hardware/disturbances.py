@@ -119,6 +119,13 @@ def report_events(event_data: np.ndarray) -> np.ndarray:
     return np.flatnonzero((rows[:, 0] == POKE) | (rows[:, 0] == PULSE_START))
 
 
+def disturbance_start_times(event_data: np.ndarray) -> np.ndarray:
+    """Start times [s] of the disturbances (pokes and pulse starts) of ``event_data`` (the
+    event rows the loop applies), sorted."""
+    rows = np.asarray(event_data, dtype=float).reshape(-1, EVENT_WIDTH)
+    return np.sort(rows[report_events(rows), 1])
+
+
 @njit(cache=True)
 def apply_event(i, data, x):
     """Apply stop i to the plant state x (8) in place: a poke adds (vx, vy) to (x_dot, y_dot);

@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from ballplate_cli.config.run_settings import ADAPTIVE_MAX_STEPS
+from ballplate_cli.hardware.disturbances import disturbance_start_times
 from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.scenario import Scenario
 from ballplate_cli.loop.slots import LoopInputs, Slots
@@ -80,7 +81,10 @@ def simulate(scn: Scenario) -> Trajectory:
     else:
         nsteps = int(round(scn.duration / scn.dt))
         out = loop.run_fixed(z0, inputs, scn.duration / nsteps, nsteps, METHODS[scn.method], ts, scn.delay)
-    return _trajectory(scn, out, t0)
+    traj = _trajectory(scn, out, t0)
+    if inputs.evt.size:  # the disturbances the loop applied, for the recovery measures
+        traj.meta["event_times"] = disturbance_start_times(inputs.evd).tolist()
+    return traj
 
 
 def simulate_reference(scn: Scenario, rtol: float = 1e-10, atol: float = 1e-12, method: str = "DOP853",

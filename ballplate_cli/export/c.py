@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ballplate_cli.atomic import atomic_write
-from ballplate_cli.export import csource, toolchain
+from ballplate_cli.export import corbit, csource, toolchain
 from ballplate_cli.export.plan import (
     PRECISIONS,
     ExportError,
@@ -43,6 +43,10 @@ TOLERANCE = {"f64": 1e-9, "f32": 1e-3}
 #: Samples in the shipped test vectors (the first ones of the simulated run).
 N_VECTORS = 400
 TARGETS = ("c",)
+#: What a 32-bit microcontroller of the lab's class offers [bytes]: a Cortex-M4/M7 part with
+#: 1 MiB of flash and 128 KiB of RAM. Exports beyond it say so (README, command output).
+FLASH_BUDGET = 1024 * 1024
+RAM_BUDGET = 128 * 1024
 
 
 @dataclass
@@ -167,7 +171,8 @@ def export_c(cfg, out: Path, *, precision: str = "f64", n_vectors: int = N_VECTO
     check_controller(c.kind, c.sample_rate, c.recovery)
     scn = scenario_from_config(cfg)
     plan = plan_from_scenario(scn, cfg.name)
-    vec = controller_vectors(scn, n_vectors)
+    workspace = ((plan.orbit["o_ws"], corbit.mpc_workspace_parts(plan)) if plan.law == "orbit_mpc" else None)
+    vec = controller_vectors(scn, n_vectors, workspace=workspace)
     files = csource.sources(plan, precision, Path(source).name)
     files["test_vectors.h"] = test_vectors_h(vec, plan, precision, Path(source).name)
     files["test_vectors.c"] = TEST_VECTORS_C
@@ -178,6 +183,7 @@ def export_c(cfg, out: Path, *, precision: str = "f64", n_vectors: int = N_VECTO
         atomic_write(out / name, lambda fh, text=text: fh.write(text), binary=False)
     res = ExportResult(out=out, plan=plan, precision=precision, files=sorted(files) + ["README.md"],
                        memory=csource.memory(plan, precision), vectors=len(vec))
+    res.notes += budget_notes(res.memory, plan, precision)
     if vec.trajectory.status != "stable":
         res.notes.append(f"the simulated run is {vec.trajectory.status} (at t = "
                          f"{vec.trajectory.failure_time:.3g} s); the vectors cover its {len(vec)} samples")
@@ -199,6 +205,28 @@ def export_c(cfg, out: Path, *, precision: str = "f64", n_vectors: int = N_VECTO
                  binary=False)
     res.files.append("export.json")
     return res
+
+
+def budget_notes(mem: dict, plan: Plan, precision: str) -> list[str]:
+    """Sentences for what exceeds :data:`FLASH_BUDGET` / :data:`RAM_BUDGET`."""
+    notes = []
+    if mem["tables"] > FLASH_BUDGET:
+        what = f"{mem['tables'] / 1024:.0f} KiB of constant tables"
+        if plan.law == "orbit_mpc":
+            o = plan.orbit
+            what += (f" ({mem['qp_tables'] / 1024:.0f} KiB of them the MPC's per-phase H, G and Kv: "
+                     f"{o['M']} phases x {2 * o['N']} x ({2 * o['N']} + 16) values)")
+        shrink = " in f32 they halve" if precision == "f64" else ""
+        if plan.law == "orbit_mpc":
+            shrink += ("; a shorter controller.mpc.horizon (H grows with its square) or a longer "
+                       "controller.mpc.step (fewer phases) shrinks them")
+        notes.append(f"{what} exceed the {FLASH_BUDGET // 1024} KiB of flash of a typical lab "
+                     f"microcontroller (a 32-bit Cortex-M4/M7 part){';' if shrink else ''}{shrink}")
+    ram = mem["state"] + mem.get("scratch", 0) + mem["stack"]
+    if ram > RAM_BUDGET:
+        notes.append(f"{ram / 1024:.0f} KiB of RAM (state, scratch and stack) exceed the "
+                     f"{RAM_BUDGET // 1024} KiB of a typical lab microcontroller")
+    return notes
 
 
 _SLOT_NAMES = ("x [m]", "x_dot [m/s]", "beta [rad]", "beta_dot [rad/s]", "y [m]", "y_dot [m/s]",
@@ -297,8 +325,10 @@ def lab_readme(res: ExportResult, source: str, scn) -> str:
         f"Computed for a 32-bit target (4-byte `long`, {csource.real_size(res.precision)}-byte `{real}`):",
         "",
         "| what | bytes |", "|---|---|",
-        f"| constant tables (flash): gains, setpoint, filter | {mem['tables']} |",
+        f"| constant tables (flash): {_tables_what(p)} | {mem['tables']} |",
+        *_table_rows(mem),
         f"| static state (RAM) | {mem['state']} |",
+        *([f"| static scratch of the QP solver (RAM) | {mem['scratch']} |"] if "scratch" in mem else []),
         f"| stack of one `bp_step` call (locals, about) | {mem['stack']} |",
         "",
     ]
@@ -320,7 +350,8 @@ def lab_readme(res: ExportResult, source: str, scn) -> str:
             "times slower; measure there with `test_vectors.c`.",
         ]
     else:
-        est_code = {"integral": 1500, "feedforward": 1600, "sliding_mode": 3500}[p.law]
+        est_code = {"integral": 1500, "feedforward": 1600, "sliding_mode": 3500, "optimal_tracking": 2000,
+                    "orbit_mpc": 6000 if p.orbit.get("predict") else 4000}[p.law]
         est_code += {"none": 0, "finite_difference": 500, "kalman": 600}[p.estimator]
         lines += [
             "Flash: no C compiler was found when exporting, so the object was not measured. "
@@ -334,6 +365,21 @@ def lab_readme(res: ExportResult, source: str, scn) -> str:
     if res.notes:
         lines += ["", "## Notes", ""] + [f"- {n}" for n in res.notes]
     return "\n".join(lines) + "\n"
+
+
+def _tables_what(p: Plan) -> str:
+    if p.law == "optimal_tracking":
+        return "LQR rows, stored orbit and transition, filter"
+    if p.law == "orbit_mpc":
+        return "stored orbit and transition, per-phase QP tables, plant parameters, filter"
+    return "gains, setpoint, filter"
+
+
+def _table_rows(mem: dict) -> list[str]:
+    rows = [("orbit_table", "of them: the stored orbit (t, state, torque per grid point)"),
+            ("transition_table", "of them: the planned transition onto it"),
+            ("qp_tables", "of them: the MPC's per-phase H, G, Kv")]
+    return [f"| &nbsp;&nbsp;{what} | {mem[key]} |" for key, what in rows if key in mem]
 
 
 def export(cfg, out: Path, *, target: str = "c", **kwargs) -> ExportResult:
@@ -350,7 +396,7 @@ def export_lines(res: ExportResult) -> list[str]:
              f"{res.precision}) to {res.out}",
              f"  files: {', '.join(res.files)}",
              f"  memory (32-bit target): tables {m['tables']} B, state {m['state']} B, "
-             f"stack about {m['stack']} B"]
+             + (f"scratch {m['scratch']} B, " if "scratch" in m else "") + f"stack about {m['stack']} B"]
     if res.sizes is not None:
         s = res.sizes
         lines.append(f"  flash (host object, {Path(res.compiler).name} -O2): code {s['code']} B + constants "

@@ -7,6 +7,8 @@ delay line -> the actuator's saturation. ``bp_step`` does exactly that, in the s
 with the same floating-point operations (the same association of every sum), so in double
 precision its torques equal the loop's to rounding. Only the parts the plan needs are emitted.
 
+The orbit laws (``optimal_tracking``, ``orbit_mpc``) come from :mod:`.corbit`.
+
 Files: ``ballplate_controller.h`` (the API), ``ballplate_controller.c`` (the code),
 ``ballplate_params.h`` / ``ballplate_params.c`` (precision, sizes and the constant tables).
 """
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ballplate_cli.export import corbit
 from ballplate_cli.export.plan import Plan
 from ballplate_cli.export.pyc import literal, translate
 from ballplate_cli.model import plant
@@ -76,8 +79,7 @@ void bp_init(void);
  *   [6] gamma     plate angle about the gamma axle            [rad] {m6}
  *   [7] gamma_dot its rate                                    [rad/s] {m7}
  *   Entries marked "not read" are ignored (pass anything, e.g. NAN).
- * t: time since the start of the run [s] (the sample instant k / BP_SAMPLE_RATE); the setpoint
- *   (the smoothed reference the config describes) is evaluated at t.
+ * t: time since the start of the run [s] (the sample instant k / BP_SAMPLE_RATE); {t_note}
  * torques[2]: output, the axle torques to apply until the next sample [N m]
  *   [T_beta, T_gamma], saturated at +-{tmax:g} N m{delay_note}.
  */
@@ -103,7 +105,9 @@ def header(plan: Plan, precision: str, source: str) -> str:
     delay = (f";\n *   a torque computed at sample k is output at sample k + {plan.delay} "
              f"(zeros before)" if plan.delay else "")
     layout = ", ".join(name if n == 1 else f"{name} ({n})" for _, name, n, _ in state_fields(plan))
-    text = HEADER.format(state_layout=layout, n_state=state_size(plan),
+    t_note = ("the setpoint\n *   (the smoothed reference the config describes) is evaluated at t." if plan.uses_setpoint
+              else "the stored orbit\n *   (and the planned transition onto it) is evaluated at t.")
+    text = HEADER.format(t_note=t_note, state_layout=layout, n_state=state_size(plan),
                          source=source, law=plan.law, estimator=est, rate=plan.sample_rate,
                          precision=precision, ts_ms=plan.ts * 1e3, rate_lit=literal(plan.sample_rate, False),
                          ts_lit=literal(plan.ts, False), tmax=plan.torque_max, delay_note=delay, **notes)
@@ -128,6 +132,7 @@ typedef {ctype} bp_real;
 #define BP_SQRT {fn[sqrt]}
 #define BP_FLOOR {fn[floor]}
 #define BP_POW {fn[pow]}
+#define BP_FABS {fn[fabs]}
 
 /* Sample period [s], delay [samples], torque limit [N m]. */
 #define BP_TS {ts}
@@ -137,19 +142,23 @@ typedef {ctype} bp_real;
 /* Controller parameters cp of the design (layout: the control law's module). */
 #define BP_N_CP {n_cp}
 extern const bp_real bp_cp[BP_N_CP];
+{setpoint}{estimator}
+#endif
+"""
 
+_FN = {"f64": {"sin": "sin", "cos": "cos", "exp": "exp", "sqrt": "sqrt", "floor": "floor", "pow": "pow",
+               "fabs": "fabs"},
+       "f32": {"sin": "sinf", "cos": "cosf", "exp": "expf", "sqrt": "sqrtf", "floor": "floorf", "pow": "powf",
+               "fabs": "fabsf"}}
+
+_SETPOINT_H = """
 /* Setpoint: packed exponential sum [n_terms, omega_0, m_max, then per term sigma, omega, m,
  * Re c (12), Im c (12)]; m_max < 0: no common base frequency. */
 #define BP_SP_TERMS {sp_terms}
 #define BP_SP_MMAX {sp_mmax}
 #define BP_N_SP {n_sp}
 extern const bp_real bp_sp[BP_N_SP];
-{estimator}
-#endif
 """
-
-_FN = {"f64": {"sin": "sin", "cos": "cos", "exp": "exp", "sqrt": "sqrt", "floor": "floor", "pow": "pow"},
-       "f32": {"sin": "sinf", "cos": "cosf", "exp": "expf", "sqrt": "sqrtf", "floor": "floorf", "pow": "powf"}}
 
 
 def params_h(plan: Plan, precision: str, source: str) -> str:
@@ -170,18 +179,24 @@ def params_h(plan: Plan, precision: str, source: str) -> str:
                f"extern const unsigned char bp_kf_idx[BP_KF_NY];\n")
     if plan.estimator != "none" and plan.camera_rate > 0:
         est += f"#define BP_CAMERA_RATE {literal(plan.camera_rate, False)}\n"
+    if plan.uses_setpoint:
+        setpoint = _SETPOINT_H.format(sp_terms=plan.sp_terms, sp_mmax=plan.sp_mmax, n_sp=plan.sp.size)
+    else:
+        setpoint = corbit.params_h(plan)
     return PARAMS_H.format(source=source, precision=precision, ctype="float" if precision == "f32" else "double",
                            fn=_FN[precision], ts=_lit(plan.ts, precision), delay=plan.delay,
-                           tmax=_lit(plan.torque_max, precision), n_cp=plan.cp.size,
-                           sp_terms=plan.sp_terms, sp_mmax=plan.sp_mmax, n_sp=plan.sp.size, estimator=est)
+                           tmax=_lit(plan.torque_max, precision), n_cp=plan.cp.size, setpoint=setpoint,
+                           estimator=est)
 
 
 def params_c(plan: Plan, precision: str, source: str) -> str:
+    what = "the packed setpoint" if plan.uses_setpoint else "its stored orbit tables"
     out = [f"/* ballplate_params.c - the exported controller's constant tables (generated by\n"
-           f" * `ballplate export` from {source}: the design's cp, the packed setpoint and the\n"
+           f" * `ballplate export` from {source}: the design's cp with {what} and the\n"
            f" * estimator's matrices, exactly as the simulation uses them{', rounded to float' if precision == 'f32' else ''}). */\n",
-           '#include "ballplate_params.h"\n', "\n",
-           _array("bp_cp", plan.cp, precision), "\n", _array("bp_sp", plan.sp, precision, per_line=3)]
+           '#include "ballplate_params.h"\n', "\n", _array("bp_cp", plan.cp, precision)]
+    if plan.uses_setpoint:
+        out += ["\n", _array("bp_sp", plan.sp, precision, per_line=3)]
     if plan.estimator == "kalman":
         idx = ", ".join(str(i) for i in plan.meas_idx)
         out += ["\n", _array("bp_kf_ad", plan.Ad, precision), "\n", _array("bp_kf_bd", plan.Bd, precision, 2),
@@ -484,7 +499,7 @@ def state_fields(plan: Plan) -> list[tuple[str, str, int, str]]:
               ("bp_real", "prev", 8, "previous positions (finite differences) / prediction (Kalman)")]
     if plan.estimator == "finite_difference":
         f.append(("bp_real", "age", 1, "samples since the last camera frame"))
-    return f
+    return f + corbit.state_fields(plan)
 
 
 def state_size(plan: Plan) -> int:
@@ -531,8 +546,11 @@ def controller_c(plan: Plan, precision: str, source: str) -> str:
     if plan.estimator != "none":
         mask = ", ".join("1" if m else "0" for m in plan.mask)
         parts.append(f"/* Measured slots of the measurement vector. */\nstatic const unsigned char bp_mask[8] = {{{mask}}};\n\n")
-    parts.append(SETPOINT + "\n")
-    if plan.law == "sliding_mode":
+    if plan.uses_setpoint:
+        parts.append(SETPOINT + "\n")
+    if not plan.uses_setpoint:
+        parts.append(corbit.law_c(plan, single))
+    elif plan.law == "sliding_mode":
         parts.append(_sliding_model(plan, single))
         glob = plan.cp[12] > 0.5
         parts.append(LAW_SLIDING.replace("{global_decl}", _GLOBAL_DECL if glob else "")
@@ -552,9 +570,26 @@ def controller_c(plan: Plan, precision: str, source: str) -> str:
         parts.append(body)
         init_est = ("    for (i = 0; i < 8; ++i) {\n        bp_s.x[i] = 0;\n        bp_s.prev[i] = 0;\n    }\n"
                     + ("    bp_s.age = 0;\n" if plan.estimator == "finite_difference" else ""))
-    parts.append("\n" + STEP.replace("__INIT_EST__", init_est))
+    step = STEP.replace("__INIT_EST__", init_est)
+    if not plan.uses_setpoint:
+        step = _orbit_step(step)
+    parts.append("\n" + step)
     parts.append("\n" + _state_io(plan))
     return "".join(parts)
+
+
+def _orbit_step(step: str) -> str:
+    """``bp_step`` for an orbit law: no setpoint; the law gives the integral states' rates."""
+    for old, new in (("bp_real y[8], z[10], ref[12], u[2];", "bp_real y[8], z[10], dz[2], u[2];"),
+                     ("    bp_setpoint(tr, ref);\n    bp_law(z, ref, u);\n", "    bp_law(tr, z, u, dz);\n"),
+                     ("/* the integrals of the position errors, forward Euler over the sample period */",
+                      "/* the law's integral states, forward Euler over the sample period */"),
+                     ("bp_s.zi[0] += BP_TS * (ref[0] - z[0]);", "bp_s.zi[0] += BP_TS * dz[0];"),
+                     ("bp_s.zi[1] += BP_TS * (ref[6] - z[4]);", "bp_s.zi[1] += BP_TS * dz[1];")):
+        if old not in step:  # pragma: no cover - guards the template
+            raise AssertionError(f"bp_step template changed: {old!r}")
+        step = step.replace(old, new)
+    return step
 
 
 def _sliding_model(plan: Plan, single: bool) -> str:
@@ -586,9 +621,11 @@ def sources(plan: Plan, precision: str, source: str) -> dict[str, str]:
 
 def memory(plan: Plan, precision: str) -> dict[str, int]:
     """Bytes of the constant tables, the static state and the stack of one bp_step call on a
-    32-bit target (``long`` = 4 bytes, no padding beyond the members' alignment)."""
+    32-bit target (``long`` = 4 bytes, no padding beyond the members' alignment). The orbit
+    laws add their tables' parts (``orbit_table``, ``transition_table``, ``qp_tables``, all in
+    ``tables``) and orbit_mpc its static ``scratch``."""
     r = real_size(precision)
-    tables = (plan.cp.size + plan.sp.size) * r
+    tables = (plan.cp.size + (plan.sp.size if plan.uses_setpoint else 0)) * r
     if plan.estimator != "none":
         tables += 8  # bp_mask
     if plan.estimator == "kalman":
@@ -597,8 +634,19 @@ def memory(plan: Plan, precision: str) -> dict[str, int]:
     state = TARGET_LONG + n_real * r
     if r == 8 and TARGET_LONG % 8:
         state += 8 - TARGET_LONG % 8  # the doubles after k are 8-byte aligned
-    harm = 2 * (plan.sp_mmax + 1) if plan.sp_mmax >= 0 else 0
-    stack = (8 + 10 + 12 + 2 + harm) * r
+    if plan.uses_setpoint:
+        harm = 2 * (plan.sp_mmax + 1) if plan.sp_mmax >= 0 else 0
+        stack = (8 + 10 + 12 + 2 + harm) * r
+    else:
+        stack = (8 + 10 + 2 + 2 + corbit.stack_reals(plan)) * r
     if plan.law == "sliding_mode":
         stack += (5 + 2 + 2 + (4 if plan.cp[12] > 0.5 else 0)) * r
-    return {"tables": int(tables), "state": int(state), "stack": int(stack)}
+    out = {"tables": int(tables), "state": int(state), "stack": int(stack)}
+    if not plan.uses_setpoint:
+        o = plan.orbit
+        out["orbit_table"] = (o["o_tr"] - o["o_orb"]) * r
+        out["transition_table"] = o["n_tr"] * r
+        if plan.law == "orbit_mpc":
+            out["qp_tables"] = (plan.cp.size - o["o_hq"]) * r
+            out["scratch"] = corbit.scratch_bytes(plan, r)
+    return out

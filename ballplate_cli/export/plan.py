@@ -22,7 +22,11 @@ LAWS = {
     "ballplate_cli.control.integral": "integral",
     "ballplate_cli.control.sliding_mode": "sliding_mode",
     "ballplate_cli.control.feedforward": "feedforward",
+    "ballplate_cli.control.optimal_tracking.controller": "optimal_tracking",
+    "ballplate_cli.control.orbit_mpc.controller": "orbit_mpc",
 }
+#: Laws that track a stored orbit table (in ``cp``) instead of the packed setpoint.
+ORBIT_LAWS = ("optimal_tracking", "orbit_mpc")
 #: Estimator kinds the C export has a port of.
 ESTIMATORS = ("none", "finite_difference", "kalman")
 PRECISIONS = ("f64", "f32")
@@ -38,13 +42,13 @@ class Plan:
 
     name: str
     kind: str                 #: controller.kind (registry name)
-    law: str                  #: integral | sliding_mode | feedforward (the C port)
+    law: str                  #: integral | sliding_mode | feedforward | optimal_tracking | orbit_mpc
     estimator: str            #: none | finite_difference | kalman
     sample_rate: float        #: [Hz]
     ts: float                 #: sample period [s], as the loop uses it
     delay: int                #: [samples]
     torque_max: float         #: actuator saturation [N m]
-    cp: np.ndarray            #: Design.cp, verbatim
+    cp: np.ndarray            #: Design.cp, verbatim (orbit_mpc: up to its writable workspace)
     sp: np.ndarray            #: packed setpoint (setpoints.compiled), verbatim
     mask: np.ndarray          #: measured slots (8 bools)
     camera_rate: float = 0.0  #: [Hz]; 0: a new camera frame at every sample
@@ -54,6 +58,13 @@ class Plan:
     Bd: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     K: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))   #: 8 x (measured slots)
     meas_idx: tuple[int, ...] = ()                                   #: the measured slots
+    #: orbit laws: offsets and sizes read from the head of ``cp`` (:func:`orbit_layout`)
+    orbit: dict = field(default_factory=dict)
+
+    @property
+    def uses_setpoint(self) -> bool:
+        """False for the orbit laws: they track the orbit stored in ``cp``, not the setpoint."""
+        return self.law not in ORBIT_LAWS
 
     @property
     def sp_terms(self) -> int:
@@ -92,10 +103,18 @@ def plan_from_scenario(scn: Scenario, name: str = "controller") -> Plan:
         raise ExportError(f"actuator: model {model}{extra} cannot be exported to C; supported: "
                           "gear_ratio without torque_speed (the torque saturation)")
     ep = hw.ep
-    plan = Plan(name=name, kind=scn.kind, law=LAWS[module], estimator=est,
+    law = LAWS[module]
+    cp = np.asarray(scn.design.cp, dtype=float).copy()
+    orbit = orbit_layout(law, cp) if law in ORBIT_LAWS else {}
+    if law == "orbit_mpc":
+        cp = cp[:orbit["o_ws"]].copy()  # the constant part; the workspace is the C code's state
+        if orbit["delay"] != int(scn.delay):  # pragma: no cover - both from controller.delay
+            raise ExportError("controller.delay: the MPC's delay prediction differs from the loop's delay")
+    plan = Plan(name=name, kind=scn.kind, law=law, estimator=est,
                 sample_rate=float(scn.sample_rate), ts=float(scn.sample_period), delay=int(scn.delay),
-                torque_max=float(hw.ap[0]), cp=np.asarray(scn.design.cp, dtype=float).copy(),
-                sp=np.asarray(scn.setpoint_vector(), dtype=float).copy(), mask=np.ones(8, dtype=bool))
+                torque_max=float(hw.ap[0]), cp=cp,
+                sp=np.asarray(scn.setpoint_vector(), dtype=float).copy(), mask=np.ones(8, dtype=bool),
+                orbit=orbit)
     if "sensor" in hw.slots:
         plan.mask = ep[E.EP_MASK:E.EP_MASK + 8] > 0.5
         plan.camera_rate = float(hw.snp[S.SP_CAM_RATE])
@@ -118,6 +137,27 @@ def plan_from_scenario(scn: Scenario, name: str = "controller") -> Plan:
         plan.meas_idx = idx
         plan.K = ep[kg:kg + 64].reshape(8, 8)[:, list(idx)].copy()
     return plan
+
+
+def orbit_layout(law: str, cp: np.ndarray) -> dict:
+    """Where the orbit laws keep their tables in ``cp`` (read from its head, as their compiled
+    laws do): offsets ``o_orb`` (orbit table), ``o_tr`` / ``n_tr`` (transition table), ``i_tau``
+    (the blend's time constant), ``o_x0`` (initial state), ``n_orb`` (orbit grid points) and,
+    for orbit_mpc, the MPC's sizes and offsets (``ballplate_cli.control.orbit_mpc.controller``)."""
+    if law == "optimal_tracking":
+        out = {"o_orb": int(cp[0]), "o_tr": int(cp[1]), "n_tr": int(cp[2]), "i_tau": 3, "o_k": 4, "o_x0": 14}
+    else:
+        from ballplate_cli.control.orbit_mpc import controller as mpc
+
+        out = {"o_orb": int(cp[mpc._O_ORB]), "o_tr": int(cp[mpc._O_TR]), "n_tr": int(cp[mpc._N_TR]),
+               "i_tau": mpc._TAU, "o_x0": mpc._X0, "M": int(cp[mpc._M]), "N": int(cp[mpc._N]),
+               "i_h": mpc._H, "i_tmax": mpc._TMAX, "i_ts": mpc._TS, "o_hq": int(cp[mpc._O_HQ]),
+               "o_g": int(cp[mpc._O_G]), "o_kv": int(cp[mpc._O_KV]), "o_ws": int(cp[mpc._O_WS]),
+               "o_pp": int(cp[mpc._O_PP]), "max_iter": int(cp[mpc._MAXIT]), "delay": int(cp[mpc._DELAY]),
+               "predict": bool(cp[mpc._DELAY] > 0 and cp[mpc._TS] > 0 and cp[mpc._MODEL] == 0.0),
+               "axle": int(cp[mpc._AXLE])}
+    out["n_orb"] = int(cp[out["o_orb"]])
+    return out
 
 
 def _supported_kinds() -> list[str]:

@@ -34,9 +34,10 @@ def literal(value: float, single: bool) -> str:
 
 
 class _Expr:
-    def __init__(self, single: bool, arrays: set[str]):
+    def __init__(self, single: bool, arrays: set[str], strides: dict[str, int] | None = None):
         self.single = single
         self.arrays = arrays
+        self.strides = strides or {}
 
     def __call__(self, node: ast.expr) -> str:
         if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
@@ -70,6 +71,11 @@ class _Expr:
         idx = node.slice
         if isinstance(idx, ast.Constant) and isinstance(idx.value, int):
             return f"{node.value.id}[{idx.value}]"
+        stride = self.strides.get(node.value.id)
+        if (stride and isinstance(idx, ast.Tuple) and len(idx.elts) == 2
+                and all(isinstance(e, ast.Constant) and isinstance(e.value, int) for e in idx.elts)):
+            row, col = (e.value for e in idx.elts)
+            return f"{node.value.id}[{row * stride + col}]"
         raise TranslationError(f"cannot translate the index of {ast.unparse(node)!r}")
 
 
@@ -89,9 +95,12 @@ def translate(fn, c_name: str, signature: dict[str, str], single: bool) -> str:
     """C99 source of the Python function ``fn`` (a plain function or a numba dispatcher).
 
     ``signature`` maps each Python argument to its C kind: ``"scalar"`` (a ``bp_real``),
-    ``"in"`` (``const bp_real *``) or ``"out"`` (``bp_real *``). Locals become ``bp_real``;
-    assignments whose value is never read are dropped.
+    ``"in"`` (``const bp_real *``), ``"out"`` (``bp_real *``) or ``"out:S"`` (a row-major matrix
+    of row length S written as ``M[i, j]``, flattened to ``M[S i + j]``). Locals become
+    ``bp_real``; assignments whose value is never read are dropped.
     """
+    strides = {n: int(k.split(":")[1]) for n, k in signature.items() if k.startswith("out:")}
+    signature = {n: ("out" if n in strides else k) for n, k in signature.items()}
     py = getattr(fn, "py_func", fn)
     tree = ast.parse(textwrap.dedent(inspect.getsource(py)))
     func = tree.body[0]
@@ -101,7 +110,7 @@ def translate(fn, c_name: str, signature: dict[str, str], single: bool) -> str:
     if set(names) != set(signature):
         raise TranslationError(f"{py.__name__}: arguments {names} differ from {sorted(signature)}")
     arrays = {n for n in names if signature[n] in ("in", "out")}
-    expr = _Expr(single, arrays)
+    expr = _Expr(single, arrays, strides)
     body = [s for s in func.body if not (isinstance(s, ast.Expr) and isinstance(s.value, ast.Constant))]
     pairs: list[tuple[ast.expr, ast.expr]] = []
     for stmt in body:

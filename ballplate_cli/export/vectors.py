@@ -5,6 +5,10 @@ replays its controller sample by sample with the same compiled slot functions - 
 estimator, control law, state rate, actuator - on the states the loop recorded at its sample
 instants. The replay checks itself against the loop: its torques and integral states must equal
 the recorded ones exactly, so the vectors are what the simulated controller computed.
+
+A law that keeps state in a writable tail of its ``cp`` (orbit_mpc's warm start) runs from a
+zeroed tail in both, as a fresh run does; the parts of that tail named by ``workspace`` are
+recorded before each sample, as the C code's state.
 """
 
 from __future__ import annotations
@@ -60,12 +64,16 @@ def sample_rows(t: np.ndarray, ts: float, method: str, dt: float) -> np.ndarray:
     return np.asarray(rows, dtype=np.int64)
 
 
-def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | None = None) -> Vectors:
+def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | None = None,
+                       workspace: tuple[int, dict] | None = None) -> Vectors:
     """Simulate ``scn`` (or take its trajectory ``traj``) and replay its first ``n`` controller
-    samples (all when None); see the module docstring. Raises RuntimeError if the replay does
-    not reproduce the loop."""
+    samples (all when None); see the module docstring. ``workspace``: (offset of the writable
+    tail of ``cp``, name -> (offset in it, count) of the parts to record). Raises RuntimeError
+    if the replay does not reproduce the loop."""
     if scn.sample_rate is None:
         raise ValueError("controller vectors need a sampled controller (controller.sample_rate)")
+    if workspace is not None and traj is None:
+        scn.design.cp[workspace[0]:] = 0.0  # a fresh run
     traj = traj if traj is not None else simulate(scn)
     hw = scn.hardware_inputs()
     loop = assemble(scn.slots(hw))
@@ -76,7 +84,9 @@ def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | N
     if n is not None:
         rows = rows[:n]
     sp = np.ascontiguousarray(scn.setpoint_vector(), dtype=float)
-    cp = np.ascontiguousarray(scn.design.cp, dtype=float)
+    cp = np.array(scn.design.cp, dtype=float)  # a copy: a law may write its tail
+    if workspace is not None:
+        cp[workspace[0]:] = 0.0
     snp, sns, ep, xe = (np.ascontiguousarray(a, dtype=float).copy() for a in (hw.snp, hw.sns0, hw.ep, hw.xe0))
     ap = np.ascontiguousarray(hw.ap, dtype=float)
     z, zc, dzc = np.zeros(10), np.zeros(10), np.zeros(10)
@@ -89,6 +99,12 @@ def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | N
     U = np.empty((rows.size, 2))
     parts = {"k": (1,), "zi": (2,), "u_prev": (2,), "hold": (2,), "queue": (nd + 1, 2), "x": (8,),
              "prev": (8,), "age": (1,)}
+    tail = {}
+    if workspace is not None:
+        o_ws, named = workspace
+        for name, (off, count) in named.items():
+            parts[name] = (count,)
+            tail[name] = cp[o_ws + off:o_ws + off + count]  # views: read before each sample
     state = {name: np.empty((rows.size, *shape)) for name, shape in parts.items()}
     for k, row in enumerate(rows):
         t = float(traj.t[row])
@@ -99,7 +115,7 @@ def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | N
         est = xe if xe.size >= E.XE_SIZE else np.zeros(E.XE_SIZE)  # no estimator: no state
         for name, value in (("k", k), ("zi", zi), ("u_prev", u), ("hold", hold[:2]), ("queue", queue[:, :2]),
                             ("x", est[E.XE_X:E.XE_X + 8]), ("prev", est[E.XE_PREV:E.XE_PREV + 8]),
-                            ("age", est[E.XE_AGE])):
+                            ("age", est[E.XE_AGE]), *tail.items()):
             state[name][k] = value
         f["estimate"](k, y, u, ep, xe, zc)
         zc[8:] = zi

@@ -208,6 +208,134 @@ def test_single_precision_chapter4_quadrifolium(kind, cc, tmp_path):
     assert worst < F32_CHAPTER4_LSED_REL
 
 
+#: The orbit laws on short runs: Chapter 4's quadrifolium at T_r = 3 s, one period from the
+#: planned transition (or the blend), ideal sensors; one case on the example's lab setting
+#: (Kalman filter, one sample of delay, camera noise, encoders) at T_r = 6 s. The MPC's horizon
+#: is 8 steps (its tables a third of the default's); the constrained QP and the warm start run
+#: in every MPC case (controller.mpc: the QP counters).
+ORBIT_SETS = ["setpoint.period=3", "duration=3", "metrics.discard_periods=0"]
+ORBIT_CASES = {
+    "optimal_tracking": (FIG328, ["controller.kind=optimal_tracking", "controller.sample_rate=100"]),
+    "optimal_tracking_blend": (FIG328, ["controller.kind=optimal_tracking", "controller.sample_rate=100",
+                                        "controller.optimal.transition=blend"]),
+    "orbit_mpc": (FIG328, ["controller.kind=orbit_mpc", "controller.sample_rate=100", "controller.mpc.horizon=8"]),
+    "orbit_mpc_delay_prediction": (FIG328, ["controller.kind=orbit_mpc", "controller.sample_rate=200",
+                                            "controller.delay=1", "controller.mpc.margin=0.05",
+                                            "controller.mpc.horizon=8"]),
+    "orbit_mpc_delay_gamma_outer": (FIG328, ["controller.kind=orbit_mpc", "controller.sample_rate=200",
+                                             "controller.delay=1", "controller.mpc.margin=0.05",
+                                             "controller.mpc.horizon=8", "plant.axle_order=gamma_outer"]),
+    "orbit_mpc_lab": (LAB, ["controller.kind=orbit_mpc", "controller.mpc.margin=0.05", "controller.mpc.horizon=8",
+                            "setpoint.period=6", "duration=6"]),
+}
+_SLOW_ORBIT = ("orbit_mpc_delay_gamma_outer", "orbit_mpc_lab")
+
+
+def _orbit_cfg(case: str):
+    path, sets = ORBIT_CASES[case]
+    return load_config(path, ORBIT_SETS + sets)
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c in _SLOW_ORBIT else c
+                                  for c in ORBIT_CASES])
+def test_software_in_the_loop_for_the_orbit_laws(case, cc, tmp_path):
+    """optimal_tracking and orbit_mpc (f64) as the loop's controller: the compiled loop's run."""
+    from ballplate_cli.control.orbit_mpc.controller import workspace_stats
+
+    cfg = _orbit_cfg(case)
+    res = export_c(cfg, tmp_path, n_vectors=100, measure=False)
+    scn = scenario_from_config(cfg)
+    ref = simulate(scn)
+    sil = simulate_sil(scn, _library(tmp_path, cc))
+    assert ref.status == "stable"
+    assert sil.status == ref.status and np.array_equal(sil.t, ref.t)
+    assert np.abs(sil.state - ref.state).max() <= 1e-9
+    assert np.abs(sil.torque - ref.torque).max() <= 1e-9
+    ok, text = toolchain.run_test_vectors(tmp_path, tmp_path, cc)
+    assert ok, text
+    if res.plan.law == "orbit_mpc":
+        stats = workspace_stats(scn.design.cp)
+        assert stats["constrained"] > 0 and stats["iterations"] > 0  # the box QP ran, warm-started
+        assert res.memory["qp_tables"] == (scn.design.info["phases"] * 16 * (16 + 16)) * 8
+    assert res.memory["orbit_table"] == (2 + 11 * scn.design.info["n_intervals"]) * 8
+    # the tables are the design's own cp (orbit_mpc: up to its writable workspace)
+    text = (tmp_path / "ballplate_params.c").read_text()
+    body = text.split("bp_cp[")[1].split("};")[0].split("{", 1)[1]
+    cp = np.array([float(v) for v in body.replace("\n", " ").split(",")])
+    assert np.array_equal(cp, scn.design.cp[:cp.size]) and "bp_sp" not in text
+    assert cp.size == (res.plan.orbit["o_ws"] if res.plan.law == "orbit_mpc" else scn.design.cp.size)
+
+
+#: f32 against f64 in the closed loop over the orbit laws' short runs (ideal sensors), measured:
+#: the normalized LSED moves by 1.8e-7 (optimal_tracking) and 4.7e-6 (orbit_mpc with its delay
+#: prediction) of itself, the ball's path by 8e-8 m and 2.4e-6 m. The bounds (relative LSED,
+#: path [m]):
+F32_ORBIT_BOUNDS = (1e-4, 1e-5)
+
+
+@pytest.mark.parametrize("case", ["optimal_tracking", "orbit_mpc_delay_prediction"])
+def test_single_precision_orbit_laws_in_the_loop(case, cc, tmp_path):
+    cfg = _orbit_cfg(case)
+    res = export_c(cfg, tmp_path, precision="f32", n_vectors=100, measure=False)
+    assert "typedef float bp_real;" in (tmp_path / "ballplate_params.h").read_text()
+    ok, text = toolchain.run_test_vectors(tmp_path, tmp_path, cc)
+    assert ok, text
+    scn = scenario_from_config(cfg)
+    ref = simulate(scn)
+    sil = simulate_sil(scn, _library(tmp_path, cc))
+    assert sil.status == ref.status == "stable"
+    a = trajectory_metrics(ref, scn, discard_periods=0)["lsed_normalized"]
+    b = trajectory_metrics(sil, scn, discard_periods=0)["lsed_normalized"]
+    lsed_rel, path = F32_ORBIT_BOUNDS
+    assert abs(b / a - 1) < lsed_rel
+    assert np.array_equal(sil.t, ref.t)
+    assert np.abs(sil.state[:, [0, 4]] - ref.state[:, [0, 4]]).max() < path
+    assert res.memory["tables"] == res.plan.cp.size * 4
+
+
+#: The lab setting (encoders, camera noise) in f32, orbit_mpc at T_r = 6 s: as for the thesis
+#: laws a float-sized torque change moves a plate angle across an encoder count now and then and
+#: the run follows another, equally likely path; measured: LSED moved by 3.5e-4 of itself, the
+#: ball's path by 1.4 mm. The bounds (relative LSED, path [m]):
+F32_ORBIT_LAB_BOUNDS = (1e-2, 3e-3)
+
+
+@pytest.mark.slow
+def test_single_precision_orbit_mpc_on_the_lab_setting(cc, tmp_path):
+    cfg = _orbit_cfg("orbit_mpc_lab")
+    export_c(cfg, tmp_path, precision="f32", n_vectors=100, measure=False)
+    scn = scenario_from_config(cfg)
+    ref = simulate(scn)
+    sil = simulate_sil(scn, _library(tmp_path, cc))
+    assert sil.status == ref.status == "stable"
+    a = trajectory_metrics(ref, scn, discard_periods=0)["lsed_normalized"]
+    b = trajectory_metrics(sil, scn, discard_periods=0)["lsed_normalized"]
+    lsed_rel, path = F32_ORBIT_LAB_BOUNDS
+    assert abs(b / a - 1) < lsed_rel
+    n = min(len(ref.t), len(sil.t))
+    assert np.abs(sil.state[:n, [0, 4]] - ref.state[:n, [0, 4]]).max() < path
+
+
+def test_an_orbit_table_beyond_the_flash_budget_is_reported(cc, tmp_path):
+    """The MPC's per-phase tables of the 200 Hz case exceed 1 MiB in f64: the README and the
+    command's output say so; optimal_tracking's orbit fits and says nothing."""
+    from ballplate_cli.export.c import FLASH_BUDGET, export_lines
+
+    res = export_c(_orbit_cfg("orbit_mpc_delay_prediction"), tmp_path / "mpc", n_vectors=20)
+    assert res.memory["tables"] > FLASH_BUDGET
+    assert res.vectors_passed and res.step_ns > 0
+    readme = (tmp_path / "mpc" / "README.md").read_text()
+    for text in (readme, "\n".join(export_lines(res))):
+        assert "exceed the 1024 KiB of flash" in text and "controller.mpc.horizon" in text
+    assert f"| &nbsp;&nbsp;of them: the MPC's per-phase H, G, Kv | {res.memory['qp_tables']} |" in readme
+    # the zero-initialized data is the state and the QP's scratch (host alignment aside)
+    extra = res.sizes["bss"] - res.memory["state"] - res.memory["scratch"]
+    assert 0 <= extra <= 64
+    ot = export_c(_orbit_cfg("optimal_tracking"), tmp_path / "ot", n_vectors=20, measure=False)
+    assert ot.memory["tables"] < FLASH_BUDGET and not ot.notes
+    assert "of them: the stored orbit" in (tmp_path / "ot" / "README.md").read_text()
+
+
 def test_a_continuous_time_config_is_refused_in_one_line(tmp_path):
     res = runner.invoke(app, ["export", str(FIG328), "--out", str(tmp_path)])
     assert res.exit_code == 2
@@ -216,7 +344,7 @@ def test_a_continuous_time_config_is_refused_in_one_line(tmp_path):
 
 
 @pytest.mark.parametrize("sets, words", [
-    (["controller.kind=optimal_tracking"], ["optimal_tracking", "supported: integral, sliding_mode, feedforward"]),
+    (["controller.kind=orbit_mpc", "setpoint.kind=step"], ["setpoint.kind", "orbit_mpc", "supported: rose"]),
     (["estimator.gain=time_varying"], ["time_varying", "steady-state Kalman gain"]),
     (["sensors.position.rate=50"], ["sensors.position.rate", "time-varying"]),
     (["controller.recovery=resmooth"], ["controller.recovery", "supported: none"]),

@@ -168,7 +168,7 @@ def export_c(cfg, out: Path, *, precision: str = "f64", n_vectors: int = N_VECTO
         raise ExportError(f"--vectors must be >= 1, got {n_vectors}")
     source = source or f"{cfg.name}.yaml"
     c = cfg.controller
-    check_controller(c.kind, c.sample_rate, c.recovery)
+    check_controller(c.kind, c.sample_rate, c.recovery, cfg.setpoint.kind)
     scn = scenario_from_config(cfg)
     plan = plan_from_scenario(scn, cfg.name)
     workspace = ((plan.orbit["o_ws"], corbit.mpc_workspace_parts(plan)) if plan.law == "orbit_mpc" else None)

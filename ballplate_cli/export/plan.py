@@ -75,7 +75,8 @@ class Plan:
         return int(self.sp[2])
 
 
-def check_controller(kind: str, sample_rate: float | None, recovery: str = "none") -> None:
+def check_controller(kind: str, sample_rate: float | None, recovery: str = "none",
+                     setpoint_kind: str | None = None) -> None:
     """Refuse, before any design work, a controller the C export has no port of."""
     from ballplate_cli.control import registry
 
@@ -87,6 +88,9 @@ def check_controller(kind: str, sample_rate: float | None, recovery: str = "none
         raise ExportError(f"controller.kind {kind!r} cannot be exported to C; supported: {supported}")
     if recovery != "none":
         raise ExportError(f"controller.recovery {recovery!r} cannot be exported to C; supported: none")
+    if setpoint_kind is not None and LAWS[registry.get(kind).module] in ORBIT_LAWS and setpoint_kind != "rose":
+        raise ExportError(f"setpoint.kind {setpoint_kind!r}: controller.kind {kind} tracks a periodic orbit "
+                          "planned for a rose curve; supported: rose")
 
 
 def plan_from_scenario(scn: Scenario, name: str = "controller") -> Plan:

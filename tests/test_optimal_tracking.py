@@ -151,3 +151,28 @@ def test_failed_warm_start_falls_back_to_cold(tmp_path):
     assert not S.solve_uncached(d.replace(max_iter=8), bad).ok
     ref = solve_reference(d.replace(max_iter=8), bad, directory=tmp_path)
     assert ref.ok
+
+
+def test_transition_cache_is_keyed_by_the_orbit_it_ends_on(tmp_path):
+    """A transition planned with one design onto two different orbits (the orbit's margin
+    differs from the transition's) is two cache entries: the second solve must not load the
+    first one, and each ends on its own orbit's first point."""
+    from ballplate_cli.control.optimal_tracking.transition import solve_transition, transition_key
+
+    tr_design = TrackingDesign(period=3.0, n_intervals=N, margin=0.1)
+    orbits = [solve_reference(tr_design.replace(margin=m), directory=tmp_path) for m in (0.1, 0.01)]
+    assert all(o.ok for o in orbits)
+    assert np.abs(orbits[0].state[0] - orbits[1].state[0]).max() > 1e-4  # really different orbits
+    x0 = np.zeros(8)
+    assert transition_key(tr_design, orbits[0], x0) != transition_key(tr_design, orbits[1], x0)
+    for orbit in orbits:
+        tr = solve_transition(tr_design, orbit, x0, directory=tmp_path)
+        assert tr.ok, tr.message
+        assert not tr.from_cache
+        h = orbit.period / N
+        u0, u1 = tr.torque[-1], orbit.torque[0]  # the last interval ends on this orbit's start
+        sol = solve_ivp(lambda t, s: rhs("coupled", s, u0 + (u1 - u0) * t / h), (0, h),
+                        tr.state[-1], method="DOP853", rtol=1e-11, atol=1e-13)
+        np.testing.assert_allclose(sol.y[:, -1], orbit.state[0], atol=2e-5)
+    # and the cache still hits for the same (design, orbit, x0)
+    assert solve_transition(tr_design, orbits[1], x0, directory=tmp_path).from_cache

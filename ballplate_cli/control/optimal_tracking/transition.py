@@ -69,10 +69,20 @@ def _transition_solver(model, params, axle_order, n, weight, tol, max_iter):
                      {"x": ca.vertcat(w, acc_end), "p": P, "f": J, "g": g}, opts)
 
 
-def transition_key(design: TrackingDesign, x0) -> str:
+def transition_key(design: TrackingDesign, orbit: OptimalReference, x0) -> str:
+    """Disk-cache key of a transition: its own design, the initial state and the orbit it ends on.
+
+    The orbit enters the problem through its first point (the end condition) and, as the
+    initial guess, through its whole state and torque; all of them are hashed, so a transition
+    planned with a margin (or any other design input) that differs from the orbit's is never
+    loaded onto another orbit.
+    """
     x0 = np.asarray(x0, dtype=np.float64)
-    return hashlib.sha256((design.key() + ":" + ",".join(repr(float(v)) for v in x0)).encode()
-                          ).hexdigest()[:32]
+    h = hashlib.sha256((design.key() + ":" + ",".join(repr(float(v)) for v in x0)).encode())
+    h.update(b":orbit:" + str(orbit.key).encode() + b":" + repr(float(orbit.period)).encode())
+    for a in (orbit.state, orbit.torque):
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return h.hexdigest()[:32]
 
 
 def solve_transition(design: TrackingDesign, orbit: OptimalReference, x0,
@@ -80,7 +90,8 @@ def solve_transition(design: TrackingDesign, orbit: OptimalReference, x0,
     """Transition of the module docstring; never raises (failures are ``status="failed"``)."""
     from ballplate_cli.control.optimal_tracking.solver import _load, _save
 
-    path = solutions_dir(directory) / f"transition_{transition_key(design, x0)}.npz"
+    key = transition_key(design, orbit, x0)
+    path = solutions_dir(directory) / f"transition_{key}.npz"
     if use_cache and path.exists():
         hit = _load(path)
         if hit is not None:
@@ -132,7 +143,7 @@ def solve_transition(design: TrackingDesign, orbit: OptimalReference, x0,
                                max_error=float(dist.max()),
                                iterations=int(stats.get("iter_count", 0)),
                                solve_time=time.perf_counter() - t0)
-    ref.key = transition_key(design, x0)
+    ref.key = key
     if use_cache:
         try:
             _save(ref, path)

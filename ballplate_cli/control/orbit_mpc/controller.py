@@ -44,7 +44,7 @@ from ballplate_cli.control.base import Design, DesignFailed, DesignInputs
 from ballplate_cli.control.optimal_tracking.controller import DEFAULTS as PLANNER_DEFAULTS
 from ballplate_cli.control.optimal_tracking.design import TrackingDesign
 from ballplate_cli.control.optimal_tracking.reference_loop import reference_signal
-from ballplate_cli.control.optimal_tracking.solver import solutions_dir, solve_reference
+from ballplate_cli.control.optimal_tracking.solver import solve_reference
 from ballplate_cli.control.optimal_tracking.table import reference_table
 from ballplate_cli.control.optimal_tracking.transition import solve_transition
 from ballplate_cli.control.orbit_mpc.periodic import (
@@ -128,10 +128,7 @@ def design(inputs: DesignInputs) -> Design:
         tm = s.margin if s.transition_margin is None else s.transition_margin
         if not tm < 1.0:
             raise ValueError(f"controller.mpc.transition_margin must be below 1, got {tm}")
-        # cached beside the orbit it ends on: the transition's own key names its design (with
-        # the transition margin), not the orbit it joins
-        tr = solve_transition(td.replace(margin=float(tm)), orbit, x0,
-                              directory=solutions_dir() / "onto" / td.key())
+        tr = solve_transition(td.replace(margin=float(tm)), orbit, x0)
         if tr.ok:
             tr_table = reference_table(tr)
             transition = "planned"

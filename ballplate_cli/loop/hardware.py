@@ -91,6 +91,29 @@ def applied_torque_limit(hw: HardwareSpec, params, torque_cmd, state):
     return out
 
 
+def estimate_covariance(hw: HardwareSpec, *, design_A, design_B, sample_rate) -> np.ndarray | None:
+    """Steady-state error covariance (8x8, SI) of the state estimate the controller will see:
+    the a-posteriori covariance (I - K C) P of the steady-state Kalman filter ``hw`` designs
+    (the filter's own model of its error: the linear model (1.19), its process and measurement
+    noise). None when the controller sees no filtered estimate (continuous time, the ideal
+    sensor without an estimator, or an estimator other than ``kalman``)."""
+    if sample_rate is None or hw.estimator_kind != "kalman":
+        return None
+    ts = 1.0 / float(sample_rate)
+    snp = sensors.design_sensor(hw.sensors, sample_rate, 0.0, np.random.default_rng(0))
+    cam = (hw.sensors or {}).get("position", {}) or {}
+    ep = estimators.design_estimator(hw.estimator, design_A, design_B, ts, sensors.measurement_std(snp),
+                                     camera_rate=cam.get("rate"))
+    ad = ep[int(ep[estimators.EP_OFF_AD]):][:64].reshape(8, 8)
+    q = ep[int(ep[estimators.EP_OFF_Q]):][:64].reshape(8, 8)
+    r = ep[int(ep[estimators.EP_OFF_R]):][:8]
+    mask = ep[estimators.EP_MASK:estimators.EP_MASK + 8] > 0.5
+    idx = np.flatnonzero(mask)
+    c = np.eye(8)[idx]
+    p_prior, k = estimators.steady_state_gain(ad, c, q, np.diag(r[idx]))
+    return (np.eye(8) - k @ c) @ p_prior
+
+
 def resolve(hw: HardwareSpec, *, params, design_A, design_B, sample_rate, duration) -> Resolved:
     """Components and parameter vectors for ``hw``.
 

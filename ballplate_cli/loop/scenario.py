@@ -229,7 +229,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
         params=dparams, axle_order=axle_order, gains={"Q": Q, "R": R, "K1": K1, "K2": K2}, sliding=smc,
         sample_rate=sample_rate, setpoint=sp,
         setpoint_spec={"kind": setpoint, "n": n, "d": d, "r": r, "period": T, "x": step_x, "y": step_y},
-        extra={"plant_model": model, "x0": x0, "tau": tau, "optimal": optimal or {}, "delay": int(delay)},
+        extra={"plant_model": model, "x0": x0, "tau": tau, "optimal": optimal or {}, "delay": int(delay),
+               "estimate_cov": _estimate_cov(hardware, dparams, axle_order, sample_rate)},
         settings=settings))
     info = {
         "controller": kind, "plant": model, "axle_order": axle_order, "smoothing": smoothing, "tau": tau,
@@ -253,6 +254,17 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                     recovery_threshold=float(recovery_threshold),
                     recovery_window=float(recovery_window),
                     recovery_horizon=float(recovery_horizon), tau=float(tau), friction=friction)
+
+
+def _estimate_cov(hardware, dparams, axle_order, sample_rate):
+    """The estimator's steady-state error covariance for the controller's design (None when
+    the controller sees no filtered estimate): :func:`.hardware.estimate_covariance`."""
+    if hardware is None:
+        return None
+    from ballplate_cli.loop.hardware import estimate_covariance
+
+    A, B = linear_matrices(dparams, axle_order)
+    return estimate_covariance(hardware, design_A=A, design_B=B, sample_rate=sample_rate)
 
 
 def scenario_from_config(cfg) -> Scenario:

@@ -121,6 +121,23 @@ def design(inputs: DesignInputs) -> Design:
     if not orbit.ok:
         raise DesignFailed(f"optimal reference: {orbit.message}")
     table = reference_table(orbit)
+    tuning, noise = _tuning(s, inputs.extra.get("estimate_cov")), {}
+    if tuning == "noise_aware":
+        scale, spread = noise_aware_scale(table, s, inputs.params, inputs.axle_order, model,
+                                          inputs.sample_rate, inputs.extra["estimate_cov"])
+        reserve = s.noise_sigmas * spread / float(inputs.params.torque_max)
+        margin = min(max(s.margin, reserve), 0.5)
+        tm0 = s.margin if s.transition_margin is None else s.transition_margin
+        s = s.model_copy(update={"q_position": s.q_position * scale,
+                                 "q_velocity": s.q_velocity * scale, "margin": margin,
+                                 "transition_margin": max(tm0, margin)})
+        noise = {"weight_scale": scale, "noise_torque_std": spread, "noise_reserve": reserve}
+        if margin != td.margin:
+            td = td.replace(margin=float(margin))
+            orbit = solve_reference(td)
+            if not orbit.ok:
+                raise DesignFailed(f"optimal reference: {orbit.message}")
+            table = reference_table(orbit)
     x0 = np.asarray(inputs.extra.get("x0", np.zeros(8)), dtype=float)
     tr_table = np.zeros(0)
     transition = "blend"
@@ -141,13 +158,56 @@ def design(inputs: DesignInputs) -> Design:
               float(inputs.extra.get("tau", 1.0)), x0, s.max_iter, delay if ts > 0 else 0, ts,
               inputs.params.vector(), model, inputs.axle_order)
     mu = tables["floquet"]
-    info = {"model": model, "transition": transition, "margin": td.margin,
+    info = {"model": model, "transition": transition, "tuning": tuning, **noise,
+            "margin": td.margin, "transition_margin": s.transition_margin,
+            "q_position": s.q_position, "q_velocity": s.q_velocity,
             "n_intervals": td.n_intervals, "step": tables["h"], "phases": tables["M"],
             "horizon": s.horizon, "riccati_sweeps": tables["sweeps"],
             "floquet_max": float(np.max(np.abs(mu))),
             "objective": float(getattr(orbit, "objective", np.nan)),
             "solve_time": float(getattr(orbit, "solve_time", 0.0))}
     return Design(cp=cp, source="periodic riccati", info=info)
+
+
+def _tuning(s: MpcSettings, cov) -> str:
+    """The tuning in effect (:class:`MpcSettings` ``tuning``)."""
+    if s.tuning == "auto":
+        return "noise_aware" if cov is not None else "fixed"
+    if s.tuning == "noise_aware" and cov is None:
+        raise ValueError("controller.mpc.tuning noise_aware needs a filtered state estimate "
+                         "(controller.sample_rate and estimator.kind kalman)")
+    return s.tuning
+
+
+#: Weight scales the noise-aware design tries, largest first (half decades down to 1e-5).
+WEIGHT_SCALES = tuple(10.0 ** (-k / 2) for k in range(11))
+
+
+def torque_spread(K: np.ndarray, cov: np.ndarray) -> float:
+    """Largest standard deviation [N m] of the feedback torque -K_k e over the phases k and both
+    axes when the estimate's error e has covariance ``cov``: max sqrt(diag(K_k cov K_k'))."""
+    var = np.einsum("kij,jl,kil->ki", K, np.asarray(cov, dtype=float), K)
+    return float(np.sqrt(np.max(var)))
+
+
+def noise_aware_scale(orbit_table: np.ndarray, s: MpcSettings, params, axle_order: str,
+                      model: str, sample_rate: float | None, cov) -> tuple[float, float]:
+    """(scale, spread): the largest of :data:`WEIGHT_SCALES` for which ``s.noise_sigmas`` times
+    the periodic LQR's :func:`torque_spread` under ``cov`` is at most ``s.noise_budget`` T_max
+    (the smallest scale when none is), with the position and velocity weights times the scale,
+    and that spread [N m]."""
+    period = float(orbit_table[1])
+    M = max(8, int(round(period / mpc_step(s, sample_rate))))
+    om = discretise_orbit(orbit_table, M, params, axle_order, model)
+    budget = s.noise_budget * float(params.torque_max)
+    for scale in WEIGHT_SCALES:
+        sc = s.model_copy(update={"q_position": s.q_position * scale,
+                                  "q_velocity": s.q_velocity * scale})
+        Q, R = weights(sc, om.h)
+        spread = torque_spread(periodic_riccati(om, Q, R).K, cov)
+        if s.noise_sigmas * spread <= budget:
+            break
+    return scale, spread
 
 
 def build_tables(orbit_table: np.ndarray, s: MpcSettings, params, axle_order: str, model: str,

@@ -9,6 +9,7 @@ from ballplate_cli.fieldtypes import NonNegFloat, PosFloat, PosInt, Section, _ch
 
 Transition = _choice(Literal["planned", "blend"])
 DesignModel = _choice(Literal["coupled", "linear"])
+Tuning = _choice(Literal["auto", "fixed", "noise_aware"])
 
 #: Default MPC step when the controller is continuous-time [s] (also the target step of a
 #: sampled one: the nearest whole number of samples).
@@ -50,6 +51,20 @@ class MpcSettings(Section):
         Planning margin of that transition; None = ``margin``. A larger one keeps more torque
         for the feedback during the start from rest, at the price of a longer way round (a
         transition of one period at T_r = 3 s with 10 % leaves the plate).
+    tuning : {'auto', 'fixed', 'noise_aware'}
+        ``fixed``: the weights and margins above as given. ``noise_aware``: the state estimate
+        is noisy (the loop's Kalman filter on a noisy sensor), so the position and velocity
+        weights are scaled down by the largest factor of the ladder 1, 10^-0.5, ..., 10^-5 for
+        which ``noise_sigmas`` times the feedback torque's noise spread (its standard deviation
+        from the estimator's steady-state error covariance through the periodic LQR gains, the
+        largest over the orbit's phases and both axes) is at most ``noise_budget`` T_max; the
+        planning and transition margins are then raised to at least that reserve (a torque
+        tube on the orbit's saturated arcs). ``auto`` (default): ``noise_aware`` when the
+        controller sees a Kalman estimate, ``fixed`` otherwise.
+    noise_sigmas : float
+        Standard deviations of torque noise the noise-aware design reserves (default 3).
+    noise_budget : float
+        Largest reserve of the noise-aware design, as a fraction of T_max (default 0.05).
     """
 
     margin: NonNegFloat = 0.01
@@ -65,3 +80,6 @@ class MpcSettings(Section):
     n_intervals: PosInt = 100
     transition: Transition = "planned"
     transition_margin: NonNegFloat | None = None
+    tuning: Tuning = "auto"
+    noise_sigmas: PosFloat = 3.0
+    noise_budget: PosFloat = 0.05

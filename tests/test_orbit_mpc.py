@@ -163,3 +163,77 @@ def test_sampled_with_a_sample_of_delay():
     assert out["status"] == "stable" and ot["status"] == "stable"
     assert out["lsed_normalized"] < ot["lsed_normalized"]
     assert out["peak_torque"] <= TMAX * (1 + 1e-12)
+
+
+def _rig_cfg(period, **mpc_settings):
+    """The noisy rig: 200 Hz, one sample of delay, 1 mm camera noise, the Kalman filter."""
+    return {"plant": {"model": "coupled"},
+            "controller": {"kind": "orbit_mpc", "sample_rate": 200, "delay": 1, "tau": None,
+                           "mpc": mpc_settings},
+            "setpoint": {"kind": "rose", "r": 0.15, "period": period},
+            "sensors": {"position": {"noise": 0.001}}, "estimator": {"kind": "kalman"}}
+
+
+def test_torque_spread_is_the_feedback_noise_std(tables):
+    """torque_spread is the largest std of K_k e over phases and axes for e ~ N(0, cov)."""
+    _, tb = tables
+    K = tb["riccati"].K
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(8, 8)) * np.array([1e-3, 1e-2, 1e-4, 1e-2] * 2)
+    cov = A @ A.T
+    e = rng.multivariate_normal(np.zeros(8), cov, size=20000)
+    sample = max(np.std(e @ K[k].T, axis=0).max() for k in range(0, tb["M"], 25))
+    exact = mpc.torque_spread(K[::25], cov)
+    assert abs(sample - exact) < 0.03 * exact
+
+
+def test_noise_aware_scale_meets_its_budget(tables):
+    """The chosen scale's 3-sigma noise torque fits the budget and the next larger one's not."""
+    from ballplate_cli.loop.hardware import estimate_covariance
+    from ballplate_cli.loop.scenario import HardwareSpec
+    from ballplate_cli.model.plant import linear_matrices
+
+    table, _ = tables
+    A, B = linear_matrices(PlantParameters(), "beta_outer")
+    cov = estimate_covariance(HardwareSpec(sensors={"position": {"noise": 0.001}},
+                                           estimator={"kind": "kalman"}),
+                              design_A=A, design_B=B, sample_rate=200.0)
+    s = MpcSettings()
+    scale, spread = mpc.noise_aware_scale(table, s, PlantParameters(), "beta_outer", "coupled",
+                                          200.0, cov)
+    budget = s.noise_budget * TMAX
+    assert scale < 1.0 and s.noise_sigmas * spread <= budget
+    i = mpc.WEIGHT_SCALES.index(scale)
+    bigger = s.model_copy(update={"q_position": s.q_position * mpc.WEIGHT_SCALES[i - 1],
+                                  "q_velocity": s.q_velocity * mpc.WEIGHT_SCALES[i - 1]})
+    tb = mpc.build_tables(table, bigger, PlantParameters(), "beta_outer", "coupled", 200.0)
+    assert s.noise_sigmas * mpc.torque_spread(tb["riccati"].K, cov) > budget
+
+
+def test_tuning_auto_follows_the_estimator():
+    """auto is noise_aware with a Kalman estimate and fixed without one; noise_aware without an
+    estimate is refused."""
+    from ballplate_cli.config import config_from_dict
+    from ballplate_cli.loop.scenario import scenario_from_config
+
+    info = scenario_from_config(config_from_dict(_rig_cfg(6.0), source="t")).design.info
+    assert info["tuning"] == "noise_aware" and info["weight_scale"] < 1.0
+    assert info["margin"] >= info["noise_reserve"] > MpcSettings().margin
+    assert info["q_position"] == pytest.approx(MpcSettings().q_position * info["weight_scale"])
+    plain = make_scenario(kind="orbit_mpc", period=6.0).design.info
+    assert plain["tuning"] == "fixed" and plain["margin"] == MpcSettings().margin
+    with pytest.raises(ValueError, match="noise_aware needs"):
+        make_scenario(kind="orbit_mpc", period=6.0, settings={"tuning": "noise_aware"})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("period", [3.5, 3.0])
+def test_noise_aware_keeps_the_ball_on_the_noisy_rig(period):
+    """On the noisy rig the fixed tuning loses the ball; the noise-aware default keeps it."""
+    from ballplate_cli.runner import run_config
+
+    fixed = run_config(_rig_cfg(period, tuning="fixed"))
+    aware = run_config(_rig_cfg(period))
+    assert fixed["status"] != "stable"
+    assert aware["status"] == "stable"
+    assert aware["peak_torque"] <= TMAX * (1 + 1e-12)

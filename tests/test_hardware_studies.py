@@ -85,7 +85,7 @@ def test_hardware_study_files_expand():
         counts[st.name] = len(cfgs)
     assert counts == {"hardware_mismatch": 150, "hardware_noise": 180, "hardware_poke": 6,
                       "hardware_poke_steady": 6, "hardware_poke_strength": 60,
-                      "hardware_combined": 27,
+                      "hardware_combined": 27, "hardware_frontier": 96,
                       "hardware_rate": 270}
 
 

@@ -220,6 +220,7 @@ def test_tuning_auto_follows_the_estimator():
     assert info["tuning"] == "noise_aware" and info["weight_scale"] < 1.0
     assert info["margin"] >= info["noise_reserve"] > MpcSettings().margin
     assert info["q_position"] == pytest.approx(MpcSettings().q_position * info["weight_scale"])
+    assert scenario_from_config(config_from_dict(_rig_cfg(6.0), source="t")).meta["design"] == info
     plain = make_scenario(kind="orbit_mpc", period=6.0).design.info
     assert plain["tuning"] == "fixed" and plain["margin"] == MpcSettings().margin
     with pytest.raises(ValueError, match="noise_aware needs"):

@@ -243,6 +243,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
         "sample_rate": sample_rate,
         "duration": float(duration), "x0": x0.tolist(), "params": params.as_dict(),
     }
+    if gains.info:  # what the design chose (orbit_mpc: its tuning and margins, rig-dependent)
+        info["design"] = dict(gains.info)
     if friction is not None and friction.active:
         info["friction"] = dataclasses.asdict(friction)
     info.update(meta or {})

@@ -53,3 +53,16 @@ def test_seeds_alone_still_give_the_draws_layout():
     runs = _runs(fields)
     fig = grid_study_figure(runs, grid_summary(runs, list(fields)), list(fields), "t", 6.0)
     assert len(fig.get_axes()) == 2 and fig.get_axes()[1].get_ylabel() == "stable draws [%]"
+
+
+def test_a_grid_setting_at_its_default_is_labelled_default_not_nan():
+    """A field left at its schema default is an empty cell of the runs table (NaN): the legend
+    says ``default``."""
+    import math
+
+    from ballplate_cli.analysis.figures.hardware import _short
+
+    assert _short("controller.delay", math.nan) == "delay = default"
+    assert _short("controller.delay", None) == "delay = default"
+    assert _short("controller.delay", 1.0) == "delay = 1"
+    assert _short("estimator.kind", "kalman") == "kind = kalman"

@@ -80,7 +80,7 @@ def grid_study_figure(runs: pd.DataFrame, table: pd.DataFrame, grid_fields: list
 
 
 def _label(kind: str, combo: dict) -> str:
-    extra = ", ".join(f"{k} = {v}" for k, v in combo.items())
+    extra = ", ".join(_short(k, v) for k, v in combo.items())
     return controller_label(kind) + (f" ({extra})" if extra else "")
 
 
@@ -129,8 +129,12 @@ def _lines_figure(table, x, others, title, ref) -> Figure:
 
 
 def _short(field: str, value) -> str:
-    return f"{field.split('.')[-1]} = {value:g}" if isinstance(value, float) else \
-        f"{field.split('.')[-1]} = {value}"
+    """``name = value`` of a grid setting; a field left at its schema default (an empty cell of
+    the runs table, NaN here) reads ``name = default``."""
+    name = field.split(".")[-1]
+    if value is None or (isinstance(value, float) and np.isnan(value)):
+        return f"{name} = default"
+    return f"{name} = {value:g}" if isinstance(value, float) else f"{name} = {value}"
 
 
 def _facets_figure(table, x, others, title, ref) -> Figure:
@@ -197,7 +201,7 @@ def _bars_figure(table, setting, title, ref) -> Figure:
                     sub = sub[sub[k] == v]
                 y = float(pd.to_numeric(sub[p], errors="coerce").iloc[0]) if len(sub) else np.nan
                 xpos = i - 0.4 + width * (j + 0.5)
-                lab = ", ".join(f"{k.split('.')[-1]} = {v}" for k, v in combo.items())
+                lab = ", ".join(_short(k, v) for k, v in combo.items())
                 if np.isfinite(y):
                     ax.bar(xpos, y, width, color=f"C{j}", label=lab if i == 0 else None)
                 else:
@@ -239,7 +243,7 @@ def _draws_figure(runs, table, setting, title, ref) -> Figure:
         share = row.get("stable_share_at_ref", row["stable_share"])
         ax2.bar(i, 100 * share, color=st["color"])
         ax2.text(i, 100 * share + 1, f"{100 * share:.0f} %", ha="center", fontsize=8)
-        extra = ", ".join(f"{f.split('.')[-1]} = {row[f]}" for f in setting)
+        extra = ", ".join(_short(f, row[f]) for f in setting)
         names.append(controller_label(kind).replace(" with ", "\nwith ") + (f"\n{extra}" if extra else "")
                      + f"\n{n_bad} of {len(sub)} unstable")
     for a in (ax, ax2):

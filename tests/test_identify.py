@@ -219,3 +219,18 @@ def test_a_fit_on_the_quadrifolium_predicts_a_trifolium_log():
     assert np.all(rms_fitted[2:] < 0.5e-3)  # encoder quantization: 1.5 mrad / sqrt(12)
     assert np.all(rms_fitted < rms_start)
     assert np.max(rms_start[:2]) > 1.5e-3  # the starting plant visibly misses
+
+
+def test_a_log_that_is_a_folder_a_device_or_too_large_is_refused_in_one_line(tmp_path, monkeypatch):
+    import ballplate_cli.analysis.rig_log as rig_log
+
+    big = tmp_path / "big.csv"
+    big.write_text(",".join(LOG_COLUMNS) + "\n" + "0,0,0,0,0,0,0\n" * 50)
+    monkeypatch.setattr(rig_log, "MAX_LOG_BYTES", 100)
+    for log, expected in ((tmp_path, "is a directory"), ("/dev/zero", "not a regular file"),
+                          (big, "more than the 100 allowed")):
+        res = runner.invoke(app, ["identify", str(log), "--fit", "m_b", "--out", str(tmp_path / "o")])
+        assert res.exit_code == 2, res.output
+        lines = res.output.strip().splitlines()
+        assert len(lines) == 1 and str(log) in lines[0] and expected in lines[0], res.output
+        assert not (tmp_path / "o").exists()

@@ -20,6 +20,7 @@ Bad input raises :class:`LogError`, a :class:`ValueError` whose ``field`` names 
 from __future__ import annotations
 
 import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,6 +36,8 @@ MEASURED_STATE_INDEX = (0, 4, 2, 6)
 MEASURED_UNITS = ("m", "m", "rad", "rad")
 #: Fewest rows a log may have.
 MIN_ROWS = 20
+#: Largest log file read [bytes] (an hour of a 1 kHz rig is about 250 MB of CSV).
+MAX_LOG_BYTES = 512 * 1024 * 1024
 
 
 class LogError(ValueError):
@@ -75,6 +78,7 @@ class RigLog:
     def duration(self) -> float:
         """t[-1] - t[0] [s]."""
         return float(self.t[-1] - self.t[0])
+
 
 
 def log_from_columns(columns, source: str = "<log>", min_rows: int = MIN_ROWS) -> RigLog:
@@ -136,8 +140,19 @@ def read_log(path: str | os.PathLike, min_rows: int = MIN_ROWS) -> RigLog:
     import pandas as pd
 
     path = Path(path)
-    if not path.is_file():
-        raise LogError("file", "no such file")
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise LogError("file", "no such file") from None
+    except OSError as exc:
+        raise LogError("file", f"cannot read: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise LogError("file", "is a directory, not a CSV file")
+    if not stat.S_ISREG(info.st_mode):
+        raise LogError("file", "not a regular file (a device, FIFO or socket); give a CSV file")
+    if info.st_size > MAX_LOG_BYTES:
+        raise LogError("file", f"{info.st_size} bytes, more than the {MAX_LOG_BYTES} allowed for "
+                       "a log (cut it into shorter logs)")
     try:
         df = pd.read_csv(path)
     except (OSError, ValueError, UnicodeDecodeError) as exc:

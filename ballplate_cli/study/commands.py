@@ -181,14 +181,16 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
     """``ballplate study``: sweep (+ edge refinement), figures, tables and ``report.md``."""
     from ballplate_cli.paths import safe_name
     from ballplate_cli.study.expansion import refinement_configs, study_configs
-    from ballplate_cli.study.report import write_study_outputs
     from ballplate_cli.study.spec import load_study
-    from ballplate_cli.warmup import warm_up
 
     try:
         st = load_study(study_file)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
+    # imported once the study file is known to be good: a refused one does not load them
+    from ballplate_cli.study.report import write_study_outputs
+    from ballplate_cli.warmup import warm_up
+
     timeout = run_timeout if run_timeout is not None else st.run_timeout
     _check_common(backend, scheduler, jobs, timeout, need_scheduler=False)  # local cluster ok
     configs, fields = study_configs(st)

@@ -16,13 +16,15 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from ballplate_cli.study.spec import Study
-from ballplate_cli.study.summary import stability_edges
 from ballplate_cli.sweep_engine.dotted import deep_merge, set_dotted
+
+if TYPE_CHECKING:  # a study file is read and expanded without pandas; the runs table needs it
+    import pandas as pd
 
 __all__ = ["SWEPT_FIELDS", "grid_combinations", "refinement_configs", "study_configs", "swept_fields"]
 
@@ -92,6 +94,8 @@ def refinement_configs(study: Study, df: pd.DataFrame) -> list[dict]:
     ``refine_edges`` step are added (the thesis: "a higher density of periods may be necessary"
     to see non-monotone stability). Returns [] when ``refine_edges`` is unset.
     """
+    from ballplate_cli.study.summary import stability_edges
+
     step = study.refine_edges
     if not step:
         return []

@@ -153,9 +153,12 @@ def test_transcripts(tmp_path):
 def _run_bash_blocks(blocks: list[Block], tmp_path: Path) -> None:
     folder = _folder(tmp_path)
     assert blocks
+    done: dict[str, subprocess.CompletedProcess] = {}  # a command printed on two pages runs once
     for b in blocks:
         for command in _commands(b.body):
-            proc = _run(command, folder, _env(ROOT))
+            if command not in done:
+                done[command] = _run(command, folder, _env(ROOT))
+            proc = done[command]
             assert proc.returncode == 0, f"{b.where}: {command}\n{proc.stderr}"
             if b.output is not None:
                 _check_output(b.output.body, proc, b.where)

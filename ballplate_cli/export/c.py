@@ -40,6 +40,9 @@ from ballplate_cli.loop.scenario import scenario_from_config
 #: code repeats the compiled loop's operations, so only the math library's last bits differ.
 #: f32: float arithmetic on the same measurements (measured worst cases: docs/export.md).
 TOLERANCE = {"f64": 1e-9, "f32": 1e-3}
+#: Accepted |voltage - expected| [V] of the DC-motor drives' voltages (actuator dc_motor): f64 as
+#: the torques; f32 the torque bound times R / (eta N K_t) of a typical drive (some 5 V per N m).
+TOLERANCE_V = {"f64": 1e-9, "f32": 1e-2}
 #: Samples in the shipped test vectors (the first ones of the simulated run).
 N_VECTORS = 400
 TARGETS = ("c",)
@@ -83,6 +86,13 @@ def test_vectors_h(vec: Vectors, plan: Plan, precision: str, source: str) -> str
 
     n = len(vec)
     names = [name for _, name, _, _ in csource.state_fields(plan)]
+    motor = ""
+    if vec.voltages is not None:
+        motor = (f"/* DC-motor drives: the torques above are the torque commands; the voltages [V] the\n"
+                 f" * simulation's motor inverse gives for them at the controller's estimated plate rates,\n"
+                 f" * checked through bp_step_motor within BP_TV_TOL_V [V]. */\n"
+                 f"#define BP_TV_MOTOR 1\n#define BP_TV_TOL_V {TOLERANCE_V[precision]!r}\n\n"
+                 f"static const double bp_tv_voltages[BP_TV_N][2] = {{\n    {rows(vec.voltages)}\n}};\n\n")
     return (f"/* test_vectors.h - the first {n} samples of the simulated run of {source}: time,\n"
             f" * measurement (what the sensor slot read; NAN = not measured), the controller's state\n"
             f" * before the sample (bp_set_state layout) and the torques the simulation's compiled\n"
@@ -95,16 +105,18 @@ def test_vectors_h(vec: Vectors, plan: Plan, precision: str, source: str) -> str
             f"static const double bp_tv_t[BP_TV_N] = {{\n    {',  '.join(num(v) for v in vec.t)}\n}};\n\n"
             f"static const double bp_tv_measurement[BP_TV_N][8] = {{\n    {rows(vec.measurement)}\n}};\n\n"
             f"static const double bp_tv_state[BP_TV_N][BP_N_STATE] = {{\n    {rows(vec.state_matrix(names))}\n}};\n\n"
-            f"static const double bp_tv_torques[BP_TV_N][2] = {{\n    {rows(vec.torques)}\n}};\n\n#endif\n")
+            f"static const double bp_tv_torques[BP_TV_N][2] = {{\n    {rows(vec.torques)}\n}};\n\n{motor}#endif\n")
 
 
 TEST_VECTORS_C = r"""/* test_vectors.c - replay the shipped test vectors through bp_step and compare the torques
- * with the simulation's. Build and run (on the target, or on any computer):
+ * (and, for DC-motor drives, through bp_step_motor the motor voltages) with the simulation's.
+ * Build and run (on the target, or on any computer):
  *   cc -std=c99 -O2 test_vectors.c ballplate_controller.c ballplate_params.c -lm -o test_vectors
  *   ./test_vectors
  *
  * 1. Sample by sample: each sample from the simulation's controller state (bp_set_state), so
- *    every step is checked on its own. Exit status 0 when every torque is within BP_TV_TOL.
+ *    every step is checked on its own. Exit status 0 when every torque is within BP_TV_TOL
+ *    (and every motor voltage within BP_TV_TOL_V).
  * 2. In sequence from bp_init(), as the controller runs: printed for information. From
  *    recorded measurements the controller runs open loop (its torques do not move the ball),
  *    and a controller with an estimator may then amplify the last-bit differences of another
@@ -121,28 +133,50 @@ int main(void)
     double u[2], err, worst = 0, worst_seq = 0;
     long i, first_bad = -1;
     int j;
+#ifdef BP_TV_MOTOR
+    double v[2], worst_v = 0, worst_v_seq = 0;
+#define BP_TV_STEP(m, t, u) bp_step_motor(m, t, u, v)
+#else
+#define BP_TV_STEP(m, t, u) bp_step(m, t, u)
+#endif
     for (i = 0; i < BP_TV_N; ++i) {
         bp_set_state(bp_tv_state[i]);
-        bp_step(bp_tv_measurement[i], bp_tv_t[i], u);
+        BP_TV_STEP(bp_tv_measurement[i], bp_tv_t[i], u);
         for (j = 0; j < 2; ++j) {
             err = fabs(u[j] - bp_tv_torques[i][j]);
             if (!(err <= BP_TV_TOL) && first_bad < 0)
                 first_bad = i;
             if (!(err <= worst))
                 worst = err;
+#ifdef BP_TV_MOTOR
+            err = fabs(v[j] - bp_tv_voltages[i][j]);
+            if (!(err <= BP_TV_TOL_V) && first_bad < 0)
+                first_bad = i;
+            if (!(err <= worst_v))
+                worst_v = err;
+#endif
         }
     }
     bp_init();
     for (i = 0; i < BP_TV_N; ++i) {
-        bp_step(bp_tv_measurement[i], bp_tv_t[i], u);
+        BP_TV_STEP(bp_tv_measurement[i], bp_tv_t[i], u);
         for (j = 0; j < 2; ++j) {
             err = fabs(u[j] - bp_tv_torques[i][j]);
             if (!(err <= worst_seq))
                 worst_seq = err;
+#ifdef BP_TV_MOTOR
+            err = fabs(v[j] - bp_tv_voltages[i][j]);
+            if (!(err <= worst_v_seq))
+                worst_v_seq = err;
+#endif
         }
     }
     printf("%d samples, largest torque difference %.3g N m sample by sample (accepted %.3g), "
            "%.3g N m in sequence\n", BP_TV_N, worst, BP_TV_TOL, worst_seq);
+#ifdef BP_TV_MOTOR
+    printf("largest motor voltage difference %.3g V sample by sample (accepted %.3g), %.3g V in sequence\n",
+           worst_v, BP_TV_TOL_V, worst_v_seq);
+#endif
     if (first_bad >= 0) {
         printf("FAIL: first at sample %ld\n", first_bad);
         return 1;

@@ -20,6 +20,7 @@ import numpy as np
 from ballplate_cli.export import corbit
 from ballplate_cli.export.plan import Plan
 from ballplate_cli.export.pyc import literal, translate
+from ballplate_cli.hardware import actuators as A
 from ballplate_cli.model import plant
 from ballplate_cli.model._generated import plant_code as gen
 
@@ -107,11 +108,42 @@ def header(plan: Plan, precision: str, source: str) -> str:
     layout = ", ".join(name if n == 1 else f"{name} ({n})" for _, name, n, _ in state_fields(plan))
     t_note = ("the setpoint\n *   (the smoothed reference the config describes) is evaluated at t." if plan.uses_setpoint
               else "the stored orbit\n *   (and the planned transition onto it) is evaluated at t.")
-    text = HEADER.format(t_note=t_note, state_layout=layout, n_state=state_size(plan),
+    if plan.dc_motor:
+        tmax_note = ("not saturated here: the motor's voltage limit\n *   acts through bp_step_motor's voltages"
+                     f"{delay}.\n */\nvoid bp_step(const double measurement[BP_N_MEASUREMENT], double t, "
+                     "double torques[2]);\n\n" + MOTOR_DECL.format(**_motor_numbers(plan)))
+        text = HEADER.replace("saturated at +-{tmax:g} N m{delay_note}.\n */\n"
+                              "void bp_step(const double measurement[BP_N_MEASUREMENT], double t, double torques[2]);\n",
+                              "{tmax_note}")
+        if text == HEADER:  # pragma: no cover - guards the template
+            raise AssertionError("header template changed")
+        text = text.replace("{tmax_note}", tmax_note.replace("{", "{{").replace("}", "}}"))
+    else:
+        text = HEADER
+    text = text.format(t_note=t_note, state_layout=layout, n_state=state_size(plan),
                          source=source, law=plan.law, estimator=est, rate=plan.sample_rate,
                          precision=precision, ts_ms=plan.ts * 1e3, rate_lit=literal(plan.sample_rate, False),
                          ts_lit=literal(plan.ts, False), tmax=plan.torque_max, delay_note=delay, **notes)
     return "\n".join(line.rstrip() for line in text.split("\n"))
+
+
+MOTOR_DECL = """\
+/* The same sample, and the two motor voltages of the DC-motor drives (actuator.model dc_motor):
+ * voltages[2]: output, [V_beta, V_gamma] [V], to apply until the next sample. The motor's static
+ *   inverse of the simulation (hardware/actuators.py dc_motor_voltage, then the limit),
+ *   V = R T / (eta N K_t) + K_e N w, saturated at +-{vmax:g} V, for each axle's torque
+ *   command T (= torques[i]) and w the controller's estimate of that axle's rate
+ *   (beta_dot, gamma_dot) at this sample. The drive's current limit{imax_note} is the drive's:
+ *   the simulation applies it to the current the voltage drives, not to the voltage. */
+void bp_step_motor(const double measurement[BP_N_MEASUREMENT], double t, double torques[2],
+                   double voltages[2]);
+"""
+
+
+def _motor_numbers(plan: Plan) -> dict:
+    imax = float(plan.ap[A.AP_IMAX])
+    return {"vmax": float(plan.ap[A.AP_VMAX]),
+            "imax_note": f" (+-{imax:g} A)" if np.isfinite(imax) else " (none configured)"}
 
 
 # --- ballplate_params.h / .c --------------------------------------------------------------------
@@ -142,8 +174,23 @@ typedef {ctype} bp_real;
 /* Controller parameters cp of the design (layout: the control law's module). */
 #define BP_N_CP {n_cp}
 extern const bp_real bp_cp[BP_N_CP];
-{setpoint}{estimator}
+{setpoint}{estimator}{motor}
 #endif
+"""
+
+_MOTOR_H = """
+/* DC-motor drives: the simulation's actuator vector ap, verbatim (layout: the AP_* offsets of
+ * hardware/actuators.py); the motor constants are read from it at these offsets:
+ * R [ohm], K_t [N m/A], K_e [V s/rad], N [-], V_max [V], eta [-], drive current limit [A]. */
+#define BP_N_AP {n_ap}
+#define BP_AP_R {r}
+#define BP_AP_KT {kt}
+#define BP_AP_KE {ke}
+#define BP_AP_N {n}
+#define BP_AP_VMAX {vmax}
+#define BP_AP_ETA {eta}
+#define BP_AP_IMAX {imax}
+extern const bp_real bp_ap[BP_N_AP];
 """
 
 _FN = {"f64": {"sin": "sin", "cos": "cos", "exp": "exp", "sqrt": "sqrt", "floor": "floor", "pow": "pow",
@@ -186,7 +233,14 @@ def params_h(plan: Plan, precision: str, source: str) -> str:
     return PARAMS_H.format(source=source, precision=precision, ctype="float" if precision == "f32" else "double",
                            fn=_FN[precision], ts=_lit(plan.ts, precision), delay=plan.delay,
                            tmax=_lit(plan.torque_max, precision), n_cp=plan.cp.size, setpoint=setpoint,
-                           estimator=est)
+                           estimator=est, motor=_motor_h(plan))
+
+
+def _motor_h(plan: Plan) -> str:
+    if not plan.dc_motor:
+        return ""
+    return _MOTOR_H.format(n_ap=plan.ap.size, r=A.AP_R, kt=A.AP_KT, ke=A.AP_KE, n=A.AP_N, vmax=A.AP_VMAX,
+                           eta=A.AP_ETA, imax=A.AP_IMAX)
 
 
 def params_c(plan: Plan, precision: str, source: str) -> str:
@@ -202,6 +256,11 @@ def params_c(plan: Plan, precision: str, source: str) -> str:
         out += ["\n", _array("bp_kf_ad", plan.Ad, precision), "\n", _array("bp_kf_bd", plan.Bd, precision, 2),
                 "\n", _array("bp_kf_k", plan.K, precision, max(1, len(plan.meas_idx))), "\n",
                 f"const unsigned char bp_kf_idx[{len(plan.meas_idx)}] = {{{idx}}};\n"]
+    if plan.dc_motor:
+        # INFINITY (C99 math.h): a slot without a limit (AP_IMAX when the drive has none)
+        vals = [_lit(v, precision) if np.isfinite(v) else ("INFINITY" if v > 0 else "-INFINITY") for v in plan.ap]
+        rows = [", ".join(vals[i:i + 4]) for i in range(0, len(vals), 4)]
+        out += ["\n", f"const bp_real bp_ap[{len(vals)}] = {{\n    " + ",\n    ".join(rows) + "\n};\n"]
     return "".join(out)
 
 
@@ -487,6 +546,65 @@ void bp_step(const double measurement[BP_N_MEASUREMENT], double t, double torque
 """
 
 
+_SATURATION = """\
+    /* the actuator's saturation */
+    for (i = 0; i < 2; ++i) {
+        bp_real v = bp_s.hold[i];
+        if (v > BP_TORQUE_MAX)
+            v = BP_TORQUE_MAX;
+        else if (v < -BP_TORQUE_MAX)
+            v = -BP_TORQUE_MAX;
+        bp_s.u_prev[i] = v;
+        torques[i] = (double)v;
+    }
+"""
+
+_MOTOR_OUT = """\
+    /* the torque command, not saturated (the simulation's dc_motor actuator takes it as it is),
+     * and the motor voltages: the static inverse at the estimated plate rates z[3], z[7]
+     * (hardware/actuators.py dc_motor_voltage), limited to +-V_max as dc_motor_torque does */
+    for (i = 0; i < 2; ++i) {
+        const bp_real cmd = bp_s.hold[i];
+        const bp_real v_max = bp_ap[BP_AP_VMAX];
+        bp_real v = bp_dc_motor_voltage(cmd, z[3 + 4 * i], bp_ap);
+        if (v > v_max)
+            v = v_max;
+        else if (v < -v_max)
+            v = -v_max;
+        bp_s.u_prev[i] = cmd;
+        torques[i] = (double)cmd;
+        voltages[i] = (double)v;
+    }
+"""
+
+_MOTOR_WRAPPER = """
+void bp_step(const double measurement[BP_N_MEASUREMENT], double t, double torques[2])
+{
+    double voltages[2];
+    bp_step_motor(measurement, t, torques, voltages);
+}
+"""
+
+
+def _motor_step(step: str) -> str:
+    """``bp_step_motor`` (torque command and motor voltages) and ``bp_step`` calling it."""
+    old_sig = "void bp_step(const double measurement[BP_N_MEASUREMENT], double t, double torques[2])\n"
+    new_sig = ("void bp_step_motor(const double measurement[BP_N_MEASUREMENT], double t, double torques[2],\n"
+               "                   double voltages[2])\n")
+    for old, new in ((old_sig, new_sig), (_SATURATION, _MOTOR_OUT)):
+        if old not in step:  # pragma: no cover - guards the template
+            raise AssertionError(f"bp_step template changed: {old!r}")
+        step = step.replace(old, new)
+    return step + _MOTOR_WRAPPER
+
+
+def _motor_model(single: bool) -> str:
+    """The motor's static inverse, translated from hardware/actuators.py."""
+    return ("/* The DC motor's static inverse, translated from hardware/actuators.py (dc_motor_voltage). */\n"
+            + translate(A.dc_motor_voltage, "bp_dc_motor_voltage", {"torque": "scalar", "rate": "scalar", "ap": "in"},
+                        single) + "\n")
+
+
 def state_fields(plan: Plan) -> list[tuple[str, str, int, str]]:
     """(C type, name, element count, what) of the controller's static state, in order."""
     f = [("long", "k", 1, "samples since bp_init"),
@@ -558,6 +676,8 @@ def controller_c(plan: Plan, precision: str, source: str) -> str:
     else:
         parts.append(LAW_INTEGRAL if plan.law == "integral" else LAW_FEEDFORWARD)
     parts.append("\n")
+    if plan.dc_motor:
+        parts.append(_motor_model(single))
     camera = plan.estimator != "none" and plan.camera_rate > 0
     if camera and plan.estimator == "finite_difference":
         parts.append(NEW_FRAME + "\n")
@@ -573,6 +693,8 @@ def controller_c(plan: Plan, precision: str, source: str) -> str:
     step = STEP.replace("__INIT_EST__", init_est)
     if not plan.uses_setpoint:
         step = _orbit_step(step)
+    if plan.dc_motor:
+        step = _motor_step(step)
     parts.append("\n" + step)
     parts.append("\n" + _state_io(plan))
     return "".join(parts)
@@ -630,6 +752,7 @@ def memory(plan: Plan, precision: str) -> dict[str, int]:
         tables += 8  # bp_mask
     if plan.estimator == "kalman":
         tables += (64 + 16 + plan.K.size) * r + len(plan.meas_idx)
+    tables += plan.ap.size * r  # dc_motor: the actuator vector
     n_real = sum(n for ctype, _, n, _ in state_fields(plan) if ctype == "bp_real")
     state = TARGET_LONG + n_real * r
     if r == 8 and TARGET_LONG % 8:

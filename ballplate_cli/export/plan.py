@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ballplate_cli.hardware import actuators as A
 from ballplate_cli.hardware import estimators as E
 from ballplate_cli.hardware import sensors as S
 from ballplate_cli.loop.scenario import Scenario
@@ -60,6 +61,14 @@ class Plan:
     meas_idx: tuple[int, ...] = ()                                   #: the measured slots
     #: orbit laws: offsets and sizes read from the head of ``cp`` (:func:`orbit_layout`)
     orbit: dict = field(default_factory=dict)
+    #: actuator.model dc_motor: the loop's actuator vector ``ap``, verbatim (empty otherwise); the
+    #: torque command is not saturated and ``bp_step_motor`` adds the two motor voltages
+    ap: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def dc_motor(self) -> bool:
+        """True when the export turns the torque command into motor voltages (actuator dc_motor)."""
+        return self.ap.size > 0
 
     @property
     def uses_setpoint(self) -> bool:
@@ -101,11 +110,16 @@ def plan_from_scenario(scn: Scenario, name: str = "controller") -> Plan:
     if est not in ESTIMATORS:  # pragma: no cover - the config validates the kind
         raise ExportError(f"estimator.kind {est!r} cannot be exported; supported: {', '.join(ESTIMATORS)}")
     hw = scn.hardware_inputs()
-    if "actuator" in hw.slots:
-        model = (scn.hardware.actuator or {}).get("model", "gear_ratio")
+    model = (scn.hardware.actuator or {}).get("model", "gear_ratio")
+    dc_motor = model == "dc_motor" and int(hw.ap[A.AP_MODEL]) == A.ACTUATOR_MODELS.index("dc_motor")
+    if "actuator" in hw.slots and not dc_motor:
         extra = " with torque_speed" if model == "gear_ratio" else ""
         raise ExportError(f"actuator: model {model}{extra} cannot be exported to C; supported: "
-                          "gear_ratio without torque_speed (the torque saturation)")
+                          "gear_ratio without torque_speed (the torque saturation), dc_motor (the motor voltages)")
+    if dc_motor and est == "kalman":
+        raise ExportError("estimator.kind kalman with actuator.model dc_motor cannot be exported to C: the simulated "
+                          "filter predicts with the torque the motor delivers at the true plate rates, which the "
+                          "controller does not know; supported with dc_motor: estimator none or finite_difference")
     ep = hw.ep
     law = LAWS[module]
     cp = np.asarray(scn.design.cp, dtype=float).copy()
@@ -119,6 +133,8 @@ def plan_from_scenario(scn: Scenario, name: str = "controller") -> Plan:
                 torque_max=float(hw.ap[0]), cp=cp,
                 sp=np.asarray(scn.setpoint_vector(), dtype=float).copy(), mask=np.ones(8, dtype=bool),
                 orbit=orbit)
+    if dc_motor:
+        plan.ap = np.asarray(hw.ap, dtype=float).copy()
     if "sensor" in hw.slots:
         plan.mask = ep[E.EP_MASK:E.EP_MASK + 8] > 0.5
         plan.camera_rate = float(hw.snp[S.SP_CAM_RATE])

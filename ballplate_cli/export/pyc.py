@@ -34,10 +34,12 @@ def literal(value: float, single: bool) -> str:
 
 
 class _Expr:
-    def __init__(self, single: bool, arrays: set[str], strides: dict[str, int] | None = None):
+    def __init__(self, single: bool, arrays: set[str], strides: dict[str, int] | None = None,
+                 indices: dict[str, int] | None = None):
         self.single = single
         self.arrays = arrays
         self.strides = strides or {}
+        self.indices = indices or {}  # module-level integer constants usable as indices
 
     def __call__(self, node: ast.expr) -> str:
         if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
@@ -71,6 +73,8 @@ class _Expr:
         idx = node.slice
         if isinstance(idx, ast.Constant) and isinstance(idx.value, int):
             return f"{node.value.id}[{idx.value}]"
+        if isinstance(idx, ast.Name) and idx.id in self.indices:
+            return f"{node.value.id}[{self.indices[idx.id]}]"
         stride = self.strides.get(node.value.id)
         if (stride and isinstance(idx, ast.Tuple) and len(idx.elts) == 2
                 and all(isinstance(e, ast.Constant) and isinstance(e.value, int) for e in idx.elts)):
@@ -97,7 +101,9 @@ def translate(fn, c_name: str, signature: dict[str, str], single: bool) -> str:
     ``signature`` maps each Python argument to its C kind: ``"scalar"`` (a ``bp_real``),
     ``"in"`` (``const bp_real *``), ``"out"`` (``bp_real *``) or ``"out:S"`` (a row-major matrix
     of row length S written as ``M[i, j]``, flattened to ``M[S i + j]``). Locals become
-    ``bp_real``; assignments whose value is never read are dropped.
+    ``bp_real``; assignments whose value is never read are dropped. An index may be an integer
+    literal or a module-level integer constant of ``fn``'s module (``ap[AP_N]``). A final
+    ``return expr`` makes the C function return that ``bp_real``.
     """
     strides = {n: int(k.split(":")[1]) for n, k in signature.items() if k.startswith("out:")}
     signature = {n: ("out" if n in strides else k) for n, k in signature.items()}
@@ -110,18 +116,25 @@ def translate(fn, c_name: str, signature: dict[str, str], single: bool) -> str:
     if set(names) != set(signature):
         raise TranslationError(f"{py.__name__}: arguments {names} differ from {sorted(signature)}")
     arrays = {n for n in names if signature[n] in ("in", "out")}
-    expr = _Expr(single, arrays, strides)
+    indices = {k: v for k, v in getattr(py, "__globals__", {}).items()
+               if isinstance(v, int) and not isinstance(v, bool)}
+    expr = _Expr(single, arrays, strides, indices)
     body = [s for s in func.body if not (isinstance(s, ast.Expr) and isinstance(s.value, ast.Constant))]
+    result = None
+    if body and isinstance(body[-1], ast.Return) and body[-1].value is not None:
+        result = body.pop().value
     pairs: list[tuple[ast.expr, ast.expr]] = []
     for stmt in body:
         if not isinstance(stmt, ast.Assign):
             raise TranslationError(f"{py.__name__}: cannot translate {ast.unparse(stmt)!r}")
         pairs.extend(_targets(stmt))
-    used = {n.id for _, v in pairs for n in ast.walk(v) if isinstance(n, ast.Name)}
+    roots = [v for _, v in pairs] + ([result] if result is not None else [])
+    used = {n.id for v in roots for n in ast.walk(v) if isinstance(n, ast.Name)}
     # drop assignments to locals nobody reads, repeatedly (a chain of dead temporaries)
     while True:
         live = [(t, v) for t, v in pairs if not (isinstance(t, ast.Name) and t.id not in used)]
-        new_used = {n.id for _, v in live for n in ast.walk(v) if isinstance(n, ast.Name)}
+        new_used = {n.id for v in [v for _, v in live] + ([result] if result is not None else [])
+                    for n in ast.walk(v) if isinstance(n, ast.Name)}
         if len(live) == len(pairs) and new_used == used:
             break
         pairs, used = live, new_used
@@ -129,7 +142,7 @@ def translate(fn, c_name: str, signature: dict[str, str], single: bool) -> str:
     for n in names:
         kind = signature[n]
         params.append({"scalar": "bp_real ", "in": "const bp_real *", "out": "bp_real *"}[kind] + n)
-    lines = [f"static void {c_name}({', '.join(params)})", "{"]
+    lines = [f"static {'bp_real' if result is not None else 'void'} {c_name}({', '.join(params)})", "{"]
     declared = set(names)
     for tgt, val in pairs:
         if isinstance(tgt, ast.Name):
@@ -141,6 +154,8 @@ def translate(fn, c_name: str, signature: dict[str, str], single: bool) -> str:
             lines.append(f"    {expr.subscript(tgt)} = {expr(val)};")
         else:
             raise TranslationError(f"{py.__name__}: cannot assign to {ast.unparse(tgt)!r}")
+    if result is not None:
+        lines.append(f"    return {expr(result)};")
     unused = [n for n in names if n not in used and signature[n] != "out"]
     for n in unused:
         lines.insert(2, f"    (void){n};")

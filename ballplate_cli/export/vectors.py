@@ -9,6 +9,13 @@ the recorded ones exactly, so the vectors are what the simulated controller comp
 A law that keeps state in a writable tail of its ``cp`` (orbit_mpc's warm start) runs from a
 zeroed tail in both, as a fresh run does; the parts of that tail named by ``workspace`` are
 recorded before each sample, as the C code's state.
+
+With ``actuator.model: dc_motor`` the controller outputs the torque command (the motor's
+limits act on the voltage, not on the command) and the two motor voltages: the vectors' torques
+are then the commands and ``voltages`` the static inverse of the loop's motor
+(:func:`~ballplate_cli.hardware.actuators.dc_motor_voltage`, limited to +-V_max as
+:func:`~ballplate_cli.hardware.actuators.dc_motor_torque` limits it) at the controller's
+estimate of the plate rates. The replay still checks the torques the loop's actuator applied.
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ballplate_cli.hardware import actuators as A
 from ballplate_cli.hardware import estimators as E
 from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.scenario import Scenario
@@ -30,7 +38,8 @@ _WS = SCRATCH + 16
 @dataclass
 class Vectors:
     """Per sample k: time t [s], measurement y (8; NaN where the sensor reads nothing) and the
-    saturated torques the controller outputs (2) [N m]."""
+    saturated torques the controller outputs (2) [N m] (dc_motor: the torque commands, and the
+    motor voltages (2) [V] in ``voltages``)."""
 
     t: np.ndarray
     measurement: np.ndarray
@@ -40,6 +49,10 @@ class Vectors:
     #: the controller's state before each sample, by part: k, zi (2), u_prev (2), hold (2),
     #: queue (2 per delay slot), x (8), prev (8), age (the estimator's, hardware/estimators.py)
     state: dict = None
+    #: dc_motor: the motor voltages per sample [V] (None for the other actuators)
+    voltages: np.ndarray | None = None
+    #: dc_motor: the controller's estimate of the plate rates (beta_dot, gamma_dot) per sample
+    rates: np.ndarray | None = None
 
     def state_matrix(self, names) -> np.ndarray:
         """The state before each sample as rows of the parts ``names``, in that order."""
@@ -47,6 +60,15 @@ class Vectors:
 
     def __len__(self) -> int:
         return int(self.t.size)
+
+
+def motor_voltages(commands, rates, ap) -> np.ndarray:
+    """The loop's motor voltages [V] for torque commands (2) [N m] at axle rates (2) [rad/s]:
+    :func:`~ballplate_cli.hardware.actuators.dc_motor_voltage` within +-V_max, the limit of
+    :func:`~ballplate_cli.hardware.actuators.dc_motor_torque` (same comparisons, same order)."""
+    v_max = ap[A.AP_VMAX]
+    return np.array([min(v_max, max(-v_max, A.dc_motor_voltage(float(c), float(w), ap)))
+                     for c, w in zip(commands, rates)])
 
 
 def sample_rows(t: np.ndarray, ts: float, method: str, dt: float) -> np.ndarray:
@@ -97,6 +119,9 @@ def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | N
     T = np.empty(rows.size)
     Y = np.empty((rows.size, 8))
     U = np.empty((rows.size, 2))
+    motor = int(ap[A.AP_MODEL]) == A.ACTUATOR_MODELS.index("dc_motor")
+    V = np.empty((rows.size, 2))
+    W = np.empty((rows.size, 2))
     parts = {"k": (1,), "zi": (2,), "u_prev": (2,), "hold": (2,), "queue": (nd + 1, 2), "x": (8,),
              "prev": (8,), "age": (1,)}
     tail = {}
@@ -112,8 +137,9 @@ def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | N
         z[8:] = zi
         f["measure"](k, t, z, snp, sns, y)
         f["actuate"](hold, z, ap, u)
+        u_prev = hold[:2].copy() if motor else u  # dc_motor: the C code keeps the command
         est = xe if xe.size >= E.XE_SIZE else np.zeros(E.XE_SIZE)  # no estimator: no state
-        for name, value in (("k", k), ("zi", zi), ("u_prev", u), ("hold", hold[:2]), ("queue", queue[:, :2]),
+        for name, value in (("k", k), ("zi", zi), ("u_prev", u_prev), ("hold", hold[:2]), ("queue", queue[:, :2]),
                             ("x", est[E.XE_X:E.XE_X + 8]), ("prev", est[E.XE_PREV:E.XE_PREV + 8]),
                             ("age", est[E.XE_AGE]), *tail.items()):
             state[name][k] = value
@@ -131,7 +157,12 @@ def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | N
             hold[:] = queue[(k - nd) % (nd + 1)]
         f["actuate"](hold, z, ap, u)
         T[k], Y[k], U[k] = t, y, u
+        if motor:
+            W[k] = zc[3], zc[7]
+            U[k] = hold[:2]
+            V[k] = motor_voltages(hold[:2], W[k], ap)
         if not (np.array_equal(u, traj.torque[row]) and np.array_equal(zi, traj.integral[row])):
             raise RuntimeError(f"the controller replay differs from the simulated loop at sample {k} "
                                f"(t = {t:.6g} s): torques {u} vs {traj.torque[row]}")
-    return Vectors(t=T, measurement=Y, torques=U, trajectory=traj, rows=rows, state=state)
+    return Vectors(t=T, measurement=Y, torques=U, trajectory=traj, rows=rows, state=state,
+                   voltages=V if motor else None, rates=W if motor else None)

@@ -383,3 +383,91 @@ def test_translator_refuses_what_it_does_not_know():
         translate(looping, "f", {"x": "scalar", "out": "out"}, single=False)
     with pytest.raises(ExportError):
         raise ExportError("x")
+
+
+RIG_DC = ROOT / "configs" / "rig_dc_motor_friction.yaml"
+#: The rig with DC motors behind a voltage limit, sampled at 200 Hz, over one period (T_r = 6 s):
+#: as configured (the voltages stay below 2.6 V of the 12 V supply), with a 2 V supply (measured:
+#: the inverse asks for more at the curve's fast parts, 9 of the 2402 voltages sit at the limit, the
+#: run stays stable) and with finite differences behind a 100 Hz camera (the estimated plate rates
+#: differ from the true ones by up to some 0.03 rad/s). Measured with finite differences: camera
+#: noise of 0.2-0.5 mm, or one sample of delay, drives the feed-forward gains' commands to the
+#: voltage limit for much of the run (unstable with 0.5 mm of noise and the delay).
+DC_CASES = {
+    "rig": [],
+    "supply_2V": ["actuator.dc_motor.voltage_max=2"],
+    "finite_difference_camera": ["estimator.kind=finite_difference", "sensors.position.rate=100"],
+}
+
+
+def _dc_cfg(case: str):
+    return load_config(RIG_DC, ["controller.sample_rate=200", "duration=6", "metrics.discard_periods=0",
+                                *DC_CASES[case]])
+
+
+@pytest.mark.parametrize("case", DC_CASES, ids=list(DC_CASES))
+def test_dc_motor_voltages_are_the_loops_static_inverse(case, cc, tmp_path):
+    """The exported voltages over the closed-loop run equal the loop's motor inverse
+    (dc_motor_voltage within +-V_max) at the same torque command and the controller's estimated
+    rates to 1e-12 V; the torque path in the loop (software in the loop) equals the loop's."""
+    import ctypes
+
+    from ballplate_cli.export.vectors import controller_vectors, motor_voltages
+    from ballplate_cli.hardware import actuators as A
+
+    cfg = _dc_cfg(case)
+    res = export_c(cfg, tmp_path, n_vectors=100, measure=False)
+    assert res.plan.dc_motor and "bp_step_motor" in (tmp_path / "ballplate_controller.h").read_text()
+    scn = scenario_from_config(cfg)
+    vec = controller_vectors(scn)  # the whole closed-loop run, replayed from the loop's components
+    ap = scn.hardware_inputs().ap
+    assert np.array_equal(res.plan.ap, ap)
+    lib = ctypes.CDLL(str(_library(tmp_path, cc)))
+    dbl = ctypes.POINTER(ctypes.c_double)
+    lib.bp_step_motor.argtypes = (dbl, ctypes.c_double, dbl, dbl)
+    n_state = csource.state_size(res.plan)
+    x_at = sum(n for _, name, n, _ in csource.state_fields(res.plan)[:5])  # the estimate x after the queue
+    y, u, v, st = (np.zeros(k) for k in (8, 2, 2, n_state))
+    lib.bp_init()
+    U, V, W = (np.empty((len(vec), 2)) for _ in range(3))
+    for k in range(len(vec)):
+        y[:] = vec.measurement[k]
+        lib.bp_step_motor(y.ctypes.data_as(dbl), float(vec.t[k]), u.ctypes.data_as(dbl), v.ctypes.data_as(dbl))
+        lib.bp_get_state(st.ctypes.data_as(dbl))
+        U[k], V[k] = u, v
+        W[k] = (y[3], y[7]) if res.plan.estimator == "none" else (st[x_at + 3], st[x_at + 7])
+    # the same run: the C code's commands and estimated rates are the loop's, in sequence
+    assert np.array_equal(U, vec.torques) and np.array_equal(W, vec.rates)
+    ref = np.array([motor_voltages(U[k], W[k], ap) for k in range(len(vec))])
+    assert np.abs(V - ref).max() <= 1e-12
+    assert np.abs(V - vec.voltages).max() <= 1e-12
+    vmax = ap[A.AP_VMAX]
+    saturated = int(np.sum(np.abs(V) == vmax))
+    if case == "supply_2V":
+        assert saturated >= 5, saturated
+        raw = np.array([[A.dc_motor_voltage(U[k, i], W[k, i], ap) for i in range(2)] for k in range(len(vec))])
+        assert np.abs(raw).max() > vmax and np.array_equal(V, np.clip(raw, -vmax, vmax))
+    else:
+        assert saturated == 0 and np.abs(V).max() < vmax
+    # software in the loop: the torque commands through the loop's own motor model
+    ref_traj = simulate(scn)
+    sil = simulate_sil(scn, _library(tmp_path, cc))
+    assert ref_traj.status == "stable"
+    assert sil.status == ref_traj.status and np.array_equal(sil.t, ref_traj.t)
+    assert np.array_equal(sil.state, ref_traj.state) and np.array_equal(sil.torque, ref_traj.torque)
+    # the shipped vectors: commands and voltages, passing when compiled
+    header = (tmp_path / "test_vectors.h").read_text()
+    assert "bp_tv_voltages[BP_TV_N][2]" in header and "#define BP_TV_MOTOR 1" in header
+    ok, text = toolchain.run_test_vectors(tmp_path, tmp_path, cc)
+    assert ok, text
+    assert "motor voltage difference 0 V sample by sample" in text, text
+    readme = (tmp_path / "README.md").read_text()
+    assert "| `volts[0]`, `volts[1]` | motor voltages V_beta, V_gamma" in readme and "| V |" in readme
+
+
+def test_dc_motor_with_the_kalman_filter_is_refused_in_one_line(tmp_path):
+    res = runner.invoke(app, ["export", str(RIG_DC), "--out", str(tmp_path), "--set", "controller.sample_rate=200",
+                              "--set", "estimator.kind=kalman"])
+    assert res.exit_code == 2, res.output
+    assert res.output.startswith("error: ") and res.output.count("\n") == 1
+    assert "dc_motor" in res.output and "kalman" in res.output and "finite_difference" in res.output

@@ -34,6 +34,7 @@ from ballplate_cli.export.plan import (
     plan_from_scenario,
 )
 from ballplate_cli.export.vectors import Vectors, controller_vectors
+from ballplate_cli.hardware import actuators as A
 from ballplate_cli.loop.scenario import scenario_from_config
 
 #: Accepted |torque - expected| [N m] of the shipped test vectors, by precision. f64: the C
@@ -302,15 +303,19 @@ def lab_readme(res: ExportResult, source: str, scn) -> str:
         f"| estimator | {est} |",
         f"| sample rate | {p.sample_rate:g} Hz (call `bp_step` every {p.ts * 1e3:g} ms) |",
         f"| delay | {p.delay} sample{'' if p.delay == 1 else 's'} |",
-        f"| torque limit | +-{p.torque_max:g} N m per axle |",
+        (f"| torque limit | +-{p.torque_max:g} N m per axle |" if not p.dc_motor else
+         f"| actuator | DC motor per axle: torque command [N m] and motor voltage [V], limited to "
+         f"+-{p.ap[A.AP_VMAX]:g} V |"),
         f"| arithmetic | `{real}` ({res.precision}) |",
         "",
         "## Files",
         "",
-        "- `ballplate_controller.h`, `ballplate_controller.c`: `bp_init()`, `bp_step()`.",
+        "- `ballplate_controller.h`, `ballplate_controller.c`: `bp_init()`, `bp_step()`"
+        + (", `bp_step_motor()` (with the motor voltages)." if p.dc_motor else "."),
         "- `ballplate_params.h`, `ballplate_params.c`: precision, sizes and constant tables.",
         f"- `test_vectors.h`: the first {res.vectors} samples of the simulated run (time, measurement, "
-        "torques); `test_vectors.c`: replays them through `bp_step`.",
+        + ("torque commands, motor voltages); `test_vectors.c`: replays them through `bp_step_motor`."
+           if p.dc_motor else "torques); `test_vectors.c`: replays them through `bp_step`."),
         "- `export.json`: the figures below, machine-readable.",
         "",
         "## Build and check",
@@ -326,7 +331,9 @@ def lab_readme(res: ExportResult, source: str, scn) -> str:
         "",
         f"It checks every sample on its own, from the simulation's controller state before it "
         f"(`bp_set_state`), and passes when every torque is within {TOLERANCE[res.precision]:g} N m "
-        "of the simulation's. It then runs the samples in sequence from `bp_init()` and prints the "
+        "of the simulation's"
+        + (f" and every motor voltage within {TOLERANCE_V[res.precision]:g} V" if p.dc_motor else "")
+        + ". It then runs the samples in sequence from `bp_init()` and prints the "
         "largest difference for information: fed recorded measurements, the controller runs open "
         "loop (its torques do not move the ball), and one with an estimator may amplify the "
         "last-bit differences of another math library or of float arithmetic from sample to "
@@ -335,16 +342,7 @@ def lab_readme(res: ExportResult, source: str, scn) -> str:
         "",
         "## Calling it",
         "",
-        "```c",
-        '#include "ballplate_controller.h"',
-        "",
-        "bp_init();                      /* once, before the first sample */",
-        "/* then at every sample k, t = k / BP_SAMPLE_RATE seconds: */",
-        "double y[BP_N_MEASUREMENT], torques[2];",
-        "read_sensors(y);                /* the lab's drivers */",
-        "bp_step(y, t, torques);",
-        "apply_axle_torques(torques);    /* T_beta, T_gamma [N m], held until the next sample */",
-        "```",
+        *(_calling(p)),
         "",
         "The measurement vector holds what the sensors read at the sample, in the plant's state "
         "order:",
@@ -411,6 +409,50 @@ def lab_readme(res: ExportResult, source: str, scn) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _calling(p: Plan) -> list[str]:
+    """README lines: the calling example (and, for DC-motor drives, what the voltages are)."""
+    if not p.dc_motor:
+        return ["```c", '#include "ballplate_controller.h"', "",
+                "bp_init();                      /* once, before the first sample */",
+                "/* then at every sample k, t = k / BP_SAMPLE_RATE seconds: */",
+                "double y[BP_N_MEASUREMENT], torques[2];",
+                "read_sensors(y);                /* the lab's drivers */",
+                "bp_step(y, t, torques);",
+                "apply_axle_torques(torques);    /* T_beta, T_gamma [N m], held until the next sample */",
+                "```"]
+    ap = p.ap
+    imax = float(ap[A.AP_IMAX])
+    limit = (f"The drive's current limit (+-{imax:g} A) is the drive's own: the simulation applies it "
+             "to the current the voltage drives, the exported code does not touch the voltage for it."
+             if np.isfinite(imax) else "No drive current limit is configured.")
+    return ["```c", '#include "ballplate_controller.h"', "",
+            "bp_init();                      /* once, before the first sample */",
+            "/* then at every sample k, t = k / BP_SAMPLE_RATE seconds: */",
+            "double y[BP_N_MEASUREMENT], torques[2], volts[2];",
+            "read_sensors(y);                /* the lab's drivers */",
+            "bp_step_motor(y, t, torques, volts);",
+            "apply_motor_voltages(volts);    /* V_beta, V_gamma [V], held until the next sample */",
+            "```", "",
+            "Outputs of `bp_step_motor`:", "",
+            "| output | quantity | unit |", "|---|---|---|",
+            "| `torques[0]`, `torques[1]` | axle-torque commands T_beta, T_gamma (not saturated) | N m |",
+            f"| `volts[0]`, `volts[1]` | motor voltages V_beta, V_gamma, saturated at +-{ap[A.AP_VMAX]:g} V | V |",
+            "",
+            "`bp_step(y, t, torques)` is the same sample without the voltages. The voltage is the "
+            "motor's static inverse, V = R T / (eta N K_t) + K_e N w, with the simulation's motor "
+            f"constants (R = {ap[A.AP_R]:g} ohm, K_t = {ap[A.AP_KT]:g} N m/A, K_e = {ap[A.AP_KE]:g} V s/rad, "
+            f"N = {ap[A.AP_N]:g}, eta = {ap[A.AP_ETA]:g}; the table `bp_ap` is the simulation's actuator "
+            f"vector), T the torque command and w the axle's rate. {limit}", "",
+            "**Where the rate comes from.** The controller has only its estimate: w is the estimated "
+            "beta_dot or gamma_dot of this sample"
+            + (" (the measurement itself, as there is no estimator)" if p.estimator == "none" else "")
+            + ", and the voltage is held until the next sample. The simulated motor instead takes "
+            "the true plate rate at every instant between samples, so in the simulation the axle "
+            "gets exactly the command below the limits; on the rig the back-EMF term lags by up to "
+            "a sample and carries the estimate's error, and the axle torque differs from the command "
+            "by eta N^2 K_t K_e (w_estimate - w) / R."]
+
+
 def _source_what(p: Plan) -> str:
     if p.law == "optimal_tracking":
         return "the stored optimal orbit and transition, the LQR rows, estimator matrices"
@@ -471,7 +513,7 @@ def export_lines(res: ExportResult) -> list[str]:
     """The text report of ``ballplate export``."""
     p, m = res.plan, res.memory
     lines = [f"exported {p.kind} ({p.estimator} estimator, {p.sample_rate:g} Hz, delay {p.delay}, "
-             f"{res.precision}) to {res.out}",
+             f"{res.precision}{', DC-motor voltages [V]' if p.dc_motor else ''}) to {res.out}",
              f"  files: {', '.join(res.files)}",
              f"  memory (32-bit target): tables {m['tables']} B, state {m['state']} B, "
              + (f"scratch {m['scratch']} B, " if "scratch" in m else "") + f"stack about {m['stack']} B"]

@@ -4,7 +4,8 @@
 
 * ``ballplate_controller.h`` / ``.c`` - ``bp_init()`` and ``bp_step(measurement, t, torques)``:
   estimator, setpoint, control law, integral states, delay line and saturation, ported from the
-  compiled loop (:mod:`.csource`);
+  compiled loop (:mod:`.csource`); with ``actuator.model: dc_motor`` also
+  ``bp_step_motor(measurement, t, torques, voltages)``, the two motor voltages [V];
 * ``ballplate_params.h`` / ``.c`` - the constant tables: the design's ``cp``, the packed
   setpoint, the estimator's matrices, taken from the objects the simulation uses (:mod:`.plan`);
 * ``test_vectors.h`` and ``test_vectors.c`` - the first samples of the simulated run (time,

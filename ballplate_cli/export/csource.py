@@ -7,6 +7,12 @@ delay line -> the actuator's saturation. ``bp_step`` does exactly that, in the s
 with the same floating-point operations (the same association of every sum), so in double
 precision its torques equal the loop's to rounding. Only the parts the plan needs are emitted.
 
+With ``actuator.model: dc_motor`` the loop's motor takes the command unsaturated (its limits act
+on the voltage), so the torque output is the command, and ``bp_step_motor`` adds the two motor
+voltages: ``dc_motor_voltage`` of :mod:`ballplate_cli.hardware.actuators` translated by
+:mod:`.pyc`, limited to +-V_max as ``dc_motor_torque`` limits it, at the estimated plate rates,
+with the motor constants read from the loop's ``ap`` (``bp_ap``). ``bp_step`` calls it.
+
 The orbit laws (``optimal_tracking``, ``orbit_mpc``) come from :mod:`.corbit`.
 
 Files: ``ballplate_controller.h`` (the API), ``ballplate_controller.c`` (the code),

@@ -236,7 +236,13 @@ def params_h(plan: Plan, precision: str, source: str) -> str:
         setpoint = _SETPOINT_H.format(sp_terms=plan.sp_terms, sp_mmax=plan.sp_mmax, n_sp=plan.sp.size)
     else:
         setpoint = corbit.params_h(plan)
-    return PARAMS_H.format(source=source, precision=precision, ctype="float" if precision == "f32" else "double",
+    text = PARAMS_H
+    if plan.dc_motor:  # the command is not saturated: the motor's voltage limit BP_AP_VMAX acts instead
+        text = text.replace("/* Sample period [s], delay [samples], torque limit [N m]. */",
+                            "/* Sample period [s], delay [samples]. The torque command is not saturated: the DC-motor\n"
+                            " * drives' voltage limit (bp_ap[BP_AP_VMAX]) acts instead. */")
+        text = text.replace("#define BP_TORQUE_MAX {tmax}\n", "")
+    return text.format(source=source, precision=precision, ctype="float" if precision == "f32" else "double",
                            fn=_FN[precision], ts=_lit(plan.ts, precision), delay=plan.delay,
                            tmax=_lit(plan.torque_max, precision), n_cp=plan.cp.size, setpoint=setpoint,
                            estimator=est, motor=_motor_h(plan))

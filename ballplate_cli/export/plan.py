@@ -130,7 +130,7 @@ def plan_from_scenario(scn: Scenario, name: str = "controller") -> Plan:
             raise ExportError("controller.delay: the MPC's delay prediction differs from the loop's delay")
     plan = Plan(name=name, kind=scn.kind, law=law, estimator=est,
                 sample_rate=float(scn.sample_rate), ts=float(scn.sample_period), delay=int(scn.delay),
-                torque_max=float(hw.ap[0]), cp=cp,
+                torque_max=float(hw.ap[A.AP_TMAX] if dc_motor else hw.ap[0]), cp=cp,
                 sp=np.asarray(scn.setpoint_vector(), dtype=float).copy(), mask=np.ones(8, dtype=bool),
                 orbit=orbit)
     if dc_motor:

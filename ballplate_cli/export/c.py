@@ -4,7 +4,8 @@
 
 * ``ballplate_controller.h`` / ``.c`` - ``bp_init()`` and ``bp_step(measurement, t, torques)``:
   estimator, setpoint, control law, integral states, delay line and saturation, ported from the
-  compiled loop (:mod:`.csource`);
+  compiled loop (:mod:`.csource`); with ``actuator.model: dc_motor`` also
+  ``bp_step_motor(measurement, t, torques, voltages)``, the two motor voltages [V];
 * ``ballplate_params.h`` / ``.c`` - the constant tables: the design's ``cp``, the packed
   setpoint, the estimator's matrices, taken from the objects the simulation uses (:mod:`.plan`);
 * ``test_vectors.h`` and ``test_vectors.c`` - the first samples of the simulated run (time,
@@ -34,12 +35,16 @@ from ballplate_cli.export.plan import (
     plan_from_scenario,
 )
 from ballplate_cli.export.vectors import Vectors, controller_vectors
+from ballplate_cli.hardware import actuators as A
 from ballplate_cli.loop.scenario import scenario_from_config
 
 #: Accepted |torque - expected| [N m] of the shipped test vectors, by precision. f64: the C
 #: code repeats the compiled loop's operations, so only the math library's last bits differ.
 #: f32: float arithmetic on the same measurements (measured worst cases: docs/export.md).
 TOLERANCE = {"f64": 1e-9, "f32": 1e-3}
+#: Accepted |voltage - expected| [V] of the DC-motor drives' voltages (actuator dc_motor): f64 as
+#: the torques; f32 the torque bound times R / (eta N K_t) of a typical drive (some 5 V per N m).
+TOLERANCE_V = {"f64": 1e-9, "f32": 1e-2}
 #: Samples in the shipped test vectors (the first ones of the simulated run).
 N_VECTORS = 400
 TARGETS = ("c",)
@@ -83,6 +88,13 @@ def test_vectors_h(vec: Vectors, plan: Plan, precision: str, source: str) -> str
 
     n = len(vec)
     names = [name for _, name, _, _ in csource.state_fields(plan)]
+    motor = ""
+    if vec.voltages is not None:
+        motor = (f"/* DC-motor drives: the torques above are the torque commands; the voltages [V] the\n"
+                 f" * simulation's motor inverse gives for them at the controller's estimated plate rates,\n"
+                 f" * checked through bp_step_motor within BP_TV_TOL_V [V]. */\n"
+                 f"#define BP_TV_MOTOR 1\n#define BP_TV_TOL_V {TOLERANCE_V[precision]!r}\n\n"
+                 f"static const double bp_tv_voltages[BP_TV_N][2] = {{\n    {rows(vec.voltages)}\n}};\n\n")
     return (f"/* test_vectors.h - the first {n} samples of the simulated run of {source}: time,\n"
             f" * measurement (what the sensor slot read; NAN = not measured), the controller's state\n"
             f" * before the sample (bp_set_state layout) and the torques the simulation's compiled\n"
@@ -95,16 +107,18 @@ def test_vectors_h(vec: Vectors, plan: Plan, precision: str, source: str) -> str
             f"static const double bp_tv_t[BP_TV_N] = {{\n    {',  '.join(num(v) for v in vec.t)}\n}};\n\n"
             f"static const double bp_tv_measurement[BP_TV_N][8] = {{\n    {rows(vec.measurement)}\n}};\n\n"
             f"static const double bp_tv_state[BP_TV_N][BP_N_STATE] = {{\n    {rows(vec.state_matrix(names))}\n}};\n\n"
-            f"static const double bp_tv_torques[BP_TV_N][2] = {{\n    {rows(vec.torques)}\n}};\n\n#endif\n")
+            f"static const double bp_tv_torques[BP_TV_N][2] = {{\n    {rows(vec.torques)}\n}};\n\n{motor}#endif\n")
 
 
 TEST_VECTORS_C = r"""/* test_vectors.c - replay the shipped test vectors through bp_step and compare the torques
- * with the simulation's. Build and run (on the target, or on any computer):
+ * (and, for DC-motor drives, through bp_step_motor the motor voltages) with the simulation's.
+ * Build and run (on the target, or on any computer):
  *   cc -std=c99 -O2 test_vectors.c ballplate_controller.c ballplate_params.c -lm -o test_vectors
  *   ./test_vectors
  *
  * 1. Sample by sample: each sample from the simulation's controller state (bp_set_state), so
- *    every step is checked on its own. Exit status 0 when every torque is within BP_TV_TOL.
+ *    every step is checked on its own. Exit status 0 when every torque is within BP_TV_TOL
+ *    (and every motor voltage within BP_TV_TOL_V).
  * 2. In sequence from bp_init(), as the controller runs: printed for information. From
  *    recorded measurements the controller runs open loop (its torques do not move the ball),
  *    and a controller with an estimator may then amplify the last-bit differences of another
@@ -121,28 +135,50 @@ int main(void)
     double u[2], err, worst = 0, worst_seq = 0;
     long i, first_bad = -1;
     int j;
+#ifdef BP_TV_MOTOR
+    double v[2], worst_v = 0, worst_v_seq = 0;
+#define BP_TV_STEP(m, t, u) bp_step_motor(m, t, u, v)
+#else
+#define BP_TV_STEP(m, t, u) bp_step(m, t, u)
+#endif
     for (i = 0; i < BP_TV_N; ++i) {
         bp_set_state(bp_tv_state[i]);
-        bp_step(bp_tv_measurement[i], bp_tv_t[i], u);
+        BP_TV_STEP(bp_tv_measurement[i], bp_tv_t[i], u);
         for (j = 0; j < 2; ++j) {
             err = fabs(u[j] - bp_tv_torques[i][j]);
             if (!(err <= BP_TV_TOL) && first_bad < 0)
                 first_bad = i;
             if (!(err <= worst))
                 worst = err;
+#ifdef BP_TV_MOTOR
+            err = fabs(v[j] - bp_tv_voltages[i][j]);
+            if (!(err <= BP_TV_TOL_V) && first_bad < 0)
+                first_bad = i;
+            if (!(err <= worst_v))
+                worst_v = err;
+#endif
         }
     }
     bp_init();
     for (i = 0; i < BP_TV_N; ++i) {
-        bp_step(bp_tv_measurement[i], bp_tv_t[i], u);
+        BP_TV_STEP(bp_tv_measurement[i], bp_tv_t[i], u);
         for (j = 0; j < 2; ++j) {
             err = fabs(u[j] - bp_tv_torques[i][j]);
             if (!(err <= worst_seq))
                 worst_seq = err;
+#ifdef BP_TV_MOTOR
+            err = fabs(v[j] - bp_tv_voltages[i][j]);
+            if (!(err <= worst_v_seq))
+                worst_v_seq = err;
+#endif
         }
     }
     printf("%d samples, largest torque difference %.3g N m sample by sample (accepted %.3g), "
            "%.3g N m in sequence\n", BP_TV_N, worst, BP_TV_TOL, worst_seq);
+#ifdef BP_TV_MOTOR
+    printf("largest motor voltage difference %.3g V sample by sample (accepted %.3g), %.3g V in sequence\n",
+           worst_v, BP_TV_TOL_V, worst_v_seq);
+#endif
     if (first_bad >= 0) {
         printf("FAIL: first at sample %ld\n", first_bad);
         return 1;
@@ -268,15 +304,19 @@ def lab_readme(res: ExportResult, source: str, scn) -> str:
         f"| estimator | {est} |",
         f"| sample rate | {p.sample_rate:g} Hz (call `bp_step` every {p.ts * 1e3:g} ms) |",
         f"| delay | {p.delay} sample{'' if p.delay == 1 else 's'} |",
-        f"| torque limit | +-{p.torque_max:g} N m per axle |",
+        (f"| torque limit | +-{p.torque_max:g} N m per axle |" if not p.dc_motor else
+         f"| actuator | DC motor per axle: torque command [N m] and motor voltage [V], limited to "
+         f"+-{p.ap[A.AP_VMAX]:g} V |"),
         f"| arithmetic | `{real}` ({res.precision}) |",
         "",
         "## Files",
         "",
-        "- `ballplate_controller.h`, `ballplate_controller.c`: `bp_init()`, `bp_step()`.",
+        "- `ballplate_controller.h`, `ballplate_controller.c`: `bp_init()`, `bp_step()`"
+        + (", `bp_step_motor()` (with the motor voltages)." if p.dc_motor else "."),
         "- `ballplate_params.h`, `ballplate_params.c`: precision, sizes and constant tables.",
         f"- `test_vectors.h`: the first {res.vectors} samples of the simulated run (time, measurement, "
-        "torques); `test_vectors.c`: replays them through `bp_step`.",
+        + ("torque commands, motor voltages); `test_vectors.c`: replays them through `bp_step_motor`."
+           if p.dc_motor else "torques); `test_vectors.c`: replays them through `bp_step`."),
         "- `export.json`: the figures below, machine-readable.",
         "",
         "## Build and check",
@@ -292,7 +332,9 @@ def lab_readme(res: ExportResult, source: str, scn) -> str:
         "",
         f"It checks every sample on its own, from the simulation's controller state before it "
         f"(`bp_set_state`), and passes when every torque is within {TOLERANCE[res.precision]:g} N m "
-        "of the simulation's. It then runs the samples in sequence from `bp_init()` and prints the "
+        "of the simulation's"
+        + (f" and every motor voltage within {TOLERANCE_V[res.precision]:g} V" if p.dc_motor else "")
+        + ". It then runs the samples in sequence from `bp_init()` and prints the "
         "largest difference for information: fed recorded measurements, the controller runs open "
         "loop (its torques do not move the ball), and one with an estimator may amplify the "
         "last-bit differences of another math library or of float arithmetic from sample to "
@@ -301,16 +343,7 @@ def lab_readme(res: ExportResult, source: str, scn) -> str:
         "",
         "## Calling it",
         "",
-        "```c",
-        '#include "ballplate_controller.h"',
-        "",
-        "bp_init();                      /* once, before the first sample */",
-        "/* then at every sample k, t = k / BP_SAMPLE_RATE seconds: */",
-        "double y[BP_N_MEASUREMENT], torques[2];",
-        "read_sensors(y);                /* the lab's drivers */",
-        "bp_step(y, t, torques);",
-        "apply_axle_torques(torques);    /* T_beta, T_gamma [N m], held until the next sample */",
-        "```",
+        *(_calling(p)),
         "",
         "The measurement vector holds what the sensors read at the sample, in the plant's state "
         "order:",
@@ -377,6 +410,50 @@ def lab_readme(res: ExportResult, source: str, scn) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _calling(p: Plan) -> list[str]:
+    """README lines: the calling example (and, for DC-motor drives, what the voltages are)."""
+    if not p.dc_motor:
+        return ["```c", '#include "ballplate_controller.h"', "",
+                "bp_init();                      /* once, before the first sample */",
+                "/* then at every sample k, t = k / BP_SAMPLE_RATE seconds: */",
+                "double y[BP_N_MEASUREMENT], torques[2];",
+                "read_sensors(y);                /* the lab's drivers */",
+                "bp_step(y, t, torques);",
+                "apply_axle_torques(torques);    /* T_beta, T_gamma [N m], held until the next sample */",
+                "```"]
+    ap = p.ap
+    imax = float(ap[A.AP_IMAX])
+    limit = (f"The drive's current limit (+-{imax:g} A) is the drive's own: the simulation applies it "
+             "to the current the voltage drives, the exported code does not touch the voltage for it."
+             if np.isfinite(imax) else "No drive current limit is configured.")
+    return ["```c", '#include "ballplate_controller.h"', "",
+            "bp_init();                      /* once, before the first sample */",
+            "/* then at every sample k, t = k / BP_SAMPLE_RATE seconds: */",
+            "double y[BP_N_MEASUREMENT], torques[2], volts[2];",
+            "read_sensors(y);                /* the lab's drivers */",
+            "bp_step_motor(y, t, torques, volts);",
+            "apply_motor_voltages(volts);    /* V_beta, V_gamma [V], held until the next sample */",
+            "```", "",
+            "Outputs of `bp_step_motor`:", "",
+            "| output | quantity | unit |", "|---|---|---|",
+            "| `torques[0]`, `torques[1]` | axle-torque commands T_beta, T_gamma (not saturated) | N m |",
+            f"| `volts[0]`, `volts[1]` | motor voltages V_beta, V_gamma, saturated at +-{ap[A.AP_VMAX]:g} V | V |",
+            "",
+            "`bp_step(y, t, torques)` is the same sample without the voltages. The voltage is the "
+            "motor's static inverse, V = R T / (eta N K_t) + K_e N w, with the simulation's motor "
+            f"constants (R = {ap[A.AP_R]:g} ohm, K_t = {ap[A.AP_KT]:g} N m/A, K_e = {ap[A.AP_KE]:g} V s/rad, "
+            f"N = {ap[A.AP_N]:g}, eta = {ap[A.AP_ETA]:g}; the table `bp_ap` is the simulation's actuator "
+            f"vector), T the torque command and w the axle's rate. {limit}", "",
+            "**Where the rate comes from.** The controller has only its estimate: w is the estimated "
+            "beta_dot or gamma_dot of this sample"
+            + (" (the measurement itself, as there is no estimator)" if p.estimator == "none" else "")
+            + ", and the voltage is held until the next sample. The simulated motor instead takes "
+            "the true plate rate at every instant between samples, so in the simulation the axle "
+            "gets exactly the command below the limits; on the rig the back-EMF term lags by up to "
+            "a sample and carries the estimate's error, and the axle torque differs from the command "
+            "by eta N^2 K_t K_e (w_estimate - w) / R."]
+
+
 def _source_what(p: Plan) -> str:
     if p.law == "optimal_tracking":
         return "the stored optimal orbit and transition, the LQR rows, estimator matrices"
@@ -437,7 +514,7 @@ def export_lines(res: ExportResult) -> list[str]:
     """The text report of ``ballplate export``."""
     p, m = res.plan, res.memory
     lines = [f"exported {p.kind} ({p.estimator} estimator, {p.sample_rate:g} Hz, delay {p.delay}, "
-             f"{res.precision}) to {res.out}",
+             f"{res.precision}{', DC-motor voltages [V]' if p.dc_motor else ''}) to {res.out}",
              f"  files: {', '.join(res.files)}",
              f"  memory (32-bit target): tables {m['tables']} B, state {m['state']} B, "
              + (f"scratch {m['scratch']} B, " if "scratch" in m else "") + f"stack about {m['stack']} B"]

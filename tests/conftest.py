@@ -111,18 +111,3 @@ def linear_coupled_sym():
     """{axle_order: (A, B)} symbolic Jacobians of the coupled model."""
     return {o: d.linearize_coupled(o) for o in AXLE_ORDERS}
 
-
-#: The test files that take longest (CPU seconds, measured), handed out first so that two
-#: workers finish together instead of one running a long file alone at the end (pytest-xdist
-#: hands out whole files in collection order, which is alphabetical).
-LONGEST_FILES = ("tests/test_cli.py", "tests/test_export.py", "tests/test_sweep_cli.py",
-                 "tests/test_derivation.py", "tests/test_hostile_input.py",
-                 "tests/test_reliability.py", "tests/test_readme_blocks.py", "tests/test_bench.py",
-                 "tests/test_sweep_faults.py", "tests/test_sweep.py", "tests/test_pool_batches.py",
-                 "tests/test_study.py", "tests/test_summary.py")
-
-
-def pytest_collection_modifyitems(session, config, items):
-    """Run :data:`LONGEST_FILES` first, in that order; the rest keep theirs."""
-    rank = {f: i for i, f in enumerate(LONGEST_FILES)}
-    items.sort(key=lambda item: rank.get(item.nodeid.split("::", 1)[0], len(rank)))

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from filelock import FileLock, Timeout
 
-from ballplate_cli.loop.assemble import first_call_lock
+from ballplate_cli.loop.assemble import _signals_deferred, first_call_lock
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -174,3 +174,20 @@ def test_warm_up_without_load_leaves_cached_loops_to_the_workers(monkeypatch):
     monkeypatch.setattr(warmup, "_cold_parts", lambda kind, method: {f"{kind}:law"})
     warmup.warm_up(echo=lambda m: None, kinds=["feedforward"], load=False)
     assert ran == [("feedforward", "dopri5")] * 2
+
+
+def test_ctrl_c_during_a_compilation_is_delivered_when_it_ends():
+    """Numba compiles through ctypes callbacks, where a KeyboardInterrupt is dropped; inside a
+    compilation's lock the signal waits and is delivered (as KeyboardInterrupt) at its end."""
+    import os
+    import signal
+    import time
+
+    reached_end = False
+    with pytest.raises(KeyboardInterrupt):
+        with _signals_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # a handler that raised would have raised by now
+            reached_end = True
+    assert reached_end
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back

@@ -159,10 +159,43 @@ def _is_cached(dispatcher) -> bool:
 
 @contextlib.contextmanager
 def _compile_lock(tag: str):
+    """The per-machine lock of one compilation; once it is held, Ctrl-C and SIGTERM wait for
+    the compilation (see :func:`_signals_deferred`). Waiting for the lock stays interruptible."""
     from filelock import FileLock
 
-    with FileLock(str(_kernel_folder() / f".{tag}.lock")):
+    with FileLock(str(_kernel_folder() / f".{tag}.lock")), _signals_deferred():
         yield
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """Hold SIGINT and SIGTERM until the block ends, then deliver them to the handlers that were
+    there before (KeyboardInterrupt, the CLI's one-line report).
+
+    Numba compiles through LLVM callbacks (ctypes): a KeyboardInterrupt raised inside one is
+    printed as "Exception ignored" and dropped, so Ctrl-C during a compilation was lost and the
+    command ran on. Only in the main thread (the only one that can set handlers)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        prev = signal.getsignal(sig)
+        if prev is None:  # set outside Python: leave it alone
+            continue
+        old[sig] = prev
+        signal.signal(sig, lambda signum, _frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        for sig, prev in old.items():
+            signal.signal(sig, prev)
+        for signum in dict.fromkeys(caught):
+            signal.raise_signal(signum)
 
 
 # --- components --------------------------------------------------------------------------------

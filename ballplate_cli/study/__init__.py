@@ -10,6 +10,8 @@ Modules, one concept each: ``curves`` (rose names), ``spec`` (study files), ``ex
 (the ``sweep`` and ``study`` commands).
 """
 
+from ballplate_cli.lazy_exports import lazy_exports
+
 #: Where each public name lives (imported on first access, PEP 562, so that importing one
 #: submodule does not pay for pandas/matplotlib of the others).
 _WHERE = {
@@ -35,15 +37,4 @@ _WHERE = {
 __all__ = sorted(_WHERE)
 
 
-def __getattr__(name: str):
-    if name in _WHERE:
-        import importlib
-
-        value = getattr(importlib.import_module(f"ballplate_cli.study.{_WHERE[name]}"), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'ballplate_cli.study' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_WHERE))
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())

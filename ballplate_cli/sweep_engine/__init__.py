@@ -11,6 +11,8 @@ contents), ``lock`` (one sweep per folder), ``pool`` and ``worker`` (the process
 ``backends`` (serial/loky/dask execution), ``progress``, ``sweep`` (:func:`run_sweep`).
 """
 
+from ballplate_cli.lazy_exports import lazy_exports
+
 #: Accepted values of ``run_sweep(backend=...)`` and ``--backend`` (the execution is in
 #: ``backends``). Defined here, in the package's light module, so that the command line names
 #: them in its help without importing the sweep machinery.
@@ -38,15 +40,4 @@ _WHERE = {
 __all__ = sorted([*_WHERE, "BACKENDS"])
 
 
-def __getattr__(name: str):
-    if name in _WHERE:
-        import importlib
-
-        value = getattr(importlib.import_module(f"ballplate_cli.sweep_engine.{_WHERE[name]}"), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'ballplate_cli.sweep_engine' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_WHERE))
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())

@@ -8,6 +8,8 @@ Modules: :mod:`.style` (controller styles, titles, saving), :mod:`.run` (time se
 sliding variables of one run), :mod:`.study` (LSED study figures, rose setpoint panels).
 """
 
+from ballplate_cli.lazy_exports import lazy_exports
+
 #: Where each public name lives (imported on first access, PEP 562: drawing one run's figures
 #: does not import the study figures' pandas).
 _WHERE = {
@@ -28,15 +30,4 @@ _WHERE = {
 __all__ = sorted(_WHERE)
 
 
-def __getattr__(name: str):
-    if name in _WHERE:
-        import importlib
-
-        value = getattr(importlib.import_module(f"ballplate_cli.analysis.figures.{_WHERE[name]}"), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'ballplate_cli.analysis.figures' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_WHERE))
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())

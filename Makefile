@@ -6,14 +6,18 @@ STAMP := $(VENV)/.installed
 .PHONY: install test test-slow lint bench reproduce smoke codegen docs clean chromium cc
 
 # uv (from PyPI) resolves and installs the same requirements as pip in a fraction of the time;
-# plain pip is the fallback wherever uv cannot be had. --compile-bytecode writes the .pyc files
-# at install time as pip does: where PYTHONDONTWRITEBYTECODE is set, every process would
-# otherwise compile numpy, scipy, pandas and numba from source (~4 s a process).
+# plain pip is the fallback wherever uv cannot be had. No bytecode is compiled at install time:
+# compiling all of site-packages (100,000 files, most of them never imported) took 39 of the 47 s
+# of a fresh install. Instead every command below lets Python write the .pyc of what it imports
+# (unexport: a PYTHONDONTWRITEBYTECODE of the caller's shell would make every process compile
+# numpy, scipy, pandas and numba from source again, ~4 s a process).
+unexport PYTHONDONTWRITEBYTECODE
+
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	( $(BIN)/pip install -q uv && \
-	  $(BIN)/uv pip install -q --compile-bytecode --python $(BIN)/python -e '.[dev]' ) || \
-	  $(BIN)/pip install -e '.[dev]'
+	  $(BIN)/uv pip install -q --python $(BIN)/python -e '.[dev]' ) || \
+	  $(BIN)/pip install --no-compile -e '.[dev]'
 	touch $(STAMP)
 
 install: $(STAMP)

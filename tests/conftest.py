@@ -59,19 +59,35 @@ class SymbolicCoupled:
         return np.linalg.solve(M, F)
 
 
-#: The test files that derive the model symbolically: one pytest-xdist worker runs them all, so
-#: the (lru_cached) derivations are done once, not once per worker.
-SYMBOLIC_FILES = ("tests/test_derivation.py", "tests/test_codegen.py", "tests/test_params.py")
+#: The test files that derive the model symbolically (the benchmark's sympy baseline too): one
+#: pytest-xdist worker runs them all, so the (lru_cached) derivations are done once, not once per
+#: worker. They are scheduled first: while one worker derives, the other compiles the kernels
+#: (on a fresh clone both workers would otherwise start with tests that wait for one compile).
+SYMBOLIC_FILES = ("tests/test_derivation.py", "tests/test_codegen.py", "tests/test_params.py",
+                  "tests/test_bench.py")
 
 
 @pytest.hookimpl(optionalhook=True)
 def pytest_xdist_make_scheduler(config, log):
-    """``--dist loadfile`` with the symbolic test files as one unit (see :data:`SYMBOLIC_FILES`)."""
+    """``--dist loadfile`` with the symbolic test files as one unit, sent out first (see
+    :data:`SYMBOLIC_FILES`)."""
     if config.getoption("dist") != "loadfile":
         return None
+    from collections import OrderedDict
+
     from xdist.scheduler import LoadFileScheduling
 
+    class SymbolicFirst(OrderedDict):
+        def __setitem__(self, key, value):
+            super().__setitem__(key, value)
+            if key == SYMBOLIC_FILES[0]:
+                self.move_to_end(key, last=False)
+
     class SymbolicFilesTogether(LoadFileScheduling):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.workqueue = SymbolicFirst()
+
         def _split_scope(self, nodeid: str) -> str:
             scope = super()._split_scope(nodeid)
             return SYMBOLIC_FILES[0] if scope in SYMBOLIC_FILES else scope

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from child_signals import default_sigint
+from cli_in_process import run_cli
 from typer.testing import CliRunner
 
 from ballplate_cli.cli import app
@@ -60,6 +61,8 @@ def test_simulate_writes_figures(tmp_path):
 
 
 def _run_cli(*args, cwd):
+    """The real entry point in a fresh interpreter (the bad-YAML refusal and provenance reruns; the
+    other refusals run in process, :func:`cli_in_process.run_cli`)."""
     return subprocess.run([sys.executable, "-m", "ballplate_cli.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
@@ -73,7 +76,7 @@ def _run_cli(*args, cwd):
 def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, args, needle):
     cfg = ROOT / "configs" / "fig3_28_feedforward_quadrifolium_6s.yaml"
     out = tmp_path / "out"
-    p = _run_cli("simulate", str(cfg), "--out", str(out), *args, cwd=tmp_path)
+    p = run_cli("simulate", str(cfg), "--out", str(out), *args, cwd=tmp_path)
     assert p.returncode == 2
     assert needle in p.stderr and "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
@@ -90,9 +93,9 @@ def test_bad_yaml_file(tmp_path):
 
 def test_bad_sweep_spec(tmp_path):
     cfg = ROOT / "configs" / "fig3_28_feedforward_quadrifolium_6s.yaml"
-    p = _run_cli("sweep", str(cfg), "--periods", "10:3", "--out", str(tmp_path / "s"), cwd=tmp_path)
+    p = run_cli("sweep", str(cfg), "--periods", "10:3", "--out", str(tmp_path / "s"), cwd=tmp_path)
     assert p.returncode == 2 and "Traceback" not in p.stderr and not (tmp_path / "s").exists()
-    p = _run_cli("sweep", str(cfg), "--grid", "controller.kind=integral,pid", "--out", str(tmp_path / "s"), cwd=tmp_path)
+    p = run_cli("sweep", str(cfg), "--grid", "controller.kind=integral,pid", "--out", str(tmp_path / "s"), cwd=tmp_path)
     assert p.returncode == 2 and "pid" in p.stderr and not (tmp_path / "s").exists()
 
 
@@ -291,7 +294,7 @@ def test_version_and_short_help():
     (["model", "--bode", "plot.pdf"], "--bode: expected a .png"),
 ])
 def test_option_errors_are_one_line_exit_2(args, needle, tmp_path):
-    p = _run_cli(*args, cwd=tmp_path)
+    p = run_cli(*args, cwd=tmp_path)
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], p.stderr

@@ -1,7 +1,8 @@
 """Hostile input: files and options that try to leak content or exhaust the machine.
 
-Each case runs the command line in a child process with a memory cap (``RLIMIT_AS``) and a
-time limit, and must end with one line on stderr, exit status 2, no traceback and nothing
+Each case that could exhaust memory or hang runs the command line in a child process with a
+memory cap (``RLIMIT_AS``) and a time limit; the others (a secret file, long values) run in
+process. Each must end with one line on stderr, exit status 2, no traceback and nothing
 written; messages never quote a file's secret content.
 """
 
@@ -14,6 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_in_process import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 SECRET = "root:$6$secretSALT$Zq8hashhashhash:20228:0:99999:7:::"
@@ -35,10 +37,13 @@ def cli(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
                           timeout=TIMEOUT, preexec_fn=_cap_memory)
 
 
-def refused(tmp_path: Path, *args: str) -> str:
-    """Run a command that must be refused; return its one error line."""
+def refused(tmp_path: Path, *args: str, in_process: bool = False) -> str:
+    """Run a command that must be refused; return its one error line. In a child process with
+    a memory cap and a time limit, unless ``in_process`` (for inputs that cannot exhaust
+    memory or hang, where the check is only the one-line refusal)."""
     out = tmp_path / "out"
-    res = cli(tmp_path, *args, "--out", str(out))
+    res = (run_cli(*args, "--out", str(out), cwd=tmp_path) if in_process
+           else cli(tmp_path, *args, "--out", str(out)))
     lines = res.stderr.strip().splitlines()
     assert res.returncode == 2, res.stderr[-2000:]
     assert len(lines) == 1 and lines[0].startswith("error: "), res.stderr[-2000:]
@@ -50,23 +55,23 @@ def refused(tmp_path: Path, *args: str) -> str:
 def test_a_shadow_file_as_config_or_path_is_refused_without_its_content(tmp_path):
     shadow = tmp_path / "shadow"
     shadow.write_text(SECRET + "\n" + SECRET.replace("root", "daemon") + "\n")
-    line = refused(tmp_path, "simulate", str(shadow))
+    line = refused(tmp_path, "simulate", str(shadow), in_process=True)
     assert "secret" not in line and str(shadow) in line
     cfg = tmp_path / "p.yaml"
     cfg.write_text(f"setpoint: {{kind: path, file: {shadow}, period: 6}}\n")
-    line = refused(tmp_path, "simulate", str(cfg))
+    line = refused(tmp_path, "simulate", str(cfg), in_process=True)
     assert "secret" not in line and "setpoint.file" in line
     bad_row = tmp_path / "row.csv"  # a header the path reader accepts, then the secret
     bad_row.write_text(f"x,y\n0.1,{SECRET}\n")
     cfg.write_text(f"setpoint: {{kind: path, file: {bad_row}, period: 6}}\n")
-    line = refused(tmp_path, "simulate", str(cfg))
+    line = refused(tmp_path, "simulate", str(cfg), in_process=True)
     assert "secret" not in line and "column y" in line and "row 1" in line
 
 
 def test_long_values_are_quoted_short(tmp_path):
     cfg = tmp_path / "c.yaml"
     cfg.write_text(f"plant: {{model: '{SECRET * 50}'}}\n")
-    line = refused(tmp_path, "simulate", str(cfg))
+    line = refused(tmp_path, "simulate", str(cfg), in_process=True)
     assert "plant.model" in line and SECRET[:41] not in line and len(line) < 300
 
 

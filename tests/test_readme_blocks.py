@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from cli_in_process import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -101,8 +102,13 @@ def _folder(tmp_path: Path) -> Path:
 
 
 def _run(command: str, cwd: Path, env: dict) -> subprocess.CompletedProcess:
-    return subprocess.run(shlex.split(command), cwd=cwd, env=env, capture_output=True, text=True,
-                          timeout=600)
+    """The command line as printed; a ``ballplate`` command line runs in this process (the same
+    arguments to the same app, without a fresh interpreter and its kernel loading), unless
+    ``env`` puts another copy of the package first on the path."""
+    argv = shlex.split(command)
+    if argv[0] == "ballplate" and env.get("PYTHONPATH") == str(ROOT):
+        return run_cli(*argv[1:], cwd=cwd, env={"COLUMNS": env["COLUMNS"]})
+    return subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
 
 
 def _check_output(expected: str, proc: subprocess.CompletedProcess, where: str) -> None:

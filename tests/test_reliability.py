@@ -171,6 +171,7 @@ def test_records_are_plain_json(tmp_path):
         json.loads(line)
 
 
+@pytest.mark.slow  # a cluster of its own; the time limit of the local pool is tested above
 def test_dask_with_a_time_limit_stops_the_hung_run(tmp_path, monkeypatch):
     """With a time limit each Dask worker runs its runs in a child of its own (a Dask worker
     is a daemonic process; the child is started anyway) and a hung run is stopped there."""

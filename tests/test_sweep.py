@@ -506,6 +506,7 @@ def _finish_and_check(tmp_path, out, calls, n_before):
     assert (df["status"] == "ok").all()
 
 
+@pytest.mark.slow  # Ctrl-C of a real sweep is in test_sweep_cli; SIGKILL + resume below
 def test_sigint_stops_cleanly_and_resumes(tmp_path):
     out, calls = tmp_path / "out", tmp_path / "calls.txt"
     proc, err = _start_script(tmp_path, out, calls, sleep=0.25)

@@ -17,6 +17,7 @@ import pandas as pd
 import pytest
 import sweep_fake_runner as fake
 from child_signals import default_sigint
+from cli_in_process import run_cli
 from typer.testing import CliRunner
 
 from ballplate_cli.cli import app
@@ -66,14 +67,14 @@ def test_a_name_with_dots_and_slashes_stays_inside_results(tmp_path):
     cfg.write_text(CFG.read_text().replace("name: fig3_28_feedforward_quadrifolium_6s",
                                            "name: ../../../somewhere"))
     before = _files(tmp_path)
-    p = _cli("sweep", str(cfg), "--backend", "serial", "--periods", "1", cwd=work)
+    p = run_cli("sweep", str(cfg), "--backend", "serial", "--periods", "1", cwd=work)
     assert p.returncode == 0, p.stderr
     new = _files(tmp_path) - before
     assert new and all((work / "results" / "somewhere_sweep") in f.parents for f in new), new
 
 
 def test_duplicate_axis_is_one_line_exit_2(tmp_path):
-    p = _cli("sweep", str(CFG), "--periods", "3,4", "--grid", "setpoint.period=5",
+    p = run_cli("sweep", str(CFG), "--periods", "3,4", "--grid", "setpoint.period=5",
              "--out", str(tmp_path / "s"), cwd=tmp_path)
     assert p.returncode == 2 and "Traceback" not in p.stderr
     assert p.stderr.strip().splitlines() == [
@@ -183,7 +184,11 @@ def test_exit_status_says_whether_every_run_finished(tmp_path, monkeypatch):
     assert list(df["status"]) == ["ok", "crashed", "ok"]
 
 
-@pytest.mark.parametrize("target", ["parent", "group", "group_while_workers_start"])
+# Ctrl-C (the group) runs in make test; the parent-only and while-importing variants run in
+# make test-slow (each is a real sweep of its own with two fresh workers)
+@pytest.mark.parametrize("target", [pytest.param("parent", marks=pytest.mark.slow), "group",
+                                    pytest.param("group_while_workers_start",
+                                                 marks=pytest.mark.slow)])
 def test_sigint_prints_one_clean_line_and_keeps_every_finished_run(tmp_path, target):
     """SIGINT to the parent only (``kill -INT PID``) or to the whole process group (Ctrl-C in a
     terminal), also while the worker interpreters are still importing: exactly one line after
@@ -224,5 +229,5 @@ def test_sigint_prints_one_clean_line_and_keeps_every_finished_run(tmp_path, tar
     assert len({json.loads(line)["run_id"] for line in lines}) == n_said
     assert n_said >= (0 if target == "group_while_workers_start" else 2)
     assert len(pd.read_csv(out / "runs.csv").dropna(subset=["status"])) == n_said
-    dry = _cli(*args, "--dry-run", cwd=tmp_path)
+    dry = run_cli(*args, "--dry-run", cwd=tmp_path)
     assert dry.returncode == 0 and f"{n_said} already done" in dry.stdout, dry.stdout + dry.stderr

@@ -5,7 +5,7 @@ import pytest
 
 from ballplate_cli.loop.scenario import make_scenario
 from ballplate_cli.loop.simulation import simulate, simulate_reference
-from ballplate_cli.loop.trajectory import Trajectory
+from ballplate_cli.loop.trajectory import ARRAY_FIELDS, Trajectory
 from ballplate_cli.runner import run_scenario, trajectory_metrics
 
 
@@ -74,11 +74,28 @@ def test_halving_the_step_changes_steady_state_lsed_by_less_than_half_a_percent(
     assert abs(m[1] - m[0]) / m[1] < 5e-3
 
 
+@pytest.fixture(scope="module")
+def tight_reference():
+    """{method: (scenario, compiled run, tight solve_ivp run at the compiled run's times)}; one
+    solve_ivp run (the closed loop does not depend on the method) serves both methods."""
+    scns = {m: make_scenario(kind="feedforward", period=6.0, duration=12.0, method=m)
+            for m in ("rk4", "dopri5")}
+    fast = {m: simulate(s) for m, s in scns.items()}
+    t_all = np.union1d(fast["rk4"].t, fast["dopri5"].t)
+    ref = simulate_reference(scns["rk4"], rtol=1e-9, atol=1e-12, t_eval=t_all)
+    out = {}
+    for m, f in fast.items():
+        idx = np.searchsorted(t_all, f.t)
+        assert np.array_equal(t_all[idx], f.t)
+        rows = {k: getattr(ref, k)[idx] for k in ARRAY_FIELDS}
+        out[m] = (scns[m], f, Trajectory(**rows, status=ref.status, failure_time=ref.failure_time,
+                                         meta=ref.meta))
+    return out
+
+
 @pytest.mark.parametrize("method", ["rk4", "dopri5"])
-def test_compiled_kernel_agrees_with_tight_scipy_reference(method):
-    scn = make_scenario(kind="feedforward", period=6.0, duration=12.0, method=method)
-    fast = simulate(scn)
-    ref = simulate_reference(scn, rtol=1e-9, atol=1e-12, t_eval=fast.t)
+def test_compiled_kernel_agrees_with_tight_scipy_reference(method, tight_reference):
+    scn, fast, ref = tight_reference[method]
     assert ref.status == "stable"
     # fixed-step RK4 at 2 ms is accurate to ~1e-7; dopri5 at rtol 1e-5 to ~1e-5 of each state's scale
     tol = 1e-6 if method == "rk4" else 1e-4 * np.abs(ref.state).max(axis=0)

@@ -67,6 +67,21 @@ SYMBOLIC_FILES = ("tests/test_derivation.py", "tests/test_codegen.py", "tests/te
                   "tests/test_bench.py")
 
 
+def pytest_collection_modifyitems(session, config, items):
+    """The benchmark's tests after the other symbolic files' (same order in every worker): the
+    unit then starts with sympy only, and reaches the compiled kernels once the other worker
+    has compiled them."""
+    bench = SYMBOLIC_FILES[-1]
+    last = max((k for k, it in enumerate(items) if it.nodeid.split("::")[0] in SYMBOLIC_FILES[:-1]),
+               default=None)
+    if last is None:
+        return
+    moved = [it for it in items if it.nodeid.split("::")[0] == bench]
+    kept = [it for it in items if it.nodeid.split("::")[0] != bench]
+    cut = next(k for k, it in enumerate(kept) if it is items[last]) + 1
+    items[:] = kept[:cut] + moved + kept[cut:]
+
+
 @pytest.hookimpl(optionalhook=True)
 def pytest_xdist_make_scheduler(config, log):
     """``--dist loadfile`` with the symbolic test files as one unit, sent out first (see

@@ -199,3 +199,18 @@ def test_remaining_time_comes_from_the_runs_that_finished():
     p.advance("crashed", 100.0)  # a crashed run's time says nothing about the others
     assert p.remaining_s() == pytest.approx(2.0 * 7 / 2)
     assert "(1 crashed)" in p._status()
+
+
+def test_remaining_time_follows_the_arrival_of_results_when_runs_report_less():
+    """A run's reported wall time leaves out its designs and measures: when results arrive
+    slower than those times say, the estimate follows the arrival rate since the first result."""
+    from ballplate_cli.sweep_engine.progress import Progress
+
+    p = Progress("off", total=12, done=0)
+    p.start(12, "loky", "2", workers=2)
+    p.advance("stable", 0.01)  # the first result: the clock of the rate starts here
+    p._first_t -= 10.0  # ... 10 s ago; since then two more results arrived
+    p.advance("stable", 0.01)
+    p.advance("stable", 0.01)
+    assert p.remaining_s() == pytest.approx(10.0 / 2 * 9, rel=1e-3)  # 5 s a result x 9 left
+    assert p.remaining_s() > 0.01 * 9 / 2  # the wall times alone would say under a second

@@ -55,6 +55,8 @@ class Progress:
         self.workers = 1
         self._wall_sum = 0.0
         self._wall_n = 0
+        self._first_t: float | None = None  # when the first result of this session arrived
+        self._first_done = 0  # runs done with it
         self.t0 = time.monotonic()
         self._last_log = self.t0
         self._last_decile = self._decile(done)
@@ -123,15 +125,22 @@ class Progress:
     def remaining_s(self) -> float:
         """Estimated time left [s], from the wall times of the runs finished so far.
 
-        ``mean wall time x runs left / runs in parallel``: worker start-up and the first
-        compilation, which the elapsed time contains, do not inflate it. Infinite before the
-        first run finishes.
+        The larger of ``mean wall time x runs left / runs in parallel`` and ``time since the
+        first result / results since then x runs left``: worker start-up and the first
+        compilation, which the elapsed time contains, do not inflate either; the second
+        counts what a run's own wall time leaves out (its designs, e.g. an orbit planned by
+        IPOPT, and its measures), which made the first alone say "~1 s remaining" for a
+        sweep with tens of seconds to go. Infinite before the first run finishes.
         """
         left = self.total - self.done
+        now = time.monotonic()
         if not self._wall_n:
             ran = self.done - self.initial
-            return (time.monotonic() - self.t0) / ran * left if ran else math.inf
-        return self._wall_sum / self._wall_n * left / max(1, min(self.workers, left))
+            return (now - self.t0) / ran * left if ran else math.inf
+        by_wall = self._wall_sum / self._wall_n * left / max(1, min(self.workers, left))
+        since = self.done - self._first_done
+        by_rate = (now - self._first_t) / since * left if since > 0 else 0.0
+        return max(by_wall, by_rate)
 
     def _status(self) -> str:
         elapsed = time.monotonic() - self.t0
@@ -149,6 +158,8 @@ class Progress:
 
     def advance(self, status: Any, wall_time: Any = None) -> None:
         """Count one finished run (its status, and its wall time [s] for the estimate)."""
+        if self._first_t is None:
+            self._first_t, self._first_done = time.monotonic(), self.done + 1
         self.done += 1
         if status == "error":
             self.errors += 1

@@ -66,3 +66,27 @@ def test_a_grid_setting_at_its_default_is_labelled_default_not_nan():
     assert _short("controller.delay", None) == "delay = default"
     assert _short("controller.delay", 1.0) == "delay = 1"
     assert _short("estimator.kind", "kalman") == "kind = kalman"
+
+
+def test_many_settings_get_one_row_each_with_unstable_ones_marked_at_the_edge():
+    """Four two-valued fields next to a numeric one (more combinations than a panel can show as
+    lines): one row per grid setting, top to bottom in grid order, a marker per controller
+    where it has a value and an x at the right edge where it was unstable."""
+    from ballplate_cli.analysis.figures import hardware as H
+
+    fields = {"sensors.position.noise": [0.0, 0.002], "estimator.kind": ["finite_difference", "kalman"],
+              "controller.delay": [0, 1], "plant.randomize.z_p": [0.0, 0.1],
+              "disturbances.0.velocity.0": [0.0, 0.5]}
+    runs = _runs(fields)
+    table = grid_summary(runs, list(fields))
+    fig = grid_study_figure(runs, table, list(fields), "t", 6.0)
+    axes = fig.get_axes()
+    assert len(axes) == 1  # the synthetic table has only the LSED
+    ax = axes[0]
+    labels = [t.get_text() for t in ax.get_yticklabels()]
+    assert len(labels) == 32 and labels[-1] == ("noise = 0, kind = finite_difference, delay = 0, "
+                                                "z_p = 0, velocity = 0")  # the first setting, on top
+    ff = next(line for line in ax.get_lines() if line.get_label() == H.controller_label("feedforward"))
+    assert len(ff.get_xdata()) == 24  # 8 of the 32 settings (finite differences at 2 mm) unstable
+    edge = [line for line in ax.get_lines() if line.get_marker() == "x"]
+    assert sorted(len(line.get_ydata()) for line in edge) == [8, 8]  # per controller

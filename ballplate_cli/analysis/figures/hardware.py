@@ -14,6 +14,8 @@
   ``estimator.kind`` x ``controller.gains.R``, with or without ``seed``): one column of panels
   per controller, rows LSED (median over the draws, 10-90 % band) and share of stable runs
   against the numeric field, one line per combination of the other fields;
+* the same with more than :data:`MAX_LINES` combinations of the other fields (five fields of
+  two values, say): one row per grid setting, one panel per metric, one marker per controller;
 * otherwise (categorical grid fields, e.g. ``controller.recovery``): grouped bars per
   controller, one bar per grid setting, "unstable" / "not recovered" written where a bar is
   missing.
@@ -36,6 +38,9 @@ from ballplate_cli.analysis.figures.style import (
 __all__ = ["grid_study_figure", "numeric_axis"]
 
 _LINESTYLES = ["-", "--", ":", "-."]
+#: Most lines a panel of the facets layout draws; a grid with more combinations of the other
+#: fields gets the settings layout (one row per grid setting) instead.
+MAX_LINES = 6
 _PANELS = {"fastest_stable_period": ("fastest stable T_r [s]", False),
            "lsed": ("normalized LSED at T_r = {ref:g} s [m]", True),
            "peak_deviation": ("peak deviation [m]", False),
@@ -71,7 +76,10 @@ def grid_study_figure(runs: pd.DataFrame, table: pd.DataFrame, grid_fields: list
     setting = [f for f in grid_fields if f != "seed"]
     x = numeric_axis(table, setting)
     if x is not None and len(setting) > 1:
-        return _facets_figure(table, x, [f for f in setting if f != x], title, ref_period)
+        others = [f for f in setting if f != x]
+        if len(table[others].drop_duplicates()) > MAX_LINES:
+            return _settings_figure(table, setting, title, ref_period)
+        return _facets_figure(table, x, others, title, ref_period)
     if "seed" in grid_fields:
         return _draws_figure(runs, table, setting, title, ref_period)
     if x is not None:
@@ -129,9 +137,10 @@ def _lines_figure(table, x, others, title, ref) -> Figure:
 
 
 def _short(field: str, value) -> str:
-    """``name = value`` of a grid setting; a field left at its schema default (an empty cell of
+    """``name = value`` of a grid setting (the name: the field's last part that is not an
+    index, ``velocity`` for ``disturbances.0.velocity.0``); a field left at its schema default (an empty cell of
     the runs table, NaN here) reads ``name = default``."""
-    name = field.split(".")[-1]
+    name = next((part for part in reversed(field.split(".")) if not part.isdigit()), field)
     if value is None or (isinstance(value, float) and np.isnan(value)):
         return f"{name} = default"
     return f"{name} = {value:g}" if isinstance(value, float) else f"{name} = {value}"
@@ -182,6 +191,59 @@ def _facets_figure(table, x, others, title, ref) -> Figure:
     fig.legend(list(handles.values()), list(handles), loc="outside lower center",
                ncol=min(len(handles), 4), fontsize=8,
                title="x marks: no stable run (its height says which line)", title_fontsize=7)
+    fig.suptitle(title)
+    return fig
+
+
+def _settings_figure(table, setting, title, ref) -> Figure:
+    """One row per grid setting (every combination of the grid fields), one panel per metric,
+    one marker per controller; a controller without a value in a row (unstable, not recovered)
+    is an ``x`` in its colour at the panel's right edge."""
+    kinds = _kinds(table)
+    share = "stable_share_at_ref" if "stable_share_at_ref" in table.columns else "stable_share"
+    panels = [p for p in ("lsed", "peak_deviation", "recovery_time") if p in table.columns]
+    combos = table[setting].drop_duplicates().to_dict("records")
+    n = len(combos)
+    fig = _new_figure((3.6 * len(panels) + 3.2, 0.24 * n + 2.2))
+    axes = [fig.add_subplot(1, len(panels), i + 1) for i in range(len(panels))]
+    offsets = np.linspace(-0.22, 0.22, len(kinds)) if len(kinds) > 1 else [0.0]
+    for ax, p in zip(axes, panels):
+        edge = blended_transform_factory(ax.transAxes, ax.transData)
+        for i, kind in enumerate(kinds):
+            st = _style(kind, i)
+            ys, vals, miss = [], [], []
+            for r, combo in enumerate(combos):
+                sub = table[table["controller"] == kind]
+                for k, v in combo.items():
+                    sub = sub[(sub[k] == v) | (sub[k].isna() & pd.isna(v))]
+                y = n - 1 - r + offsets[i]
+                val = float(pd.to_numeric(sub[p], errors="coerce").iloc[0]) if len(sub) else np.nan
+                if p == "lsed" and len(sub) and share in sub and float(sub[share].iloc[0]) < 1:
+                    val = np.nan  # LSED of the stable draws only would hide the unstable ones
+                (ys if np.isfinite(val) else miss).append(y)
+                if np.isfinite(val):
+                    vals.append(val)
+            ax.plot(vals, ys, linestyle="none", marker=st["marker"], color=st["color"],
+                    markersize=5, label=controller_label(kind))
+            ax.plot(np.full(len(miss), 0.985), miss, "x", color=st["color"], transform=edge,
+                    clip_on=False, markersize=5)
+        if p == "lsed" and np.isfinite(pd.to_numeric(table[p], errors="coerce")).any():
+            ax.set_xscale("log")
+        ax.set_xlabel(_PANELS[p][0].format(ref=ref))
+        ax.set_ylim(-0.6, n - 0.4)
+        ax.set_yticks(range(n))
+        ax.grid(True, axis="x", which="both", alpha=0.3)
+        for r in range(n):
+            if r % 2:
+                ax.axhspan(n - 1 - r - 0.5, n - 1 - r + 0.5, color="0.93", zorder=0, linewidth=0)
+        if ax is axes[0]:  # row r is drawn at height n - 1 - r: the first setting on top
+            ax.set_yticklabels([", ".join(_short(k, v) for k, v in c.items())
+                                for c in reversed(combos)], fontsize=7)
+        else:
+            ax.set_yticklabels([])
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(kinds), fontsize=8,
+               title="x at the right edge: unstable in that setting (no value)", title_fontsize=7)
     fig.suptitle(title)
     return fig
 

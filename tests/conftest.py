@@ -59,13 +59,27 @@ class SymbolicCoupled:
         return np.linalg.solve(M, F)
 
 
-#: The test files that derive the model symbolically: one pytest-xdist worker runs them all, so
-#: the (lru_cached) derivations are done once, not once per worker. They are scheduled first:
-#: while one worker derives (sympy only), the other compiles the kernels (on a fresh clone both
-#: workers would otherwise start with tests that wait for one compilation). The benchmark's
-#: tests are not among them: they compile kernels of their own and would then start early,
-#: compiling next to the other worker's first compilations.
-SYMBOLIC_FILES = ("tests/test_derivation.py", "tests/test_codegen.py", "tests/test_params.py")
+#: The test files that derive the model symbolically (the benchmark's sympy baseline too): one
+#: pytest-xdist worker runs them all, so the (lru_cached) derivations are done once, not once per
+#: worker. They are scheduled first: while one worker derives, the other compiles the kernels
+#: (on a fresh clone both workers would otherwise start with tests that wait for one compile).
+SYMBOLIC_FILES = ("tests/test_derivation.py", "tests/test_codegen.py", "tests/test_params.py",
+                  "tests/test_bench.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """The benchmark's tests after the other symbolic files' (same order in every worker): the
+    unit then starts with sympy only, and reaches the compiled kernels once the other worker
+    has compiled them."""
+    bench = SYMBOLIC_FILES[-1]
+    last = max((k for k, it in enumerate(items) if it.nodeid.split("::")[0] in SYMBOLIC_FILES[:-1]),
+               default=None)
+    if last is None:
+        return
+    moved = [it for it in items if it.nodeid.split("::")[0] == bench]
+    kept = [it for it in items if it.nodeid.split("::")[0] != bench]
+    cut = next(k for k, it in enumerate(kept) if it is items[last]) + 1
+    items[:] = kept[:cut] + moved + kept[cut:]
 
 
 @pytest.hookimpl(optionalhook=True)

@@ -118,7 +118,9 @@ def _energy_and_outputs(fr) -> tuple[sp.Expr, sp.Matrix, sp.Matrix]:
     rG = G.pos_from(O)
     glob = sp.Matrix([rG.dot(N.x), rG.dot(N.y), rG.dot(N.z)])
     t = me.dynamicsymbols._t
-    return sp.simplify(KE + PE), glob, glob.diff(t)
+    # not simplified: sp.simplify took ~5 s an axle order and shortened it by 8 % (168 -> 155
+    # operations), which the generated code's common-subexpression elimination does not need
+    return KE + PE, glob, glob.diff(t)
 
 
 @functools.lru_cache(maxsize=None)

@@ -323,9 +323,12 @@ def coupled_energy_beta_outer(s, p):
     t4 = beta_dot**2
     t5 = t1**2
     t6 = sin(gamma)
-    t7 = beta_dot*t1
-    t8 = beta_dot*t6
-    E = (1/2)*I_p*t0 + g*m_b*(t2*t6*y + t3*z_b - x*sin(beta)) + g*m_p*t3*z_p + (1/2)*m_b*((-gamma_dot*y + t7*x)**2 + (gamma_dot*z_b + t8*x - y_dot)**2 + (t7*z_b + t8*y + x_dot)**2) + (1/5)*m_b*(r_b**2*(t0 + t4) + 2*r_b*(-gamma_dot*y_dot + t7*x_dot) + x_dot**2 + y_dot**2) + (1/2)*m_p*z_p**2*(t0 + t4*t5) + (1/2)*t4*(I_p*t5 + I_pzz*t6**2)
+    t7 = r_b**2
+    t8 = 1/t7
+    t9 = 2/r_b
+    t10 = beta_dot*t1
+    t11 = beta_dot*t6
+    E = (1/2)*I_p*t0 + g*m_b*(t2*t6*y + t3*z_b - x*sin(beta)) + g*m_p*t3*z_p + (1/5)*m_b*t7*(-gamma_dot*t9*y_dot + t0 + t10*t9*x_dot + t4 + t8*x_dot**2 + t8*y_dot**2) + (1/2)*m_b*((-gamma_dot*y + t10*x)**2 + (gamma_dot*z_b + t11*x - y_dot)**2 + (t10*z_b + t11*y + x_dot)**2) + (1/2)*m_p*z_p**2*(t0 + t4*t5) + (1/2)*t4*(I_p*t5 + I_pzz*t6**2)
     return E
 
 def ball_global_beta_outer(s, p, out):
@@ -730,14 +733,16 @@ def coupled_energy_gamma_outer(s, p):
     t0 = beta_dot**2
     t1 = cos(beta)
     t2 = cos(gamma)
-    t3 = t1*t2
-    t4 = gamma_dot**2
-    t5 = t1**2
-    t6 = sin(beta)
-    t7 = t6*x
-    t8 = gamma_dot*t1
-    t9 = gamma_dot*y
-    E = (1/2)*I_p*t0 + g*m_b*(-t2*t7 + t3*z_b + y*sin(gamma)) + g*m_p*t3*z_p + (1/2)*m_b*((beta_dot*x - t1*t9)**2 + (beta_dot*z_b - t6*t9 + x_dot)**2 + (gamma_dot*t7 - t8*z_b + y_dot)**2) + (1/5)*m_b*(r_b**2*(t0 + t4) + 2*r_b*(beta_dot*x_dot - t8*y_dot) + x_dot**2 + y_dot**2) + (1/2)*m_p*z_p**2*(t0 + t4*t5) + (1/2)*t4*(I_p*t5 + I_pzz*t6**2)
+    t3 = gamma_dot**2
+    t4 = t1**2
+    t5 = sin(beta)
+    t6 = t1*z_b
+    t7 = t5*x
+    t8 = r_b**2
+    t9 = 1/t8
+    t10 = 2/r_b
+    t11 = gamma_dot*y
+    E = (1/2)*I_p*t0 + g*m_b*(t2*t6 - t2*t7 + y*sin(gamma)) + g*m_p*t1*t2*z_p + (1/5)*m_b*t8*(beta_dot*t10*x_dot - gamma_dot*t1*t10*y_dot + t0 + t3 + t9*x_dot**2 + t9*y_dot**2) + (1/2)*m_b*((beta_dot*x - t1*t11)**2 + (beta_dot*z_b - t11*t5 + x_dot)**2 + (-gamma_dot*t6 + gamma_dot*t7 + y_dot)**2) + (1/2)*m_p*z_p**2*(t0 + t3*t4) + (1/2)*t3*(I_p*t4 + I_pzz*t5**2)
     return E
 
 def ball_global_gamma_outer(s, p, out):

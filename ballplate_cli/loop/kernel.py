@@ -317,38 +317,24 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
             if i_event < n_events and t + hs > evt[i_event]:
                 hs = evt[i_event] - t  # and on the next event
                 truncated = True
-            # stages 2-7 in a loop, so the inlined stage is typed and lowered once (numba's front
-            # end spent most of the loop's compile time on its seven inlined copies); each
-            # stage's combination is written out as in the tableau, so the arithmetic is the
-            # same as with the stages written one after the other
-            for stage in range(2, 8):
-                if stage == 2:
-                    for j in range(N_EXT):
-                        zt[j] = z[j] + hs * _A21 * k1[j]
-                    ti, zin, kout = t + _C2 * hs, zt, k2
-                elif stage == 3:
-                    for j in range(N_EXT):
-                        zt[j] = z[j] + hs * (_A31 * k1[j] + _A32 * k2[j])
-                    ti, zin, kout = t + _C3 * hs, zt, k3
-                elif stage == 4:
-                    for j in range(N_EXT):
-                        zt[j] = z[j] + hs * (_A41 * k1[j] + _A42 * k2[j] + _A43 * k3[j])
-                    ti, zin, kout = t + _C4 * hs, zt, k4
-                elif stage == 5:
-                    for j in range(N_EXT):
-                        zt[j] = z[j] + hs * (_A51 * k1[j] + _A52 * k2[j] + _A53 * k3[j] + _A54 * k4[j])
-                    ti, zin, kout = t + _C5 * hs, zt, k5
-                elif stage == 6:
-                    for j in range(N_EXT):
-                        zt[j] = z[j] + hs * (_A61 * k1[j] + _A62 * k2[j] + _A63 * k3[j] + _A64 * k4[j]
-                                             + _A65 * k5[j])
-                    ti, zin, kout = t + hs, zt, k6
-                else:
-                    for j in range(N_EXT):
-                        znew[j] = z[j] + hs * (_B1 * k1[j] + _B3 * k3[j] + _B4 * k4[j] + _B5 * k5[j]
-                                               + _B6 * k6[j])
-                    ti, zin, kout = t + hs, znew, k7
-                _stage(fns, ti, zin, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, kout, ws, rec)
+            for j in range(N_EXT):
+                zt[j] = z[j] + hs * _A21 * k1[j]
+            _stage(fns, t + _C2 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
+            for j in range(N_EXT):
+                zt[j] = z[j] + hs * (_A31 * k1[j] + _A32 * k2[j])
+            _stage(fns, t + _C3 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec)
+            for j in range(N_EXT):
+                zt[j] = z[j] + hs * (_A41 * k1[j] + _A42 * k2[j] + _A43 * k3[j])
+            _stage(fns, t + _C4 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec)
+            for j in range(N_EXT):
+                zt[j] = z[j] + hs * (_A51 * k1[j] + _A52 * k2[j] + _A53 * k3[j] + _A54 * k4[j])
+            _stage(fns, t + _C5 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k5, ws, rec)
+            for j in range(N_EXT):
+                zt[j] = z[j] + hs * (_A61 * k1[j] + _A62 * k2[j] + _A63 * k3[j] + _A64 * k4[j] + _A65 * k5[j])
+            _stage(fns, t + hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k6, ws, rec)
+            for j in range(N_EXT):
+                znew[j] = z[j] + hs * (_B1 * k1[j] + _B3 * k3[j] + _B4 * k4[j] + _B5 * k5[j] + _B6 * k6[j])
+            _stage(fns, t + hs, znew, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k7, ws, rec)
             nfev += 6
             err = 0.0
             finite = True

@@ -71,15 +71,12 @@ def pytest_collection_modifyitems(session, config, items):
     """The benchmark's tests after the other symbolic files' (same order in every worker): the
     unit then starts with sympy only, and reaches the compiled kernels once the other worker
     has compiled them."""
-    bench = SYMBOLIC_FILES[-1]
-    last = max((k for k, it in enumerate(items) if it.nodeid.split("::")[0] in SYMBOLIC_FILES[:-1]),
-               default=None)
-    if last is None:
-        return
-    moved = [it for it in items if it.nodeid.split("::")[0] == bench]
-    kept = [it for it in items if it.nodeid.split("::")[0] != bench]
-    cut = next(k for k, it in enumerate(kept) if it is items[last]) + 1
-    items[:] = kept[:cut] + moved + kept[cut:]
+    files = [it.nodeid.split("::")[0] for it in items]
+    last = max((k for k, f in enumerate(files) if f in SYMBOLIC_FILES[:-1]), default=None)
+    if last is not None:
+        rank = {id(it): last + 0.5 if f == SYMBOLIC_FILES[-1] else k
+                for k, (it, f) in enumerate(zip(items, files))}
+        items.sort(key=lambda it: rank[id(it)])
 
 
 @pytest.hookimpl(optionalhook=True)

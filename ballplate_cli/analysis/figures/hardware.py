@@ -138,8 +138,8 @@ def _lines_figure(table, x, others, title, ref) -> Figure:
 
 def _short(field: str, value) -> str:
     """``name = value`` of a grid setting (the name: the field's last part that is not an
-    index, ``velocity`` for ``disturbances.0.velocity.0``); a field left at its schema default (an empty cell of
-    the runs table, NaN here) reads ``name = default``."""
+    index, ``velocity`` for ``disturbances.0.velocity.0``); a field left at its schema default
+    (an empty cell of the runs table, NaN here) reads ``name = default``."""
     name = next((part for part in reversed(field.split(".")) if not part.isdigit()), field)
     if value is None or (isinstance(value, float) and np.isnan(value)):
         return f"{name} = default"

@@ -57,8 +57,7 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks
 
 reproduce: $(STAMP)
-	$(BIN)/ballplate study studies/chapter4.yaml --out results/chapter4
-	$(BIN)/ballplate study studies/appendix_a.yaml --out results/appendix_a
+	$(BIN)/ballplate study studies/chapter4.yaml studies/appendix_a.yaml --out results
 	@echo "Reports: results/chapter4/report.md and results/appendix_a/report.md"
 
 smoke: $(STAMP)

@@ -283,11 +283,11 @@ def sweep(
 
 @app.command()
 def study(
-    study_file: Path = typer.Argument(..., help="Study YAML, e.g. studies/chapter4.yaml."),
+    study_files: List[Path] = typer.Argument(..., help="Study YAML, e.g. studies/chapter4.yaml; several run one after the other on the same workers."),
     jobs: Optional[int] = typer.Option(None, "--jobs", help="Parallel workers (default: all cores)."),
     backend: str = typer.Option("loky", "--backend", help=f"{' | '.join(BACKENDS)}."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<study name>)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default results/<study name>); with several study files, the directory of one folder per study (default results)."),
     run_timeout: Optional[float] = typer.Option(None, "--run-timeout", help="Stop a run after SECONDS (overrides the study file's run_timeout)."),
     append: bool = typer.Option(False, "--append", help="Add these runs to a folder that holds a different sweep or study."),
     retry_errors: bool = typer.Option(False, "--retry-errors", help="Also run again the runs recorded as error (crashed and timeout runs are always run again)."),
@@ -295,7 +295,7 @@ def study(
     """Run a study (sweep + figures + summary tables + report); exit 4 if some run did not finish."""
     from ballplate_cli.study.commands import study_command
 
-    _command(study_command, study_file, jobs, backend, scheduler, out, run_timeout=run_timeout,
+    _command(study_command, study_files, jobs, backend, scheduler, out, run_timeout=run_timeout,
              append=append, retry_errors=retry_errors)
 
 

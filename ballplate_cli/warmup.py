@@ -47,6 +47,19 @@ def kinds_and_methods(configs: Iterable[dict]) -> tuple[list[str], list[str]]:
     return list(kinds), list(methods)
 
 
+def representative_configs(configs: Iterable[dict]) -> list[dict]:
+    """The first config of each controller kind and of each integrator method: all that
+    :func:`prepare_runs` needs to see of ``configs`` (a message small enough for a pipe)."""
+    seen_kinds, seen_methods, out = set(), set(), []
+    for c in configs:
+        kinds, methods = kinds_and_methods([c])
+        if kinds[0] not in seen_kinds or methods[0] not in seen_methods:
+            seen_kinds.add(kinds[0])
+            seen_methods.add(methods[0])
+            out.append(c)
+    return out
+
+
 _PREPARED: set[tuple[str, str]] = set()
 
 

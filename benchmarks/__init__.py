@@ -18,7 +18,8 @@ and noisy; the minimum is recorded too):
 4. ``sweep_runs_per_s_jobs1`` / ``_jobs2`` (:mod:`benchmarks.sweep`): sweep throughput, serial
    and with two loky workers.
 5. ``studies_warm_s`` / ``studies_cold_s`` (:mod:`benchmarks.studies`): ``ballplate study`` of
-   Chapter 4 + Appendix A end to end, numba cache warm and cold.
+   Chapter 4 + Appendix A end to end (one command, as ``make reproduce`` runs them), numba
+   cache warm and cold.
 6. ``compile_*`` (:mod:`benchmarks.compile`): compile costs from empty caches, of a new
    combination of compiled components and of one new component.
 7. ``startup_simulate_s`` (:mod:`benchmarks.startup`): a warm ``ballplate simulate``, whole

@@ -49,24 +49,27 @@ def numba_cache_files() -> list[Path]:
 
 
 def _studies_once(env: dict | None = None, tables: dict | None = None) -> float:
-    """Both studies as subprocesses into a temp dir; wall time [s]. With ``tables`` (a dict),
+    """Both studies as one ``ballplate study`` command (as ``make reproduce`` runs them) into a
+    temp dir; wall time [s]. With ``tables`` (a dict),
     each study's ``runs.csv`` is read into it (study file -> DataFrame) after the timing."""
-    cmd = _study_command()
+    cmd = _study_command() + ["study", *STUDY_FILES]
     with tempfile.TemporaryDirectory(prefix="ballplate_bench_study_") as tmp:
         t0 = time.perf_counter()
-        for f in STUDY_FILES:
-            out = Path(tmp) / Path(f).stem
-            r = subprocess.run(cmd + ["study", f, "--out", str(out)], capture_output=True,
-                               text=True, cwd=REPO_ROOT, env=env)
-            if r.returncode != 0:
-                raise RuntimeError(f"`ballplate study {f}` failed (exit {r.returncode}): "
-                                   + (r.stderr or r.stdout)[-500:])
+        r = subprocess.run(cmd + ["--out", tmp], capture_output=True, text=True, cwd=REPO_ROOT,
+                           env=env)
+        if r.returncode != 0:
+            raise RuntimeError(f"`ballplate study {' '.join(STUDY_FILES)}` failed (exit "
+                               f"{r.returncode}): " + (r.stderr or r.stdout)[-500:])
         wall = time.perf_counter() - t0
         if tables is not None:
             import pandas as pd
 
-            for f in STUDY_FILES:
-                tables[f] = pd.read_csv(Path(tmp) / Path(f).stem / "runs.csv")
+            from ballplate_cli.paths import safe_name
+            from ballplate_cli.study.spec import load_study
+
+            for f in STUDY_FILES:  # each study writes into the folder named by the study
+                name = safe_name(load_study(REPO_ROOT / f).name)
+                tables[f] = pd.read_csv(Path(tmp) / name / "runs.csv")
         return wall
 
 
@@ -111,7 +114,7 @@ def bench_studies(reps: int, verbose: bool) -> dict:
         "studies_warm_all_s": warm,
         "studies_cold_all_s": cold,
         "studies_cache_files_deleted": deleted,
-        "studies_note": "ballplate study " + " + ".join(STUDY_FILES) + " (default --jobs)",
+        "studies_note": "ballplate study " + " ".join(STUDY_FILES) + " (one command, default --jobs)",
         "reference_studies_s": ref_s,
         "reference_studies_all_s": [r["wall_s"] for r in ref],
         "reference_studies_prepare_s": [r["prepare_all_s"][0] for r in ref],

@@ -126,3 +126,19 @@ def lazy_run(cfg: dict) -> dict:
 
 
 lazy_run.prepare = _load_kernels
+
+
+_PREPARED_PERIODS: list[float] = []
+
+
+def _note_prepared(configs) -> None:
+    _PREPARED_PERIODS.extend(float(c["setpoint"]["period"]) for c in configs)
+
+
+def prepared_run(cfg: dict) -> dict:
+    """``pid_run`` that also reports the periods of every config its process was prepared
+    for, in order (``prepared_run.prepare`` notes them)."""
+    return {**pid_run(cfg), "prepared": list(_PREPARED_PERIODS)}
+
+
+prepared_run.prepare = _note_prepared

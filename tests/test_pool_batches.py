@@ -118,6 +118,24 @@ def test_a_finished_sweep_leaves_its_workers_to_the_next_one(monkeypatch):
         pool.stop_idle_workers()
 
 
+def test_workers_started_ahead_are_prepared_first_and_run_the_next_sweep():
+    pool.stop_idle_workers()
+    try:
+        ahead = [{"controller": {"kind": "integral"}, "setpoint": {"period": 99.0}}]
+        assert pool.start_workers(fake.prepared_run, 2, ahead) == 2
+        assert pool.idle_workers(fake.prepared_run) == 2
+        assert pool.start_workers(fake.prepared_run, 2) == 2  # kept already: none started
+        kept = {w.proc.pid for ws in pool._parked.values() for w in ws}
+        assert len(kept) == 2
+        results = [r for _, _, r in pool.run_pool(_todo(6), fake.prepared_run, 2)]
+        assert len(results) == 6
+        assert {r["pid"] for r in results} <= kept  # no worker started for the sweep itself
+        for r in results:  # prepared for the configs given ahead, before its first batch
+            assert r["prepared"][0] == 99.0
+    finally:
+        pool.stop_idle_workers()
+
+
 def test_idle_workers_are_stopped(monkeypatch):
     import os
 

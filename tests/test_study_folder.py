@@ -74,3 +74,51 @@ def test_study_folder_name_provenance_and_identity(tmp_path, monkeypatch):
     p.write_text(STUDY.format(name="..", periods='"1,1.5"'))
     res = runner.invoke(app, ["study", str(p), "--backend", "serial"])
     assert res.exit_code == 2 and "holds a different sweep (they differ in periods" in res.output
+
+
+def test_several_study_files_in_one_command(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text(STUDY.format(name="first", periods='"1"'))
+    b.write_text(STUDY.format(name="second", periods='"1.25"'))
+    res = runner.invoke(app, ["study", str(a), str(b), "--backend", "serial", "--out", "both"])
+    assert res.exit_code == 0, res.output
+    for name, period in (("first", 1.0), ("second", 1.25)):  # one folder per study, by name
+        rows = (tmp_path / "both" / name / "runs.csv").read_text().splitlines()
+        assert len(rows) == 2 and f",{period:g}," in rows[1]
+        assert (tmp_path / "both" / name / "report.md").exists()
+    assert "first/report.md" in res.output and "second/report.md" in res.output
+
+    # a bad file anywhere stops the command before any run; so do two studies of one name
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(STUDY.format(name="third", periods='"1"').replace("feedforward", "feedforwrd"))
+    res = runner.invoke(app, ["study", str(a), str(bad), "--backend", "serial", "--out", "new"])
+    assert res.exit_code == 2 and str(bad) in res.output and not (tmp_path / "new").exists()
+    twin = tmp_path / "twin.yaml"
+    twin.write_text(STUDY.format(name="first", periods='"1.5"'))
+    res = runner.invoke(app, ["study", str(a), str(twin), "--backend", "serial", "--out", "new"])
+    assert res.exit_code == 2 and "give each study its own name" in res.output
+    assert not (tmp_path / "new").exists()
+
+
+def test_workers_are_started_ahead_only_for_runs_still_to_do(tmp_path, monkeypatch):
+    from ballplate_cli.study import commands
+    from ballplate_cli.study.expansion import study_configs
+    from ballplate_cli.study.spec import load_study
+    from ballplate_cli.sweep_engine import pool
+    from ballplate_cli.sweep_engine.guard import resolve_all
+
+    monkeypatch.chdir(tmp_path)
+    p = tmp_path / "s.yaml"
+    p.write_text(STUDY.format(name="ahead", periods='"1,1.25"'))
+    configs, fields = study_configs(load_study(p))
+    plans = [(resolve_all(configs, str(p)), tmp_path / "results" / "ahead", fields)]
+    started = []
+    monkeypatch.setattr(pool, "start_workers", lambda fn, n, cfgs: started.append((n, len(cfgs))))
+    commands._start_workers(plans, jobs=4, retry_errors=False)
+    assert started == [(2, 1)]  # two runs to do: two workers, told of one config per loop
+    res = runner.invoke(app, ["study", str(p), "--backend", "serial"])
+    assert res.exit_code == 0, res.output
+    started.clear()
+    commands._start_workers(plans, jobs=4, retry_errors=False)
+    assert started == []  # every run recorded: no worker is started for nothing

@@ -147,6 +147,8 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
     if dry_run:
         return _dry_run(resolved, out_dir, fields, identity, append, retry_errors)
     _check_out_dir(out_dir)
+    if backend == "loky":
+        _start_workers([(resolved, out_dir, fields)], jobs, retry_errors)
     warm_up(configs=resolved, load=backend == "serial")  # workers load their own loops
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity,
@@ -175,35 +177,95 @@ def _dry_run(resolved, out_dir: Path, fields, identity, append, retry_errors=Fal
     return 0
 
 
-def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: str | None,
-                  out: Path | None, run_timeout: float | None = None,
+def _start_workers(plans: Sequence[tuple[list, Path, list]], jobs: int | None,
+                   retry_errors: bool) -> None:
+    """``loky``: start the workers the first sweep will use now, with the runs' kernels to
+    load, so that their start-up overlaps this process's own before the sweep begins. As many
+    as the sweep would start (``jobs``, default the cores), never more than the runs the
+    folders do not hold yet; none when every run is recorded."""
+    from ballplate_cli.runner import run_config
+    from ballplate_cli.sweep_engine.pool import start_workers
+    from ballplate_cli.sweep_engine.sweep import loky_workers, plan_sweep
+    from ballplate_cli.warmup import representative_configs
+
+    todo = 0
+    for resolved, out_dir, fields in plans:
+        plan = plan_sweep(resolved, out_dir, fields, retry_errors)
+        todo += plan.total - plan.done
+    n = min(loky_workers(jobs), todo)
+    if n:
+        start_workers(run_config, n, representative_configs(c for resolved, _, _ in plans
+                                                            for c in resolved))
+
+
+def study_command(study_file: Path | Sequence[Path], jobs: int | None, backend: str,
+                  scheduler: str | None, out: Path | None, run_timeout: float | None = None,
                   append: bool = False, retry_errors: bool = False) -> int:
-    """``ballplate study``: sweep (+ edge refinement), figures, tables and ``report.md``."""
+    """``ballplate study``: sweep (+ edge refinement), figures, tables and ``report.md``.
+
+    ``study_file`` is one study file or several: every file is checked before any run, and the
+    studies then run one after the other on the same workers. ``out`` is the study's folder
+    (default ``results/<study name>``); with several files, the folder that holds one folder
+    per study, named by the study (default ``results``). Returns the worst exit status of the
+    studies (an interruption stops at once).
+    """
     from ballplate_cli.paths import safe_name
-    from ballplate_cli.study.expansion import refinement_configs, study_configs
+    from ballplate_cli.study.expansion import study_configs
     from ballplate_cli.study.spec import load_study
 
-    try:
-        st = load_study(study_file)
-    except ValueError as exc:
-        raise CommandError(str(exc)) from None
-    # imported once the study file is known to be good: a refused one does not load them
-    from ballplate_cli.study.report import write_study_outputs
+    files = [Path(study_file)] if isinstance(study_file, (str, Path)) else [Path(f) for f in study_file]
+    if not files:
+        raise CommandError("give at least one study file")
+    studies = []
+    for f in files:
+        try:
+            studies.append(load_study(f))
+        except ValueError as exc:
+            raise CommandError(str(exc)) from None
+    several = len(files) > 1
+    plans, folders = [], {}
+    for f, st in zip(files, studies):
+        timeout = run_timeout if run_timeout is not None else st.run_timeout
+        _check_common(backend, scheduler, jobs, timeout, need_scheduler=False)  # local cluster ok
+        if several:
+            out_dir = (Path(out) if out else Path("results")) / safe_name(st.name)
+        else:
+            out_dir = Path(out) if out else Path("results") / safe_name(st.name)
+        if out_dir in folders:
+            raise CommandError(f"{f}: study {st.name!r} would write to {out_dir}, as "
+                               f"{folders[out_dir]} does; give each study its own name")
+        folders[out_dir] = f
+        configs, fields = study_configs(st)
+        plans.append((f, st, timeout, resolve_all(configs, str(f)), out_dir, fields))
+    for *_, out_dir, _fields in plans:
+        _check_out_dir(out_dir)
+    if backend == "loky":
+        _start_workers([(r, o, fl) for _f, _st, _t, r, o, fl in plans], jobs, retry_errors)
+    # imported once the study files are known to be good: a refused one does not load them
     from ballplate_cli.warmup import warm_up
 
-    timeout = run_timeout if run_timeout is not None else st.run_timeout
-    _check_common(backend, scheduler, jobs, timeout, need_scheduler=False)  # local cluster ok
-    configs, fields = study_configs(st)
-    resolved = resolve_all(configs, str(study_file))
-    out_dir = Path(out) if out else Path("results") / safe_name(st.name)
+    warm_up(configs=[c for p in plans for c in p[3]], load=backend == "serial")  # workers load their own loops
+    code = 0
+    for f, st, timeout, resolved, out_dir, fields in plans:
+        code = _study(f, st, timeout, resolved, out_dir, fields, jobs, backend, scheduler,
+                      append, retry_errors)
+        if code not in (0, EXIT_UNFINISHED):  # interrupted
+            return code
+    return code
+
+
+def _study(study_file: Path, st, timeout, resolved, out_dir: Path, fields, jobs, backend,
+           scheduler, append: bool, retry_errors: bool) -> int:
+    """One study of :func:`study_command`, its runs resolved and its folder checked."""
+    from ballplate_cli.study.expansion import refinement_configs
+    from ballplate_cli.study.report import write_study_outputs
+
     identity = {"kind": "study", "base": st.base, "periods": st.periods,
                 "controllers": st.controllers, "curves": [[c.n, c.d] for c in st.curves],
                 "refine_edges": st.refine_edges}
     if st.grid:  # only then, so the identity of existing study folders is unchanged
         identity["grid"] = st.grid
     prov = {"study_file": str(study_file), "base": st.base}
-    _check_out_dir(out_dir)
-    warm_up(configs=resolved, load=backend == "serial")  # workers load their own loops
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity, append,
                   prov, retry_errors)
@@ -211,7 +273,7 @@ def study_command(study_file: Path, jobs: int | None, backend: str, scheduler: s
         if extra:
             _echo(f"refining stability edges: {len(extra)} more runs at {st.refine_edges:g} s "
                   "steps", err=True)
-            resolved += resolve_all(extra, str(study_file))
+            resolved = resolved + resolve_all(extra, str(study_file))
             df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity,
                       append, prov, retry_errors)
     except KeyboardInterrupt as exc:  # also SIGTERM

@@ -28,7 +28,9 @@ stops the workers itself, even when it arrives while a worker is still starting 
 and loads the compiled kernels), more than a short sweep's work. After a sweep that ran to the
 end, its workers are kept idle for the next sweep of this process with the same ``run_fn``,
 environment and ``sys.path`` (a changed environment gets fresh workers, which see it), for at
-most :data:`KEEP_IDLE_S` seconds; then they are stopped, as at exit. After an interruption or an
+most :data:`KEEP_IDLE_S` seconds; then they are stopped, as at exit. A command that knows a
+sweep is coming starts its workers early (:func:`start_workers`), so that they start up while it
+still expands and checks the runs. After an interruption or an
 error the workers are stopped at once. The worker processes are in :mod:`.worker`.
 """
 
@@ -48,7 +50,8 @@ from typing import Any
 from ballplate_cli.sweep_engine.worker import Worker, execute, new_context, signal_text
 
 __all__ = ["BATCH_SECONDS", "KEEP_IDLE_S", "MAX_ATTEMPTS", "IsolatedRunner", "batch_size",
-           "execute", "idle_workers", "run_pool", "signal_text", "stop_idle_workers"]
+           "execute", "idle_workers", "run_pool", "signal_text", "start_workers",
+           "stop_idle_workers"]
 
 #: Worker deaths a run may cause before it is recorded ``crashed`` (1 = retried once).
 MAX_ATTEMPTS = 2
@@ -131,11 +134,35 @@ def _park(run_fn: Callable, workers: Sequence[Worker]) -> None:
     timer = threading.Timer(KEEP_IDLE_S, stop_idle_workers, args=(key,))
     timer.daemon = True
     with _parked_lock:
-        old = _parked.pop(key, [])
+        old = [w for w in _parked.pop(key, []) if w not in keep]
         _parked[key] = keep
+        previous = _timers.pop(key, None)
         _timers[key] = timer
+    if previous is not None:
+        previous.cancel()
     _stop_all(old)
     timer.start()
+
+
+def start_workers(run_fn: Callable, n: int, configs: Sequence[dict] = ()) -> int:
+    """Start workers for the next sweep of this process now, so that their start-up (seconds:
+    a fresh interpreter's imports, then ``run_fn.prepare(configs)``, which loads the compiled
+    kernels) runs while the caller still prepares the sweep.
+
+    They are kept like the workers of a finished sweep (:data:`KEEP_IDLE_S`); the next
+    :func:`run_pool` with the same ``run_fn`` and environment takes them. Returns how many
+    workers are now kept for ``run_fn`` (at most ``n``; the live ones kept already count).
+    """
+    key = _reuse_key(run_fn)
+    with _parked_lock:
+        kept = [w for w in _parked.get(key, []) if w.proc.is_alive()]
+    fresh = [Worker(new_context(), run_fn) for _ in range(max(0, n - len(kept)))]
+    for w in fresh:
+        if configs:
+            w.prepare(configs)
+    if fresh:
+        _park(run_fn, kept + fresh)
+    return len(kept) + len(fresh)
 
 
 def batch_size(run_times: Sequence[float], n_pending: int, n_workers: int) -> int:

@@ -29,9 +29,7 @@ import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from ballplate_cli.errors import Terminated, mark_interrupt_reported
 from ballplate_cli.sweep_engine import BACKENDS
@@ -61,6 +59,9 @@ from ballplate_cli.sweep_engine.records import (
     storage_message,
     write_csv_atomic,
 )
+
+if TYPE_CHECKING:  # the table is built by records.build_table: importing the sweep needs no pandas
+    import pandas as pd
 
 __all__ = ["RETRIED", "UNFINISHED", "SweepPlan", "plan_sweep", "run_sweep"]
 
@@ -102,6 +103,11 @@ class SweepPlan:
     total: int
     done: int
     fields: list[str]
+
+
+def loky_workers(jobs: int | None) -> int:
+    """Worker processes of a ``loky`` sweep for ``jobs`` (``None`` or -1: one per core)."""
+    return jobs if jobs not in (None, -1) else (os.cpu_count() or 1)
 
 
 def plan_sweep(configs: Iterable[Mapping], out_dir: str | os.PathLike,
@@ -237,7 +243,7 @@ def run_sweep(
     if backend == "serial":
         n_jobs, jobs_label = 1, "1"
     elif backend == "loky":
-        n_jobs = jobs if jobs not in (None, -1) else (os.cpu_count() or 1)
+        n_jobs = loky_workers(jobs)
         jobs_label = str(n_jobs)
     else:
         n_jobs = jobs if jobs is not None else -1

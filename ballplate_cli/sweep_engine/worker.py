@@ -3,7 +3,8 @@
 A :class:`Worker` is one process started with loky's ``loky`` context (a fresh interpreter, no
 fork of the parent, no re-import of the parent's ``__main__``), connected to the parent by a
 pipe. It receives a batch ``[(index, run_id, config), ...]``, calls ``run_fn.prepare(configs)``
-if ``run_fn`` has one (the simulation loads its compiled kernels there, so a fresh worker's
+if ``run_fn`` has one (also on ``("prepare", configs)`` alone, sent ahead of any batch by
+:func:`ballplate_cli.sweep_engine.pool.start_workers`) (the simulation loads its compiled kernels there, so a fresh worker's
 loading is not counted against its first run's time limit), sends ``("start", None)`` when it
 begins and ``("done", (index, run_id, result))`` after each run, and exits on ``None`` or
 when the pipe closes (the parent is gone), without the interpreter's teardown (nothing is left
@@ -94,17 +95,24 @@ def _exit_now() -> None:
     os._exit(0)
 
 
+def _prepare(run_fn: Callable[[dict], Mapping], configs: list) -> None:
+    prepare = getattr(run_fn, "prepare", None)
+    if callable(prepare):  # e.g. load the compiled kernels: not part of any run's time
+        try:
+            prepare(configs)
+        except Exception:  # noqa: BLE001 - the run itself reports what is wrong
+            pass
+
+
 def _serve(conn, run_fn: Callable[[dict], Mapping]) -> None:
     while True:
         batch = conn.recv()
         if batch is None:
             return
-        prepare = getattr(run_fn, "prepare", None)
-        if callable(prepare):  # e.g. load the compiled kernels: not part of any run's time
-            try:
-                prepare([cfg for _, _, cfg in batch])
-            except Exception:  # noqa: BLE001 - the run itself reports what is wrong
-                pass
+        if isinstance(batch, tuple):  # ("prepare", configs): get ready before any batch
+            _prepare(run_fn, batch[1])
+            continue
+        _prepare(run_fn, [cfg for _, _, cfg in batch])
         conn.send(("start", None))  # the time limit counts from here, not from start-up
         for index, rid, cfg in batch:  # each run begins when the one before has been sent
             conn.send(("done", (index, rid, execute(run_fn, cfg))))
@@ -183,6 +191,11 @@ class Worker:
     def task(self) -> tuple[int, str, dict] | None:
         """The run the worker is on (or about to begin), ``None`` when it is idle."""
         return self.batch[0] if self.batch else None
+
+    def prepare(self, configs: Sequence[dict]) -> None:
+        """Have the idle worker call ``run_fn.prepare(configs)`` now, ahead of its first batch
+        (it answers nothing; a batch sent meanwhile waits in the pipe)."""
+        self.conn.send(("prepare", list(configs)))
 
     def give(self, batch: Sequence[tuple[int, str, dict]]) -> None:
         self.batch = collections.deque(batch)

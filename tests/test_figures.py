@@ -278,3 +278,33 @@ def test_lsed_study_figure_other_measure():
     ff = next(ln for ln in ax.get_lines() if ln.get_label() == "FSFB with feed forward")
     ref = df[df["controller.kind"] == "feedforward"].sort_values("setpoint.period")
     np.testing.assert_allclose(ff.get_ydata()[3:], ref["dtw_normalized"].to_numpy()[3:])
+
+
+@pytest.mark.parametrize("make", [
+    lambda: F.lsed_study_figure(lsed_df(), "Quadrifolium", figure_label="Fig 4.1"),
+    lambda: F.setpoint_curve_figure(3, 5, 0.15),
+    lambda: F.time_series_figure(fake_traj()),
+    lambda: F.ball_path_figure(fake_traj()),
+], ids=["lsed_study", "setpoint_curve", "time_series", "ball_path"])
+def test_fixed_title_place_draws_what_the_automatic_one_draws(make, monkeypatch):
+    """The titles placed at y = 1 (to skip matplotlib's search for tick labels above the axes)
+    are where the automatic placement puts them: the two renderings are the same pixels."""
+    import io
+
+    def png(fig):
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=60)
+        return buf.getvalue()
+
+    fixed = png(make())
+    auto_calls = []
+    real = matplotlib.axes.Axes.set_title
+
+    def automatic(self, label, *args, y=None, **kwargs):  # drop the fixed place
+        auto_calls.append(label)
+        return real(self, label, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "set_title", automatic)
+    auto = png(make())
+    assert auto_calls, "the figure sets no title through set_title"
+    assert fixed == auto

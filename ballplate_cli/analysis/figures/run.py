@@ -26,6 +26,7 @@ from ballplate_cli.analysis.figures.style import (
     _new_figure,
     _robust_ylim,
     _title,
+    set_title,
     torque_split_names,
 )
 
@@ -101,7 +102,7 @@ def time_series_figure(traj: Any, lsed: float | None = None) -> Figure:
         if has_des:
             ax.plot(t, des[:, it], color="k", lw=0.9, ls="--", alpha=0.7, label=f"${pn}_d$ (desired)")
         ax.set_ylabel(f"${pn}$ [m]")
-        ax.set_title(f"{'x' if col == 0 else 'y'} axis (system {col + 1})", fontsize=10)
+        set_title(ax, f"{'x' if col == 0 else 'y'} axis (system {col + 1})", fontsize=10)
 
         ax = axes[1, col]
         ax.plot(t, st[:, ia], color="tab:blue", lw=1.3, label=f"${an}$")
@@ -185,7 +186,7 @@ def ball_path_figure(traj: Any) -> Figure:
     ax.set_ylabel("y [m]")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
-    ax.set_title(_title(traj, "Ball path"), fontsize=10)
+    set_title(ax, _title(traj, "Ball path"), fontsize=10)
     return fig
 
 

@@ -19,6 +19,7 @@ from ballplate_cli.analysis.figures.style import (
     _style,
     controller_short,
     controller_styles,
+    set_title,
 )
 
 __all__ = ["lsed_study_figure", "setpoint_curve_figure", "rose_points", "MEASURE_LABELS"]
@@ -105,7 +106,7 @@ def lsed_study_figure(df: pd.DataFrame, curve_label: str, *, figure_label: str |
         title = f"{MEASURE_LABELS.get(measure, measure).split(' [')[0]} study, {curve_label}"
     if figure_label:
         title = f"{figure_label} (reproduction): {title}"
-    ax.set_title(title, fontsize=11)
+    set_title(ax, title, fontsize=11)
     ax.grid(True, which="major", alpha=0.4)
     ax.grid(True, which="minor", alpha=0.15)
     if kinds:
@@ -164,8 +165,8 @@ def setpoint_curve_figure(n: int, d: int, r: float) -> Figure:
     ax.set_xlabel("$x_d$ [m]")
     ax.set_ylabel("$y_d$ [m]")
     ang = _rose_closing_angle(n, d) / math.pi
-    ax.set_title(f"Setpoint curve: rose n = {n}, d = {d}, r = {r:g} m\n"
-                 rf"$\theta$ from 0 to {ang:g}$\pi$", fontsize=10)
+    set_title(ax, f"Setpoint curve: rose n = {n}, d = {d}, r = {r:g} m\n"
+              rf"$\theta$ from 0 to {ang:g}$\pi$", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
     return fig

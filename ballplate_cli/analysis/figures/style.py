@@ -82,6 +82,16 @@ def _style(kind: str, index: int) -> dict[str, str]:
     return {"color": color, "marker": marker, "label": controller_label(kind)}
 
 
+def set_title(ax: Any, text: str, **kwargs: Any) -> Any:
+    """``ax.set_title(text, **kwargs)`` at the top edge of the axes (``y = 1``), where matplotlib
+    puts it when nothing is drawn above the axes, as in the figures that use this.
+
+    A fixed place skips matplotlib's automatic one, which measures every tick label of the
+    axes to find out whether one is in the way: a fifth of the drawing time of a study figure.
+    """
+    return ax.set_title(text, y=1.0, **kwargs)
+
+
 def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
     """Write ``fig`` as a PNG (dpi 120) to ``path`` atomically and close it; return the path."""
     try:

@@ -255,6 +255,22 @@ def test_varying_fields():
     assert varying_fields([BASE]) == []
 
 
+@pytest.mark.parametrize("a, b, differ", [
+    (6, 6.0, False), (np.float64(0.5), 0.5, False), (float("nan"), float("nan"), False),
+    (True, 1, True), (0, False, True), (None, "<missing>", True), ([1, 2], (1.0, 2), False),
+    ([{"a": 1}], [{"a": 1.0}], False), ([1], 1, True), (float("inf"), float("-inf"), True),
+    ("1", 1, True), (1e300, 1e300, False), (0.1, 1 / 10, False), (0.1, 0.2, True),
+])
+def test_a_field_varies_exactly_when_its_canonical_json_differs(a, b, differ):
+    from ballplate_cli.sweep_engine.grid import _canonical
+
+    by_json = (json.dumps(_canonical(a), sort_keys=True)
+               != json.dumps(_canonical(b), sort_keys=True))
+    assert by_json == differ
+    assert (varying_fields([{"x": a}, {"x": b}]) == ["x"]) == differ
+    assert varying_fields([{"x": a}, {"y": 1}]) == ["x", "y"]  # a missing field differs
+
+
 # ------------------------------------------------------------------------------ execution
 
 

@@ -118,12 +118,14 @@ class PlantParameters:
 
     def vector(self) -> np.ndarray:
         """Parameters in :data:`PARAM_ORDER`, as the generated numeric code takes them."""
-        vals = {**dataclasses.asdict(self), "I_pzz": self.I_pzz_value}
+        vals = self.as_dict()
         return np.array([float(vals[k]) for k in PARAM_ORDER], dtype=np.float64)
 
     def as_dict(self) -> dict[str, float]:
         """Every parameter by name, in SI units, with ``I_pzz`` resolved."""
-        d = dataclasses.asdict(self)
+        # the fields are plain numbers: no need for dataclasses.asdict's deep copy (it made
+        # this a tenth of a millisecond, and a run builds several vectors)
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         d["I_pzz"] = self.I_pzz_value
         return d
 

@@ -180,6 +180,17 @@ def expand(base: Mapping, axes: Sequence[tuple[str, Sequence]]) -> list[dict]:
 
 
 def _canonical(obj: Any) -> Any:
+    t = type(obj)  # the plain types of a parsed config first: abstract-class checks are slow
+    if t is str or t is bool or obj is None:
+        return obj
+    if t is int:
+        return obj
+    if t is float:
+        if math.isfinite(obj) and obj.is_integer() and abs(obj) < 2**53:
+            return int(obj)
+        return obj
+    if t is list or t is tuple:
+        return [_canonical(v) for v in obj]
     if isinstance(obj, Mapping):
         out = {}
         for key, value in obj.items():
@@ -294,8 +305,23 @@ def varying_fields(configs: Sequence[Mapping]) -> list[str]:
     for name in names:
         if is_label_field(name):
             continue
-        seen = {json.dumps(_canonical(f.get(name, "<missing>")), sort_keys=True) for f in flats}
-        if len(seen) > 1:
+        first = _value_key(flats[0].get(name, _MISSING))
+        if any(_value_key(f.get(name, _MISSING)) != first for f in flats[1:]):
             varying.append(name)
     return varying
+
+
+_MISSING = "<missing>"
+
+
+def _value_key(value: Any) -> Any:
+    """Equal for two leaf values exactly when their canonical JSON texts are equal (the same
+    normalization as :func:`canonical_json`: ``6.0`` equals ``6``, ``True`` does not equal
+    ``1``, every NaN equals every NaN), without writing JSON for a plain scalar."""
+    c = value if type(value) is str else _canonical(value)
+    if isinstance(c, (list, dict)):
+        return json.dumps(c, sort_keys=True)
+    if isinstance(c, float) and c != c:
+        return (float, "nan")
+    return (type(c), c)
 

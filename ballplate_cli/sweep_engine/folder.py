@@ -179,8 +179,8 @@ def write_configs(out_dir: str | os.PathLike, runs: Sequence[tuple[int, str, dic
     """Append the configs of ``runs`` not yet in ``configs.jsonl``: one write, one fsync."""
     path = Path(out_dir) / CONFIGS_FILE
     have = read_configs(out_dir)
-    lines = [json.dumps({"run_id": rid, "config": json.loads(canonical_json(cfg))},
-                        separators=(",", ":"), allow_nan=True)
+    # canonical_json is already compact JSON with sorted keys: no need to parse and dump it again
+    lines = [f'{{"run_id":{json.dumps(rid)},"config":{canonical_json(cfg)}}}'
              for _, rid, cfg in runs if rid not in have]
     if not lines:
         return

@@ -396,3 +396,26 @@ def test_coupling_matters_at_0_2_rad(order, params):
     a = _acc("coupled", s, np.zeros(2), params, order)
     b = _acc("decoupled", s, np.zeros(2), params, order)
     assert np.abs(a - b).max() < 1e-5 * np.abs(a).max()
+
+
+@pytest.mark.parametrize("model", ["coupled", "decoupled", "linear"])
+@pytest.mark.parametrize("axle_order", AXLE_ORDERS)
+def test_each_model_component_computes_what_thesis_plant_computes(model, axle_order):
+    """The loop's plant slot gets the model's own function (so a loop compiles one model, not
+    four); on the same parameter vector it must give thesis_plant's derivative bit for bit."""
+    import importlib
+
+    from ballplate_cli.loop.scenario import make_scenario
+
+    module, _, name = plant.PLANT_COMPONENTS[(model, axle_order)].partition(":")
+    component = getattr(importlib.import_module(module), name)
+    pp = plant.plant_vector(model, PlantParameters(), axle_order)
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        x, u = random_state(rng), random_input(rng)
+        want, got = np.empty(8), np.empty(8)
+        plant.thesis_plant(x, u, pp, want)
+        component(x, u, pp, got)
+        assert np.array_equal(want, got)
+    scn = make_scenario(kind="feedforward", model=model, axle_order=axle_order, period=6.0)
+    assert scn.slots().plant == plant.PLANT_COMPONENTS[(model, axle_order)]

@@ -19,6 +19,7 @@ from ballplate_cli.loop.hardware import HardwareSpec, Resolved, resolve
 from ballplate_cli.model.params import FrictionParameters, PlantParameters
 from ballplate_cli.model.plant import (
     AXLE_CODES,
+    PLANT_COMPONENTS,
     PLANT_MODELS,
     axis_matrices,
     friction_plant_vector,
@@ -105,8 +106,8 @@ class Scenario:
     def slots(self, resolved: Resolved | None = None) -> Slots:
         """The loop's components for this scenario."""
         resolved = resolved or self.hardware_inputs()
-        plant = {"plant": FRICTION_PLANT} if self.has_friction else {}
-        return Slots(controller=self.controller.module, **plant, **resolved.slots)
+        plant = FRICTION_PLANT if self.has_friction else PLANT_COMPONENTS[(self.model, self.axle_order)]
+        return Slots(controller=self.controller.module, plant=plant, **resolved.slots)
 
     @property
     def has_friction(self) -> bool:

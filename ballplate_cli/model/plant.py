@@ -199,6 +199,13 @@ def coupled_beta_outer(x, u, pp, dx):
 
 
 @njit(cache=True)
+def coupled_gamma_outer(x, u, pp, dx):
+    """Coupled model (1.1), gamma axle fixed to the base (``plant.axle_order: gamma_outer``);
+    unrolled Cholesky solve (generated)."""
+    _rhs_gamma(x, u, pp, dx)
+
+
+@njit(cache=True)
 def decoupled(x, u, pp, dx):
     """Decoupled model (1.15)-(1.16): two independent teeter-totters (pp = params.vector())."""
     decoupled_resisted(x, u, pp, 0.0, 0.0, 0.0, 0.0, dx)
@@ -264,6 +271,20 @@ def thesis_plant(x, u, pp, dx):
         decoupled(x, u, pp, dx)
     else:
         linear(x, u, pp, dx)
+
+
+#: The plant slot's component of each model and axle order: the model's own right-hand side,
+#: so that a loop compiles only the model it simulates (:func:`thesis_plant`, which picks the
+#: model by pp[8] at run time, compiles all four into every loop that uses it). Each computes
+#: exactly what :func:`thesis_plant` computes for that model; pp is :func:`plant_vector`'s.
+PLANT_COMPONENTS = {
+    ("coupled", "beta_outer"): f"{__name__}:coupled_beta_outer",
+    ("coupled", "gamma_outer"): f"{__name__}:coupled_gamma_outer",
+    ("decoupled", "beta_outer"): f"{__name__}:decoupled",
+    ("decoupled", "gamma_outer"): f"{__name__}:decoupled",
+    ("linear", "beta_outer"): f"{__name__}:linear",
+    ("linear", "gamma_outer"): f"{__name__}:linear",
+}
 
 
 def plant_vector(model: str, params: PlantParameters, axle_order: str = "beta_outer") -> np.ndarray:

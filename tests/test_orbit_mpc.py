@@ -62,6 +62,8 @@ def _solve_compiled(H, g, lo, hi, v0=None, act0=None):
     return v, act, it
 
 
+# OSQP 1.x warns that solve() will raise on failure by default; the solutions are compared below
+@pytest.mark.filterwarnings("ignore:The default value of raise_error:PendingDeprecationWarning")
 def test_compiled_qp_equals_osqp(tables):
     osqp = pytest.importorskip("osqp")
     import scipy.sparse as sps

@@ -92,11 +92,11 @@ def write_measured_csv(path: Path, columns: dict) -> Path:
 def _write_figures(out_dir: Path, traj: Trajectory) -> list[Path]:
     from ballplate_cli.analysis import figures as F
 
-    out = [F.save_figure(F.time_series_figure(traj), out_dir / "time_series.png"),
-           F.save_figure(F.ball_path_figure(traj), out_dir / "ball_path.png")]
+    jobs = [(lambda: F.time_series_figure(traj), out_dir / "time_series.png"),
+            (lambda: F.ball_path_figure(traj), out_dir / "ball_path.png")]
     if F.records_sliding_variables(traj.meta.get("controller", "")):
-        out.append(F.save_figure(F.sliding_figure(traj), out_dir / "sliding.png"))
-    return out
+        jobs.append((lambda: F.sliding_figure(traj), out_dir / "sliding.png"))
+    return F.save_figures(jobs)
 
 
 def summary_lines(summary: dict[str, Any], tau: float | None) -> list[str]:

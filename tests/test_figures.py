@@ -308,3 +308,48 @@ def test_fixed_title_place_draws_what_the_automatic_one_draws(make, monkeypatch)
     auto = png(make())
     assert auto_calls, "the figure sets no title through set_title"
     assert fixed == auto
+
+
+def _three_figures(tmp, parent_pid=None):
+    """Three figure jobs; with ``parent_pid`` the one drawn away from that process fails."""
+    import os
+
+    def make(k):
+        def build():
+            if parent_pid is not None and os.getpid() != parent_pid:
+                raise RuntimeError("drawing copy fails")
+            return F.setpoint_curve_figure(k, 1, 0.15)
+        return build
+
+    return [(make(k), tmp / f"fig{k}.png") for k in (1, 2, 3)]
+
+
+def test_save_figures_draws_the_same_files_two_at_a_time(tmp_path, monkeypatch):
+    import os
+
+    from ballplate_cli.analysis.figures import style
+
+    one, two, three = tmp_path / "serial", tmp_path / "forked", tmp_path / "failing"
+    monkeypatch.setattr(style, "_can_fork", lambda n: False)
+    serial = F.save_figures(_three_figures(one))
+    monkeypatch.undo()
+    forked_pids = []
+    real_fork = os.fork
+
+    def counting_fork():
+        pid = real_fork()
+        if pid:
+            forked_pids.append(pid)
+        return pid
+
+    monkeypatch.setattr(os, "fork", counting_fork)
+    forked = F.save_figures(_three_figures(two))
+    assert len(forked_pids) == (1 if style._can_fork(3) else 0)
+    assert [p.name for p in serial] == [p.name for p in forked] == ["fig1.png", "fig2.png", "fig3.png"]
+    for a, b in zip(serial, forked):
+        assert a.read_bytes() == b.read_bytes()
+    # the copy's figure fails there: it is drawn here instead, and no temporary file is left
+    failing = F.save_figures(_three_figures(three, parent_pid=os.getpid()))
+    for a, b in zip(serial, failing):
+        assert a.read_bytes() == b.read_bytes()
+    assert sorted(p.name for p in three.iterdir()) == ["fig1.png", "fig2.png", "fig3.png"]

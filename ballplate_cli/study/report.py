@@ -15,6 +15,7 @@ Every file is written atomically (temporary file, then :func:`os.replace`).
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from pathlib import Path
@@ -256,17 +257,19 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
         from ballplate_cli.study.grid_report import grid_outputs
 
         fig_lines, grid_lines = grid_outputs(study, df, out, labels)
+    figures = []  # (make, path): drawn together below, two at a time where the machine can
     for c in ([] if study.grid else study.curves):
         sub = _curve_runs(df, c.n, c.d)
         name = f"lsed_{c.slug}.png"
-        fig = F.lsed_study_figure(sub, f"{c.label} rose curve, n = {c.n}, d = {c.d}",
-                                  figure_label=c.figure)
-        F.save_figure(fig, out / name)
+        figures.append((functools.partial(F.lsed_study_figure, sub,
+                                          f"{c.label} rose curve, n = {c.n}, d = {c.d}",
+                                          figure_label=c.figure), out / name))
         caption = f"{c.figure + ': ' if c.figure else ''}LSED study, {c.label} (n = {c.n}, d = {c.d})"
         if c.setpoint_panel:
             r = study.r if study.r is not None else 0.15
             pname = f"setpoint_{c.slug}.png"
-            F.save_figure(F.setpoint_curve_figure(c.n, c.d, float(r)), out / pname)
+            figures.append((functools.partial(F.setpoint_curve_figure, c.n, c.d, float(r)),
+                            out / pname))
             fig_lines.append(f"#### {caption}\n")
             fig_lines.append(f"(a) Setpoint curve\n\n![Setpoint curve, {c.label}]({pname})\n")
             fig_lines.append(f"(b) LSED results\n\n![{caption}]({name})\n")
@@ -275,6 +278,7 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
             fig_lines.append(f"![{caption}]({name})\n")
         if sub.empty:
             fig_lines.append("_No runs for this curve._\n")
+    F.save_figures(figures)
 
     # tables
     summary = summarize(df, labels=labels, axes=swept_fields(study))

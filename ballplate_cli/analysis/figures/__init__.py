@@ -25,6 +25,7 @@ _WHERE = {
     "controller_styles": "style",
     "records_sliding_variables": "style",
     "save_figure": "style",
+    "save_figures": "style",
 }
 
 __all__ = sorted(_WHERE)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -99,6 +100,75 @@ def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
     finally:
         _close(fig)
     return path
+
+
+def save_figures(jobs: Sequence[tuple[Callable[[], Figure], str | os.PathLike]]) -> list[Path]:
+    """Build and save several figures: for each ``(make, path)``, ``save_figure(make(), path)``.
+
+    Drawing a figure is pure Python (threads would take turns), and a fresh process would spend
+    longer importing matplotlib than drawing. So with two figures or more, on a POSIX machine
+    with a second core, a forked copy of this process draws every other figure while this one
+    draws the rest, then this one waits for it. The copy only writes its PNG files (atomically,
+    as :func:`save_figure` does), ignores Ctrl-C (this process handles it, and waits for the
+    copy to finish what it began) and leaves with ``os._exit``, without running this process's
+    exit handlers. A figure the copy did not draw (it failed, or cannot be forked) is drawn
+    here, so the files are the same either way. Returns the paths, in the order of ``jobs``.
+    """
+    jobs = [(make, Path(path)) for make, path in jobs]
+    theirs = jobs[1::2] if _can_fork(len(jobs)) else []
+    pid = _fork_drawing(theirs) if theirs else None
+    if pid is None:
+        theirs = []
+    try:
+        for make, path in (jobs[0::2] if theirs else jobs):
+            save_figure(make(), path)
+    finally:
+        ok = pid is None or _reaped(pid)
+    if theirs and not ok:  # the copy failed: draw its figures here (raising what they raise)
+        for make, path in theirs:
+            save_figure(make(), path)
+    return [path for _, path in jobs]
+
+
+def _can_fork(n_jobs: int) -> bool:
+    import threading
+
+    if n_jobs < 2 or not hasattr(os, "fork") or threading.current_thread() is not threading.main_thread():
+        return False
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return cores > 1
+
+
+def _fork_drawing(jobs: list[tuple[Callable[[], Figure], Path]]) -> int | None:
+    """Fork a copy that draws ``jobs`` and exits (0: all written); its pid, None if no fork."""
+    import signal
+
+    try:
+        pid = os.fork()
+    except OSError:  # no process to spare: draw everything here
+        return None
+    if pid:
+        return pid
+    code = 1
+    try:  # the copy: nothing of this process's other work may run here
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        for make, path in jobs:
+            save_figure(make(), path)
+        code = 0
+    finally:
+        os._exit(code)
+
+
+def _reaped(pid: int) -> bool:
+    """Wait for the drawing copy (also when interrupted meanwhile); True if it wrote everything."""
+    while True:
+        try:
+            _, status = os.waitpid(pid, 0)
+            return os.waitstatus_to_exitcode(status) == 0
+        except InterruptedError:  # pragma: no cover - retried by Python itself since 3.5
+            continue
+        except ChildProcessError:  # reaped elsewhere: its files tell
+            return False
 
 
 def _close(fig: Figure) -> None:

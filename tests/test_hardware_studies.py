@@ -137,8 +137,8 @@ def test_a_tiny_grid_study_runs_end_to_end(tmp_path):
     res = CliRunner().invoke(app, ["study", str(f), "--out", str(out), "--backend", "serial"])
     assert res.exit_code in (0, 4), res.output
     runs = pd.read_csv(out / "runs.csv")
-    assert len(runs) == 2  # recovery: none is a default, left out of the resolved config
-    assert sorted(runs["controller.recovery"].fillna("(default)")) == ["(default)", "resmooth"]
+    assert len(runs) == 2  # recovery: none is a default (left out of the resolved config),
+    assert sorted(runs["controller.recovery"]) == ["none", "resmooth"]  # and still in the table
     assert {"peak_deviation", "recovery_time"} <= set(runs.columns)
     grid = pd.read_csv(out / "grid_summary.csv")
     assert list(grid["controller.recovery"]) == ["none", "resmooth"]

@@ -70,14 +70,14 @@ def _run_study(path: Path, out: Path, monkeypatch) -> pd.DataFrame:
 
 
 def _cells(study, curve, kind: str, combo: dict) -> dict:
-    """The grid fields' values as the runs table holds them: from the resolved config of one
-    of the group's runs (a value at its schema default is left out of it: an empty cell)."""
+    """The grid fields' values as the runs table holds them: those of the resolved config of
+    one of the group's runs, a value at its schema default included."""
     from ballplate_cli.config import config_from_dict
     from ballplate_cli.study.expansion import _run_config
-    from ballplate_cli.sweep_engine.dotted import get_dotted
+    from ballplate_cli.sweep_engine.sweep import table_value
 
     resolved = config_from_dict(_run_config(study, curve, kind, study.periods[0], combo)).resolved()
-    return {f: get_dotted(resolved, f, None) for f in combo}
+    return {f: table_value(resolved, f) for f in combo}
 
 
 def _matches(col: pd.Series, value) -> pd.Series:

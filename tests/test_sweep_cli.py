@@ -144,6 +144,25 @@ def test_runs_csv_has_every_field_that_varies(tmp_path):
                                                                        "sliding_mode": 2.0}
 
 
+def test_a_swept_value_equal_to_its_default_is_in_the_table(tmp_path):
+    """The resolved config leaves controller.delay out at its default (0), so that older run ids
+    stay the same; the table still shows the 0 the run used, not an empty cell."""
+    from ballplate_cli.config import config_field_value, config_from_dict
+
+    out = tmp_path / "s"
+    assert _sweep("--periods", "1", "--grid", "controller.delay=0,1",
+                  "--set", "controller.sample_rate=100", "--out", str(out)).exit_code == 0
+    df = pd.read_csv(out / "runs.csv")
+    assert sorted(df["controller.delay"]) == [0, 1]
+    resolved = config_from_dict({"controller": {"kind": "integral"}}).resolved()
+    assert "delay" not in resolved["controller"]
+    assert config_field_value(resolved, "controller.delay") == 0
+    assert config_field_value(resolved, "controller.kind") == "integral"
+    assert config_field_value(resolved, "controller.no_such_field") is None
+    assert config_field_value(resolved, "initial_state.0") == resolved["initial_state"][0]
+    assert config_field_value({"fake": {"x": 1}}, "fake.x") is None  # not a simulation config
+
+
 def test_provenance_show_and_rerun(tmp_path):
     out = tmp_path / "s"
     assert _sweep("--periods", "1,1.25", "--out", str(out)).exit_code == 0

@@ -38,6 +38,7 @@ from ballplate_cli.config.fields import (
 )
 from ballplate_cli.config.loading import (
     apply_overrides,
+    config_field_value,
     config_from_dict,
     load_config,
     load_raw_config,
@@ -68,6 +69,7 @@ __all__ = [
     "THESIS_R",
     "THESIS_TAU",
     "apply_overrides",
+    "config_field_value",
     "config_from_dict",
     "effective_settings",
     "ineffective_settings",

@@ -26,7 +26,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from ballplate_cli.config.errors import _CLI, _ROOT, ConfigError, _convert, _num
 from ballplate_cli.config.model import SimulationConfig
@@ -165,6 +165,37 @@ def config_from_dict(data: Any, source: str = "<dict>") -> SimulationConfig:
     cfg._source = source
     return cfg
 
+
+
+def config_field_value(resolved: Mapping, dotted: str) -> Any:
+    """The value a run takes for the dotted field ``dotted`` (``controller.delay``,
+    ``disturbances.0.time``), read from the validated config.
+
+    For a field that :meth:`SimulationConfig.resolved` leaves out while it is at its default
+    (so that the run ids of configs written before the field existed stay the same), this is
+    that default. ``None`` when ``resolved`` is not a valid simulation config or has no such
+    field. A section comes back as its plain JSON form.
+    """
+    try:
+        node: Any = config_from_dict(dict(resolved), source="<run>")
+    except Exception:  # noqa: BLE001 - not a simulation config: it has no such field
+        return None
+    for part in dotted.split("."):
+        if isinstance(node, (list, tuple)):
+            if not part.isdigit() or int(part) >= len(node):
+                return None
+            node = node[int(part)]
+        elif isinstance(node, BaseModel):
+            if part not in type(node).model_fields:
+                return None
+            node = getattr(node, part)
+        elif isinstance(node, Mapping):
+            if part not in node:
+                return None
+            node = node[part]
+        else:
+            return None
+    return node.model_dump(mode="json") if isinstance(node, BaseModel) else node
 
 def load_raw_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
     """Read a YAML configuration file and apply ``--set`` overrides, without validating.

@@ -63,7 +63,7 @@ from ballplate_cli.sweep_engine.records import (
 if TYPE_CHECKING:  # the table is built by records.build_table: importing the sweep needs no pandas
     import pandas as pd
 
-__all__ = ["RETRIED", "UNFINISHED", "SweepPlan", "plan_sweep", "run_sweep"]
+__all__ = ["RETRIED", "UNFINISHED", "SweepPlan", "plan_sweep", "run_sweep", "table_value"]
 
 
 def _to_retry(records: Mapping[str, Mapping], wanted: set[str],
@@ -103,6 +103,22 @@ class SweepPlan:
     total: int
     done: int
     fields: list[str]
+
+
+_ABSENT = object()
+
+
+def table_value(cfg: Mapping, field: str) -> Any:
+    """A run's value of a table field: from its resolved config, or, where the resolved config
+    leaves the field out because it is at its default (``controller.delay: 0``), that default
+    (:func:`~ballplate_cli.config.config_field_value`), so a swept default is not an empty
+    cell. ``None`` for a field the run does not have."""
+    value = get_dotted(cfg, field, _ABSENT)
+    if value is not _ABSENT:
+        return value
+    from ballplate_cli.config import config_field_value
+
+    return config_field_value(cfg, field)
 
 
 def loky_workers(jobs: int | None) -> int:
@@ -291,7 +307,7 @@ def run_sweep(
                 cfg = configs[_index]
                 record = {"run_id": rid}
                 for field in fields:
-                    record[field] = json_value(get_dotted(cfg, field, None))
+                    record[field] = json_value(table_value(cfg, field))
                 for key, value in result.items():
                     if key not in record:
                         record[key] = value

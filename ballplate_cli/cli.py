@@ -481,13 +481,48 @@ def identify(
 
 def main() -> None:
     """The ``ballplate`` entry point: ``app()``, plus one line for a Ctrl-C that arrives while
-    Typer builds the command (before any command runs)."""
+    Typer builds the command (before any command runs), then :func:`_leave`."""
     try:
         app()
     except KeyboardInterrupt as exc:  # also SIGTERM
         if not errors.interrupt_reported():  # a sweep may already have said what it kept
             print(INTERRUPTED, file=sys.stderr, flush=True)
-        sys.exit(errors.interrupt_status(exc))
+        code = errors.interrupt_status(exc)
+    except SystemExit as exc:
+        code = exc.code
+    else:
+        code = 0
+    _leave(code)
+
+
+def _leave(code) -> None:
+    """Exit with ``code`` (as ``sys.exit`` reads it) once the exit handlers have run, without
+    the interpreter's teardown of every module: for numba, LLVM, SciPy and pandas that takes
+    about 0.4 s, and nothing is left for it to do. Every output file is closed by then and
+    the exit handlers (which stop the sweep's workers, remove temporary folders, end the
+    multiprocessing helpers) run here as they would. Falls back to ``sys.exit`` when a
+    non-daemon thread is still running (the interpreter would wait for it)."""
+    import atexit
+    import os
+    import threading
+
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):  # sys.exit("message")
+        print(code, file=sys.stderr)
+        code = 1
+    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)
+    others = [t for t in threading.enumerate()
+              if t is not threading.current_thread() and not t.daemon]
+    if run_exit_handlers is None or others:
+        sys.exit(code)
+    run_exit_handlers()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (AttributeError, OSError, ValueError):  # closed, or a reader that went away
+            pass
+    os._exit(code)
 
 
 

@@ -344,3 +344,32 @@ def test_a_real_sigint_is_one_line_exit_130(tmp_path, delay):
     _, err = p.communicate(timeout=300)
     assert p.returncode == 130, err
     assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("interrupted")
+
+
+@pytest.mark.parametrize("argv, code, out", [
+    (["--version"], 0, "ballplate "), (["show"], 2, "Missing argument"),
+    (["simulate", "no_such_file.yaml"], 2, "no such file"),
+])
+def test_the_entry_point_exits_with_the_status_after_the_exit_handlers(argv, code, out, tmp_path):
+    """main() leaves without the interpreter's module teardown, but only after the exit
+    handlers have run and the output is flushed; a non-daemon thread still running is waited
+    for (the interpreter's way)."""
+    script = ("import atexit, sys, threading, time\n"
+              "from ballplate_cli import cli\n"
+              "atexit.register(lambda: print('exit handler ran', flush=True))\n"
+              "def late():\n"
+              "    time.sleep(0.3)\n"
+              "    print('thread finished', flush=True)\n"
+              "if sys.argv[1] == 'thread':\n"
+              "    threading.Thread(target=late).start()\n"
+              "sys.argv = ['ballplate', *sys.argv[2:]]\n"
+              "print('unflushed output', end='')\n"
+              "cli.main()\n")
+    for mode in ("plain", "thread"):
+        p = subprocess.run([sys.executable, "-c", script, mode, *argv], capture_output=True,
+                           text=True, cwd=tmp_path, timeout=120)
+        assert p.returncode == code, (mode, p.stdout, p.stderr)
+        assert out in p.stdout + p.stderr and "unflushed output" in p.stdout
+        assert "exit handler ran" in p.stdout
+        assert ("thread finished" in p.stdout) == (mode == "thread")
+        assert "Traceback" not in p.stderr

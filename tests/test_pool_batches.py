@@ -190,3 +190,23 @@ def test_a_sweep_worker_imports_no_table_or_figure_library():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_workers_never_given_a_run_are_stopped_at_once_even_while_starting():
+    """Started ahead of a sweep that does not come (refused inputs, nothing left to run), a
+    worker is killed, not asked to finish: it may still be importing for seconds."""
+    pool.stop_idle_workers()
+    try:
+        assert pool.start_workers("sweep_fake_runner:lazy_run", 2) == 2  # by name
+        procs = [w.proc for ws in pool._parked.values() for w in ws]
+        t0 = time.monotonic()
+        assert pool.prepare_workers(fake.lazy_run, (), 0) == 0  # the function: the same key
+        assert time.monotonic() - t0 < 1.5
+        assert not any(p.is_alive() for p in procs)
+        assert pool.idle_workers(fake.lazy_run) == 0
+        # by name or by function, the same workers: started by name, a sweep takes them
+        assert pool.start_workers("sweep_fake_runner:pid_run", 2) == 2
+        kept = {w.proc.pid for ws in pool._parked.values() for w in ws}
+        assert {r["pid"] for _, _, r in pool.run_pool(_todo(4), fake.pid_run, 2)} <= kept
+    finally:
+        pool.stop_idle_workers()

@@ -122,3 +122,30 @@ def test_workers_are_started_ahead_only_for_runs_still_to_do(tmp_path, monkeypat
     started.clear()
     commands._start_workers(plans, jobs=4, retry_errors=False)
     assert started == []  # every run recorded: no worker is started for nothing
+
+
+def test_a_refused_study_leaves_no_worker_running(tmp_path, monkeypatch):
+    """The workers started while the study file is read are stopped when it is refused."""
+    from ballplate_cli.study import commands
+    from ballplate_cli.sweep_engine import pool
+
+    monkeypatch.chdir(tmp_path)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(STUDY.format(name="b", periods='"1"').replace("feedforward", "feedforwrd"))
+    started = []
+    real = pool.start_workers
+    monkeypatch.setattr(pool, "start_workers", lambda *a, **k: started.append(real(*a, **k)))
+    res = runner.invoke(app, ["study", str(bad), "--jobs", "2"])
+    assert res.exit_code == 2 and "feedforwrd" in res.output
+    assert started == [2]  # started while the file was read ...
+    assert pool.idle_workers(commands.RUN_CONFIG) == 0  # ... and stopped when it was refused
+    assert not (tmp_path / "results").exists()
+
+
+def test_the_sweep_function_started_by_name_is_the_one_the_sweep_runs():
+    from ballplate_cli.runner import run_config
+    from ballplate_cli.study import commands
+    from ballplate_cli.sweep_engine.worker import _resolve, function_name
+
+    assert function_name(run_config) == commands.RUN_CONFIG
+    assert _resolve(commands.RUN_CONFIG) is run_config

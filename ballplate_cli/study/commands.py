@@ -10,9 +10,10 @@ SIGTERM (after one line saying what was kept).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -129,26 +130,27 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
     from ballplate_cli.sweep_engine.grid import expand
     from ballplate_cli.warmup import warm_up
 
-    base = load_config(config, set_)  # validates the base config (clear errors first)
-    raw = load_raw_config(config, set_)
-    raw.setdefault("name", base.name)
-    axes = _axes(periods, grid)
-    _check_common(backend, scheduler, jobs, run_timeout)
-    try:
-        configs = expand(raw, axes)
-    except (ValueError, TypeError) as exc:
-        raise CommandError(f"--grid: {exc}") from None
-    resolved = resolve_all(configs, str(config))
-    fields = [name for name, _ in axes]
-    out_dir = Path(out) if out else Path("results") / f"{safe_name(base.name_value)}_sweep"
-    base_resolved = base.resolved()
-    identity = {"kind": "sweep", "base": base_resolved,
-                "axes": [[name, list(values)] for name, values in axes]}
-    if dry_run:
-        return _dry_run(resolved, out_dir, fields, identity, append, retry_errors)
-    _check_out_dir(out_dir)
-    if backend == "loky":
-        _start_workers([(resolved, out_dir, fields)], jobs, retry_errors)
+    with _workers_ahead(backend, jobs, not dry_run and Path(config).is_file()):
+        base = load_config(config, set_)  # validates the base config (clear errors first)
+        raw = load_raw_config(config, set_)
+        raw.setdefault("name", base.name)
+        axes = _axes(periods, grid)
+        _check_common(backend, scheduler, jobs, run_timeout)
+        try:
+            configs = expand(raw, axes)
+        except (ValueError, TypeError) as exc:
+            raise CommandError(f"--grid: {exc}") from None
+        resolved = resolve_all(configs, str(config))
+        fields = [name for name, _ in axes]
+        out_dir = Path(out) if out else Path("results") / f"{safe_name(base.name_value)}_sweep"
+        base_resolved = base.resolved()
+        identity = {"kind": "sweep", "base": base_resolved,
+                    "axes": [[name, list(values)] for name, values in axes]}
+        if dry_run:
+            return _dry_run(resolved, out_dir, fields, identity, append, retry_errors)
+        _check_out_dir(out_dir)
+        if backend == "loky":
+            _start_workers([(resolved, out_dir, fields)], jobs, retry_errors)
     warm_up(configs=resolved, load=backend == "serial")  # workers load their own loops
     try:
         df = _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity,
@@ -177,14 +179,48 @@ def _dry_run(resolved, out_dir: Path, fields, identity, append, retry_errors=Fal
     return 0
 
 
+#: The sweep's run function by name: workers can be started before this process imports it.
+RUN_CONFIG = "ballplate_cli.runner:run_config"
+
+
+def _start_workers_early(backend: str, jobs: int | None) -> None:
+    """``loky``: start the sweep's workers before the inputs are even read, so that their
+    start-up (seconds) runs while this process loads and checks them; :func:`_start_workers`
+    then keeps as many as there are runs to do (none when every run is recorded, or when the
+    inputs are refused) and tells them which kernels to load. A worker that was never given a
+    run is stopped by a kill, at once, whenever it is not needed."""
+    if backend != "loky" or (jobs is not None and jobs < 1 and jobs != -1):
+        return
+    from ballplate_cli.sweep_engine.pool import start_workers
+    from ballplate_cli.sweep_engine.sweep import loky_workers
+
+    start_workers(RUN_CONFIG, loky_workers(jobs))
+
+
+@contextlib.contextmanager
+def _workers_ahead(backend: str, jobs: int | None, start: bool) -> Iterator[None]:
+    """Around the loading and checking of a command's inputs: with ``start``, the workers
+    started early (:func:`_start_workers_early`), stopped at once when the inputs are refused."""
+    if start:
+        _start_workers_early(backend, jobs)
+    try:
+        yield
+    except BaseException:
+        if start and backend == "loky":
+            from ballplate_cli.sweep_engine.pool import prepare_workers
+
+            prepare_workers(RUN_CONFIG, (), 0)
+        raise
+
+
 def _start_workers(plans: Sequence[tuple[list, Path, list]], jobs: int | None,
                    retry_errors: bool) -> None:
-    """``loky``: start the workers the first sweep will use now, with the runs' kernels to
-    load, so that their start-up overlaps this process's own before the sweep begins. As many
-    as the sweep would start (``jobs``, default the cores), never more than the runs the
-    folders do not hold yet; none when every run is recorded."""
-    from ballplate_cli.runner import run_config
-    from ballplate_cli.sweep_engine.pool import start_workers
+    """``loky``: the workers the first sweep will use, started now (or kept from
+    :func:`_start_workers_early`), with the runs' kernels to load, so that their start-up
+    overlaps this process's own before the sweep begins. As many as the sweep would start
+    (``jobs``, default the cores), never more than the runs the folders do not hold yet; none
+    when every run is recorded."""
+    from ballplate_cli.sweep_engine.pool import prepare_workers, start_workers
     from ballplate_cli.sweep_engine.sweep import loky_workers, plan_sweep
     from ballplate_cli.warmup import representative_configs
 
@@ -193,9 +229,10 @@ def _start_workers(plans: Sequence[tuple[list, Path, list]], jobs: int | None,
         plan = plan_sweep(resolved, out_dir, fields, retry_errors)
         todo += plan.total - plan.done
     n = min(loky_workers(jobs), todo)
-    if n:
-        start_workers(run_config, n, representative_configs(c for resolved, _, _ in plans
-                                                            for c in resolved))
+    configs = representative_configs(c for resolved, _, _ in plans for c in resolved)
+    kept = prepare_workers(RUN_CONFIG, configs, n)
+    if kept < n:
+        start_workers(RUN_CONFIG, n, configs)
 
 
 def study_command(study_file: Path | Sequence[Path], jobs: int | None, backend: str,
@@ -216,31 +253,32 @@ def study_command(study_file: Path | Sequence[Path], jobs: int | None, backend: 
     files = [Path(study_file)] if isinstance(study_file, (str, Path)) else [Path(f) for f in study_file]
     if not files:
         raise CommandError("give at least one study file")
-    studies = []
-    for f in files:
-        try:
-            studies.append(load_study(f))
-        except ValueError as exc:
-            raise CommandError(str(exc)) from None
-    several = len(files) > 1
-    plans, folders = [], {}
-    for f, st in zip(files, studies):
-        timeout = run_timeout if run_timeout is not None else st.run_timeout
-        _check_common(backend, scheduler, jobs, timeout, need_scheduler=False)  # local cluster ok
-        if several:
-            out_dir = (Path(out) if out else Path("results")) / safe_name(st.name)
-        else:
-            out_dir = Path(out) if out else Path("results") / safe_name(st.name)
-        if out_dir in folders:
-            raise CommandError(f"{f}: study {st.name!r} would write to {out_dir}, as "
-                               f"{folders[out_dir]} does; give each study its own name")
-        folders[out_dir] = f
-        configs, fields = study_configs(st)
-        plans.append((f, st, timeout, resolve_all(configs, str(f)), out_dir, fields))
-    for *_, out_dir, _fields in plans:
-        _check_out_dir(out_dir)
-    if backend == "loky":
-        _start_workers([(r, o, fl) for _f, _st, _t, r, o, fl in plans], jobs, retry_errors)
+    with _workers_ahead(backend, jobs, all(f.is_file() for f in files)):
+        studies = []
+        for f in files:
+            try:
+                studies.append(load_study(f))
+            except ValueError as exc:
+                raise CommandError(str(exc)) from None
+        several = len(files) > 1
+        plans, folders = [], {}
+        for f, st in zip(files, studies):
+            timeout = run_timeout if run_timeout is not None else st.run_timeout
+            _check_common(backend, scheduler, jobs, timeout, need_scheduler=False)  # local cluster ok
+            if several:
+                out_dir = (Path(out) if out else Path("results")) / safe_name(st.name)
+            else:
+                out_dir = Path(out) if out else Path("results") / safe_name(st.name)
+            if out_dir in folders:
+                raise CommandError(f"{f}: study {st.name!r} would write to {out_dir}, as "
+                                   f"{folders[out_dir]} does; give each study its own name")
+            folders[out_dir] = f
+            configs, fields = study_configs(st)
+            plans.append((f, st, timeout, resolve_all(configs, str(f)), out_dir, fields))
+        for *_, out_dir, _fields in plans:
+            _check_out_dir(out_dir)
+        if backend == "loky":
+            _start_workers([(r, o, fl) for _f, _st, _t, r, o, fl in plans], jobs, retry_errors)
     # imported once the study files are known to be good: a refused one does not load them
     from ballplate_cli.warmup import warm_up
 

@@ -47,11 +47,17 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from multiprocessing.connection import wait
 from typing import Any
 
-from ballplate_cli.sweep_engine.worker import Worker, execute, new_context, signal_text
+from ballplate_cli.sweep_engine.worker import (
+    Worker,
+    execute,
+    function_name,
+    new_context,
+    signal_text,
+)
 
 __all__ = ["BATCH_SECONDS", "KEEP_IDLE_S", "MAX_ATTEMPTS", "IsolatedRunner", "batch_size",
-           "execute", "idle_workers", "run_pool", "signal_text", "start_workers",
-           "stop_idle_workers"]
+           "execute", "idle_workers", "prepare_workers", "run_pool", "signal_text",
+           "start_workers", "stop_idle_workers"]
 
 #: Worker deaths a run may cause before it is recorded ``crashed`` (1 = retried once).
 MAX_ATTEMPTS = 2
@@ -70,9 +76,10 @@ _parked_lock = threading.Lock()
 _timers: dict[tuple, threading.Timer] = {}
 
 
-def _reuse_key(run_fn: Callable) -> tuple:
-    """What reused workers must share with a new sweep: run_fn, environment, import path."""
-    return (run_fn, tuple(sorted(os.environ.items())), tuple(sys.path))
+def _reuse_key(run_fn: Callable | str) -> tuple:
+    """What reused workers must share with a new sweep: run_fn (by its name), environment,
+    import path."""
+    return (function_name(run_fn), tuple(sorted(os.environ.items())), tuple(sys.path))
 
 
 def idle_workers(run_fn: Callable) -> int:
@@ -83,6 +90,9 @@ def idle_workers(run_fn: Callable) -> int:
 
 
 def _stop_all(workers: Sequence[Worker]) -> None:
+    for w in [w for w in workers if not w.used]:  # never given a run: nothing to finish
+        w.kill()
+    workers = [w for w in workers if w.used]
     for w in workers:  # ask everyone at once, then collect
         try:
             w.conn.send(None)
@@ -144,18 +154,22 @@ def _park(run_fn: Callable, workers: Sequence[Worker]) -> None:
     timer.start()
 
 
-def start_workers(run_fn: Callable, n: int, configs: Sequence[dict] = ()) -> int:
+def start_workers(run_fn: Callable | str, n: int, configs: Sequence[dict] = ()) -> int:
     """Start workers for the next sweep of this process now, so that their start-up (seconds:
     a fresh interpreter's imports, then ``run_fn.prepare(configs)``, which loads the compiled
     kernels) runs while the caller still prepares the sweep.
 
-    They are kept like the workers of a finished sweep (:data:`KEEP_IDLE_S`); the next
-    :func:`run_pool` with the same ``run_fn`` and environment takes them. Returns how many
-    workers are now kept for ``run_fn`` (at most ``n``; the live ones kept already count).
+    ``run_fn`` may be given by name (``"module:function"``): then this process need not have
+    imported it yet. The workers are kept like those of a finished sweep (:data:`KEEP_IDLE_S`);
+    the next :func:`run_pool` with the same function and environment takes them. Returns how
+    many workers are now kept for ``run_fn`` (at least ``n``; the live ones kept already count).
     """
     key = _reuse_key(run_fn)
     with _parked_lock:
         kept = [w for w in _parked.get(key, []) if w.proc.is_alive()]
+        others = [k for k in _parked if k != key]
+    for k in others:  # kept for another function or environment: not needed any more
+        stop_idle_workers(k)
     fresh = [Worker(new_context(), run_fn) for _ in range(max(0, n - len(kept)))]
     for w in fresh:
         if configs:
@@ -163,6 +177,23 @@ def start_workers(run_fn: Callable, n: int, configs: Sequence[dict] = ()) -> int
     if fresh:
         _park(run_fn, kept + fresh)
     return len(kept) + len(fresh)
+
+
+def prepare_workers(run_fn: Callable | str, configs: Sequence[dict], n: int) -> int:
+    """Keep at most ``n`` of the idle workers kept for ``run_fn`` (those never given a run
+    are stopped at once, even while still starting up), and have each call
+    ``run_fn.prepare(configs)`` before its first batch. Returns how many are kept."""
+    key = _reuse_key(run_fn)
+    with _parked_lock:
+        kept = [w for w in _parked.get(key, []) if w.proc.is_alive()]
+        extra = kept[n:]
+        if extra:
+            _parked[key] = kept[:n]
+    _stop_all(extra)
+    for w in kept[:n]:
+        if configs:
+            w.prepare(configs)
+    return len(kept[:n])
 
 
 def batch_size(run_times: Sequence[float], n_pending: int, n_workers: int) -> int:

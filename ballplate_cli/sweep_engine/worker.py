@@ -26,7 +26,7 @@ from typing import Any
 
 from ballplate_cli.sweep_engine.records import json_value
 
-__all__ = ["Worker", "execute", "new_context", "signal_text"]
+__all__ = ["Worker", "execute", "function_name", "new_context", "signal_text"]
 
 
 def execute(run_fn: Callable[[dict], Mapping], cfg: dict) -> dict:
@@ -70,13 +70,38 @@ def _exit_when_orphaned(parent: int, every: float = 0.5) -> None:
     os._exit(0)
 
 
-def _worker_main(conn, run_fn: Callable[[dict], Mapping]) -> None:
+def function_name(run_fn: Callable | str) -> str:
+    """``"module:qualified_name"`` of a module-level function (a name given as such is
+    returned as it is): what a worker imports to run it, and what tells two run functions
+    apart."""
+    if isinstance(run_fn, str):
+        return run_fn
+    return f"{run_fn.__module__}:{run_fn.__qualname__}"
+
+
+def _resolve(run_fn: Callable | str) -> Callable:
+    """The function a ``"module:qualified_name"`` names (imported here, in the worker)."""
+    if not isinstance(run_fn, str):
+        return run_fn
+    import importlib
+
+    module, _, qualname = run_fn.partition(":")
+    obj: Any = importlib.import_module(module)
+    for part in qualname.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _worker_main(conn, run_fn: Callable[[dict], Mapping] | str) -> None:
     """Worker process: receive a batch ``[(index, run_id, config), ...]``; send ``("start",)``
     and then ``(index, run_id, result)`` for each run as soon as it has finished. Exits quietly
-    when the parent is gone: the pipe closes, a send fails, or the parent process changes."""
+    when the parent is gone: the pipe closes, a send fails, or the parent process changes.
+    ``run_fn`` may be given by name (``"module:function"``), so that the parent need not have
+    imported it to start the worker."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business
     threading.Thread(target=_exit_when_orphaned, args=(os.getppid(),), daemon=True).start()
     try:
+        run_fn = _resolve(run_fn)
         _serve(conn, run_fn)
     except (EOFError, OSError):  # the pipe broke: the parent is gone, no one to tell
         os._exit(0)
@@ -176,7 +201,10 @@ def _start_even_from_a_daemon(proc: Any) -> None:
 class Worker:
     """One worker process and the batch of runs it holds (see the module docstring)."""
 
-    def __init__(self, ctx: Any, run_fn: Callable):
+    def __init__(self, ctx: Any, run_fn: Callable | str):
+        #: True once the worker was given a run; one that never was has nothing to finish
+        #: and can be stopped by a kill, even while it is still starting up.
+        self.used = False
         parent, child = ctx.Pipe(duplex=True)
         self.proc = ctx.Process(target=_worker_main, args=(child, run_fn), daemon=True)
         _start_even_from_a_daemon(self.proc)
@@ -198,6 +226,7 @@ class Worker:
         self.conn.send(("prepare", list(configs)))
 
     def give(self, batch: Sequence[tuple[int, str, dict]]) -> None:
+        self.used = True
         self.batch = collections.deque(batch)
         self.running = False
         self.started = time.monotonic()

@@ -353,3 +353,19 @@ def test_save_figures_draws_the_same_files_two_at_a_time(tmp_path, monkeypatch):
     for a, b in zip(serial, failing):
         assert a.read_bytes() == b.read_bytes()
     assert sorted(p.name for p in three.iterdir()) == ["fig1.png", "fig2.png", "fig3.png"]
+
+
+def test_drawing_figures_runs_the_body_first_and_stops_when_it_raises(tmp_path):
+    from ballplate_cli.analysis.figures import style
+
+    jobs = _three_figures(tmp_path / "a")
+    with F.drawing_figures(jobs) as paths:
+        assert not paths[1].exists()  # this process draws its share after the body
+    assert all(p.exists() for p in paths)
+    jobs = _three_figures(tmp_path / "b")
+    with pytest.raises(RuntimeError, match="the body failed"):
+        with F.drawing_figures(jobs) as paths:
+            raise RuntimeError("the body failed")
+    assert not paths[1].exists()  # nothing more is drawn here; the copy was waited for
+    if style._can_fork(3):  # the copy's share (the first and the third) was drawn meanwhile
+        assert paths[0].exists() and paths[2].exists()

@@ -278,109 +278,109 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
             fig_lines.append(f"![{caption}]({name})\n")
         if sub.empty:
             fig_lines.append("_No runs for this curve._\n")
-    F.save_figures(figures)
+    # drawn while the tables and report.md are written (the HTML report embeds the PNGs)
+    with F.drawing_figures(figures):
+        # tables
+        summary = summarize(df, labels=labels, axes=swept_fields(study))
+        _atomic_csv(out / "summary.csv", summary)
+        # the thesis's claims are about its own controllers; later ones get their own targets below
+        thesis_df = df[df["controller.kind"].isin(registry.thesis_kinds())]
+        claims = []
+        if study.claims and len(thesis_df):
+            if measured is None:
+                from ballplate_cli.study.measures import claim_measures
+                from ballplate_cli.sweep_engine.folder import read_configs
 
-    # tables
-    summary = summarize(df, labels=labels, axes=swept_fields(study))
-    _atomic_csv(out / "summary.csv", summary)
-    # the thesis's claims are about its own controllers; later ones get their own targets below
-    thesis_df = df[df["controller.kind"].isin(registry.thesis_kinds())]
-    claims = []
-    if study.claims and len(thesis_df):
-        if measured is None:
-            from ballplate_cli.study.measures import claim_measures
-            from ballplate_cli.sweep_engine.folder import read_configs
+                measured = claim_measures(thesis_df, read_configs(out))
+            claims = evaluate_claims(thesis_df, include_missing=False, measured=measured)
+        from ballplate_cli.study import frontier
 
-            measured = claim_measures(thesis_df, read_configs(out))
-        claims = evaluate_claims(thesis_df, include_missing=False, measured=measured)
-    from ballplate_cli.study import frontier
+        if len(df) and frontier.KIND in study.controllers:  # the frontier study's own targets
+            claims = claims + frontier.frontier_claims(df)
+        claims_df = pd.DataFrame(claims, columns=["claim", "thesis", "ours", "verdict"])
+        if study.claims:
+            _atomic_csv(out / "claims.csv", claims_df)
 
-    if len(df) and frontier.KIND in study.controllers:  # the frontier study's own targets
-        claims = claims + frontier.frontier_claims(df)
-    claims_df = pd.DataFrame(claims, columns=["claim", "thesis", "ours", "verdict"])
-    if study.claims:
-        _atomic_csv(out / "claims.csv", claims_df)
+        # report
+        L: list[str] = [f"# {study.title}", ""]
+        src = f"`{study.path}`" if study.path else f"`{study.name}`"
+        n_runs = len(df)
+        n_stable = int((df["status"] == "stable").sum()) if n_runs else 0
+        L += [f"Study {src}: {len(study.curves)} curve(s) x {len(study.controllers)} controller(s) x "
+              f"{len(study.periods)} period(s)"
+              + "".join(f" x {len(v)} {k}" for k, v in study.grid.items())
+              + f"; {n_runs} runs, {n_stable} stable, "
+              f"{n_runs - n_stable} not stable.", ""]
+        if study.description:
+            L += [study.description.strip(), ""]
+        L += ["## Configuration", "",
+              "| setting | value | source |", "|---|---|---|"]
+        for k, v, s in config_facts(study, df):
+            L.append(f"| {_cell(k)} | {_cell(v)} | {s} |")
+        L += ["",
+              "Normalized LSED (2.4) in metres: the mean Euclidean distance between the ball and the "
+              "desired (un-smoothed) rose curve, sampled at 30 Hz over the steady-state window. "
+              "\"Stable\" is the simulator's run status; any other status (diverged, off_plate, "
+              "solver_failed) counts as unstable.", ""]
 
-    # report
-    L: list[str] = [f"# {study.title}", ""]
-    src = f"`{study.path}`" if study.path else f"`{study.name}`"
-    n_runs = len(df)
-    n_stable = int((df["status"] == "stable").sum()) if n_runs else 0
-    L += [f"Study {src}: {len(study.curves)} curve(s) x {len(study.controllers)} controller(s) x "
-          f"{len(study.periods)} period(s)"
-          + "".join(f" x {len(v)} {k}" for k, v in study.grid.items())
-          + f"; {n_runs} runs, {n_stable} stable, "
-          f"{n_runs - n_stable} not stable.", ""]
-    if study.description:
-        L += [study.description.strip(), ""]
-    L += ["## Configuration", "",
-          "| setting | value | source |", "|---|---|---|"]
-    for k, v, s in config_facts(study, df):
-        L.append(f"| {_cell(k)} | {_cell(v)} | {s} |")
-    L += ["",
-          "Normalized LSED (2.4) in metres: the mean Euclidean distance between the ball and the "
-          "desired (un-smoothed) rose curve, sampled at 30 Hz over the steady-state window. "
-          "\"Stable\" is the simulator's run status; any other status (diverged, off_plate, "
-          "solver_failed) counts as unstable.", ""]
+        L += ["## Thesis claims (Chapter 4) against our runs", ""]
+        if not study.claims:
+            L += ["_Claim checking is switched off for this study (`claims: false`)._", ""]
+        elif not claims:
+            L += ["_None of the Chapter 4 claims concern the curves of this study._", ""]
+        else:
+            counts = claims_df["verdict"].value_counts()
+            L += ["Verdicts: " + ", ".join(f"{counts.get(v, 0)} {v}" for v in
+                                           ("agree", "partly", "disagree", "n/a")) +
+                  ". Edge claims (\"about T_r = ...\") use a tolerance of +-0.5 s on the period "
+                  "grid; claims about curves not in this study are omitted.", ""]
+            L += ["| claim | thesis | ours | verdict |", "|---|---|---|---|"]
+            for c in claims:
+                L.append(f"| {_cell(c['claim'])} | {_cell(c['thesis'])} | {_cell(c['ours'])} | "
+                         f"{_VERDICT_MARK.get(c['verdict'], c['verdict'])} |")
+            L.append("")
 
-    L += ["## Thesis claims (Chapter 4) against our runs", ""]
-    if not study.claims:
-        L += ["_Claim checking is switched off for this study (`claims: false`)._", ""]
-    elif not claims:
-        L += ["_None of the Chapter 4 claims concern the curves of this study._", ""]
-    else:
-        counts = claims_df["verdict"].value_counts()
-        L += ["Verdicts: " + ", ".join(f"{counts.get(v, 0)} {v}" for v in
-                                       ("agree", "partly", "disagree", "n/a")) +
-              ". Edge claims (\"about T_r = ...\") use a tolerance of +-0.5 s on the period "
-              "grid; claims about curves not in this study are omitted.", ""]
-        L += ["| claim | thesis | ours | verdict |", "|---|---|---|---|"]
-        for c in claims:
-            L.append(f"| {_cell(c['claim'])} | {_cell(c['thesis'])} | {_cell(c['ours'])} | "
-                     f"{_VERDICT_MARK.get(c['verdict'], c['verdict'])} |")
-        L.append("")
+        L += grid_lines
+        L += ["## Summary", ""]
+        tag = f"{REFERENCE_PERIOD:g}s"
+        cols = ["curve", "n", "d", "controller", "runs", "stable", "unstable",
+                "fastest_stable_period", "stable_edge", "last_unstable_period", f"lsed_at_{tag}",
+                f"ratio_to_feedforward_{tag}", f"ratio_to_sliding_mode_{tag}"]
+        heads = ["curve", "n", "d", "controller", "runs", "stable", "unstable",
+                 "fastest stable T_r [s]", "stable for all T_r >= [s]", "last unstable T_r [s]",
+                 f"LSED at {REFERENCE_PERIOD:g} s [m]", f"ratio to feedforward at {REFERENCE_PERIOD:g} s",
+                 f"ratio to sliding_mode at {REFERENCE_PERIOD:g} s"]
+        extra = list(summary.attrs.get("axes", []))
+        if len(summary):
+            cols = cols[:4] + extra + cols[4:]
+            heads = heads[:4] + extra + heads[4:]
+            L += [markdown_table(summary, cols, heads), ""]
+            L += ["Ratios are this controller's normalized LSED divided by the other's at "
+                  f"T_r = {REFERENCE_PERIOD:g} s (both stable); \"–\" where not available. "
+                  "Full table: [summary.csv](summary.csv)" +
+                  (", claims: [claims.csv](claims.csv)." if study.claims else "."), ""]
+        else:
+            L += ["_No runs._", ""]
 
-    L += grid_lines
-    L += ["## Summary", ""]
-    tag = f"{REFERENCE_PERIOD:g}s"
-    cols = ["curve", "n", "d", "controller", "runs", "stable", "unstable",
-            "fastest_stable_period", "stable_edge", "last_unstable_period", f"lsed_at_{tag}",
-            f"ratio_to_feedforward_{tag}", f"ratio_to_sliding_mode_{tag}"]
-    heads = ["curve", "n", "d", "controller", "runs", "stable", "unstable",
-             "fastest stable T_r [s]", "stable for all T_r >= [s]", "last unstable T_r [s]",
-             f"LSED at {REFERENCE_PERIOD:g} s [m]", f"ratio to feedforward at {REFERENCE_PERIOD:g} s",
-             f"ratio to sliding_mode at {REFERENCE_PERIOD:g} s"]
-    extra = list(summary.attrs.get("axes", []))
-    if len(summary):
-        cols = cols[:4] + extra + cols[4:]
-        heads = heads[:4] + extra + heads[4:]
-        L += [markdown_table(summary, cols, heads), ""]
-        L += ["Ratios are this controller's normalized LSED divided by the other's at "
-              f"T_r = {REFERENCE_PERIOD:g} s (both stable); \"–\" where not available. "
-              "Full table: [summary.csv](summary.csv)" +
-              (", claims: [claims.csv](claims.csv)." if study.claims else "."), ""]
-    else:
-        L += ["_No runs._", ""]
+        L += ["## Figures", ""] + fig_lines
 
-    L += ["## Figures", ""] + fig_lines
+        L += ["## Unstable runs", ""]
+        bad = df[df["status"] != "stable"] if n_runs else df
+        if not len(bad):
+            L += ["None: every run is stable.", ""]
+        else:
+            bad = bad.copy()
+            bad["curve"] = [labels.get((int(a), int(b)), curve_name(int(a), int(b)))
+                            for a, b in zip(bad["setpoint.n"], bad["setpoint.d"])]
+            bad = bad.sort_values(["setpoint.n", "setpoint.d", "controller.kind", "setpoint.period"])
+            cols = [c for c in ["run_id", "curve", "controller.kind", "setpoint.period", "status",
+                                "failure_time"] if c in bad.columns]
+            heads = [{"controller.kind": "controller", "setpoint.period": "T_r [s]",
+                      "failure_time": "failure time [s]"}.get(c, c) for c in cols]
+            L += [f"{len(bad)} run(s) not stable:", "", markdown_table(bad, cols, heads), ""]
 
-    L += ["## Unstable runs", ""]
-    bad = df[df["status"] != "stable"] if n_runs else df
-    if not len(bad):
-        L += ["None: every run is stable.", ""]
-    else:
-        bad = bad.copy()
-        bad["curve"] = [labels.get((int(a), int(b)), curve_name(int(a), int(b)))
-                        for a, b in zip(bad["setpoint.n"], bad["setpoint.d"])]
-        bad = bad.sort_values(["setpoint.n", "setpoint.d", "controller.kind", "setpoint.period"])
-        cols = [c for c in ["run_id", "curve", "controller.kind", "setpoint.period", "status",
-                            "failure_time"] if c in bad.columns]
-        heads = [{"controller.kind": "controller", "setpoint.period": "T_r [s]",
-                  "failure_time": "failure time [s]"}.get(c, c) for c in cols]
-        L += [f"{len(bad)} run(s) not stable:", "", markdown_table(bad, cols, heads), ""]
-
-    report = out / "report.md"
-    _atomic_write(report, "\n".join(L).rstrip() + "\n")
+        report = out / "report.md"
+        _atomic_write(report, "\n".join(L).rstrip() + "\n")
     from ballplate_cli.study.report_html import write_report_html
 
     write_report_html(study, df, out)  # the same content, browsable: sortable tables, hover figures

@@ -23,6 +23,7 @@ _WHERE = {
     "setpoint_curve_figure": "study",
     "controller_label": "style",
     "controller_styles": "style",
+    "drawing_figures": "style",
     "records_sliding_variables": "style",
     "save_figure": "style",
     "save_figures": "style",

@@ -6,9 +6,10 @@ needed); :func:`save_figure` writes one as a PNG at 120 dpi atomically and close
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -103,31 +104,47 @@ def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
 
 
 def save_figures(jobs: Sequence[tuple[Callable[[], Figure], str | os.PathLike]]) -> list[Path]:
-    """Build and save several figures: for each ``(make, path)``, ``save_figure(make(), path)``.
+    """Build and save several figures: for each ``(make, path)``, ``save_figure(make(), path)``,
+    two at a time where the machine can (:func:`drawing_figures`). Returns the paths, in the
+    order of ``jobs``."""
+    with drawing_figures(jobs) as paths:
+        pass
+    return paths
+
+
+@contextlib.contextmanager
+def drawing_figures(jobs: Sequence[tuple[Callable[[], Figure], str | os.PathLike]]
+                    ) -> Iterator[list[Path]]:
+    """Draw and save the figures ``jobs`` (``(make, path)``: ``save_figure(make(), path)``)
+    while the body of the ``with`` runs; every file is written when the block is left.
 
     Drawing a figure is pure Python (threads would take turns), and a fresh process would spend
     longer importing matplotlib than drawing. So with two figures or more, on a POSIX machine
-    with a second core, a forked copy of this process draws every other figure while this one
-    draws the rest, then this one waits for it. The copy only writes its PNG files (atomically,
-    as :func:`save_figure` does), ignores Ctrl-C (this process handles it, and waits for the
-    copy to finish what it began) and leaves with ``os._exit``, without running this process's
-    exit handlers. A figure the copy did not draw (it failed, or cannot be forked) is drawn
-    here, so the files are the same either way. Returns the paths, in the order of ``jobs``.
+    with a second core, a forked copy of this process draws half of them (the larger half,
+    every other one from the first) from the start of the block, while this process runs the
+    body and then draws the rest; then it waits for the copy. The body must not read the
+    figure files. The copy only writes its PNG files (atomically, as :func:`save_figure`
+    does), ignores Ctrl-C (this process handles it, and waits for the copy to finish what it
+    began) and leaves with ``os._exit``, without running this process's exit handlers. A figure
+    the copy did not draw (it failed, or cannot be forked) is drawn here, so the files are the
+    same either way. Without a fork every figure is drawn here, after the body. When the body
+    raises, the copy is waited for and nothing more is drawn.
     """
     jobs = [(make, Path(path)) for make, path in jobs]
-    theirs = jobs[1::2] if _can_fork(len(jobs)) else []
+    theirs = jobs[0::2] if _can_fork(len(jobs)) else []
     pid = _fork_drawing(theirs) if theirs else None
+    ours = jobs[1::2] if pid is not None else jobs
     if pid is None:
         theirs = []
     try:
-        for make, path in (jobs[0::2] if theirs else jobs):
+        yield [path for _, path in jobs]
+        for make, path in ours:
             save_figure(make(), path)
     finally:
         ok = pid is None or _reaped(pid)
     if theirs and not ok:  # the copy failed: draw its figures here (raising what they raise)
         for make, path in theirs:
             save_figure(make(), path)
-    return [path for _, path in jobs]
 
 
 def _can_fork(n_jobs: int) -> bool:

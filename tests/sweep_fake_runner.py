@@ -142,3 +142,9 @@ def prepared_run(cfg: dict) -> dict:
 
 
 prepared_run.prepare = _note_prepared
+
+
+def env_run(cfg: dict) -> dict:
+    """``fake_run`` that also reports the worker's linear-algebra thread settings."""
+    return {**fake_run(cfg), "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+            "omp_threads": os.environ.get("OMP_NUM_THREADS")}

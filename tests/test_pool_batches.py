@@ -210,3 +210,15 @@ def test_workers_never_given_a_run_are_stopped_at_once_even_while_starting():
         assert {r["pid"] for _, _, r in pool.run_pool(_todo(4), fake.pid_run, 2)} <= kept
     finally:
         pool.stop_idle_workers()
+
+
+def test_workers_use_one_linear_algebra_thread_unless_told_otherwise(monkeypatch):
+    pool.stop_idle_workers()
+    try:
+        monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+        monkeypatch.setenv("OMP_NUM_THREADS", "3")  # what the user set is kept
+        results = [r for _, _, r in pool.run_pool(_todo(2), fake.env_run, 2)]
+        assert {r["openblas_threads"] for r in results} == {"1"}
+        assert {r["omp_threads"] for r in results} == {"3"}
+    finally:
+        pool.stop_idle_workers()

@@ -92,12 +92,38 @@ def _resolve(run_fn: Callable | str) -> Callable:
     return obj
 
 
+#: Thread counts of the linear-algebra libraries in a worker, unless the environment sets them:
+#: the runs' matrices are small (designs, filters), and with one worker per core more threads
+#: only compete with the other workers (a 66-run sweep on two workers: 1.74x serial with
+#: OpenBLAS's default threads, 1.98x with one, measured in the same bench).
+WORKER_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def _by_name(run_fn: Callable | str) -> Callable | str:
+    """``run_fn`` as the name a worker imports it by, when the name leads back to it (a
+    module-level function); otherwise the object itself (pickled, imported while unpickling)."""
+    if isinstance(run_fn, str):
+        return run_fn
+    try:
+        name = function_name(run_fn)
+        module, _, qualname = name.partition(":")
+        obj: Any = sys.modules[module]
+        for part in qualname.split("."):
+            obj = getattr(obj, part)
+    except (AttributeError, KeyError, TypeError):
+        return run_fn
+    return name if obj is run_fn else run_fn
+
+
 def _worker_main(conn, run_fn: Callable[[dict], Mapping] | str) -> None:
     """Worker process: receive a batch ``[(index, run_id, config), ...]``; send ``("start",)``
     and then ``(index, run_id, result)`` for each run as soon as it has finished. Exits quietly
     when the parent is gone: the pipe closes, a send fails, or the parent process changes.
     ``run_fn`` may be given by name (``"module:function"``), so that the parent need not have
-    imported it to start the worker."""
+    imported it to start the worker; it is then imported here after :data:`WORKER_THREADS` is
+    in the environment, which the linear-algebra libraries read when they load."""
+    for key, value in WORKER_THREADS.items():
+        os.environ.setdefault(key, value)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business
     threading.Thread(target=_exit_when_orphaned, args=(os.getppid(),), daemon=True).start()
     try:
@@ -206,7 +232,7 @@ class Worker:
         #: and can be stopped by a kill, even while it is still starting up.
         self.used = False
         parent, child = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=_worker_main, args=(child, run_fn), daemon=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child, _by_name(run_fn)), daemon=True)
         _start_even_from_a_daemon(self.proc)
         child.close()
         self.conn = parent

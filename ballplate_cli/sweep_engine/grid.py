@@ -191,7 +191,7 @@ def _canonical(obj: Any) -> Any:
         return obj
     if t is list or t is tuple:
         return [_canonical(v) for v in obj]
-    if isinstance(obj, Mapping):
+    if t is dict or isinstance(obj, Mapping):
         out = {}
         for key, value in obj.items():
             skey = str(key)

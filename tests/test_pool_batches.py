@@ -222,3 +222,15 @@ def test_workers_use_one_linear_algebra_thread_unless_told_otherwise(monkeypatch
         assert {r["omp_threads"] for r in results} == {"3"}
     finally:
         pool.stop_idle_workers()
+
+
+def test_a_run_function_without_a_name_still_runs_and_keeps_its_workers():
+    import functools
+
+    pool.stop_idle_workers()
+    try:
+        run = functools.partial(fake.pid_run)  # picklable, but no __qualname__
+        first = {r["pid"] for _, _, r in pool.run_pool(_todo(4), run, 2)}
+        assert len(first) >= 1 and pool.idle_workers(run) == 2
+    finally:
+        pool.stop_idle_workers()

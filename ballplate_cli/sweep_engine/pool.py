@@ -77,9 +77,13 @@ _timers: dict[tuple, threading.Timer] = {}
 
 
 def _reuse_key(run_fn: Callable | str) -> tuple:
-    """What reused workers must share with a new sweep: run_fn (by its name), environment,
-    import path."""
-    return (function_name(run_fn), tuple(sorted(os.environ.items())), tuple(sys.path))
+    """What reused workers must share with a new sweep: run_fn (by its name; a callable
+    without one, such as a ``functools.partial``, by itself), environment, import path."""
+    try:
+        fn: Any = function_name(run_fn)
+    except AttributeError:
+        fn = run_fn
+    return (fn, tuple(sorted(os.environ.items())), tuple(sys.path))
 
 
 def idle_workers(run_fn: Callable) -> int:

@@ -64,12 +64,12 @@ def _studies_once(env: dict | None = None, tables: dict | None = None) -> float:
         if tables is not None:
             import pandas as pd
 
-            from ballplate_cli.paths import safe_name
+            from ballplate_cli.study.commands import study_out_dir
             from ballplate_cli.study.spec import load_study
 
             for f in STUDY_FILES:  # each study writes into the folder named by the study
-                name = safe_name(load_study(REPO_ROOT / f).name)
-                tables[f] = pd.read_csv(Path(tmp) / name / "runs.csv")
+                folder = study_out_dir(load_study(REPO_ROOT / f), Path(tmp), several=True)
+                tables[f] = pd.read_csv(folder / "runs.csv")
         return wall
 
 

@@ -137,22 +137,21 @@ def bench_sweep(periods, reps: int, with_loky1: bool) -> dict:
     return res
 
 
-#: Thread-count variables that make OpenBLAS/OpenMP/MKL single-threaded.
-BLAS1_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
-
 def bench_sweep_blas1(periods, reps: int) -> dict:
     """:func:`bench_sweep` in a fresh interpreter with BLAS threads pinned to one.
 
     With the default environment a serial sweep runs the tiny LQR solves of every run's gain
-    design with multi-threaded OpenBLAS (two threads fighting over two busy cores), while joblib
-    pins each of two loky workers to one thread; that alone makes jobs=2 look more than twice
-    as fast. Pinning both sides to one thread measures the parallel machinery like for like.
+    design with multi-threaded OpenBLAS (two threads fighting over two busy cores), while each
+    of the two workers runs its BLAS on one thread; that alone makes jobs=2 look more than
+    twice as fast. Pinning both sides to one thread (the settings the workers use for themselves)
+    measures the parallel machinery like for like.
     """
+    from ballplate_cli.sweep_engine.worker import WORKER_THREADS
+
     cmd = [sys.executable, "-m", "benchmarks", "--sweep-only",
            "--sweep-periods", ",".join(f"{T:g}" for T in periods), "--sweep-reps", str(reps)]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO_ROOT,
-                       env={**os.environ, **BLAS1_ENV})
+                       env={**os.environ, **WORKER_THREADS})
     if r.returncode != 0:
         return {"sweep_blas1_note": "failed: " + (r.stderr or r.stdout)[-400:]}
     sub = json.loads(r.stdout.strip().splitlines()[-1])

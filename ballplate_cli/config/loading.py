@@ -166,7 +166,6 @@ def config_from_dict(data: Any, source: str = "<dict>") -> SimulationConfig:
     return cfg
 
 
-
 def config_field_value(resolved: Mapping, dotted: str) -> Any:
     """The value a run takes for the dotted field ``dotted`` (``controller.delay``,
     ``disturbances.0.time``), read from the validated config.
@@ -196,6 +195,7 @@ def config_field_value(resolved: Mapping, dotted: str) -> Any:
         else:
             return None
     return node.model_dump(mode="json") if isinstance(node, BaseModel) else node
+
 
 def load_raw_config(path: str | Path, overrides: Sequence[str] = ()) -> dict:
     """Read a YAML configuration file and apply ``--set`` overrides, without validating.

@@ -23,7 +23,8 @@ from ballplate_cli.errors import interrupt_reported, interrupt_status
 from ballplate_cli.sweep_engine import BACKENDS
 from ballplate_cli.sweep_engine.guard import resolve_all
 
-__all__ = ["EXIT_UNFINISHED", "CommandError", "show_command", "study_command", "sweep_command"]
+__all__ = ["EXIT_UNFINISHED", "CommandError", "show_command", "study_command", "study_out_dir",
+           "sweep_command"]
 
 #: Exit status of a sweep or study in which some run did not finish.
 EXIT_UNFINISHED = 4
@@ -235,6 +236,16 @@ def _start_workers(plans: Sequence[tuple[list, Path, list]], jobs: int | None,
         start_workers(RUN_CONFIG, n, configs)
 
 
+def study_out_dir(st, out: Path | None, several: bool = False) -> Path:
+    """The folder of study ``st``: ``out`` itself (default ``results/<study name>``), or, in a
+    command of several study files, ``out/<study name>`` (default ``results/<study name>``)."""
+    from ballplate_cli.paths import safe_name
+
+    if several or not out:
+        return (Path(out) if out else Path("results")) / safe_name(st.name)
+    return Path(out)
+
+
 def study_command(study_file: Path | Sequence[Path], jobs: int | None, backend: str,
                   scheduler: str | None, out: Path | None, run_timeout: float | None = None,
                   append: bool = False, retry_errors: bool = False) -> int:
@@ -246,7 +257,6 @@ def study_command(study_file: Path | Sequence[Path], jobs: int | None, backend: 
     per study, named by the study (default ``results``). Returns the worst exit status of the
     studies (an interruption stops at once).
     """
-    from ballplate_cli.paths import safe_name
     from ballplate_cli.study.expansion import study_configs
     from ballplate_cli.study.spec import load_study
 
@@ -265,10 +275,7 @@ def study_command(study_file: Path | Sequence[Path], jobs: int | None, backend: 
         for f, st in zip(files, studies):
             timeout = run_timeout if run_timeout is not None else st.run_timeout
             _check_common(backend, scheduler, jobs, timeout, need_scheduler=False)  # local cluster ok
-            if several:
-                out_dir = (Path(out) if out else Path("results")) / safe_name(st.name)
-            else:
-                out_dir = Path(out) if out else Path("results") / safe_name(st.name)
+            out_dir = study_out_dir(st, out, several)
             if out_dir in folders:
                 raise CommandError(f"{f}: study {st.name!r} would write to {out_dir}, as "
                                    f"{folders[out_dir]} does; give each study its own name")

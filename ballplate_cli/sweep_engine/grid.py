@@ -318,7 +318,7 @@ def _value_key(value: Any) -> Any:
     """Equal for two leaf values exactly when their canonical JSON texts are equal (the same
     normalization as :func:`canonical_json`: ``6.0`` equals ``6``, ``True`` does not equal
     ``1``, every NaN equals every NaN), without writing JSON for a plain scalar."""
-    c = value if type(value) is str else _canonical(value)
+    c = _canonical(value)
     if isinstance(c, (list, dict)):
         return json.dumps(c, sort_keys=True)
     if isinstance(c, float) and c != c:

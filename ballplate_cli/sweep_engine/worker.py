@@ -3,9 +3,10 @@
 A :class:`Worker` is one process started with loky's ``loky`` context (a fresh interpreter, no
 fork of the parent, no re-import of the parent's ``__main__``), connected to the parent by a
 pipe. It receives a batch ``[(index, run_id, config), ...]``, calls ``run_fn.prepare(configs)``
-if ``run_fn`` has one (also on ``("prepare", configs)`` alone, sent ahead of any batch by
-:func:`ballplate_cli.sweep_engine.pool.start_workers`) (the simulation loads its compiled kernels there, so a fresh worker's
-loading is not counted against its first run's time limit), sends ``("start", None)`` when it
+if ``run_fn`` has one (the simulation loads its compiled kernels there, so a fresh worker's
+loading is not counted against its first run's time limit; a ``("prepare", configs)`` message
+sent ahead of any batch, by :func:`ballplate_cli.sweep_engine.pool.start_workers`, does it
+earlier), sends ``("start", None)`` when it
 begins and ``("done", (index, run_id, result))`` after each run, and exits on ``None`` or
 when the pipe closes (the parent is gone), without the interpreter's teardown (nothing is left
 to write, and it takes longer than many runs). Workers are started with SIGINT blocked and then
@@ -104,15 +105,12 @@ def _by_name(run_fn: Callable | str) -> Callable | str:
     module-level function); otherwise the object itself (pickled, imported while unpickling)."""
     if isinstance(run_fn, str):
         return run_fn
-    try:
+    try:  # its module is imported already (run_fn comes from it): nothing is loaded here
         name = function_name(run_fn)
-        module, _, qualname = name.partition(":")
-        obj: Any = sys.modules[module]
-        for part in qualname.split("."):
-            obj = getattr(obj, part)
-    except (AttributeError, KeyError, TypeError):
+        found = _resolve(name)
+    except (AttributeError, ImportError, TypeError):
         return run_fn
-    return name if obj is run_fn else run_fn
+    return name if found is run_fn else run_fn
 
 
 def _worker_main(conn, run_fn: Callable[[dict], Mapping] | str) -> None:

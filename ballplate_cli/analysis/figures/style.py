@@ -131,11 +131,8 @@ def drawing_figures(jobs: Sequence[tuple[Callable[[], Figure], str | os.PathLike
     raises, the copy is waited for and nothing more is drawn.
     """
     jobs = [(make, Path(path)) for make, path in jobs]
-    theirs = jobs[0::2] if _can_fork(len(jobs)) else []
-    pid = _fork_drawing(theirs) if theirs else None
-    ours = jobs[1::2] if pid is not None else jobs
-    if pid is None:
-        theirs = []
+    pid = _fork_drawing(jobs[0::2]) if _can_fork(len(jobs)) else None
+    theirs, ours = (jobs[0::2], jobs[1::2]) if pid is not None else ([], jobs)
     try:
         yield [path for _, path in jobs]
         for make, path in ours:
@@ -177,15 +174,12 @@ def _fork_drawing(jobs: list[tuple[Callable[[], Figure], Path]]) -> int | None:
 
 
 def _reaped(pid: int) -> bool:
-    """Wait for the drawing copy (also when interrupted meanwhile); True if it wrote everything."""
-    while True:
-        try:
-            _, status = os.waitpid(pid, 0)
-            return os.waitstatus_to_exitcode(status) == 0
-        except InterruptedError:  # pragma: no cover - retried by Python itself since 3.5
-            continue
-        except ChildProcessError:  # reaped elsewhere: its files tell
-            return False
+    """Wait for the drawing copy; True if it wrote everything."""
+    try:
+        _, status = os.waitpid(pid, 0)
+    except ChildProcessError:  # reaped elsewhere: its figures are drawn again here
+        return False
+    return os.waitstatus_to_exitcode(status) == 0
 
 
 def _close(fig: Figure) -> None:

@@ -113,6 +113,34 @@ def test_fragment_puts_friction_and_camera_offsets_where_the_config_has_them(sho
     assert cfg.plant.friction.viscous[0] == res.values["viscous_beta"]
 
 
+#: Hidden friction of the friction logs: viscous [N m s/rad], Coulomb [N m] per axle (beta,
+#: gamma), the ball's rolling resistance [-].
+HIDDEN_FRICTION = {"viscous_beta": 0.02, "viscous_gamma": 0.015, "coulomb_beta": 0.01,
+                   "coulomb_gamma": 0.012, "rolling": 0.02}
+_FRICTION_OVERRIDES = ("plant.friction.viscous=[0.02, 0.015]", "plant.friction.coulomb=[0.01, 0.012]",
+                       "plant.friction.rolling=0.02")
+
+
+def friction_z_scores(duration: float, seed: int, extra=()) -> tuple[np.ndarray, object]:
+    """(fitted minus hidden over its standard error, for the five friction constants; the fit)
+    of a lab log on a plant with :data:`HIDDEN_FRICTION`, fitted from zero friction."""
+    cols, _ = synthetic_log(None, duration, seed, extra=(*_FRICTION_OVERRIDES, *extra))
+    names = list(HIDDEN_FRICTION)
+    res = fit_log(log_from_columns(cols), names)
+    return np.array([(res.values[k] - HIDDEN_FRICTION[k]) / res.stderr[k] for k in names]), res
+
+
+def test_friction_fit_converges_in_a_few_hundred_replays_and_finds_the_hidden_constants():
+    """All five friction constants from a 3 s log. The two constants of one axle are strongly
+    correlated; an inexact (iterative) trust-region step crept along that valley for 10,600
+    replays without converging, the exact step converges in about 200."""
+    z, res = friction_z_scores(3.0, seed=0)
+    assert res.success, res.message
+    assert res.nfev <= 600
+    assert np.all(np.abs(z) <= 3.0), z  # within 3 standard errors of the hidden values
+    assert all(res.ci95[k] < v for k, v in HIDDEN_FRICTION.items() if k.startswith("coulomb") or k == "rolling")
+
+
 # --- one-line errors, exit status 2, nothing written -------------------------------------------
 
 def _cli_error(args, out: Path) -> str:
@@ -219,6 +247,28 @@ def test_a_fit_on_the_quadrifolium_predicts_a_trifolium_log():
     assert np.all(rms_fitted[2:] < 0.5e-3)  # encoder quantization: 1.5 mrad / sqrt(12)
     assert np.all(rms_fitted < rms_start)
     assert np.max(rms_start[:2]) > 1.5e-3  # the starting plant visibly misses
+
+
+@pytest.mark.slow
+def test_friction_intervals_cover_the_hidden_constants_over_eight_seeds():
+    """The 95 % intervals of the five friction constants are calibrated: over 8 seeds of a 6 s
+    log (40 estimates) the squared standard scores average about 1 and about 2 of 40 fall
+    outside. White angle noise of the encoders' size (0.44 mrad) replaces their quantization
+    here: quantization is a deterministic function of the angle, nearly the same in every seed,
+    and the intervals (which assume white noise) then cover less; the lab's 4096-count encoders
+    are checked below with the looser bound that measured."""
+    z = np.concatenate([friction_z_scores(6.0, seed, ("sensors.angle.counts_per_rev=null",
+                                                      "sensors.angle.noise=0.00044"))[0]
+                        for seed in range(8)])
+    assert 0.5 <= float(np.mean(z * z)) <= 1.6, z
+    assert int(np.sum(np.abs(z) > 1.96)) <= 4, z
+
+
+@pytest.mark.slow
+def test_friction_fit_on_quantized_encoders_stays_within_three_standard_errors():
+    z = np.concatenate([friction_z_scores(6.0, seed)[0] for seed in range(8)])
+    assert np.all(np.abs(z) <= 3.0), z
+    assert float(np.mean(z * z)) <= 2.0, z
 
 
 def test_a_log_that_is_a_folder_a_device_or_too_large_is_refused_in_one_line(tmp_path, monkeypatch):

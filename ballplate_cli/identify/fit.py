@@ -199,7 +199,8 @@ class FitResult:
     n_residuals, n_unknowns : int
         Residuals used and unknowns fitted (parameters + 8 per window).
     nfev : int
-        Residual evaluations of the solver (both stages).
+        Replays of the log (residual evaluations, finite-difference Jacobians included; both
+        stages).
     success : bool
         Whether the solver reports convergence.
     message : str
@@ -373,6 +374,13 @@ class _Problem:
         self.P = len(names)
         self.W = len(windows)
         self.weights = np.ones(4)
+        self.replays = 0
+        self._last = None
+
+    def set_weights(self, weights: np.ndarray) -> None:
+        """Weigh each channel's errors by 1 / weights[channel] from now on."""
+        self.weights = np.asarray(weights, dtype=np.float64)
+        self._last = None
 
     def unpack(self, theta):
         plant = self.plant.with_values(dict(zip(self.names, theta[:self.P])))
@@ -399,7 +407,41 @@ class _Problem:
         return model - self.meas
 
     def __call__(self, theta) -> np.ndarray:
-        return self.errors(theta) / self.weights[self.chans]
+        r = self.errors(theta) / self.weights[self.chans]
+        self.replays += 1
+        self._last = (np.array(theta, dtype=np.float64), r)
+        return r
+
+    def jacobian(self, theta, lb, ub) -> np.ndarray:
+        """Dense forward-difference Jacobian of :meth:`__call__` (m, P + 8 W), in P + 8 replays.
+
+        The windows are independent, so component j of every window's start state is stepped in
+        one replay (a group), and each residual row takes its own window's column; each parameter
+        is a group of its own. Steps are sqrt(eps) times max(1, |value|), taken backwards where a
+        forward step would cross an upper bound.
+        """
+        theta = np.asarray(theta, dtype=np.float64)
+        last = self._last
+        f0 = last[1] if last is not None and np.array_equal(last[0], theta) else self(theta)
+        n = self.P + 8 * self.W
+        J = np.zeros((f0.size, n))
+        base = math.sqrt(np.finfo(float).eps)
+        h = base * np.maximum(1.0, np.abs(theta))
+        h = np.where(theta + h > ub, -h, h)
+        row_col = self.P + 8 * self.wins
+        rows = np.arange(f0.size)
+        for k in range(self.P + 8):
+            x = theta.copy()
+            if k < self.P:
+                x[k] += h[k]
+                J[:, k] = (self(x) - f0) / (x[k] - theta[k])
+            else:
+                cols = self.P + 8 * np.arange(self.W) + (k - self.P)
+                x[cols] += h[cols]
+                step = x[cols] - theta[cols]
+                J[rows, row_col + (k - self.P)] = (self(x) - f0) / step[self.wins]
+        self._last = (theta.copy(), f0)
+        return J
 
     def sparsity(self):
         from scipy.sparse import lil_matrix
@@ -448,7 +490,6 @@ def fit_log(log: RigLog, fit: Sequence[str], plant: Plant | None = None, *,
         :data:`MIN_WINDOW_ROWS` rows).
     """
     from scipy import stats
-    from scipy.optimize import least_squares
 
     names = check_fit_names(fit)
     plant = plant or Plant()
@@ -474,17 +515,14 @@ def fit_log(log: RigLog, fit: Sequence[str], plant: Plant | None = None, *,
     ub = np.concatenate([[_bounds(k, nominal[k])[1] for k in names], np.full(8 * prob.W, np.inf)])
     theta0 = np.clip(theta0, lb, ub)
     scale = np.concatenate([[_scale(k, nominal[k]) for k in names], np.tile(_STATE_SCALE, prob.W)])
-    sparsity = prob.sparsity()
-    prob.weights = _noise_from_differences(log.t, log.measured, windows)
-    nfev = 0
+    prob.set_weights(_noise_from_differences(log.t, log.measured, windows))
     res = None
     for stage in range(2):  # the second stage weighs each channel by the first one's residuals
-        res = least_squares(prob, theta0, jac_sparsity=sparsity, bounds=(lb, ub), x_scale=scale,
-                            method="trf", ftol=1e-10, xtol=1e-10, gtol=1e-10, max_nfev=max_nfev)
-        nfev += int(res.nfev)
+        res = _least_squares(prob, theta0, lb, ub, scale, max_nfev)
         theta0 = res.x
         if stage == 0:
-            prob.weights = _channel_rms(prob, prob.errors(res.x))
+            prob.set_weights(_channel_rms(prob, prob.errors(res.x)))
+    nfev = prob.replays
     # the covariance at the optimum: the solver's Jacobian there, with the weights it used
     r = res.fun
     J = res.jac.tocsr() if hasattr(res.jac, "tocsr") else _csr(res.jac)
@@ -535,6 +573,36 @@ def fit_log(log: RigLog, fit: Sequence[str], plant: Plant | None = None, *,
                      noise_std=_channel_rms(prob, prob.errors(res.x)), residual_scale=math.sqrt(s2), n_residuals=m,
                      n_unknowns=n_unknowns, nfev=nfev, success=bool(res.success),
                      message=str(res.message), warnings=warnings, window=float(window))
+
+
+#: Largest Jacobian (rows x unknowns) solved exactly, densely (128 MB); a larger fit uses the
+#: sparse iterative trust-region solver, which is far slower to converge when parameters correlate.
+EXACT_SOLVE_MAX_ENTRIES = 16_000_000
+
+
+def uses_exact_solver(n_residuals: int, n_unknowns: int) -> bool:
+    """Whether a fit of this size is solved with the dense exact trust-region step."""
+    return n_residuals * n_unknowns <= EXACT_SOLVE_MAX_ENTRIES
+
+
+def _least_squares(prob: _Problem, theta0, lb, ub, scale, max_nfev):
+    """One solver stage: SciPy's trust-region reflective least squares.
+
+    The trust-region step is solved exactly (SVD of the dense Jacobian, from
+    :meth:`_Problem.jacobian`) whenever the Jacobian fits :data:`EXACT_SOLVE_MAX_ENTRIES`. The
+    sparse alternative solves each step iteratively (LSMR); with correlated parameters (the
+    friction constants of one axle) its inexact steps creep along the valley for thousands of
+    replays, where the exact step converges in a dozen.
+    """
+    from scipy.optimize import least_squares
+
+    common = dict(bounds=(lb, ub), x_scale=scale, method="trf", ftol=1e-10, xtol=1e-10, gtol=1e-10,
+                  max_nfev=max_nfev)
+    if uses_exact_solver(prob.rows.size, prob.P + 8 * prob.W):
+        return least_squares(prob, theta0, jac=lambda th: prob.jacobian(th, lb, ub), tr_solver="exact",
+                             **common)
+    return least_squares(prob, theta0, jac_sparsity=prob.sparsity(), tr_solver="lsmr",
+                         tr_options={"regularize": False}, **common)
 
 
 def _channel_rms(prob: _Problem, err: np.ndarray) -> np.ndarray:
@@ -602,16 +670,14 @@ def predict_log(log: RigLog, plant: Plant, *, window: float = DEFAULT_WINDOW,
     rms : ndarray (4,)
         RMS of replayed minus logged, per channel [m, m, rad, rad].
     """
-    from scipy.optimize import least_squares
-
     windows = make_windows(log.t, window, max_gap)
     if len(windows) == 0:
         raise FitInputError("rows", f"no window of {window:g} s holds {MIN_WINDOW_ROWS} rows")
     prob = _Problem(log, [], plant, windows, step)
-    prob.weights = _noise_from_differences(log.t, log.measured, windows)
+    prob.set_weights(_noise_from_differences(log.t, log.measured, windows))
     theta0 = _start_states(log.t, log.measured, windows, plant).ravel()
-    res = least_squares(prob, theta0, jac_sparsity=prob.sparsity(), x_scale=np.tile(_STATE_SCALE, prob.W),
-                        method="trf", ftol=1e-10, xtol=1e-10, gtol=1e-10)
+    inf = np.full(theta0.size, np.inf)
+    res = _least_squares(prob, theta0, -inf, inf, np.tile(_STATE_SCALE, prob.W), None)
     _, pred = prob.predict(res.x)
     predicted = pred[:, list(MEASURED_STATE_INDEX)] + np.array(plant.sensor_offset)
     inside = np.zeros(log.t.size, dtype=bool)

@@ -397,6 +397,9 @@ DC_CASES = {
     "rig": [],
     "supply_2V": ["actuator.dc_motor.voltage_max=2"],
     "finite_difference_camera": ["estimator.kind=finite_difference", "sensors.position.rate=100"],
+    # the simulated drive holds the voltage the exported code computes, from the same estimate
+    "sampled_drive": ["actuator.dc_motor.drive=sampled", "estimator.kind=finite_difference",
+                      "sensors.position.rate=100"],
 }
 
 

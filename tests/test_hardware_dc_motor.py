@@ -3,6 +3,8 @@ quasi-static current against an independent motor model with inductance (scipy).
 
 from __future__ import annotations
 
+import typing
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -11,6 +13,7 @@ from ballplate_cli import api
 from ballplate_cli.config.hardware import DCMotorConfig
 from ballplate_cli.hardware.actuators import (
     AP_N,
+    DC_MOTOR_DRIVES,
     DC_MOTOR_FIELDS,
     actuate,
     dc_motor_envelope,
@@ -57,9 +60,9 @@ def test_voltage_limit_gives_the_stall_torque_and_the_no_load_speed():
     assert w0 == pytest.approx(VMAX / (KE * N), rel=1e-14)
     np.testing.assert_allclose(_apply(ap, [100.0, -100.0], [0.0, 0.0]), [stall, -stall], rtol=1e-14)
     # at the no-load speed full voltage gives no torque; beyond it the motor can only brake
-    assert abs(dc_motor_torque(100.0, w0, ap)) < 1e-12 * stall
-    assert dc_motor_torque(100.0, 1.5 * w0, ap) == pytest.approx(-0.5 * stall, rel=1e-12)
-    assert dc_motor_torque(-100.0, 0.5 * w0, ap) == pytest.approx(-1.5 * stall, rel=1e-12)
+    assert abs(dc_motor_torque(100.0, w0, w0, ap)) < 1e-12 * stall
+    assert dc_motor_torque(100.0, 1.5 * w0, 1.5 * w0, ap) == pytest.approx(-0.5 * stall, rel=1e-12)
+    assert dc_motor_torque(-100.0, 0.5 * w0, 0.5 * w0, ap) == pytest.approx(-1.5 * stall, rel=1e-12)
 
 
 def test_voltage_limit_is_the_torque_speed_line_of_the_same_motor():
@@ -113,7 +116,7 @@ def test_quasi_static_torque_matches_a_motor_with_inductance(amplitude):
     for L_ in (L, L / 10):
         t, i, w = _motor_with_inductance(L_, cmd, J, 0.01, 2.0)
         axle = ETA * N * KT * i
-        slot = np.array([dc_motor_torque(cmd(tk), wk, ap) for tk, wk in zip(t, w)])
+        slot = np.array([dc_motor_torque(cmd(tk), wk, wk, ap) for tk, wk in zip(t, w)])
         late = t > 20 * L_ / R  # after the switch-on transient
         err = np.abs(axle - slot)[late].max()
         assert err < 2.0 * (L_ / R) * 2 * np.pi * amplitude + 1e-9
@@ -165,7 +168,59 @@ def test_bad_dc_motor_config_is_a_one_line_error(motor, field, text):
 
 
 def test_config_schema_and_component_know_the_same_fields():
-    assert list(DCMotorConfig.model_fields) == list(DC_MOTOR_FIELDS)
+    assert list(DCMotorConfig.model_fields) == [*DC_MOTOR_FIELDS, "drive"]
+    assert DCMotorConfig.model_fields["drive"].default == DC_MOTOR_DRIVES[0]
+    assert set(typing.get_args(DCMotorConfig.model_fields["drive"].annotation)) == set(DC_MOTOR_DRIVES)
     for name, (_, _, _, default) in DC_MOTOR_FIELDS.items():
         field = DCMotorConfig.model_fields[name]
         assert (None if field.is_required() else field.default) == default, name
+
+
+# --- the sampled drive: voltages set at each sample and held -------------------------------------
+
+def _sampled_run(drive: str, **extra):
+    cfg = api.load({"plant": {"model": "coupled"}, "controller": {"kind": "feedforward", "sample_rate": 100},
+                    "duration": 2.0, "metrics": {"discard_periods": 0}, "setpoint": {"kind": "rose", "n": 2, "d": 1, "r": 0.15, "period": 6.0},
+                    "initial_state": {"x": 0.075, "y": 0.075},
+                    "actuator": {"model": "dc_motor", "dc_motor": {**MOTOR, "drive": drive, **extra}}})
+    return api.simulate(cfg)
+
+
+def test_a_sampled_drive_holds_the_voltage_set_at_each_sample():
+    """With ideal sensors the controller's estimate is the true state, so the voltage of sample k
+    is V_k = R T_k / (eta N K_t) + K_e N w(t_k) (within +-V_max), held; in between the axle gets
+    eta N K_t (V_k - K_e N w(t)) / R: written out here from the motor's equations, not the slot."""
+    traj = _sampled_run("sampled").trajectory
+    ts = 0.01
+    t, w, cmd, u = traj.t, traj.state[:, 3], traj.torque_cmd[:, 0], traj.torque[:, 0]
+    k = np.floor(t / ts + 1e-9).astype(int)
+    at_sample = np.abs(t - k * ts) < 1e-9
+    # the rate at each sample instant (the last record there: the state the controller saw)
+    w_k = np.full(k.max() + 1, np.nan)
+    w_k[k[at_sample]] = w[at_sample]
+    ok = np.isfinite(w_k[k])
+    v = np.clip(R * cmd / (ETA * N * KT) + KE * N * w_k[k], -VMAX, VMAX)
+    expected = ETA * N * KT * (v - KE * N * w) / R
+    np.testing.assert_allclose(u[ok], expected[ok], rtol=1e-9, atol=1e-12)
+    assert ok.mean() > 0.99
+    # the back-EMF changes within the sample, so the axle does not get exactly the command
+    assert np.max(np.abs(u - cmd)[~at_sample]) > 1e-4
+
+
+def test_a_continuous_drive_gives_the_command_and_the_sampled_one_differs_from_it():
+    cont = _sampled_run("continuous").trajectory
+    np.testing.assert_allclose(cont.torque, cont.torque_cmd, rtol=1e-12, atol=1e-12)
+    samp = _sampled_run("sampled").trajectory
+    assert not np.array_equal(samp.torque, cont.torque)
+
+
+def test_a_sampled_drive_needs_a_sampled_controller():
+    from ballplate_cli.config import ConfigError
+
+    with pytest.raises(ConfigError) as err:
+        api.load({"actuator": {"model": "dc_motor", "dc_motor": {**MOTOR, "drive": "sampled"}}})
+    assert "actuator.dc_motor.drive" in str(err.value) and "sample_rate" in str(err.value)
+    with pytest.raises(ConfigError) as err:
+        api.load({"controller": {"sample_rate": 100},
+                  "actuator": {"model": "dc_motor", "dc_motor": {**MOTOR, "drive": "pwm"}}})
+    assert "actuator.dc_motor.drive" in str(err.value) and "sampled" in str(err.value)

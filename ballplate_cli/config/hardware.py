@@ -17,6 +17,7 @@ from ballplate_cli.config.errors import _fail, _suggest
 from ballplate_cli.config.fields import NonNegFloat, PosFloat, _choice, _Section
 
 Recovery = _choice(Literal["none", "resmooth"])
+MotorDrive = _choice(Literal["continuous", "sampled"])
 EstimatorKind = ("none", "finite_difference", "kalman")
 
 
@@ -58,6 +59,11 @@ class DCMotorConfig(_Section):
         Gear efficiency eta [-], in (0, 1], the same in both directions.
     current_max : float or None
         Drive current limit [A], > 0; ``null``: none (only the voltage limits).
+    drive : {'continuous', 'sampled'}
+        When the firmware evaluates the inverse: ``continuous`` at the present axle rate (the
+        axle gets the command exactly); ``sampled`` once per controller sample at the estimated
+        rate, the voltage held until the next sample (a PWM drive set by the computer; needs
+        ``controller.sample_rate``).
     """
 
     resistance: PosFloat
@@ -68,6 +74,7 @@ class DCMotorConfig(_Section):
     voltage_max: PosFloat
     efficiency: Annotated[float, Field(gt=0.0, le=1.0, strict=True, allow_inf_nan=False)] = 1.0
     current_max: PosFloat | None = None
+    drive: MotorDrive = "continuous"
 
 
 def _check_dc_motor(section: Any) -> None:
@@ -115,6 +122,9 @@ def check_hardware(cfg) -> None:
         raise _fail(str(exc), "estimator" if "estimator" in str(exc) else "sensors") from None
     if cfg.actuator and _section(cfg.actuator, "actuator").get("model") == "dc_motor":
         _check_dc_motor(cfg.actuator.get("dc_motor"))
+        if (cfg.actuator.get("dc_motor") or {}).get("drive") == "sampled" and rate is None:
+            raise _fail("a sampled drive sets its voltages at the controller's samples: set "
+                        "controller.sample_rate [Hz]", "actuator.dc_motor.drive")
     try:
         if cfg.actuator:
             actuators.design_actuator(_section(cfg.actuator, "actuator"), params)

@@ -30,6 +30,7 @@ from ballplate_cli.loop.assemble import assemble
 from ballplate_cli.loop.scenario import Scenario
 from ballplate_cli.loop.simulation import simulate
 from ballplate_cli.loop.trajectory import Trajectory
+from ballplate_cli.model.state import HOLD_SIZE, U_CMD_RATE
 from ballplate_cli.setpoints.compiled import SCRATCH, setpoint_eval
 
 _WS = SCRATCH + 16
@@ -113,7 +114,7 @@ def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | N
     ap = np.ascontiguousarray(hw.ap, dtype=float)
     z, zc, dzc = np.zeros(10), np.zeros(10), np.zeros(10)
     y, u, ucmd, aux, ref, ws = np.empty(8), np.empty(2), np.empty(2), np.empty(6), np.empty(12), np.empty(_WS)
-    hold = np.zeros(8)
+    hold = np.zeros(HOLD_SIZE)
     queue = np.zeros((nd + 1, 8))
     zi = np.zeros(2)
     T = np.empty(rows.size)
@@ -154,7 +155,8 @@ def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | N
         queue[slot, :2] = ucmd
         queue[slot, 2:] = aux
         if k >= nd:
-            hold[:] = queue[(k - nd) % (nd + 1)]
+            hold[:8] = queue[(k - nd) % (nd + 1)]
+        hold[U_CMD_RATE:U_CMD_RATE + 2] = zc[3], zc[7]  # as the loop's sample sets them
         f["actuate"](hold, z, ap, u)
         T[k], Y[k], U[k] = t, y, u
         if motor:

@@ -30,6 +30,12 @@
   eta N K_t i. Below the limits the axle gets exactly the command. At the voltage limit this is
   the ``torque_speed`` line with stall torque eta N K_t V_max / R and no-load axle speed
   V_max / (K_e N) (:func:`dc_motor_envelope`).
+  ``dc_motor.drive`` says when the inverse is evaluated: ``continuous`` (default) at the present
+  axle rate, so the axle gets the command exactly between samples too; ``sampled`` (needs
+  ``controller.sample_rate``) once per controller sample, at the rate the controller estimated,
+  and the voltage is held until the next sample, as a PWM drive whose duty the computer sets at
+  each sample (and as the exported C code computes it). Between samples the axle torque then
+  falls as the back-EMF rises, eta N K_t (V - K_e N w(t)) / R.
   **Quasi-static: the inductance is neglected.** The loop's state vector is fixed (8 plant + 2
   controller states), so the current is not a state: it is taken at its steady state for the
   present voltage and speed, which is exact as L -> 0. Valid when the electrical time constant
@@ -54,6 +60,7 @@ from numba import njit
 
 from ballplate_cli.model.params import PlantParameters
 from ballplate_cli.model.plant import mass_matrix
+from ballplate_cli.model.state import HOLD_SIZE, U_CMD_RATE
 
 ACTUATOR_MODELS = ("gear_ratio", "linkage", "dc_motor")
 DEFAULT_ROD_LENGTH = 0.15  # m, assumption (not in the thesis)
@@ -62,7 +69,12 @@ AP_MODEL, AP_TMAX, AP_GEAR, AP_MOTOR_TMAX, AP_CRANK, AP_ARM, AP_ROD = 0, 1, 2, 3
 AP_DIR, AP_COMPENSATE, AP_TS_ON, AP_STALL, AP_NOLOAD, AP_RATIO_MAX = 7, 8, 9, 10, 11, 12
 # dc_motor: R [ohm], L [H], K_t [N m/A], K_e [V s/rad], N [-], V_max [V], eta [-], i_max [A] (inf: none)
 AP_R, AP_L, AP_KT, AP_KE, AP_N, AP_VMAX, AP_ETA, AP_IMAX = 13, 14, 15, 16, 17, 18, 19, 20
-AP_SIZE = 21
+# dc_motor drive: 0 continuous (the inverse at the present rate), 1 sampled (set at each sample)
+AP_DRIVE = 21
+AP_SIZE = 22
+
+#: ``actuator.dc_motor.drive``: how the firmware sets the motor voltage (index = ap[AP_DRIVE]).
+DC_MOTOR_DRIVES = ("continuous", "sampled")
 
 #: The ``actuator.dc_motor`` fields: (unit, lower bound, bound included, default; None: required).
 #: ``back_emf_constant`` null means K_e = K_t (equal in SI units for an ideal motor);
@@ -86,11 +98,15 @@ def _dc_motor_values(cfg: dict | None) -> dict[str, float]:
     if not isinstance(cfg, dict):
         raise ValueError("actuator.dc_motor must be a mapping of the motor's constants "
                          f"({', '.join(DC_MOTOR_FIELDS)}), got {cfg!r}")
-    unknown = set(cfg) - set(DC_MOTOR_FIELDS)
+    unknown = set(cfg) - set(DC_MOTOR_FIELDS) - {"drive"}
     if unknown:
         raise ValueError(f"actuator.dc_motor: unknown field(s) {', '.join(sorted(unknown))}; "
-                         f"allowed: {', '.join(DC_MOTOR_FIELDS)}")
+                         f"allowed: {', '.join(DC_MOTOR_FIELDS)}, drive")
     out = {}
+    drive = cfg.get("drive", "continuous")
+    if drive not in DC_MOTOR_DRIVES:
+        raise ValueError(f"actuator.dc_motor.drive must be one of {', '.join(DC_MOTOR_DRIVES)}, got {drive!r}")
+    cfg = {k: v for k, v in cfg.items() if k != "drive"}
     for key, (unit, lo, inclusive, default) in DC_MOTOR_FIELDS.items():
         v = cfg.get(key, default)
         if v is None and key in _DC_OPTIONAL:
@@ -106,6 +122,7 @@ def _dc_motor_values(cfg: dict | None) -> dict[str, float]:
         raise ValueError(f"actuator.dc_motor.efficiency must be <= 1, got {out['efficiency']!r}")
     out.setdefault("back_emf_constant", out["torque_constant"])
     out.setdefault("current_max", math.inf)
+    out["drive"] = float(DC_MOTOR_DRIVES.index(drive))
     return out
 
 
@@ -182,7 +199,7 @@ def design_actuator(cfg: dict | None, params: PlantParameters) -> np.ndarray:
         m = _dc_motor_values(cfg.get("dc_motor"))
         for key, slot in (("resistance", AP_R), ("inductance", AP_L), ("torque_constant", AP_KT),
                           ("back_emf_constant", AP_KE), ("gear_ratio", AP_N), ("voltage_max", AP_VMAX),
-                          ("efficiency", AP_ETA), ("current_max", AP_IMAX)):
+                          ("efficiency", AP_ETA), ("current_max", AP_IMAX), ("drive", AP_DRIVE)):
             ap[slot] = m[key]
         J = float(mass_matrix(params)[1, 1])
         tau_e, tau_m = dc_motor_time_constants(ap, J)
@@ -235,13 +252,23 @@ def dc_motor_voltage(torque, rate, ap):
     return ap[AP_R] * torque / (ap[AP_ETA] * n * ap[AP_KT]) + ap[AP_KE] * n * rate
 
 
+def dc_motor_terminal_voltage(torque, rate, ap) -> np.ndarray:
+    """The voltage [V] across a ``dc_motor`` that delivers the axle ``torque`` [N m] at axle
+    ``rate`` [rad/s] (arrays): V = R T / (eta N K_t) + K_e N rate, the inverse of
+    :func:`dc_motor_voltage_torque`; NaN where the current is at the drive's limit (the voltage
+    is then not determined by the torque)."""
+    torque = np.asarray(torque, dtype=np.float64)
+    rate = np.asarray(rate, dtype=np.float64)
+    n, kt, eta = ap[AP_N], ap[AP_KT], ap[AP_ETA]
+    v = ap[AP_R] * torque / (eta * n * kt) + ap[AP_KE] * n * rate
+    limited = np.abs(torque) >= eta * n * kt * ap[AP_IMAX] * (1.0 - 1e-9)
+    return np.where(limited, np.nan, v)
+
+
 @njit(cache=True)
-def dc_motor_torque(torque_cmd, rate, ap):
-    """Axle torque [N m] of the quasi-static DC motor (L neglected) for the command [N m] at axle
-    rate [rad/s]: the voltage of :func:`dc_motor_voltage` saturated at +-V_max, the current
-    i = (V - K_e N rate) / R within +-i_max, the torque eta N K_t i."""
-    v_max = ap[AP_VMAX]
-    v = min(v_max, max(-v_max, dc_motor_voltage(torque_cmd, rate, ap)))
+def dc_motor_voltage_torque(v, rate, ap):
+    """Axle torque [N m] of the quasi-static DC motor (L neglected) at terminal voltage v [V] and
+    axle rate [rad/s]: the current i = (v - K_e N rate) / R within +-i_max, the torque eta N K_t i."""
     n = ap[AP_N]
     i_max = ap[AP_IMAX]
     current = min(i_max, max(-i_max, (v - ap[AP_KE] * n * rate) / ap[AP_R]))
@@ -249,12 +276,28 @@ def dc_motor_torque(torque_cmd, rate, ap):
 
 
 @njit(cache=True)
+def dc_motor_torque(torque_cmd, inverse_rate, rate, ap):
+    """Axle torque [N m] of the quasi-static DC motor for the command [N m]: the voltage of
+    :func:`dc_motor_voltage` at ``inverse_rate`` [rad/s] (the rate the firmware set it from)
+    saturated at +-V_max, then :func:`dc_motor_voltage_torque` at the axle's present ``rate``."""
+    v_max = ap[AP_VMAX]
+    v = min(v_max, max(-v_max, dc_motor_voltage(torque_cmd, inverse_rate, ap)))
+    return dc_motor_voltage_torque(v, rate, ap)
+
+
+@njit(cache=True)
 def actuate(u_cmd, x, ap, u):
-    """Axle torques u (2) [N m] the actuators deliver for the command u_cmd (2) [N m] at plant
-    state x (8): angles x[2], x[6] and rates x[3], x[7] set the linkage ratio and motor speed."""
+    """Axle torques u (2) [N m] the actuators deliver for the command u_cmd[0:2] [N m] at plant
+    state x (8): angles x[2], x[6] and rates x[3], x[7] set the linkage ratio and motor speed.
+    A sampled dc_motor drive also reads u_cmd[8:10] (:data:`U_CMD_RATE`): the axle rates
+    [rad/s] the controller estimated at the last sample, from which its voltages were set."""
     for i in range(2):
         if ap[AP_MODEL] == 2.0:
-            u[i] = dc_motor_torque(u_cmd[i], x[3 + 4 * i], ap)
+            rate = x[3 + 4 * i]
+            # a sampled drive set its voltage from the rate estimated at the last sample, carried
+            # in u_cmd[U_CMD_RATE + i]; a continuous one follows the present rate
+            inverse_rate = u_cmd[U_CMD_RATE + i] if ap[AP_DRIVE] == 1.0 else rate
+            u[i] = dc_motor_torque(u_cmd[i], inverse_rate, rate, ap)
             continue
         if ap[AP_MODEL] == 0 and ap[AP_TS_ON] < 0.5:
             tmax = ap[AP_TMAX]
@@ -282,7 +325,7 @@ def torque_envelope(direction, X, ap, out):
     commanded direction: out[k, i] = |actuate(+-big, X[k])|[i] with the sign of direction[k, i]
     (direction (n, 2) commands or their signs, X (n, >= 8) plant states, out (n, 2)); +inf where
     the direction is 0 (nothing asked for, nothing to saturate)."""
-    cmd = np.empty(2)
+    cmd = np.zeros(HOLD_SIZE)
     u = np.empty(2)
     x = np.empty(8)
     for k in range(X.shape[0]):
@@ -291,6 +334,7 @@ def torque_envelope(direction, X, ap, out):
         for i in range(2):
             d = direction[k, i]
             cmd[i] = 0.0 if d == 0.0 else math.copysign(1e12, d)
+            cmd[U_CMD_RATE + i] = x[3 + 4 * i]  # a full command saturates the voltage at any rate
         actuate(cmd, x, ap, u)
         for i in range(2):
             out[k, i] = math.inf if direction[k, i] == 0.0 else abs(u[i])

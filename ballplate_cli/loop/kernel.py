@@ -40,7 +40,7 @@ from ballplate_cli.loop.slots import (
     REC_THRESHOLD,
     REC_WINDOW,
 )
-from ballplate_cli.model.state import N_EXT
+from ballplate_cli.model.state import HOLD_SIZE, N_EXT, U_CMD_RATE
 from ballplate_cli.setpoints.compiled import SCRATCH, setpoint_eval
 
 WS = SCRATCH + 16
@@ -136,7 +136,9 @@ def _sample(fns, k, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold
             dzc, ws, rec):
     """One controller sample k at time t: sense, estimate (given the torque applied since the
     last sample), compute; advance the discrete controller states by forward Euler; push the
-    command through the delay line into ``hold`` (hold[0:2] command, hold[2:8] aux)."""
+    command through the delay line into ``hold`` (hold[0:2] command, hold[2:8] aux) and set
+    hold[8:10] to the axle rates estimated now (a sampled motor drive sets its voltages from
+    them, :func:`ballplate_cli.hardware.actuators.actuate`)."""
     (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
      apply_event, contact) = fns
     measure(k, t, z, snp, sns, y)
@@ -159,6 +161,8 @@ def _sample(fns, k, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold
         out = (k - n_delay) % (n_delay + 1)
         for j in range(8):
             hold[j] = queue[out, j]
+    hold[U_CMD_RATE] = zc[3]
+    hold[U_CMD_RATE + 1] = zc[7]
 
 
 @njit(cache=True)
@@ -257,7 +261,7 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
     zc = np.empty(N_EXT)
     y = np.empty(8)
     dzc = np.empty(N_EXT)
-    hold = np.zeros(8)
+    hold = np.zeros(HOLD_SIZE)
     queue = np.zeros((MAX_DELAY + 1, 8))
     sns = sns0.copy()
     xe = xe0.copy()
@@ -439,7 +443,7 @@ def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, esti
     zc = np.empty(N_EXT)
     y = np.empty(8)
     dzc = np.empty(N_EXT)
-    hold = np.zeros(8)
+    hold = np.zeros(HOLD_SIZE)
     queue = np.zeros((MAX_DELAY + 1, 8))
     sns = sns0.copy()
     xe = xe0.copy()
@@ -503,7 +507,7 @@ def closed_loop_rhs(plant_rhs, control_law, control_state_rate, actuate, measure
     """Continuous-time closed-loop dz/dt (allocating; for the scipy reference integration)."""
     fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
            apply_event, contact)
-    _stage(fns, t, z, sp, pp, cp, ap, dp, 0.0, np.zeros(8), np.empty(12), np.empty(2), np.empty(2),
+    _stage(fns, t, z, sp, pp, cp, ap, dp, 0.0, np.zeros(HOLD_SIZE), np.empty(12), np.empty(2), np.empty(2),
            np.empty(6), dz, np.empty(WS), np.zeros(REC_SIZE))
 
 
@@ -513,5 +517,5 @@ def control_record(plant_rhs, control_law, control_state_rate, actuate, measure,
     """Torques and controller outputs of the continuous-time law at (t, z), into row n."""
     fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
            apply_event, contact)
-    _record_control(fns, t, z, sp, cp, ap, 0.0, np.zeros(8), np.empty(12), np.empty(2), np.empty(2),
+    _record_control(fns, t, z, sp, cp, ap, 0.0, np.zeros(HOLD_SIZE), np.empty(12), np.empty(2), np.empty(2),
                     np.empty(6), np.empty(WS), U, CMD, FF, FB, S, n, np.zeros(REC_SIZE))

@@ -19,7 +19,10 @@ slot                      call                                          does
 ``controller_state``      ``state_rate(t, z, ref, cp, dz)``             controller states' rates
                                                                         dz[8:10]
 ``actuator``              ``actuate(u_cmd, x, ap, u)``                  applied torques u from the
-                                                                        command
+                                                                        command u_cmd[0:2] (a
+                                                                        sampled loop's u_cmd[8:10]:
+                                                                        the rates estimated at the
+                                                                        last sample)
 ``sensor``                ``measure(k, t, x, snp, sns, y)``             measurement y[0:8] of sample
                                                                         k; ``sns`` its state
 ``estimator``             ``estimate(k, y, u_prev, ep, xe, xhat)``      estimate xhat[0:8] after

@@ -179,8 +179,9 @@ def simulate(
         if export_measured:
             from ballplate_cli.loop.hardware import measured_record
 
-            measured = measured_record(scn.hardware, scn.hardware_inputs().snp, scn.sample_rate,
-                                       traj.t, traj.state, traj.torque)
+            hw = scn.hardware_inputs()
+            measured = measured_record(scn.hardware, hw.snp, scn.sample_rate, traj.t, traj.state,
+                                       traj.torque, hw.ap)
         write_run_outputs(out_dir, cfg.resolved(), summary, traj, written, figures, export,
                           measured=measured)
         if as_json:
@@ -422,10 +423,11 @@ def compare(
 # ------------------------------------------------------------------------------------------
 @app.command()
 def identify(
-    log: Path = typer.Argument(..., help="Rig log CSV: columns t, x, y, beta, gamma, T_beta, T_gamma (SI units), e.g. a simulate folder's measured.csv or trajectory.csv."),
+    log: Path = typer.Argument(..., help="Rig log CSV: columns t, x, y, beta, gamma, T_beta, T_gamma (SI units) and optionally the motor voltages V_beta, V_gamma [V], e.g. a simulate folder's measured.csv or trajectory.csv."),
     out: Path = typer.Option(..., "--out", help="Output directory (created; fitted.yaml, fit.json, report.md, fit.png, residuals.png in it are replaced)."),
-    fit: str = typer.Option("m_b,I_p", "--fit", help="Comma-separated parameters to fit: Table 1.1's (r_b, m_b, z_b, z_p, m_p, I_p, I_pzz, g), friction (viscous_beta, coulomb_beta, rolling, ...), torque_gain_beta, torque_offset_beta, ... and sensor offsets offset_x, offset_y, offset_beta, offset_gamma."),
-    config: Optional[Path] = typer.Option(None, "--config", "-c", help="Config whose plant (model, axle order, parameters, friction) the fit starts from and keeps for everything not fitted; default: the thesis's coupled plant."),
+    fit: str = typer.Option("m_b,I_p", "--fit", help="Comma-separated parameters to fit: Table 1.1's (r_b, m_b, z_b, z_p, m_p, I_p, I_pzz, g), friction (viscous_beta, coulomb_beta, rolling, ...), torque_gain_beta, torque_offset_beta, ..., sensor offsets offset_x, offset_y, offset_beta, offset_gamma, and (from a voltage log, with a dc_motor --config) motor_torque_constant, motor_back_emf_constant, motor_resistance, motor_gear_ratio, motor_efficiency."),
+    config: Optional[Path] = typer.Option(None, "--config", "-c", help="Config whose plant (model, axle order, parameters, friction, and a dc_motor actuator's constants) the fit starts from and keeps for everything not fitted; default: the thesis's coupled plant."),
+    set_: List[str] = typer.Option([], "--set", help="Override a field of --config for the start, e.g. --set actuator.dc_motor.torque_constant=0.03 (a datasheet value)."),
     window: float = typer.Option(0.5, "--window", help="Length of each replay window [s]; each window starts from its own fitted state."),
     max_gap: Optional[float] = typer.Option(None, "--max-gap", help="Longest interval between rows that is not a gap [s] (default: 5 x the median interval); windows never span a gap."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object {params, ci95} (SI units; ci95 the half-width of the 95 % interval) on stdout."),
@@ -445,15 +447,19 @@ def identify(
         if out.exists() and not out.is_dir():
             raise UsageFailure(f"--out: {str(out)!r} exists and is not a folder")
         plant = Plant()
+        if set_ and config is None:
+            raise UsageFailure("--set: overrides a field of --config; give the config to start from")
         if config is not None:
             from ballplate_cli.config import load_config
 
-            cfg = load_config(config)
+            cfg = load_config(config, set_)
             bias = ((cfg.sensors or {}).get("position") or {}).get("bias", 0.0)
             bx, by = (bias, bias) if isinstance(bias, (int, float)) else bias
+            act = cfg.actuator or {}
             plant = Plant(model=cfg.plant.model, axle_order=cfg.plant.axle_order,
                           params=cfg.plant_parameters(), friction=cfg.plant.friction.parameters(),
-                          sensor_offset=(float(bx), float(by), 0.0, 0.0))
+                          sensor_offset=(float(bx), float(by), 0.0, 0.0),
+                          motor=dict(act["dc_motor"]) if act.get("model") == "dc_motor" else None)
         try:
             data = read_log(log)
         except LogError as exc:

@@ -40,8 +40,8 @@ def synthetic_log(randomize: str | None, duration: float, seed: int, extra=()):
                             "sensors.position.rate=200", *draw, *extra])
     scn, traj, m = run_simulation_config(cfg)
     assert m["status"] == "stable"
-    cols = measured_record(scn.hardware, scn.hardware_inputs().snp, scn.sample_rate, traj.t,
-                           traj.state, traj.torque)
+    hw = scn.hardware_inputs()
+    cols = measured_record(scn.hardware, hw.snp, scn.sample_rate, traj.t, traj.state, traj.torque, hw.ap)
     return cols, scn.params
 
 
@@ -139,6 +139,100 @@ def test_friction_fit_converges_in_a_few_hundred_replays_and_finds_the_hidden_co
     assert res.nfev <= 600
     assert np.all(np.abs(z) <= 3.0), z  # within 3 standard errors of the hidden values
     assert all(res.ci95[k] < v for k, v in HIDDEN_FRICTION.items() if k.startswith("coulomb") or k == "rolling")
+
+
+# --- the DC motor's constants, from a log with the motor voltages ------------------------------
+
+#: The rig's motor (``actuator.dc_motor``), driven as a PWM drive set at each sample.
+MOTOR = {"resistance": 2.0, "inductance": 0.001, "torque_constant": 0.025, "back_emf_constant": 0.025,
+         "gear_ratio": 17.68, "voltage_max": 12.0, "efficiency": 0.85}
+_MOTOR_OVERRIDES = ("actuator.model=dc_motor", "actuator.dc_motor.drive=sampled",
+                    *(f"actuator.dc_motor.{k}={v}" for k, v in MOTOR.items()))
+#: Where the motor fits start: 20 % off the hidden constants.
+MOTOR_START = {**MOTOR, "torque_constant": 0.03, "back_emf_constant": 0.02}
+MOTOR_FIT = ["motor_torque_constant", "motor_back_emf_constant"]
+
+
+def motor_z_scores(duration: float, seed: int):
+    cols, _ = synthetic_log(None, duration, seed, extra=_MOTOR_OVERRIDES)
+    res = fit_log(log_from_columns(cols), MOTOR_FIT, Plant(motor=MOTOR_START))
+    return np.array([(res.values[k] - MOTOR[k.removeprefix("motor_")]) / res.stderr[k] for k in MOTOR_FIT]), res
+
+
+@pytest.fixture(scope="module")
+def motor_log():
+    return synthetic_log(None, 3.0, 3, extra=_MOTOR_OVERRIDES)[0]
+
+
+def test_a_dc_motor_log_holds_the_voltages_the_drive_applied(motor_log):
+    """V = R T / (eta N K_t) + K_e N w at each sample (the motor's equation, written out here):
+    the recorded torque is the one right after the sample, the rate the true one there."""
+    cfg = load_config(LAB, ["duration=3.0", "metrics.discard_periods=0", "seed=3", "sensors.position.rate=200",
+                            *_MOTOR_OVERRIDES])
+    _, traj, _ = run_simulation_config(cfg)
+    m = MOTOR
+    t = motor_log["t"]
+    rows = np.searchsorted(traj.t, t + 1e-12, side="right") - 1  # the last record at each sample
+    for i, axle in enumerate(("beta", "gamma")):
+        w = traj.state[rows, 3 + 4 * i]
+        v = m["resistance"] * motor_log[f"T_{axle}"] / (m["efficiency"] * m["gear_ratio"] * m["torque_constant"]) \
+            + m["back_emf_constant"] * m["gear_ratio"] * w
+        np.testing.assert_allclose(motor_log[f"V_{axle}"], v, rtol=1e-9, atol=1e-9)
+        assert np.all(np.abs(motor_log[f"V_{axle}"]) <= m["voltage_max"] * (1 + 1e-9))
+    assert "V_beta" not in synthetic_log(None, 0.5, 3)[0]  # no motor, no voltage columns
+
+
+def test_motor_constants_are_fitted_from_the_voltages(motor_log):
+    res = fit_log(log_from_columns(motor_log), MOTOR_FIT, Plant(motor=MOTOR_START))
+    assert res.success and res.replayed_input == "voltage"
+    for k in MOTOR_FIT:
+        hidden = MOTOR[k.removeprefix("motor_")]
+        assert abs(res.values[k] - hidden) <= res.ci95[k], (k, res.values[k], res.ci95[k])
+        assert abs(MOTOR_START[k.removeprefix("motor_")] - hidden) > 5 * res.ci95[k]  # the start is far off
+    frag = config_fragment(res)
+    assert frag == {"actuator": {"dc_motor": {"torque_constant": res.values["motor_torque_constant"],
+                                              "back_emf_constant": res.values["motor_back_emf_constant"]}}}
+    merged = deep_merge(load_raw_config(LAB), {"actuator": {"model": "dc_motor", "dc_motor": MOTOR_START}})
+    cfg = config_from_dict(deep_merge(merged, frag), "merged")  # valid: the fields exist
+    assert cfg.actuator["dc_motor"]["torque_constant"] == res.values["motor_torque_constant"]
+
+
+def test_resistance_and_torque_constant_cannot_be_told_apart(motor_log):
+    """Only eta N K_t / R and eta N^2 K_t K_e / R reach the axle: K_t and R together are singular."""
+    res = fit_log(log_from_columns(motor_log), ["motor_torque_constant", "motor_resistance"],
+                  Plant(motor=MOTOR_START))
+    assert any("singular" in w or "confounded" in w for w in res.warnings), res.warnings
+
+
+def test_motor_constants_need_the_voltages_and_a_motor(motor_log, short_log, tmp_path):
+    from ballplate_cli.identify import FitInputError
+
+    with pytest.raises(FitInputError, match="V_beta"):
+        fit_log(log_from_columns(short_log[0]), MOTOR_FIT, Plant(motor=MOTOR_START))
+    with pytest.raises(FitInputError, match="dc_motor"):
+        fit_log(log_from_columns(motor_log), MOTOR_FIT)
+    # a voltage log fitted without a motor replays its torques, and says so
+    res = fit_log(log_from_columns({k: v[:200] for k, v in motor_log.items()}), ["I_p"])
+    assert res.replayed_input == "torque"
+    assert any("voltages" in w and "not used" in w for w in res.warnings)
+    log = _write_csv(tmp_path / "torques.csv", short_log[0])
+    line = _cli_error(["identify", str(log), "--fit", "motor_torque_constant", "--config", str(LAB),
+                       "--out", str(tmp_path / "fit")], tmp_path / "fit")
+    assert "dc_motor" in line
+
+
+def test_unknown_voltages_end_a_window_and_a_lone_voltage_column_is_refused(motor_log):
+    from ballplate_cli.analysis.rig_log import LogError
+
+    cols = {k: np.array(v, dtype=object) for k, v in motor_log.items()}
+    cols["V_beta"][50] = ""  # not recorded
+    log = log_from_columns(cols)
+    assert np.isnan(log.voltage[50, 0]) and np.isfinite(log.voltage[49, 0])
+    res = fit_log(log, ["motor_torque_constant"], Plant(motor=MOTOR_START))
+    assert not any(i0 <= 50 < i1 for i0, i1 in res.windows)  # no window integrates on from row 50
+    assert any(i1 == 50 for _, i1 in res.windows)
+    with pytest.raises(LogError, match="V_gamma"):
+        log_from_columns({k: v for k, v in motor_log.items() if k != "V_gamma"})
 
 
 # --- one-line errors, exit status 2, nothing written -------------------------------------------
@@ -269,6 +363,15 @@ def test_friction_fit_on_quantized_encoders_stays_within_three_standard_errors()
     z = np.concatenate([friction_z_scores(6.0, seed)[0] for seed in range(8)])
     assert np.all(np.abs(z) <= 3.0), z
     assert float(np.mean(z * z)) <= 2.0, z
+
+
+@pytest.mark.slow
+def test_motor_constant_intervals_over_eight_seeds():
+    """Measured over 8 seeds of 6 s (16 estimates): squared standard scores average 1.56, 2 of
+    16 just outside their 95 % interval (|z| 2.01 and 2.07), all within 3 standard errors."""
+    z = np.concatenate([motor_z_scores(6.0, seed)[0] for seed in range(8)])
+    assert np.all(np.abs(z) <= 3.0), z
+    assert float(np.mean(z * z)) <= 2.5, z
 
 
 def test_a_log_that_is_a_folder_a_device_or_too_large_is_refused_in_one_line(tmp_path, monkeypatch):

@@ -13,6 +13,12 @@ records its last instant twice). A missing measurement (an empty or NaN cell in 
 ``beta`` or ``gamma``, e.g. a camera frame without the ball) is skipped; the torques and ``t``
 must be numbers in every row.
 
+A rig whose motors take voltages may log them too, in the optional columns
+:data:`VOLTAGE_COLUMNS` ``V_beta``, ``V_gamma`` [V] (both or neither; the voltage of row i is
+held from t[i] to t[i + 1], as a PWM drive set at each sample holds it). ``identify`` then
+drives its replay with the voltages through the motor model and can fit the motor's constants.
+A voltage that is not known (an empty or NaN cell) ends the fit's window at that row.
+
 Bad input raises :class:`LogError`, a :class:`ValueError` whose ``field`` names the column (or
 ``rows``) and whose message says what is allowed.
 """
@@ -25,6 +31,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from ballplate_cli.loop.hardware import VOLTAGE_COLUMNS
+
+__all__ = ["LOG_COLUMNS", "MEASURED_COLUMNS", "MEASURED_STATE_INDEX", "MEASURED_UNITS", "VOLTAGE_COLUMNS",
+           "LogError", "RigLog", "log_from_columns", "read_log"]
 
 #: Columns a log must have.
 LOG_COLUMNS = ("t", "x", "y", "beta", "gamma", "T_beta", "T_gamma")
@@ -63,12 +74,16 @@ class RigLog:
         Axle torques T_beta, T_gamma [N m]; the torque of row i acts from t[i] to t[i + 1].
     source : str
         Where the log came from (its file name), for messages and labels.
+    voltage : ndarray (N, 2) or None
+        Motor voltages V_beta, V_gamma [V] (:data:`VOLTAGE_COLUMNS`), the voltage of row i held
+        from t[i] to t[i + 1]; NaN where not known; None when the log has no voltage columns.
     """
 
     t: np.ndarray
     measured: np.ndarray
     torque: np.ndarray
     source: str = "<log>"
+    voltage: np.ndarray | None = None
 
     @property
     def n_rows(self) -> int:
@@ -97,9 +112,17 @@ def log_from_columns(columns, source: str = "<log>", min_rows: int = MIN_ROWS) -
         raise LogError(missing[0], f"column {missing[0]!r} is missing; a log needs the columns "
                        f"{', '.join(LOG_COLUMNS)} (t [s], x, y [m], beta, gamma [rad], "
                        f"T_beta, T_gamma [N m])")
+    has_voltage = [c for c in VOLTAGE_COLUMNS if c in names]
+    if len(has_voltage) == 1:
+        other = next(c for c in VOLTAGE_COLUMNS if c not in names)
+        raise LogError(other, f"column {other!r} is missing; the voltage columns "
+                       f"{', '.join(VOLTAGE_COLUMNS)} [V] come together (or not at all)")
     data = {}
-    for name in LOG_COLUMNS:
+    for name in (*LOG_COLUMNS, *has_voltage):
         values = np.asarray(columns[name])
+        if name in VOLTAGE_COLUMNS and values.dtype == object:  # empty cells: voltage not known
+            values = np.array([np.nan if v is None or (isinstance(v, str) and not v.strip()) else v
+                               for v in values], dtype=object)
         try:
             data[name] = values.astype(float)
         except (TypeError, ValueError):
@@ -125,7 +148,11 @@ def log_from_columns(columns, source: str = "<log>", min_rows: int = MIN_ROWS) -
     measured = np.column_stack([data[c] for c in MEASURED_COLUMNS])[keep]
     measured[~np.isfinite(measured)] = np.nan
     torque = np.column_stack([data["T_beta"], data["T_gamma"]])[keep]
-    return RigLog(t=t[keep].copy(), measured=measured, torque=torque, source=source)
+    voltage = None
+    if has_voltage:
+        voltage = np.column_stack([data[c] for c in VOLTAGE_COLUMNS])[keep]
+        voltage[~np.isfinite(voltage)] = np.nan
+    return RigLog(t=t[keep].copy(), measured=measured, torque=torque, source=source, voltage=voltage)
 
 
 def read_log(path: str | os.PathLike, min_rows: int = MIN_ROWS) -> RigLog:

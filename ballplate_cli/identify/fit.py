@@ -35,9 +35,11 @@ from ballplate_cli.analysis.rig_log import (
     MEASURED_COLUMNS,
     MEASURED_STATE_INDEX,
     MEASURED_UNITS,
+    VOLTAGE_COLUMNS,
     RigLog,
 )
 from ballplate_cli.fieldtypes import close_match
+from ballplate_cli.hardware.actuators import AP_SIZE, DC_MOTOR_FIELDS, design_actuator
 from ballplate_cli.model.params import (
     PARAM_BOUNDS,
     PARAM_ORDER,
@@ -64,18 +66,26 @@ FRICTION_NAMES = {"viscous_beta": ("viscous", 0), "viscous_gamma": ("viscous", 1
 INPUT_NAMES = ("torque_gain_beta", "torque_gain_gamma", "torque_offset_beta", "torque_offset_gamma")
 #: Sensor offsets: the log reads the true value plus the offset (x, y [m], beta, gamma [rad]).
 OFFSET_NAMES = ("offset_x", "offset_y", "offset_beta", "offset_gamma")
+#: The DC motor's constants that can be fitted from a voltage log: name -> ``actuator.dc_motor``
+#: field. Only two combinations of them act on the axle, eta N K_t / R and eta N^2 K_t K_e / R
+#: (the quasi-static motor), so fit two at most (e.g. the torque and back-EMF constants).
+MOTOR_NAMES = {"motor_resistance": "resistance", "motor_torque_constant": "torque_constant",
+               "motor_back_emf_constant": "back_emf_constant", "motor_gear_ratio": "gear_ratio",
+               "motor_efficiency": "efficiency"}
 
 #: Every name ``fit`` accepts: Table 1.1's parameters that enter the plant's right-hand side,
-#: the friction constants, the torque gains and offsets, the sensor offsets.
-FIT_NAMES = (*PARAM_ORDER, *FRICTION_NAMES, *INPUT_NAMES, *OFFSET_NAMES)
+#: the friction constants, the torque gains and offsets, the sensor offsets, the motor constants.
+FIT_NAMES = (*PARAM_ORDER, *FRICTION_NAMES, *INPUT_NAMES, *OFFSET_NAMES, *MOTOR_NAMES)
 
 _FRICTION_UNITS = {"viscous_beta": "N m s/rad", "viscous_gamma": "N m s/rad", "coulomb_beta": "N m",
                    "coulomb_gamma": "N m", "rolling": "-"}
 _INPUT_UNITS = {"torque_gain_beta": "-", "torque_gain_gamma": "-", "torque_offset_beta": "N m",
                 "torque_offset_gamma": "N m"}
 _OFFSET_UNITS = dict(zip(OFFSET_NAMES, MEASURED_UNITS))
+_MOTOR_UNITS = {k: DC_MOTOR_FIELDS[f][0] for k, f in MOTOR_NAMES.items()}
 #: Unit of every fittable parameter.
-FIT_UNITS = {**{k: UNITS[k] for k in PARAM_ORDER}, **_FRICTION_UNITS, **_INPUT_UNITS, **_OFFSET_UNITS}
+FIT_UNITS = {**{k: UNITS[k] for k in PARAM_ORDER}, **_FRICTION_UNITS, **_INPUT_UNITS, **_OFFSET_UNITS,
+             **_MOTOR_UNITS}
 
 #: Typical size of each start-state component (x_scale of the solver) [m, m/s, rad, rad/s].
 _STATE_SCALE = np.array([0.1, 0.1, 0.05, 0.2, 0.1, 0.1, 0.05, 0.2])
@@ -110,6 +120,10 @@ class Plant:
         Offset of the (beta, gamma) torque [N m].
     sensor_offset : tuple of float
         What the log reads above the true x [m], y [m], beta [rad], gamma [rad].
+    motor : dict or None
+        The ``actuator.dc_motor`` section of a rig whose motors take voltages (field -> value,
+        SI units): a log with voltage columns is then replayed through this motor. None: the
+        log's torques act on the axles.
     """
 
     model: str = "coupled"
@@ -119,9 +133,12 @@ class Plant:
     torque_gain: tuple[float, float] = (1.0, 1.0)
     torque_offset: tuple[float, float] = (0.0, 0.0)
     sensor_offset: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    motor: dict | None = None
 
     def value(self, name: str) -> float:
         """The current value of fittable parameter ``name`` (SI units)."""
+        if name in MOTOR_NAMES:
+            return float(self.motor_values()[MOTOR_NAMES[name]])
         if name in PARAM_ORDER:
             return float(self.params.as_dict()[name])
         if name in FRICTION_NAMES:
@@ -150,22 +167,48 @@ class Plant:
                                        coulomb=tuple(fr["coulomb"]), rolling=fr["rolling"])
         inp = list(self.torque_gain + self.torque_offset)
         off = list(self.sensor_offset)
+        motor = self.motor
         for k, v in values.items():
             if k in INPUT_NAMES:
                 inp[INPUT_NAMES.index(k)] = float(v)
             elif k in OFFSET_NAMES:
                 off[OFFSET_NAMES.index(k)] = float(v)
+            elif k in MOTOR_NAMES:
+                motor = dict(motor if motor is not None else self.motor or {})
+                if motor.get("back_emf_constant") is None and "torque_constant" in motor:
+                    motor["back_emf_constant"] = motor["torque_constant"]  # fitted apart from now on
+                motor[MOTOR_NAMES[k]] = float(v)
         return dataclasses.replace(self, params=params, friction=friction,
                                    torque_gain=(inp[0], inp[1]), torque_offset=(inp[2], inp[3]),
-                                   sensor_offset=tuple(off))
+                                   sensor_offset=tuple(off), motor=motor)
+
+    def motor_values(self) -> dict:
+        """The motor's constants with their defaults filled in (K_e = K_t when not given).
+
+        Raises
+        ------
+        FitInputError
+            ``field`` ``plant``: the plant has no motor.
+        """
+        if self.motor is None:
+            raise FitInputError("plant", "the plant has no DC motor: give a config with "
+                                "actuator.model dc_motor")
+        out = {k: d for k, (_, _, _, d) in DC_MOTOR_FIELDS.items() if d is not None}
+        out.update({k: v for k, v in self.motor.items() if v is not None})
+        out.setdefault("back_emf_constant", out["torque_constant"])
+        return out
+
+    def actuator_vector(self) -> np.ndarray:
+        """The motor's actuator vector (:func:`~ballplate_cli.hardware.actuators.design_actuator`);
+        zeros when the plant has no motor."""
+        if self.motor is None:
+            return np.zeros(AP_SIZE)
+        return design_actuator({"model": "dc_motor", "dc_motor": dict(self.motor)}, self.params)
 
     def vector(self) -> np.ndarray:
         """The friction plant slot's parameter vector."""
         return friction_plant_vector(self.model, self.params, self.friction, self.axle_order)
 
-    def applied_torque(self, logged: np.ndarray) -> np.ndarray:
-        """Axle torques [N m] for the logged torques (N, 2): gain * logged + offset."""
-        return np.ascontiguousarray(logged * np.array(self.torque_gain) + np.array(self.torque_offset))
 
 
 @dataclass
@@ -209,6 +252,9 @@ class FitResult:
         What limits the result: confounded parameters, values at a bound, windows dropped.
     window : float
         Window length used [s].
+    replayed_input : {'torque', 'voltage'}
+        What drove the replay: the logged axle torques, or the logged motor voltages through
+        the plant's DC motor.
     """
 
     names: list[str]
@@ -232,6 +278,7 @@ class FitResult:
     message: str
     warnings: list[str]
     window: float
+    replayed_input: str = "torque"
 
     def as_dict(self) -> dict:
         """``{"params": name -> value, "ci95": name -> half-width}`` (SI units; a parameter
@@ -259,7 +306,14 @@ def check_fit_names(names: Sequence[str]) -> list[str]:
     return out
 
 
-def make_windows(t: np.ndarray, window: float, max_gap: float | None = None) -> np.ndarray:
+def uses_voltages(log: RigLog, plant: Plant) -> bool:
+    """Whether the replay is driven by the log's voltages through the plant's motor (the log has
+    voltage columns and the plant a DC motor) rather than by its torques."""
+    return log.voltage is not None and plant.motor is not None
+
+
+def make_windows(t: np.ndarray, window: float, max_gap: float | None = None,
+                 unknown_input: np.ndarray | None = None) -> np.ndarray:
     """Consecutive, non-overlapping windows of at most ``window`` seconds, none across a gap.
 
     Parameters
@@ -271,6 +325,8 @@ def make_windows(t: np.ndarray, window: float, max_gap: float | None = None) -> 
     max_gap : float or None
         An interval longer than this [s] is a gap (the torque in it is not known); default
         :data:`GAP_FACTOR` times the median interval.
+    unknown_input : ndarray (N,) of bool or None
+        Rows whose input (the voltage) is not known: the interval after such a row is a gap.
 
     Returns
     -------
@@ -279,7 +335,10 @@ def make_windows(t: np.ndarray, window: float, max_gap: float | None = None) -> 
     """
     dt = np.diff(t)
     gap = GAP_FACTOR * float(np.median(dt)) if max_gap is None else float(max_gap)
-    breaks = np.flatnonzero(dt > gap)  # a gap follows row b
+    cut = dt > gap
+    if unknown_input is not None:
+        cut |= np.asarray(unknown_input, dtype=bool)[:-1]
+    breaks = np.flatnonzero(cut)  # a gap follows row b
     seg_starts = np.concatenate([[0], breaks + 1])
     seg_ends = np.concatenate([breaks, [t.size - 1]])
     out = []
@@ -302,11 +361,13 @@ def _bounds(name: str, nominal: float) -> tuple[float, float]:
         return 0.0, np.inf
     if name.startswith("torque_gain"):
         return 1e-3, 1e3
+    if name in MOTOR_NAMES:  # > 0 (efficiency <= 1); a factor of 1000 either way
+        return 1e-3 * nominal, (1.0 if name == "motor_efficiency" else 1e3 * nominal)
     return -np.inf, np.inf
 
 
 def _scale(name: str, nominal: float) -> float:
-    if name in PARAM_ORDER:
+    if name in PARAM_ORDER or name in MOTOR_NAMES:
         return abs(nominal)
     return {"viscous_beta": 0.01, "viscous_gamma": 0.01, "coulomb_beta": 0.01, "coulomb_gamma": 0.01,
             "rolling": 0.01, "torque_gain_beta": 1.0, "torque_gain_gamma": 1.0,
@@ -355,6 +416,8 @@ class _Problem:
 
     def __init__(self, log: RigLog, names, plant: Plant, windows, h_max):
         self.log, self.names, self.plant, self.windows, self.h_max = log, names, plant, windows, h_max
+        self.voltage_mode = uses_voltages(log, plant)
+        self.inputs = np.ascontiguousarray(log.voltage if self.voltage_mode else log.torque, dtype=np.float64)
         self.t = np.ascontiguousarray(log.t, dtype=np.float64)
         self.first = np.ascontiguousarray(windows[:, 0])
         self.last = np.ascontiguousarray(windows[:, 1])
@@ -393,11 +456,14 @@ class _Problem:
         key = tuple(float(v) for v in theta[:self.P])
         if getattr(self, "_key", None) != key:  # the Jacobian's state columns keep the plant
             plant = self.plant.with_values(dict(zip(self.names, key)))
-            self._key, self._cached = key, (plant, plant.vector(), plant.applied_torque(self.log.torque))
-        plant, pp, torque = self._cached
+            ap = plant.actuator_vector() if self.voltage_mode else np.zeros(AP_SIZE)
+            self._key, self._cached = key, (plant, plant.vector(), ap, np.array(plant.torque_gain),
+                                            np.array(plant.torque_offset))
+        plant, pp, ap, gain, offset = self._cached
         x0s = np.ascontiguousarray(theta[self.P:].reshape(self.W, 8))
         pred = np.full((self.t.size, 8), np.nan)
-        replay_windows(pp, x0s, self.t, torque, self.first, self.last, self.h_max, pred)
+        replay_windows(pp, x0s, self.t, self.inputs, gain, offset, ap, self.voltage_mode, self.first,
+                       self.last, self.h_max, pred)
         return plant, pred
 
     def errors(self, theta) -> np.ndarray:
@@ -498,7 +564,15 @@ def fit_log(log: RigLog, fit: Sequence[str], plant: Plant | None = None, *,
     for what, v in (("window", window), ("step", step)) + ((("max_gap", max_gap),) if max_gap is not None else ()):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise FitInputError(what, f"must be a number of seconds > 0, got {v!r}")
-    windows = make_windows(log.t, window, max_gap)
+    motor_names = [k for k in names if k in MOTOR_NAMES]
+    if motor_names and plant.motor is None:
+        raise FitInputError("fit", f"{motor_names[0]} is a constant of the DC motor: give a config "
+                            "with actuator.model dc_motor (--config) to start from")
+    if motor_names and log.voltage is None:
+        raise FitInputError("fit", f"{motor_names[0]}: fitting the motor's constants needs the motor "
+                            f"voltages, the log's columns {', '.join(VOLTAGE_COLUMNS)} [V]; the log has "
+                            "torques only, which the motor's constants leave no trace in")
+    windows = _windows(log, plant, window, max_gap)
     if len(windows) == 0:
         raise FitInputError("rows", f"no window of {window:g} s holds {MIN_WINDOW_ROWS} rows between "
                             "gaps; the log is too short or too sparse (use a longer --window)")
@@ -562,6 +636,9 @@ def fit_log(log: RigLog, fit: Sequence[str], plant: Plant | None = None, *,
     for i0, i1 in windows:
         inside[i0:i1 + 1] = True
     predicted[~inside] = np.nan
+    if log.voltage is not None and plant.motor is None:
+        warnings.append(f"the log's voltages ({', '.join(VOLTAGE_COLUMNS)}) were not used: the plant has "
+                        "no DC motor (give a config with actuator.model dc_motor to replay them)")
     unused = int((~inside).sum())
     if unused:
         warnings.append(f"{unused} of {log.n_rows} rows lie in no window (gaps or windows with "
@@ -572,7 +649,8 @@ def fit_log(log: RigLog, fit: Sequence[str], plant: Plant | None = None, *,
                      window_states=res.x[prob.P:].reshape(prob.W, 8).copy(),
                      noise_std=_channel_rms(prob, prob.errors(res.x)), residual_scale=math.sqrt(s2), n_residuals=m,
                      n_unknowns=n_unknowns, nfev=nfev, success=bool(res.success),
-                     message=str(res.message), warnings=warnings, window=float(window))
+                     message=str(res.message), warnings=warnings, window=float(window),
+                     replayed_input="voltage" if prob.voltage_mode else "torque")
 
 
 #: Largest Jacobian (rows x unknowns) solved exactly, densely (128 MB); a larger fit uses the
@@ -603,6 +681,13 @@ def _least_squares(prob: _Problem, theta0, lb, ub, scale, max_nfev):
                              **common)
     return least_squares(prob, theta0, jac_sparsity=prob.sparsity(), tr_solver="lsmr",
                          tr_options={"regularize": False}, **common)
+
+
+def _windows(log: RigLog, plant: Plant, window: float, max_gap: float | None) -> np.ndarray:
+    """:func:`make_windows` of the log, a row with an unknown voltage ending a window when the
+    replay is driven by the voltages."""
+    unknown = np.any(~np.isfinite(log.voltage), axis=1) if uses_voltages(log, plant) else None
+    return make_windows(log.t, window, max_gap, unknown)
 
 
 def _channel_rms(prob: _Problem, err: np.ndarray) -> np.ndarray:
@@ -670,7 +755,7 @@ def predict_log(log: RigLog, plant: Plant, *, window: float = DEFAULT_WINDOW,
     rms : ndarray (4,)
         RMS of replayed minus logged, per channel [m, m, rad, rad].
     """
-    windows = make_windows(log.t, window, max_gap)
+    windows = _windows(log, plant, window, max_gap)
     if len(windows) == 0:
         raise FitInputError("rows", f"no window of {window:g} s holds {MIN_WINDOW_ROWS} rows")
     prob = _Problem(log, [], plant, windows, step)

@@ -4,8 +4,8 @@ numbers as JSON, a markdown report and its figures.
 Files (:data:`IDENTIFY_FILES`), each written atomically once the fit is done:
 
 * ``fitted.yaml`` - a config fragment to merge into a simulation config: ``plant.params`` (Table
-  1.1), ``plant.friction`` and ``sensors.position.bias`` (the camera offsets) for the fitted
-  parameters that have a config field. Torque gains and offsets and the angle offsets have
+  1.1), ``plant.friction``, ``actuator.dc_motor`` (the motor's constants) and
+  ``sensors.position.bias`` (the camera offsets) for the fitted parameters that have a config field. Torque gains and offsets and the angle offsets have
   none; they are listed there as comments and in the report.
 * ``fit.json`` - ``params``, ``ci95`` (half-widths), ``stderr``, ``nominal``, ``units`` and the
   fit's statistics.
@@ -25,7 +25,7 @@ import yaml
 
 from ballplate_cli.analysis.rig_log import MEASURED_COLUMNS
 from ballplate_cli.atomic import atomic_write_text
-from ballplate_cli.identify.fit import FIT_UNITS, FRICTION_NAMES, FitResult
+from ballplate_cli.identify.fit import FIT_UNITS, FRICTION_NAMES, MOTOR_NAMES, FitResult
 from ballplate_cli.model.params import PARAM_ORDER
 
 IDENTIFY_FILES = ("fitted.yaml", "fit.json", "report.md", "fit.png", "residuals.png")
@@ -38,8 +38,10 @@ def config_fragment(result: FitResult) -> dict:
 
     ``plant.params.<name>`` for Table 1.1's parameters; ``plant.friction`` with ``viscous`` /
     ``coulomb`` as ``[beta, gamma]`` pairs (the axle not fitted keeps its starting value) and
-    ``rolling``; ``sensors.position.bias`` ``[x, y]`` for the camera offsets (it takes effect in
-    a config with a sampled controller, ``controller.sample_rate``).
+    ``rolling``; ``actuator.dc_motor.<field>`` for the motor's constants (merged into the
+    config's ``actuator.dc_motor`` section, which names the motor's other constants);
+    ``sensors.position.bias`` ``[x, y]`` for the camera offsets (it takes effect in a config with
+    a sampled controller, ``controller.sample_rate``).
     """
     v = result.values
     plant = result.plant
@@ -57,6 +59,9 @@ def config_fragment(result: FitResult) -> dict:
         if "rolling" in attrs:
             fr["rolling"] = float(plant.friction.rolling)
         frag.setdefault("plant", {})["friction"] = fr
+    motor = {MOTOR_NAMES[k]: v[k] for k in result.names if k in MOTOR_NAMES}
+    if motor:
+        frag["actuator"] = {"dc_motor": motor}
     if "offset_x" in v or "offset_y" in v:
         frag["sensors"] = {"position": {"bias": [float(plant.sensor_offset[0]),
                                                  float(plant.sensor_offset[1])]}}
@@ -92,7 +97,7 @@ def fit_json(result: FitResult) -> dict:
         window=result.window, n_windows=int(len(result.windows)), n_residuals=result.n_residuals,
         n_unknowns=result.n_unknowns, residual_scale=result.residual_scale,
         residual_rms=dict(zip(MEASURED_COLUMNS, map(float, result.noise_std))),
-        success=result.success, warnings=list(result.warnings))
+        success=result.success, replayed_input=result.replayed_input, warnings=list(result.warnings))
     return obj
 
 
@@ -104,8 +109,10 @@ def report_markdown(result: FitResult, source: str) -> str:
     """``report.md``: the fitted values, the fit's statistics, warnings and figures."""
     lines = [f"# Parameters fitted to `{Path(source).name}`", "",
              f"Log: `{source}`, {result.t.size} rows over {result.t[-1] - result.t[0]:.3f} s. "
-             f"The logged torques were replayed through the {result.plant.model} plant "
-             f"({result.plant.axle_order}) in {len(result.windows)} windows of at most "
+             f"The logged {'motor voltages' if result.replayed_input == 'voltage' else 'torques'} "
+             f"were replayed through the {result.plant.model} plant ({result.plant.axle_order})"
+             f"{' and its DC motor' if result.replayed_input == 'voltage' else ''} "
+             f"in {len(result.windows)} windows of at most "
              f"{result.window:g} s, each from its own fitted start state (positions, angles and "
              "velocities).", "",
              "| parameter | start | fitted | 95 % interval | unit |", "|---|---|---|---|---|"]

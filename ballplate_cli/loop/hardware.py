@@ -167,7 +167,12 @@ def resolve(hw: HardwareSpec, *, params, design_A, design_B, sample_rate, durati
     return Resolved(slots, snp, sns0, ep, xe0, ap, dp, evt, evd, lim)
 
 
-def measured_record(hw: HardwareSpec, snp: np.ndarray, sample_rate: float, t, state, torque) -> dict:
+#: The motor-voltage columns [V] of a measured record (and of a rig log) for a ``dc_motor``.
+VOLTAGE_COLUMNS = ("V_beta", "V_gamma")
+
+
+def measured_record(hw: HardwareSpec, snp: np.ndarray, sample_rate: float, t, state, torque,
+                    ap: np.ndarray | None = None) -> dict:
     """What the rig's computer records: the sensors' reading at every controller sample of a
     run, with the torque applied from that sample on.
 
@@ -189,11 +194,19 @@ def measured_record(hw: HardwareSpec, snp: np.ndarray, sample_rate: float, t, st
         The run's record at the integrator's steps: instants (N,) [s], plant state (N, >= 8)
         and applied torques (N, 2) [N m]; the adaptive integrator lands on every sample instant.
 
+    ap : ndarray or None
+        The run's actuator vector (:attr:`Resolved.ap`); for a ``dc_motor`` the record adds the
+        motor voltages.
+
     Returns
     -------
     dict of str to ndarray
         Columns ``t`` [s], ``x``, ``y`` [m], ``beta``, ``gamma`` [rad] (measured), ``T_beta``,
-        ``T_gamma`` [N m] (applied from the sample until the next), one row per sample.
+        ``T_gamma`` [N m] (applied from the sample until the next), one row per sample; with a
+        ``dc_motor`` also ``V_beta``, ``V_gamma`` [V]: the voltage at the sample,
+        R T / (eta N K_t) + K_e N w from the torque and axle rate there (for a sampled drive the
+        voltage it holds until the next sample). Where the drive's current limit acted the
+        voltage cannot be told from the torque and is NaN.
     """
     t = np.asarray(t, dtype=float)
     state = np.asarray(state, dtype=float)
@@ -218,5 +231,9 @@ def measured_record(hw: HardwareSpec, snp: np.ndarray, sample_rate: float, t, st
         else:
             sensors.measure(int(k), float(tk[row]), x, snp, ss, y)
         out[row] = y[0], y[4], y[2], y[6]
-    return {"t": tk, "x": out[:, 0], "y": out[:, 1], "beta": out[:, 2], "gamma": out[:, 3],
-            "T_beta": torque[idx, 0], "T_gamma": torque[idx, 1]}
+    record = {"t": tk, "x": out[:, 0], "y": out[:, 1], "beta": out[:, 2], "gamma": out[:, 3],
+              "T_beta": torque[idx, 0], "T_gamma": torque[idx, 1]}
+    if ap is not None and int(ap[actuators.AP_MODEL]) == actuators.ACTUATOR_MODELS.index("dc_motor"):
+        for i, name in enumerate(VOLTAGE_COLUMNS):
+            record[name] = actuators.dc_motor_terminal_voltage(torque[idx, i], state[idx, 3 + 4 * i], ap)
+    return record

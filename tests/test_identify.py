@@ -221,6 +221,23 @@ def test_motor_constants_need_the_voltages_and_a_motor(motor_log, short_log, tmp
     assert "dc_motor" in line
 
 
+def test_set_changes_the_configs_start_and_needs_the_config(motor_log, tmp_path):
+    log = _write_csv(tmp_path / "motor.csv", {k: v[:300] for k, v in motor_log.items()})
+    line = _cli_error(["identify", str(log), "--fit", "motor_torque_constant", "--set",
+                       "actuator.dc_motor.torque_constant=0.03", "--out", str(tmp_path / "a")], tmp_path / "a")
+    assert "--set" in line and "--config" in line
+    cfg = tmp_path / "motor.yaml"
+    raw = deep_merge(load_raw_config(LAB), {"actuator": {"model": "dc_motor", "dc_motor": MOTOR}})
+    cfg.write_text(yaml.safe_dump(raw))
+    r = runner.invoke(app, ["identify", str(log), "--fit", "motor_torque_constant", "--config", str(cfg),
+                            "--set", "actuator.dc_motor.torque_constant=0.03", "--out", str(tmp_path / "b"), "--json"])
+    assert r.exit_code == 0, r.output
+    obj = json.loads(r.stdout)
+    assert abs(obj["params"]["motor_torque_constant"] - MOTOR["torque_constant"]) <= obj["ci95"]["motor_torque_constant"]
+    start = json.loads((tmp_path / "b" / "fit.json").read_text())["nominal"]
+    assert start == {"motor_torque_constant": 0.03}  # the fit started from the --set value
+
+
 def test_unknown_voltages_end_a_window_and_a_lone_voltage_column_is_refused(motor_log):
     from ballplate_cli.analysis.rig_log import LogError
 

@@ -153,6 +153,14 @@ def test_stability_edges_never_stable_and_all_stable():
     assert e["edge"] == 5 and e["fastest_stable"] == 3 and e["monotone"] == 0.0
 
 
+def test_stability_edges_with_several_runs_per_period():
+    """Seeds pooled: the slowest period with one lost run has no edge (it used to raise)."""
+    e = S.stability_edges([3, 3, 3.5, 3.5], [True, False, False, True])
+    assert math.isnan(e["edge"]) and e["last_unstable"] == 3.5 and e["fastest_stable"] == 3
+    e = S.stability_edges([3, 3, 3.5, 3.5], [True, False, True, True])
+    assert e["edge"] == 3.5 and e["last_unstable"] == 3
+
+
 # --------------------------------------------------------------------------------------------
 # claims
 # --------------------------------------------------------------------------------------------

@@ -58,12 +58,11 @@ def stability_edges(periods: Any, stable: Any) -> dict[str, float]:
     p, s = p[order], s[order]
     fastest = float(p[s].min()) if s.any() else nan
     last_unstable = float(p[~s].max()) if (~s).any() else nan
-    if not s[-1]:
+    above = p[p > last_unstable] if not np.isnan(last_unstable) else p
+    if not s[-1] or above.size == 0:  # the slowest period has an unstable run (runs may repeat one)
         edge = nan
-    elif np.isnan(last_unstable):
-        edge = float(p[0])
     else:
-        edge = float(p[p > last_unstable].min())
+        edge = float(above.min())
     monotone = 1.0 if (np.isnan(last_unstable) or not (s & (p < last_unstable)).any()) else 0.0
     return dict(fastest_stable=fastest, edge=edge, last_unstable=last_unstable,
                 min_period=float(p[0]), max_period=float(p[-1]), monotone=monotone)

@@ -86,7 +86,8 @@ def test_hardware_study_files_expand():
     assert counts == {"hardware_mismatch": 150, "hardware_noise": 180, "hardware_poke": 6,
                       "hardware_poke_steady": 6, "hardware_poke_strength": 60,
                       "hardware_combined": 27, "hardware_frontier": 96,
-                      "hardware_rate": 270}
+                      "hardware_rate": 270, "hardware_mismatch_mpc": 160,
+                      "hardware_mismatch_mpc_nominal": 24}
 
 
 # feed forward, quadrifolium T_r = 6 s, a 0.1 m/s poke in the second period: the ball is lost

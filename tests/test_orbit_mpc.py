@@ -240,3 +240,79 @@ def test_noise_aware_keeps_the_ball_on_the_noisy_rig(period):
     assert fixed["status"] != "stable"
     assert aware["status"] == "stable"
     assert aware["peak_torque"] <= TMAX * (1 + 1e-12)
+
+
+@pytest.mark.slow
+def test_a_wide_planning_margin_keeps_every_mismatched_draw_on_the_noisy_rig(tmp_path):
+    """studies/hardware_mismatch_mpc.yaml against its nominal twin: with 10 % mismatch on six
+    parameters (20 draws) a margin of 0.4 keeps every draw at T_r = 3.5 and 3 s, the median
+    LSED within 1.5 times the same design's nominal value; the noise-aware default margin
+    (about 0.05) loses draws at both periods."""
+    from pathlib import Path
+
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from ballplate_cli.cli import app
+
+    studies = Path(__file__).resolve().parents[1] / "studies"
+    r = CliRunner().invoke(app, ["study", str(studies / "hardware_mismatch_mpc.yaml"),
+                                 str(studies / "hardware_mismatch_mpc_nominal.yaml"), "--out", str(tmp_path),
+                                 "--jobs", "2"])
+    assert r.exit_code == 0, r.output
+    runs = pd.read_csv(tmp_path / "hardware_mismatch_mpc" / "runs.csv")
+    nominal = pd.read_csv(tmp_path / "hardware_mismatch_mpc_nominal" / "runs.csv")
+    for period in (3.5, 3.0):
+        at = runs[(runs["setpoint.period"] == period)]
+        wide = at[at["controller.mpc.margin"] == 0.4]
+        assert len(wide) == 20 and (wide["status"] == "stable").all(), wide[["seed", "status"]]
+        ref = nominal[(nominal["setpoint.period"] == period) & (nominal["controller.mpc.margin"] == 0.4)]
+        assert (ref["status"] == "stable").all()
+        assert wide["lsed_normalized"].median() <= 1.5 * ref["lsed_normalized"].median()
+        narrow = at[at["controller.mpc.margin"] == 0.05]
+        assert (narrow["status"] != "stable").sum() >= 3
+
+
+@pytest.mark.slow
+def test_the_3_s_poke_at_3_5_s_is_beyond_the_actuator():
+    """docs/orbit-mpc.md: from the state the 0.5 m/s poke at t = 3 s leaves on the T_r = 3.5 s
+    orbit, even the largest tilt-back torque (T_beta = -T_max from the poke on, any T_gamma)
+    lets the ball reach the plate's edge within 0.3 s, and the MPC run fails at that time."""
+    from scipy.integrate import solve_ivp
+
+    from ballplate_cli import api
+    from ballplate_cli.model.plant import plant_vector, thesis_plant
+
+    def cfg(duration, pokes):
+        return api.load({"plant": {"model": "coupled"},
+                         "controller": {"kind": "orbit_mpc", "tau": None, "delay": 1, "sample_rate": 200,
+                                        "mpc": {"q_position": 1e4, "q_velocity": 1e2, "margin": 0.05}},
+                         "setpoint": {"kind": "rose", "n": 2, "d": 1, "r": 0.15, "period": 3.5},
+                         "estimator": {"kind": "kalman"}, "duration": duration,
+                         "metrics": {"discard_periods": 0}, "disturbances": pokes})
+
+    before = api.simulate(cfg(3.0, [])).trajectory
+    x0 = before.state[-1, :8].copy()
+    x0[1] += 0.5  # the poke
+    p = PlantParameters()
+    pp = plant_vector("coupled", p, "beta_outer")
+    edge = p.half_width
+
+    def leaves(t_gamma):
+        def f(t, s):
+            dx = np.empty(8)
+            thesis_plant(np.ascontiguousarray(s), np.array([-p.torque_max, t_gamma]), pp, dx)
+            return dx
+
+        def at_edge(t, s):
+            return edge - abs(s[0])
+        at_edge.terminal = True
+        sol = solve_ivp(f, (0.0, 1.0), x0, events=at_edge, rtol=1e-10, atol=1e-12, max_step=1e-3)
+        return sol.t_events[0]
+
+    for t_gamma in (-p.torque_max, 0.0, p.torque_max):
+        hit = leaves(t_gamma)
+        assert hit.size == 1 and hit[0] < 0.3, (t_gamma, hit)
+    run = api.simulate(cfg(14.0, [{"kind": "poke", "time": 3.0, "velocity": [0.5, 0.0]}]))
+    assert run.metrics["status"] == "off_plate"
+    assert abs(run.metrics["failure_time"] - 3.0 - leaves(0.0)[0]) < 0.02

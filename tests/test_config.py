@@ -583,7 +583,7 @@ def test_a_desired_path_off_the_plate_is_an_error_unless_allowed():
 
 
 def test_new_fields_at_their_defaults_keep_the_resolved_dict_and_run_ids():
-    from ballplate_cli.sweep_engine.sweep import run_id
+    from ballplate_cli.sweep_engine.grid import run_id
 
     res = config_from_dict({}).resolved()
     assert "allow_offplate_setpoint" not in res["plant"] and res["output"] == {"dir": "results/unnamed"}

@@ -255,11 +255,19 @@ def test_varying_fields():
     assert varying_fields([BASE]) == []
 
 
+def test_a_field_that_differs_only_in_a_later_config_varies_and_order_is_first_appearance():
+    cfgs = [{"a": 1, "b": {"c": 2.0}}, {"a": 1, "b": {"c": 2}}, {"a": 1, "b": {"c": 2, "d": [1]}},
+            {"a": True, "b": {"c": 2}}]
+    assert varying_fields(cfgs) == ["a", "b.d"]
+    assert varying_fields([{"b": {"c": 1}}, {"b": {}}]) == ["b.c", "b"]  # an empty mapping is a leaf
+
+
 @pytest.mark.parametrize("a, b, differ", [
     (6, 6.0, False), (np.float64(0.5), 0.5, False), (float("nan"), float("nan"), False),
     (True, 1, True), (0, False, True), (None, "<missing>", True), ([1, 2], (1.0, 2), False),
     ([{"a": 1}], [{"a": 1.0}], False), ([1], 1, True), (float("inf"), float("-inf"), True),
     ("1", 1, True), (1e300, 1e300, False), (0.1, 1 / 10, False), (0.1, 0.2, True),
+    (-0.0, 0.0, False), (2.5, 2.5000000000000004, True),
 ])
 def test_a_field_varies_exactly_when_its_canonical_json_differs(a, b, differ):
     from ballplate_cli.sweep_engine.grid import _canonical

@@ -8,6 +8,7 @@ list: ``"disturbances.0.velocity.1"`` is the y velocity of the first disturbance
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Mapping
 from typing import Any
 
@@ -20,10 +21,18 @@ def split_path(path: str) -> list[str]:
     """Split a dotted path into its keys; raise ValueError on an empty path or component."""
     if not isinstance(path, str) or not path:
         raise ValueError(f"field path must be a non-empty string, got {path!r}")
+    return list(_split(path))
+
+
+@functools.lru_cache(maxsize=4096)
+def _split(path: str) -> tuple[str, ...]:
+    # a sweep reads the same few paths of every run's config: split each once
+    if not isinstance(path, str) or not path:
+        raise ValueError(f"field path must be a non-empty string, got {path!r}")
     parts = path.split(".")
     if any(not p.strip() for p in parts):
         raise ValueError(f"invalid field path {path!r}: empty component")
-    return parts
+    return tuple(parts)
 
 
 def get_dotted(cfg: Mapping, path: str, default: Any = _MISSING) -> Any:
@@ -50,7 +59,7 @@ def get_dotted(cfg: Mapping, path: str, default: Any = _MISSING) -> Any:
         If the path does not exist and no ``default`` is given.
     """
     node: Any = cfg
-    parts = split_path(path)
+    parts = _split(path) if isinstance(path, str) and path else split_path(path)
     for i, key in enumerate(parts):
         if isinstance(node, Mapping) and key in node:
             node = node[key]

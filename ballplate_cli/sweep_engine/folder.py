@@ -175,12 +175,16 @@ def read_configs(out_dir: str | os.PathLike) -> dict[str, dict]:
     return out
 
 
-def write_configs(out_dir: str | os.PathLike, runs: Sequence[tuple[int, str, dict]]) -> None:
-    """Append the configs of ``runs`` not yet in ``configs.jsonl``: one write, one fsync."""
+def write_configs(out_dir: str | os.PathLike, runs: Sequence[tuple[int, str, dict]],
+                  texts: Mapping[str, str] | None = None) -> None:
+    """Append the configs of ``runs`` not yet in ``configs.jsonl``: one write, one fsync.
+    ``texts`` (run id -> :func:`canonical_json` of its config), when given, spares writing each
+    config's canonical JSON a second time."""
     path = Path(out_dir) / CONFIGS_FILE
     have = read_configs(out_dir)
+    texts = texts or {}
     # canonical_json is already compact JSON with sorted keys: no need to parse and dump it again
-    lines = [f'{{"run_id":{json.dumps(rid)},"config":{canonical_json(cfg)}}}'
+    lines = [f'{{"run_id":{json.dumps(rid)},"config":{texts.get(rid) or canonical_json(cfg)}}}'
              for _, rid, cfg in runs if rid not in have]
     if not lines:
         return

@@ -263,19 +263,32 @@ def run_id(resolved_cfg: Mapping) -> str:
     str
         16 lowercase hexadecimal characters.
     """
-    return hashlib.sha256(canonical_json(resolved_cfg).encode("ascii")).hexdigest()[:16]
+    return run_id_of_text(canonical_json(resolved_cfg))
+
+
+def run_id_of_text(text: str) -> str:
+    """:func:`run_id` of a config given its :func:`canonical_json` text."""
+    return hashlib.sha256(text.encode("ascii")).hexdigest()[:16]
 
 
 def flatten(cfg: Mapping, prefix: str = "") -> dict[str, Any]:
     """Leaves of a nested config by dotted name (empty mappings and lists are leaves)."""
     out: dict[str, Any] = {}
+    _flatten_into(cfg, prefix, out)
+    return out
+
+
+def _flatten_into(cfg: Mapping, prefix: str, out: dict[str, Any]) -> None:
     for key, value in cfg.items():
         name = f"{prefix}{key}"
-        if isinstance(value, Mapping) and value:
-            out.update(flatten(value, name + "."))
+        t = type(value)  # the common types first: the Mapping check is slow
+        if (t is dict or (t not in _NOT_MAPPINGS and isinstance(value, Mapping))) and value:
+            _flatten_into(value, name + ".", out)
         else:
             out[name] = value
-    return out
+
+
+_NOT_MAPPINGS = frozenset((str, int, float, bool, type(None), list, tuple))
 
 
 def varying_fields(configs: Sequence[Mapping]) -> list[str]:
@@ -305,10 +318,25 @@ def varying_fields(configs: Sequence[Mapping]) -> list[str]:
     for name in names:
         if is_label_field(name):
             continue
-        first = _value_key(flats[0].get(name, _MISSING))
-        if any(_value_key(f.get(name, _MISSING)) != first for f in flats[1:]):
-            varying.append(name)
+        v0 = flats[0].get(name, _MISSING)
+        k0 = None
+        for f in flats[1:]:
+            v = f.get(name, _MISSING)
+            # the same object, or an equal plain scalar of the same type, has the same key
+            if v is v0 or (type(v) is type(v0) and type(v) in _PLAIN and v == v0):
+                continue
+            if k0 is None:
+                k0 = _value_key(v0)
+            if _value_key(v) != k0:
+                varying.append(name)
+                break
     return varying
+
+
+#: Leaf types whose equal values of one type always have equal canonical JSON (a float's text
+#: is its repr, or an integral float's integer; NaN is not equal to itself, so it takes the
+#: general comparison).
+_PLAIN = (str, int, float, bool)
 
 
 _MISSING = "<missing>"

@@ -44,7 +44,7 @@ from ballplate_cli.sweep_engine.folder import (
     record_identity,
     write_configs,
 )
-from ballplate_cli.sweep_engine.grid import run_id, varying_fields
+from ballplate_cli.sweep_engine.grid import canonical_json, run_id_of_text, varying_fields
 from ballplate_cli.sweep_engine.lock import SweepLock
 from ballplate_cli.sweep_engine.progress import Progress
 from ballplate_cli.sweep_engine.records import (
@@ -78,14 +78,19 @@ def _to_retry(records: Mapping[str, Mapping], wanted: set[str],
     return {status: n for status, n in counts.items() if n}
 
 
-def _unique_runs(configs: Sequence[dict]) -> list[tuple[int, str, dict]]:
+def _unique_runs(configs: Sequence[dict], texts: dict[str, str] | None = None) -> list[tuple[int, str, dict]]:
+    """(index, run id, config) of each distinct run, in order; ``texts``, when given, is filled
+    with each run's canonical JSON (run id -> text), which ``configs.jsonl`` stores."""
     runs: list[tuple[int, str, dict]] = []
     seen: set[str] = set()
     for index, cfg in enumerate(configs):
-        rid = run_id(cfg)
+        text = canonical_json(cfg)
+        rid = run_id_of_text(text)
         if rid not in seen:
             seen.add(rid)
             runs.append((index, rid, cfg))
+            if texts is not None:
+                texts[rid] = text
     return runs
 
 
@@ -254,7 +259,8 @@ def run_sweep(
     configs = [dict(c) for c in configs]
     out_dir = prepare_out_dir(out_dir)
     fields = _table_fields(configs, swept_fields)
-    runs = _unique_runs(configs)
+    texts: dict[str, str] = {}
+    runs = _unique_runs(configs, texts)
 
     if backend == "serial":
         n_jobs, jobs_label = 1, "1"
@@ -281,7 +287,7 @@ def run_sweep(
                 from ballplate_cli.provenance import write_provenance
 
                 write_provenance(out_dir, provenance_config)
-            write_configs(out_dir, runs)
+            write_configs(out_dir, runs, texts)
             records: dict[str, dict] = {}
             for rec in read_records(records_path, repair=True):
                 records[rec["run_id"]] = rec

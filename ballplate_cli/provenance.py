@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 from datetime import datetime, timezone
@@ -31,13 +32,50 @@ _PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 
 
 def package_versions(names: tuple[str, ...] = PACKAGES) -> dict[str, str]:
-    """Installed versions of ``names`` (distribution names), skipping missing ones."""
+    """Installed versions of ``names`` (distribution names), skipping missing ones.
+
+    Read from the names of the ``*.dist-info`` folders on ``sys.path`` (``name-version``, the
+    first path entry holding the name wins, as for :func:`importlib.metadata.version`): one
+    directory listing instead of a metadata lookup per name, which cost every command writing
+    provenance 35-40 ms. A distribution found only as an ``*.egg-info`` folder without its
+    version in the name is asked from :mod:`importlib.metadata`.
+    """
+    found = _installed_versions()
     out = {}
     for name in names:
+        version = found.get(_normalized(name))
+        if version == "":
+            try:
+                version = metadata.version(name)
+            except metadata.PackageNotFoundError:
+                continue
+        if version:
+            out[name] = version
+    return out
+
+
+def _normalized(name: str) -> str:
+    """A distribution name as PEP 503 compares them (``PyYAML``, ``pyyaml``, ``py_yaml``)."""
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def _installed_versions() -> dict[str, str]:
+    """Normalized distribution name -> version ("" when the folder name does not say)."""
+    out: dict[str, str] = {}
+    for entry in sys.path:
         try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
+            listing = os.listdir(entry or ".")
+        except OSError:
             continue
+        for folder in listing:
+            if folder.endswith(".dist-info"):
+                stem = folder[:-len(".dist-info")]
+            elif folder.endswith(".egg-info"):
+                stem = folder[:-len(".egg-info")]
+            else:
+                continue
+            name, _, rest = stem.partition("-")
+            out.setdefault(_normalized(name), rest.split("-")[0])
     return out
 
 

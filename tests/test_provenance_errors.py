@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from ballplate_cli import __version__
 from ballplate_cli.errors import UsageFailure, plural, run_guarded
-from ballplate_cli.provenance import build_provenance, write_provenance
+from ballplate_cli.provenance import PACKAGES, build_provenance, package_versions, write_provenance
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -102,3 +102,29 @@ def test_an_interrupt_inside_compiled_code_is_an_interruption(tmp_path, monkeypa
     assert res.exit_code == 130, res.stderr
     assert res.stderr.strip().splitlines() == ["stopped by you"]
     assert not list(tmp_path.iterdir())  # no internal-error log
+
+
+
+def test_package_versions_agree_with_importlib_metadata():
+    from importlib import metadata
+
+    want = {}
+    for name in PACKAGES:
+        try:
+            want[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    assert package_versions() == want
+    assert {"numpy", "scipy", "numba", "pyyaml"} <= set(want)
+
+
+def test_package_versions_read_folder_names_first_path_entry_wins(tmp_path, monkeypatch):
+    first, second = tmp_path / "a", tmp_path / "b"
+    for folder in ("PyYAML-6.0.1.dist-info", "numpy-2.0.0.dist-info", "sympy.egg-info"):
+        (first / folder).mkdir(parents=True)
+    for folder in ("pyyaml-5.0.dist-info", "scipy-1.2.3-py3.11.egg-info"):
+        (second / folder).mkdir(parents=True)
+    monkeypatch.setattr("sys.path", [str(first), str(second), str(tmp_path / "missing")])
+    got = package_versions(("pyyaml", "numpy", "scipy", "sympy", "pandas"))
+    # sympy's egg-info folder names no version and has no metadata here: it is left out, as missing
+    assert got == {"pyyaml": "6.0.1", "numpy": "2.0.0", "scipy": "1.2.3"}

@@ -47,7 +47,7 @@ def package_versions(names: tuple[str, ...] = PACKAGES) -> dict[str, str]:
         if version == "":
             try:
                 version = metadata.version(name)
-            except metadata.PackageNotFoundError:
+            except Exception:  # noqa: BLE001 - not found, or a folder without its metadata file: left out
                 continue
         if version:
             out[name] = version

@@ -316,3 +316,56 @@ def test_the_3_s_poke_at_3_5_s_is_beyond_the_actuator():
     run = api.simulate(cfg(14.0, [{"kind": "poke", "time": 3.0, "velocity": [0.5, 0.0]}]))
     assert run.metrics["status"] == "off_plate"
     assert abs(run.metrics["failure_time"] - 3.0 - leaves(0.0)[0]) < 0.02
+
+
+def test_needed_torque_of_the_nominal_plant_is_the_orbits_own():
+    """The mismatch-aware design's measure: the nominal plant needs exactly the orbit's torques
+    (forward and inverse dynamics agree); a plate 20 % heavier needs more."""
+    spec = dict(n=2, d=1, r=0.15, period=6.0, params=PlantParameters(), model="coupled",
+                axle_order="beta_outer", margin=0.01, n_intervals=100)
+    orbit = solve_reference(TrackingDesign(**spec))
+    P = PlantParameters()
+    peaks = mpc.needed_torque_peaks(orbit, P, [P, P.replace(I_p=1.2 * P.I_p)], "beta_outer", "coupled")
+    assert peaks[0] == pytest.approx(np.max(np.abs(orbit.torque)), rel=1e-9)
+    assert peaks[1] > peaks[0] * 1.01
+
+
+def test_mismatch_margin_takes_the_first_margin_every_draw_fits(monkeypatch):
+    """The ladder is walked from the design's own margin up; the first whose orbit every drawn
+    plant can follow within T_max (1 - reserve) is kept (the needed torques stubbed: falling by
+    0.1 T_max per step of the ladder)."""
+    from ballplate_cli.control.orbit_mpc.settings import MpcSettings
+
+    P = PlantParameters()
+    td = TrackingDesign(n=2, d=1, r=0.15, period=6.0, params=P, model="coupled", axle_order="beta_outer",
+                        margin=0.01, n_intervals=100)
+    solved = []
+    monkeypatch.setattr(mpc, "solve_reference", lambda d: solved.append(d.margin) or solve_reference(td))
+    monkeypatch.setattr(mpc, "needed_torque_peaks",
+                        lambda orbit, params, draws, axle, model: np.full(len(draws), (1.2 - 2 * len(solved) * 0.05) * 1.33))
+    s = MpcSettings(mismatch={"I_p": 0.1}, mismatch_draws=5, mismatch_reserve=0.15)
+    td2, _, info = mpc.mismatch_margin(td, solve_reference(td), s, P, "beta_outer", "coupled")
+    # peaks 1.2, 1.1, 1.0, 0.9, 0.8 T_max for margins 0.01, 0.05, 0.1, 0.15, 0.2: 0.8 <= 0.85 first at 0.2
+    assert solved == [0.05, 0.1, 0.15, 0.2] and td2.margin == 0.2
+    assert info["mismatch_fits"] and info["mismatch_margin"] == 0.2 and info["mismatch_draws"] == 5
+
+
+@pytest.mark.slow
+def test_the_mismatch_aware_design_keeps_every_mismatched_draw_on_the_noisy_rig():
+    """controller.mpc.mismatch states the 10 % uncertainty the study draws from; the design picks
+    its margin (0.4 at T_r = 3.5 and 3 s) and keeps all 20 draws of each."""
+    from ballplate_cli.config import config_from_dict
+    from ballplate_cli.runner import run_config
+
+    six = {k: 0.1 for k in ("r_b", "m_b", "z_b", "z_p", "m_p", "I_p")}
+    for period in (3.5, 3.0):
+        statuses = []
+        for seed in range(20):
+            cfg = {"plant": {"model": "coupled", "randomize": six}, "seed": seed,
+                   "controller": {"kind": "orbit_mpc", "tau": None, "delay": 1, "sample_rate": 200,
+                                  "mpc": {"mismatch": six}},
+                   "setpoint": {"kind": "rose", "n": 2, "d": 1, "r": 0.15, "period": period},
+                   "estimator": {"kind": "kalman"}, "sensors": {"position": {"noise": 0.001}},
+                   "duration": 4 * period}
+            statuses.append(run_config(config_from_dict(cfg).resolved())["status"])
+        assert statuses == ["stable"] * 20, (period, statuses)

@@ -419,3 +419,22 @@ def test_each_model_component_computes_what_thesis_plant_computes(model, axle_or
         assert np.array_equal(want, got)
     scn = make_scenario(kind="feedforward", model=model, axle_order=axle_order, period=6.0)
     assert scn.slots().plant == plant.PLANT_COMPONENTS[(model, axle_order)]
+
+
+def test_inverse_torques_give_back_the_torques_of_the_models_own_motion():
+    """The forward model (coupled right-hand side) and its inverse dynamics agree: at random
+    states and torques, the accelerations the model gives need exactly those axle torques and no
+    force on the ball's rows; another plant needs other torques for the same motion."""
+    from ballplate_cli.model.plant import inverse_torques, rhs
+
+    rng = np.random.default_rng(4)
+    P0 = PlantParameters()
+    for axle in ("beta_outer", "gamma_outer"):
+        X = rng.normal(scale=[0.1, 0.3, 0.2, 1.0, 0.1, 0.3, 0.2, 1.0], size=(30, 8))
+        U = rng.uniform(-1.33, 1.33, size=(30, 2))
+        acc = np.array([rhs("coupled", x, u, P0, axle)[[1, 3, 5, 7]] for x, u in zip(X, U)])
+        tau = inverse_torques(P0, X, acc, axle)
+        np.testing.assert_allclose(tau[:, [1, 3]], U, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(tau[:, [0, 2]], 0.0, atol=1e-12)
+        heavier = inverse_torques(P0.replace(I_p=1.1 * P0.I_p), X, acc, axle)
+        assert np.max(np.abs(heavier[:, [1, 3]] - U)) > 1e-3

@@ -11,18 +11,14 @@
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 
 import numpy as np
 
-from ballplate_cli.model.params import PlantParameters
+# the perturbation itself is the plant model's (a design can draw from it too)
+from ballplate_cli.model.params import MIN_FRACTION, RANDOMIZABLE, randomize_params
 
-#: Parameters a user may randomize (every numeric field of :class:`PlantParameters`).
-RANDOMIZABLE = tuple(f.name for f in dataclasses.fields(PlantParameters))
-
-#: A perturbed value is clipped to at least this fraction of its nominal value (stays positive).
-MIN_FRACTION = 0.1
+__all__ = ["MIN_FRACTION", "RANDOMIZABLE", "randomize_params", "run_rng"]
 
 
 def _words(text: str) -> list[int]:
@@ -56,42 +52,3 @@ def run_rng(seed: int, run_id: str, stream: str = "") -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy)))
 
 
-def randomize_params(params: PlantParameters, rel_std: dict[str, float],
-                     rng: np.random.Generator) -> PlantParameters:
-    """Perturb named plant parameters by relative Gaussian factors (``plant.randomize``).
-
-    Each named parameter p becomes ``p * (1 + s * N(0, 1))`` with ``s = rel_std[name]``,
-    clipped to at least ``MIN_FRACTION * p`` so it stays positive. The draws are made in the
-    order of :data:`RANDOMIZABLE` (not the dict's order), one normal per named parameter, so
-    the result depends only on ``params``, ``rel_std`` and the generator state.
-
-    Parameters
-    ----------
-    params : PlantParameters
-        Nominal parameters (SI units).
-    rel_std : dict of str to float
-        Relative standard deviation per parameter name (dimensionless, >= 0), e.g.
-        ``{"m_b": 0.1, "z_b": 0.05}``. ``I_pzz`` perturbs its resolved value (2 I_p if unset).
-    rng : numpy.random.Generator
-        Generator of this run, e.g. ``run_rng(seed, run_id, "randomize")``.
-
-    Returns
-    -------
-    PlantParameters
-        A new parameter set; ``params`` is unchanged.
-    """
-    for name, s in rel_std.items():
-        if name not in RANDOMIZABLE:
-            raise ValueError(f"plant.randomize: unknown parameter {name!r}; allowed: "
-                             f"{', '.join(RANDOMIZABLE)}")
-        if isinstance(s, bool) or not isinstance(s, (int, float)) or not np.isfinite(s) or s < 0:
-            raise ValueError(f"plant.randomize.{name}: relative std must be a number >= 0, got {s!r}")
-    nominal = params.as_dict()
-    changes = {}
-    for name in RANDOMIZABLE:
-        if name not in rel_std:
-            continue
-        p0 = float(nominal[name])
-        factor = 1.0 + float(rel_std[name]) * rng.standard_normal()
-        changes[name] = max(p0 * factor, MIN_FRACTION * p0)
-    return params.replace(**changes)

@@ -358,6 +358,50 @@ def mass_matrix(params: PlantParameters, axle_order: str = "beta_outer", state=N
     return M
 
 
+def inverse_torques(params: PlantParameters, states: np.ndarray, accelerations: np.ndarray,
+                    axle_order: str = "beta_outer") -> np.ndarray:
+    """Generalized forces the coupled model needs for the given motion: M(q) q_dd - F(q, q_dot)
+    of (1.1) with no torque, at each state (N, 8) and accelerations (N, 4) of
+    q = (x, beta, y, gamma). Columns 1 and 3 are the axle torques T_beta, T_gamma [N m]; columns
+    0 and 2 (the ball's rows, which no actuator drives) are zero exactly when the motion is the
+    model's own. Returns (N, 4)."""
+    _check_axle(axle_order)
+    states = np.ascontiguousarray(states, dtype=np.float64)
+    acc = np.ascontiguousarray(accelerations, dtype=np.float64)
+    out = np.empty((states.shape[0], 4))
+    loop = _inverse_beta_outer if axle_order == "beta_outer" else _inverse_gamma_outer
+    loop(states, acc, params.vector(), out)
+    return out
+
+
+@njit(cache=True)
+def _inverse_beta_outer(states, acc, p, out):
+    M = np.zeros((4, 4))
+    F = np.zeros(4)
+    u0 = np.zeros(2)
+    for k in range(states.shape[0]):
+        _mf_beta(states[k], u0, p, M, F)
+        for i in range(4):
+            v = -F[i]
+            for j in range(4):
+                v += M[i, j] * acc[k, j]
+            out[k, i] = v
+
+
+@njit(cache=True)
+def _inverse_gamma_outer(states, acc, p, out):
+    M = np.zeros((4, 4))
+    F = np.zeros(4)
+    u0 = np.zeros(2)
+    for k in range(states.shape[0]):
+        _mf_gamma(states[k], u0, p, M, F)
+        for i in range(4):
+            v = -F[i]
+            for j in range(4):
+                v += M[i, j] * acc[k, j]
+            out[k, i] = v
+
+
 def friction_plant_vector(model: str, params: PlantParameters, friction: FrictionParameters,
                           axle_order: str = "beta_outer") -> np.ndarray:
     """Parameter vector of :func:`thesis_plant_friction`: :func:`plant_vector`, the friction

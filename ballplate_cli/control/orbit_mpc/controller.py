@@ -54,7 +54,14 @@ from ballplate_cli.control.orbit_mpc.periodic import (
 )
 from ballplate_cli.control.orbit_mpc.qp import box_qp, condense
 from ballplate_cli.control.orbit_mpc.settings import DEFAULT_STEP, MAX_DELAY, MpcSettings
-from ballplate_cli.model.plant import AXLE_CODES, WS_SIZE, coupled_rhs_ws
+from ballplate_cli.model.params import randomize_params
+from ballplate_cli.model.plant import (
+    AXLE_CODES,
+    WS_SIZE,
+    coupled_rhs_ws,
+    inverse_torques,
+    rhs,
+)
 
 # head of cp
 _M, _N, _H, _TMAX, _O_ORB, _O_TR, _N_TR, _TAU, _O_HQ, _O_G, _O_KV, _O_WS, _MAXIT, _DELAY, _TS, \
@@ -138,6 +145,13 @@ def design(inputs: DesignInputs) -> Design:
             if not orbit.ok:
                 raise DesignFailed(f"optimal reference: {orbit.message}")
             table = reference_table(orbit)
+    robust = {}
+    if s.mismatch:
+        td, orbit, robust = mismatch_margin(td, orbit, s, inputs.params, inputs.axle_order, model)
+        if td.margin != s.margin:
+            tm0 = s.margin if s.transition_margin is None else s.transition_margin
+            s = s.model_copy(update={"margin": td.margin, "transition_margin": max(tm0, td.margin)})
+            table = reference_table(orbit)
     x0 = np.asarray(inputs.extra.get("x0", np.zeros(8)), dtype=float)
     tr_table = np.zeros(0)
     transition = "blend"
@@ -158,7 +172,7 @@ def design(inputs: DesignInputs) -> Design:
               float(inputs.extra.get("tau", 1.0)), x0, s.max_iter, delay if ts > 0 else 0, ts,
               inputs.params.vector(), model, inputs.axle_order)
     mu = tables["floquet"]
-    info = {"model": model, "transition": transition, "tuning": tuning, **noise,
+    info = {"model": model, "transition": transition, "tuning": tuning, **noise, **robust,
             "margin": td.margin, "transition_margin": s.transition_margin,
             "q_position": s.q_position, "q_velocity": s.q_velocity,
             "n_intervals": td.n_intervals, "step": tables["h"], "phases": tables["M"],
@@ -167,6 +181,46 @@ def design(inputs: DesignInputs) -> Design:
             "objective": float(getattr(orbit, "objective", np.nan)),
             "solve_time": float(getattr(orbit, "solve_time", 0.0))}
     return Design(cp=cp, source="periodic riccati", info=info)
+
+
+#: Planning margins the mismatch-aware design tries after its own, in order.
+MISMATCH_MARGINS = tuple(round(0.05 * k, 2) for k in range(1, 13))
+#: Seed of the mismatch-aware design's parameter draws (the same draws on every machine).
+MISMATCH_SEED = 0
+
+
+def needed_torque_peaks(orbit, params, draws, axle_order: str, model: str) -> np.ndarray:
+    """For each drawn parameter set, the largest |axle torque| [N m] that plant needs to move
+    along ``orbit`` (its states and the accelerations the design model gives them with the
+    orbit's torques): the inverse dynamics of the coupled model (:func:`inverse_torques`)."""
+    acc = np.array([rhs(model, x, u, params, axle_order)[[1, 3, 5, 7]]
+                    for x, u in zip(orbit.state, orbit.torque)])
+    return np.array([float(np.max(np.abs(inverse_torques(p, orbit.state, acc, axle_order)[:, [1, 3]])))
+                     for p in draws])
+
+
+def mismatch_margin(td: TrackingDesign, orbit, s: MpcSettings, params, axle_order: str, model: str):
+    """(design, orbit, info) of the first planning margin, of the design's own and then
+    :data:`MISMATCH_MARGINS` above it, whose orbit every one of ``s.mismatch_draws`` plants drawn
+    from ``s.mismatch`` (:func:`~ballplate_cli.model.params.randomize_params`, seed
+    :data:`MISMATCH_SEED`) can follow within T_max (1 - ``s.mismatch_reserve``); the largest
+    margin when none fits (``mismatch_fits`` False in the info)."""
+    rng = np.random.default_rng(MISMATCH_SEED)
+    draws = [randomize_params(params, dict(s.mismatch), rng) for _ in range(int(s.mismatch_draws))]
+    tmax = float(params.torque_max)
+    limit = (1.0 - float(s.mismatch_reserve)) * tmax
+    ladder = [td.margin, *(m for m in MISMATCH_MARGINS if m > td.margin)]
+    for margin in ladder:
+        if margin != td.margin:
+            td = td.replace(margin=float(margin))
+            orbit = solve_reference(td)
+            if not orbit.ok:
+                raise DesignFailed(f"optimal reference: {orbit.message}")
+        peak = float(np.max(needed_torque_peaks(orbit, params, draws, axle_order, model)))
+        if peak <= limit:
+            break
+    return td, orbit, {"mismatch_margin": td.margin, "mismatch_peak_torque": peak / tmax,
+                       "mismatch_draws": len(draws), "mismatch_fits": bool(peak <= limit)}
 
 
 def _tuning(s: MpcSettings, cov) -> str:

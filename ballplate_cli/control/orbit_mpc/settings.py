@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from typing import Literal
 
+from pydantic import field_validator
+
 from ballplate_cli.fieldtypes import NonNegFloat, PosFloat, PosInt, Section, _choice
 
 Transition = _choice(Literal["planned", "blend"])
@@ -65,6 +67,21 @@ class MpcSettings(Section):
         Standard deviations of torque noise the noise-aware design reserves (default 3).
     noise_budget : float
         Largest reserve of the noise-aware design, as a fraction of T_max (default 0.05).
+    mismatch : dict or None
+        How wrong the model's parameters may be: relative standard deviation per Table 1.1
+        parameter (``{I_p: 0.1, m_b: 0.1, ...}``, the form of ``plant.randomize``). The design
+        then draws ``mismatch_draws`` plants from it (seeded, the same every time) and raises
+        the planning margin, over the ladder 0.05, 0.1, 0.15, ... 0.6, to the first orbit that
+        every drawn plant can follow within ``T_max (1 - mismatch_reserve)``: the torque each
+        needs along the planned orbit is its inverse dynamics at the orbit's states and
+        accelerations. None (default): no such raise.
+    mismatch_draws : int
+        Plants drawn for ``mismatch`` (default 200).
+    mismatch_reserve : float
+        Torque every drawn plant must leave for the feedback, as a fraction of T_max (default
+        0.15: the feedback needs torque for the camera noise and for correcting the path the
+        wrong model drifts to; on the 200 Hz noisy rig with 10 % mismatch, 0.05 and 0.1 lost one
+        draw of 20, 0.15 none).
     """
 
     margin: NonNegFloat = 0.01
@@ -83,3 +100,16 @@ class MpcSettings(Section):
     tuning: Tuning = "auto"
     noise_sigmas: PosFloat = 3.0
     noise_budget: PosFloat = 0.05
+    mismatch: dict[str, NonNegFloat] | None = None
+    mismatch_draws: PosInt = 200
+    mismatch_reserve: NonNegFloat = 0.15
+
+    @field_validator("mismatch")
+    @classmethod
+    def _known_parameters(cls, v):
+        from ballplate_cli.model.params import RANDOMIZABLE
+
+        for name in v or {}:
+            if name not in RANDOMIZABLE:
+                raise ValueError(f"unknown parameter {name!r}; allowed: {', '.join(RANDOMIZABLE)}")
+        return v

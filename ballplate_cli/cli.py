@@ -466,7 +466,8 @@ def identify(
             where = "" if exc.field in ("file", "rows") else f"{exc.field}: "
             raise UsageFailure(f"{log}: {where}{exc}") from None
         try:
-            result = fit_log(data, names, plant, window=window, max_gap=max_gap)
+            result = fit_log(data, names, plant, window=window, max_gap=max_gap,
+                             progress=lambda line: typer.echo(line, err=True))
         except FitInputError as exc:
             option = {"window": "--window", "max_gap": "--max-gap"}.get(exc.field)
             raise UsageFailure(f"{option}: {exc}" if option else f"{log}: {exc}") from None

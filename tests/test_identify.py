@@ -404,3 +404,13 @@ def test_a_log_that_is_a_folder_a_device_or_too_large_is_refused_in_one_line(tmp
         lines = res.output.strip().splitlines()
         assert len(lines) == 1 and str(log) in lines[0] and expected in lines[0], res.output
         assert not (tmp_path / "o").exists()
+
+
+def test_a_long_fit_reports_progress(short_log, monkeypatch):
+    import ballplate_cli.identify.fit as F
+
+    monkeypatch.setattr(F, "PROGRESS_SECONDS", 0.0)
+    lines = []
+    fit_log(log_from_columns({k: v[:200] for k, v in short_log[0].items()}), ["I_p"], progress=lines.append)
+    assert lines and all(line.startswith("fit: stage ") and "replays" in line for line in lines)
+    assert any("stage 2/2" in line for line in lines)

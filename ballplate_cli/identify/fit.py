@@ -26,8 +26,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -55,6 +56,8 @@ DEFAULT_WINDOW = 0.5
 DEFAULT_STEP = 2e-3
 #: A gap is an interval longer than this many times the log's median interval (default).
 GAP_FACTOR = 5.0
+#: Least time between two progress lines of a fit [s].
+PROGRESS_SECONDS = 5.0
 #: Fewest rows a window needs (its 8 start states are unknowns).
 MIN_WINDOW_ROWS = 10
 
@@ -439,6 +442,9 @@ class _Problem:
         self.weights = np.ones(4)
         self.replays = 0
         self._last = None
+        self.progress: Callable[[str], None] | None = None
+        self.stage = 1
+        self._t0 = self._said = time.monotonic()
 
     def set_weights(self, weights: np.ndarray) -> None:
         """Weigh each channel's errors by 1 / weights[channel] from now on."""
@@ -475,6 +481,10 @@ class _Problem:
     def __call__(self, theta) -> np.ndarray:
         r = self.errors(theta) / self.weights[self.chans]
         self.replays += 1
+        if self.progress is not None and time.monotonic() - self._said >= PROGRESS_SECONDS:
+            self._said = time.monotonic()
+            self.progress(f"fit: stage {self.stage}/2, {self.replays} replays, weighted cost "
+                          f"{0.5 * float(r @ r):.6g}, {self._said - self._t0:.0f} s")
         self._last = (np.array(theta, dtype=np.float64), r)
         return r
 
@@ -523,7 +533,8 @@ class _Problem:
 
 def fit_log(log: RigLog, fit: Sequence[str], plant: Plant | None = None, *,
             window: float = DEFAULT_WINDOW, max_gap: float | None = None,
-            step: float = DEFAULT_STEP, max_nfev: int | None = None) -> FitResult:
+            step: float = DEFAULT_STEP, max_nfev: int | None = None,
+            progress: Callable[[str], None] | None = None) -> FitResult:
     """Fit the named parameters to a log (see the module docstring for the method).
 
     Parameters
@@ -543,6 +554,9 @@ def fit_log(log: RigLog, fit: Sequence[str], plant: Plant | None = None, *,
         Largest integration step of the replay [s] (> 0).
     max_nfev : int or None
         Residual evaluations allowed per solver stage (None: the solver's default).
+    progress : callable or None
+        Called with a one-line status (stage, replays, weighted cost, elapsed time) at most
+        every :data:`PROGRESS_SECONDS` while the fit runs; None: silent.
 
     Returns
     -------
@@ -577,6 +591,7 @@ def fit_log(log: RigLog, fit: Sequence[str], plant: Plant | None = None, *,
         raise FitInputError("rows", f"no window of {window:g} s holds {MIN_WINDOW_ROWS} rows between "
                             "gaps; the log is too short or too sparse (use a longer --window)")
     prob = _Problem(log, names, plant, windows, step)
+    prob.progress = progress
     n_unknowns = prob.P + 8 * prob.W
     if prob.rows.size <= n_unknowns + 1:
         raise FitInputError("rows", f"{prob.rows.size} measurements for {n_unknowns} unknowns "
@@ -592,6 +607,7 @@ def fit_log(log: RigLog, fit: Sequence[str], plant: Plant | None = None, *,
     prob.set_weights(_noise_from_differences(log.t, log.measured, windows))
     res = None
     for stage in range(2):  # the second stage weighs each channel by the first one's residuals
+        prob.stage = stage + 1
         res = _least_squares(prob, theta0, lb, ub, scale, max_nfev)
         theta0 = res.x
         if stage == 0:

@@ -488,7 +488,7 @@ class _Problem:
         self._last = (np.array(theta, dtype=np.float64), r)
         return r
 
-    def jacobian(self, theta, lb, ub) -> np.ndarray:
+    def jacobian(self, theta, ub) -> np.ndarray:
         """Dense forward-difference Jacobian of :meth:`__call__` (m, P + 8 W), in P + 8 replays.
 
         The windows are independent, so component j of every window's start state is stepped in
@@ -693,7 +693,7 @@ def _least_squares(prob: _Problem, theta0, lb, ub, scale, max_nfev):
     common = dict(bounds=(lb, ub), x_scale=scale, method="trf", ftol=1e-10, xtol=1e-10, gtol=1e-10,
                   max_nfev=max_nfev)
     if uses_exact_solver(prob.rows.size, prob.P + 8 * prob.W):
-        return least_squares(prob, theta0, jac=lambda th: prob.jacobian(th, lb, ub), tr_solver="exact",
+        return least_squares(prob, theta0, jac=lambda th: prob.jacobian(th, ub), tr_solver="exact",
                              **common)
     return least_squares(prob, theta0, jac_sparsity=prob.sparsity(), tr_solver="lsmr",
                          tr_options={"regularize": False}, **common)

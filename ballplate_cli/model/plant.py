@@ -369,32 +369,20 @@ def inverse_torques(params: PlantParameters, states: np.ndarray, accelerations: 
     states = np.ascontiguousarray(states, dtype=np.float64)
     acc = np.ascontiguousarray(accelerations, dtype=np.float64)
     out = np.empty((states.shape[0], 4))
-    loop = _inverse_beta_outer if axle_order == "beta_outer" else _inverse_gamma_outer
-    loop(states, acc, params.vector(), out)
+    _inverse_loop(states, acc, params.vector(), axle_order == "gamma_outer", out)
     return out
 
 
 @njit(cache=True)
-def _inverse_beta_outer(states, acc, p, out):
+def _inverse_loop(states, acc, p, gamma_outer, out):
     M = np.zeros((4, 4))
     F = np.zeros(4)
     u0 = np.zeros(2)
     for k in range(states.shape[0]):
-        _mf_beta(states[k], u0, p, M, F)
-        for i in range(4):
-            v = -F[i]
-            for j in range(4):
-                v += M[i, j] * acc[k, j]
-            out[k, i] = v
-
-
-@njit(cache=True)
-def _inverse_gamma_outer(states, acc, p, out):
-    M = np.zeros((4, 4))
-    F = np.zeros(4)
-    u0 = np.zeros(2)
-    for k in range(states.shape[0]):
-        _mf_gamma(states[k], u0, p, M, F)
+        if gamma_outer:
+            _mf_gamma(states[k], u0, p, M, F)
+        else:
+            _mf_beta(states[k], u0, p, M, F)
         for i in range(4):
             v = -F[i]
             for j in range(4):

@@ -13,7 +13,7 @@ import difflib
 import math
 import reprlib
 from collections.abc import Sequence
-from typing import Annotated, Any, get_args
+from typing import Annotated, Any, ClassVar, get_args
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
@@ -110,9 +110,15 @@ PosInt = Annotated[int, Field(gt=0, strict=True)]
 
 
 class Section(BaseModel):
-    """Base of every config section: unknown fields are errors, ``null`` means all defaults."""
+    """Base of every config section: unknown fields are errors, ``null`` means all defaults.
+
+    ``omit_at_default`` names fields left out of the resolved config (and so of the run id that
+    seeds a run's random draws) while they hold their default: an option added to a section
+    does not re-seed, and so does not change, the runs of configs that do not use it.
+    """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    omit_at_default: ClassVar[tuple[str, ...]] = ()
 
     @model_validator(mode="before")
     @classmethod

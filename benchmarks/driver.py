@@ -53,6 +53,7 @@ TARGETS = {
     "startup_simulate_s": ("<=", 1.0, "warm `ballplate simulate`, whole command, no figures"),
     "startup_simulate_figures_s": ("<=", 1.5, "the same with its figures"),
     "mpc_sample_max_us": ("<=", 1000.0, "worst orbit-MPC controller sample at most 1 ms"),
+    "mpc_replan_sample_max_us": ("<=", 1000.0, "the same with the re-planned recovery"),
 }
 
 #: Keys of a bench.json copied into the next file's history.
@@ -326,6 +327,9 @@ def format_table(res: dict) -> str:
         f"{res.get('mpc_sample_cold_max_us', float('nan')):.0f} us; {res.get('mpc_cap_hits')} of the "
         f"calls stopped at the iteration cap; horizon {res.get('mpc_horizon')}, "
         f"{res.get('mpc_phases')} phases (quadrifolium, T_r = 2 s, 200 Hz)")
+    row("   with the re-planned recovery, worst sample", res.get("mpc_replan_sample_max_us"), ".0f", "us")
+    add(f"   median {res.get('mpc_replan_sample_median_us', float('nan')):.0f} us; "
+        f"{res.get('mpc_replans')} of the calls started a plan")
     add("")
     add("baseline tolerance search (atol = 1e-3 rtol; loosest that agrees within 0.5 % is used):")
     for s in b["search"]:

@@ -369,3 +369,124 @@ def test_the_mismatch_aware_design_keeps_every_mismatched_draw_on_the_noisy_rig(
                    "duration": 4 * period}
             statuses.append(run_config(config_from_dict(cfg).resolved())["status"])
         assert statuses == ["stable"] * 20, (period, statuses)
+
+
+def _poke_rig(period, recovery, poke_time=3.0, noise=0.0, **mpc_settings):
+    """The rig of the hardware frontier (200 Hz, one sample of delay, Kalman filter), poked with
+    0.5 m/s along x."""
+    return {"plant": {"model": "coupled"},
+            "controller": {"kind": "orbit_mpc", "sample_rate": 200, "delay": 1, "tau": None,
+                           "recovery": recovery, "mpc": mpc_settings},
+            "setpoint": {"kind": "rose", "r": 0.15, "period": period},
+            "sensors": {"position": {"noise": noise}}, "estimator": {"kind": "kalman"},
+            "duration": 14.0,
+            "disturbances": [{"kind": "poke", "time": poke_time, "velocity": [0.5, 0.0]}]}
+
+
+def _plan(cp):
+    """(t_0, h, states (n x 8), held torques (n x 2)) of the last plan in ``cp``."""
+    o = int(cp[mpc._O_PLAN])
+    n = int(cp[o + mpc._P_BUILT])
+    r = int(cp[mpc._O_PROWS])
+    rows = cp[r:r + mpc.PLAN_ROW * n].reshape(n, mpc.PLAN_ROW)
+    return float(cp[o + mpc._P_T0]), float(cp[mpc._H]), rows[:, :8].copy(), rows[:, 8:].copy()
+
+
+def test_replan_recovers_the_poke_the_orbit_tracker_loses():
+    """T_r = 6 s, exact readings: without recovery the MPC loses the 0.5 m/s poke; re-planning
+    brings the ball back, never commands more than T_max, and names its law in the outputs."""
+    from ballplate_cli import api
+
+    lost = api.simulate(_poke_rig(6.0, "none"))
+    assert lost.status in ("off_plate", "diverged")
+    run = api.simulate(_poke_rig(6.0, "replan"))
+    assert run.status == "stable"
+    assert run.metrics["recovery_time"] < 2.5
+    assert run.metrics["lsed_normalized"] < 1e-4  # back on the orbit: exact tracking again
+    assert np.abs(run.trajectory.torque_cmd).max() <= TMAX * (1 + 1e-12)
+    assert run.trajectory.meta["recovery"] == "replan"
+    assert run.trajectory.meta["design"]["recovery"] == "replan"
+
+
+def test_the_plan_is_a_torque_feasible_trajectory_of_the_design_model():
+    """The last plan of a recovery, integrated again from its first state under its own held
+    torques by an accurate solver, gives its own states (RK4 at h = 10 ms: within 0.1 mm and
+    1 mrad); its torques stay within T_max (1 - reserve)."""
+    from scipy.integrate import solve_ivp
+
+    from ballplate_cli.loop.simulation import simulate
+    from ballplate_cli.model.plant import plant_vector, thesis_plant
+
+    scn = make_scenario(kind="orbit_mpc", period=6.0, sample_rate=200, recovery="replan",
+                        duration=5.0, hardware=_hardware_poke(3.0))
+    traj = simulate(scn)
+    cp = scn.design.cp
+    assert traj.status == "stable" and mpc.workspace_stats(cp)["replans"] >= 1
+    t0, h, X, U = _plan(cp)
+    assert X.shape[0] == int(cp[mpc._NPLAN]) == round(scn.design.info["replan_horizon"] / h) + 1
+    assert np.abs(U).max() <= TMAX * (1 + 1e-12)
+    p = PlantParameters()
+    pp = plant_vector("coupled", p, "beta_outer")
+
+    def f(t, s):
+        dx = np.empty(8)
+        j = min(int(np.floor(t / h + 1e-9)), U.shape[0] - 1)
+        thesis_plant(np.ascontiguousarray(s), np.ascontiguousarray(U[j]), pp, dx)
+        return dx
+
+    n = X.shape[0] - 1
+    sol = solve_ivp(f, (0.0, n * h), X[0], t_eval=np.arange(n + 1) * h, rtol=1e-10, atol=1e-12,
+                    max_step=h / 4)
+    err = np.abs(sol.y.T - X)
+    assert err[:, [0, 4]].max() < 1e-4 and err[:, [2, 6]].max() < 1e-3, err.max(axis=0)
+
+
+def _hardware_poke(time):
+    from ballplate_cli.loop.scenario import HardwareSpec
+
+    return HardwareSpec(disturbances=({"kind": "poke", "time": time, "velocity": [0.5, 0.0]},))
+
+
+def test_replan_only_where_the_controller_has_it(tmp_path):
+    """A setpoint tracker has no re-planning (one line, exit 2, naming the values it accepts);
+    orbit_mpc runs re-planning for resmooth, since it tracks its own plan."""
+    import yaml
+    from cli_in_process import run_cli
+
+    cfg = tmp_path / "ff.yaml"
+    cfg.write_text(yaml.safe_dump({"controller": {"kind": "feedforward", "recovery": "replan"}}))
+    out = run_cli("simulate", cfg, "--out", tmp_path / "o")
+    assert out.returncode == 2
+    assert len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert "controller.recovery" in out.stderr and "none, resmooth" in out.stderr
+    assert "Traceback" not in out.stderr
+    assert not (tmp_path / "o").exists()
+    scn = make_scenario(kind="orbit_mpc", period=6.0, sample_rate=200, recovery="resmooth",
+                        duration=0.1)
+    assert scn.recovery == "replan" and scn.meta["recovery"] == "replan"
+    assert scn.recovery_vector()[0] == 0.0  # the loop's re-smoothing stays off
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("period, poke_time", [(3.0, 3.0), (3.0, 7.0), (3.5, 7.0), (6.0, 7.0)])
+def test_replan_recovers_every_poke_within_the_actuator_on_exact_readings(period, poke_time):
+    """docs/orbit-mpc.md's poke table, exact readings with the default design: re-planning
+    recovers every 0.5 m/s poke but the one beyond the actuator (3 s at T_r = 3.5 s)."""
+    from ballplate_cli import api
+
+    run = api.simulate(_poke_rig(period, "replan", poke_time))
+    assert run.status == "stable", run.metrics
+    assert run.metrics["recovery_time"] < 2.5
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("period, poke_time, margin", [(6.0, 3.0, 0.01), (3.5, 7.0, 0.01),
+                                                       (3.0, 3.0, 0.4), (3.0, 7.0, 0.4)])
+def test_replan_recovers_pokes_on_the_noisy_camera(period, poke_time, margin):
+    """The same on the 1 mm camera: the default design recovers the poke at T_r = 6 s and the
+    7 s one at 3.5 s; at T_r = 3 s it takes the mismatch study's planning margin of 0.4."""
+    from ballplate_cli import api
+
+    run = api.simulate(_poke_rig(period, "replan", poke_time, noise=0.001, margin=margin))
+    assert run.status == "stable", run.metrics
+    assert run.metrics["recovery_time"] < 2.5

@@ -243,10 +243,14 @@ class ControllerConfig(_Section):
         every 1/sample_rate s; ``None`` = continuous time, as in the thesis.
     delay : int
         Computation delay [samples] between sampling and applying the torques (0..16).
-    recovery : {'none', 'resmooth'}
+    recovery : {'none', 'resmooth', 'replan'}
         ``resmooth`` re-applies the smoothing (3.3) from the disturbed state when the tracking
         error e = |e_p + h e_v| (position error e_p extrapolated ``recovery_horizon`` h ahead by
         the velocity error e_v) exceeds its own running mean by ``recovery_threshold``.
+        ``replan`` (``orbit_mpc``, which also runs it for ``resmooth``: it tracks its own plan,
+        not the smoothed setpoint) plans a new torque-feasible way back onto its orbit from the
+        state it sees whenever e, measured against the plan it follows, exceeds
+        ``recovery_threshold`` (``controller.mpc.replan_*``). Outputs name the law that ran.
     recovery_threshold : float
         How far [m] that error must exceed its running mean to start a recovery (default 0.02).
     recovery_window : float
@@ -318,6 +322,16 @@ class ControllerConfig(_Section):
                     sub = ctx.get("subpath")
                     raise _fail(ctx.get("message", str(exc)),
                                 f"{key}.{sub}" if sub not in (None, "") else key) from None
+        return self
+
+    @model_validator(mode="after")
+    def _recovery_of_kind(self) -> "ControllerConfig":
+        from ballplate_cli.control import registry
+
+        try:
+            registry.get(self.kind).recovery_law(self.recovery)
+        except ValueError as exc:
+            raise _fail(str(exc).removeprefix("controller.recovery: "), "recovery") from None
         return self
 
     def section(self, key: str) -> Any:

@@ -15,8 +15,9 @@ from pydantic import Field
 
 from ballplate_cli.config.errors import _fail, _suggest
 from ballplate_cli.config.fields import NonNegFloat, PosFloat, _choice, _Section
+from ballplate_cli.control.recovery import RECOVERY_LAWS
 
-Recovery = _choice(Literal["none", "resmooth"])
+Recovery = _choice(Literal[RECOVERY_LAWS])
 MotorDrive = _choice(Literal["continuous", "sampled"])
 EstimatorKind = ("none", "finite_difference", "kalman")
 

@@ -351,11 +351,14 @@ def _entry(kind: str) -> Any:
 
 
 def _resolved_section(value: Any) -> Any:
-    """A controller's own section as plain data: a model's fields in order (floats as floats),
-    a free mapping as given."""
+    """A controller's own section as plain data: a model's fields in order (floats as floats;
+    those of its ``omit_at_default`` only when not at their default), a free mapping as given."""
     if value is None or isinstance(value, Mapping):
         return value
-    return {k: float(v) if isinstance(v, float) else v for k, v in value.model_dump().items()}
+    omit = type(value).omit_at_default
+    fields = type(value).model_fields
+    return {k: float(v) if isinstance(v, float) else v for k, v in value.model_dump().items()
+            if k not in omit or v != fields[k].default}
 
 
 #: Setpoint kinds with a period T_r (duration and metrics window in periods).

@@ -181,6 +181,10 @@ class ControllerType:
     report_settings : tuple of (str, str, str)
         Rows of a study report's configuration table when it is among the study's controllers:
         (setting, dotted config field, default text).
+    recovery_laws : tuple of (str, str)
+        (``controller.recovery`` asked for, the law it runs) for each value it accepts
+        (:data:`ballplate_cli.control.recovery.RECOVERY_LAWS`); default: ``none`` and the loop's ``resmooth``. A controller
+        that tracks its own plan instead of the setpoint maps ``resmooth`` to its own law.
     """
 
     kind: str
@@ -202,6 +206,16 @@ class ControllerType:
     sliding_variables: bool = False
     warm_up: bool = True
     report_settings: tuple[tuple[str, str, str], ...] = ()
+    recovery_laws: tuple[tuple[str, str], ...] = (("none", "none"), ("resmooth", "resmooth"))
+
+    def recovery_law(self, requested: str) -> str:
+        """The recovery law this controller runs for ``controller.recovery: requested``;
+        ValueError naming the values it accepts otherwise."""
+        laws = dict(self.recovery_laws)
+        if requested not in laws:
+            raise ValueError(f"controller.recovery: {requested!r} is not available for "
+                             f"controller.kind {self.kind}; allowed: {', '.join(laws)}")
+        return laws[requested]
 
     @property
     def display_label(self) -> str:

@@ -236,4 +236,6 @@ register(ControllerType(
     summary="periodic orbit near the torque limit + time-varying MPC with |T| <= T_max (beyond the thesis)",
     label="orbit MPC", color="tab:red", marker="D", short="MPC",
     settings=Settings("mpc", MpcSettings), uses_gains=False, model_note=_NONLINEAR,
-    warm_up=False))
+    warm_up=False,
+    # it tracks its own plan, so the setpoint's re-smoothing would do nothing: it re-plans instead
+    recovery_laws=(("none", "none"), ("resmooth", "replan"), ("replan", "replan"))))

@@ -13,6 +13,7 @@ import numpy as np
 
 from ballplate_cli.control import registry
 from ballplate_cli.control.base import ControllerType, Design, DesignInputs
+from ballplate_cli.control.recovery import RECOVERY_LAWS
 from ballplate_cli.loop import slots as S
 from ballplate_cli.loop.assemble import Slots
 from ballplate_cli.loop.hardware import HardwareSpec, Resolved, resolve
@@ -35,7 +36,6 @@ from ballplate_cli.setpoints.setpoint import (
     step_setpoint,
 )
 
-RECOVERY_LAWS = ("none", "resmooth")
 #: The plant slot's component when the plant has friction.
 FRICTION_PLANT = "ballplate_cli.model.plant:thesis_plant_friction"
 DEFAULT_X0 = (0.075, 0.0, 0.0, 0.0, 0.075, 0.0, 0.0, 0.0)
@@ -73,10 +73,11 @@ class Scenario:
     hardware: HardwareSpec = field(default_factory=HardwareSpec)
     #: The model the controller is designed on (None: ``params``, the simulated plant).
     design_params: PlantParameters | None = None
-    #: Recovery law: ``none`` or ``resmooth`` (re-apply (3.3) when the position error
+    #: Recovery law the loop runs: ``none``, ``resmooth`` (re-apply (3.3) when the position error
     #: extrapolated ``recovery_horizon`` [s] ahead by the velocity error exceeds its running mean
     #: (time constant ``recovery_window`` [s]) by ``recovery_threshold`` [m]), with the smoothing
-    #: time constant ``tau`` [s].
+    #: time constant ``tau`` [s]) or ``replan`` (the controller's own, in its compiled law: the
+    #: loop's recovery is off).
     recovery: str = "none"
     recovery_threshold: float = 0.02
     recovery_window: float = 0.25
@@ -134,7 +135,7 @@ class Scenario:
             raise ValueError(f"controller.recovery_horizon must be >= 0 s, got "
                              f"{self.recovery_horizon}")
         rec = np.zeros(S.REC_SIZE)
-        rec[S.REC_MODE] = RECOVERY_LAWS.index(self.recovery)
+        rec[S.REC_MODE] = 1.0 if self.recovery == "resmooth" else 0.0
         rec[S.REC_THRESHOLD] = self.recovery_threshold
         rec[S.REC_TAU] = self.tau
         rec[S.REC_ARMED] = 1.0
@@ -203,6 +204,7 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     if not 0 <= int(delay) <= 16:
         raise ValueError(f"controller.delay must be 0..16 samples, got {delay}")
     tau = ctype.default_tau if tau is None else float(tau)
+    recovery = ctype.recovery_law(recovery)
     x0 = np.asarray(x0, dtype=float)
     if setpoint == "rose":
         desired = rose_curve(n, d, r, period)
@@ -231,7 +233,9 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
         sample_rate=sample_rate, setpoint=sp,
         setpoint_spec={"kind": setpoint, "n": n, "d": d, "r": r, "period": T, "x": step_x, "y": step_y},
         extra={"plant_model": model, "x0": x0, "tau": tau, "optimal": optimal or {}, "delay": int(delay),
-               "estimate_cov": _estimate_cov(hardware, dparams, axle_order, sample_rate)},
+               "estimate_cov": _estimate_cov(hardware, dparams, axle_order, sample_rate),
+               "recovery": recovery, "recovery_threshold": float(recovery_threshold),
+               "recovery_horizon": float(recovery_horizon)},
         settings=settings))
     info = {
         "controller": kind, "plant": model, "axle_order": axle_order, "smoothing": smoothing, "tau": tau,
@@ -244,6 +248,8 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
         "sample_rate": sample_rate,
         "duration": float(duration), "x0": x0.tolist(), "params": params.as_dict(),
     }
+    if recovery != "none":
+        info["recovery"] = recovery
     if gains.info:  # what the design chose (orbit_mpc: its tuning and margins, rig-dependent)
         info["design"] = dict(gains.info)
     if friction is not None and friction.active:

@@ -27,6 +27,19 @@ the reference torque at t' + j h, j < N, and the QP warm-started from the previo
 it is the answer (the periodic LQR's first move); otherwise :func:`.qp.box_qp` solves the box
 QP exactly. The command never leaves [-T_max, T_max]: the QP keeps every iterate feasible.
 
+Re-planned recovery (``controller.recovery: replan``, or ``resmooth``, which this controller
+runs as ``replan``): whenever the error e = |e_p + h_e e_v| of the state it sees (position error
+extrapolated h_e = ``recovery_horizon`` ahead by the velocity error, both axes) against the
+reference it follows exceeds ``recovery_threshold``, the law plans a way back: the design
+model (1.1) driven from that state over ``mpc.replan_horizon`` (RK4, one step of h per phase)
+by the same MPC around the orbit with the gentler ``mpc.replan_q_*`` weights (their own
+periodic Riccati solution and QP tables) and the box |T| <= T_max (1 - ``mpc.replan_reserve``).
+The plan is a trajectory of the design model, so it is dynamically consistent, and within the
+torque box by construction; the MPC then tracks it (its states and held torques, the QP's
+bounds from its torques) as it tracks the orbit, and the orbit takes over at its end. The plan
+is built as it is needed, so no sample pays for all of it (:func:`_plan_extend`): enough for the
+MPC's horizon at the sample that starts it, then ``REPLAN_CHUNK`` steps more at each call.
+
 ``cp`` layout (offsets in the head, see :data:`HEAD`): the head; the plant parameter vector;
 the orbit and transition tables (:func:`.optimal_tracking.table.reference_table`); H (M x 2N x
 2N), G and Kv (M x 2N x 8) row-major; the workspace (warm start, scratch, statistics - the
@@ -67,14 +80,27 @@ from ballplate_cli.model.plant import (
 _M, _N, _H, _TMAX, _O_ORB, _O_TR, _N_TR, _TAU, _O_HQ, _O_G, _O_KV, _O_WS, _MAXIT, _DELAY, _TS, \
     _O_PP, _MODEL, _AXLE = range(18)
 _X0 = 18
+# re-planned recovery: the planning MPC's H, G, Kv; on/off; threshold [m]; h_e [s]; plan
+# points; plan region; torque bound of the plan [N m]; its rows
+_O_HR, _O_GR, _O_KVR, _REPLAN, _R_THR, _R_HZ, _NPLAN, _O_PLAN, _R_UMAX, _O_PROWS = range(26, 36)
 #: Floats in the head of ``cp``.
-HEAD = 26
+HEAD = 36
+#: Plan steps a call of the law adds to a plan being built (after the first call's horizon).
+REPLAN_CHUNK = 4
 
 #: Workspace (at cp[cp[_O_WS]:]): names -> offset, with n = 2N.
 WS_LAYOUT = ("k_prev", "valid", "solves", "iterations", "max_iterations", "cap_hits",
-             "constrained")
-_W_KPREV, _W_VALID, _W_SOLVES, _W_ITER, _W_MAXIT, _W_CAP, _W_CONSTR = range(7)
+             "constrained", "replans")
+_W_KPREV, _W_VALID, _W_SOLVES, _W_ITER, _W_MAXIT, _W_CAP, _W_CONSTR, _W_REPLANS = range(8)
 _W_V = 8
+
+#: The planned recovery (at cp[cp[_O_PLAN]:], after the workspace): active, start time t_0 [s],
+#: points, points built so far, the planning QP's warm start v and active set (2N each), then
+#: from cp[_O_PROWS] per point t_0 + j h its state (8) and the torque held until the next point
+#: (2) [N m].
+_P_ACTIVE, _P_T0, _P_N, _P_BUILT = range(4)
+_P_V = 4
+PLAN_ROW = 10
 
 
 def _ws_size(n: int) -> int:
@@ -164,13 +190,14 @@ def design(inputs: DesignInputs) -> Design:
             tr_table = reference_table(tr)
             transition = "planned"
     tables = build_tables(table, s, inputs.params, inputs.axle_order, model, inputs.sample_rate)
+    replan = replan_design(s, inputs.extra, tables, model, float(inputs.params.torque_max))
     delay = int(inputs.extra.get("delay", 0) or 0)
     if delay > MAX_DELAY:
         raise ValueError(f"orbit_mpc compensates at most {MAX_DELAY} samples of delay, got {delay}")
     ts = 1.0 / float(inputs.sample_rate) if inputs.sample_rate else 0.0
     cp = pack(tables, table, tr_table, float(inputs.params.torque_max),
               float(inputs.extra.get("tau", 1.0)), x0, s.max_iter, delay if ts > 0 else 0, ts,
-              inputs.params.vector(), model, inputs.axle_order)
+              inputs.params.vector(), model, inputs.axle_order, replan)
     mu = tables["floquet"]
     info = {"model": model, "transition": transition, "tuning": tuning, **noise, **robust,
             "margin": td.margin, "transition_margin": s.transition_margin,
@@ -180,7 +207,32 @@ def design(inputs: DesignInputs) -> Design:
             "floquet_max": float(np.max(np.abs(mu))),
             "objective": float(getattr(orbit, "objective", np.nan)),
             "solve_time": float(getattr(orbit, "solve_time", 0.0))}
+    if replan is not None:
+        info.update({"recovery": "replan", "replan_horizon": (replan["points"] - 1) * tables["h"],
+                     "replan_threshold": replan["threshold"]})
     return Design(cp=cp, source="periodic riccati", info=info)
+
+
+def replan_design(s: MpcSettings, extra: dict, tables: dict, model: str, torque_max: float):
+    """What the re-planned recovery needs in ``cp`` (module docstring), or None when the run's
+    recovery law is not ``replan``: the planning MPC's ``H``, ``G``, ``Kv`` (:func:`.qp.condense`
+    of the ``replan_q_*`` weights' periodic Riccati solution on the orbit's linearisation), the
+    trigger's ``threshold`` [m] and ``horizon`` h_e [s], the plan's ``points`` and its torque
+    bound ``umax`` [N m]."""
+    if extra.get("recovery", "none") != "replan":
+        return None
+    if model != "coupled":
+        raise ValueError("controller.recovery replan plans on the coupled design model; "
+                         "controller.mpc.model is linear")
+    if not s.replan_reserve < 1.0:
+        raise ValueError(f"controller.mpc.replan_reserve must be below 1, got {s.replan_reserve}")
+    sr = s.model_copy(update={"q_position": s.replan_q_position,
+                              "q_velocity": s.replan_q_velocity})
+    qp = condensed_tables(tables["orbit"], sr, tables["N"])
+    points = int(math.ceil(s.replan_horizon / tables["h"] - 1e-9)) + 1
+    return {"H": qp["H"], "G": qp["G"], "Kv": qp["Kv"], "threshold": float(extra["recovery_threshold"]),
+            "horizon": float(extra["recovery_horizon"]), "points": points,
+            "umax": torque_max * (1.0 - min(float(s.replan_reserve), float(s.margin)))}
 
 
 #: Planning margins the mismatch-aware design tries after its own, in order.
@@ -276,20 +328,30 @@ def build_tables(orbit_table: np.ndarray, s: MpcSettings, params, axle_order: st
     M = max(8, int(round(period / mpc_step(s, sample_rate))))
     N = int(s.horizon)
     om = discretise_orbit(orbit_table, M, params, axle_order, model)
+    qp = condensed_tables(om, s, N)
+    ric = qp["riccati"]
+    return {"h": om.h, "M": M, "N": N, "orbit": om, "sweeps": ric.sweeps,
+            "floquet": floquet_multipliers(om, ric.K), **qp}
+
+
+def condensed_tables(om, s: MpcSettings, N: int) -> dict:
+    """``Q``, ``R`` (:func:`weights`), ``riccati`` (:func:`.periodic.periodic_riccati`) and the
+    condensed QP's ``H``, ``G``, ``Kv`` of every phase (:func:`.qp.condense`) of the orbit model
+    ``om`` with the weights of ``s`` and horizon N."""
     Q, R = weights(s, om.h)
     ric = periodic_riccati(om, Q, R)
-    n = 2 * N
+    M, n = om.phases, 2 * N
     H = np.empty((M, n, n))
     G = np.empty((M, n, 8))
     Kv = np.empty((M, n, 8))
     condense(np.ascontiguousarray(om.Ad), np.ascontiguousarray(om.Bd), Q, R, ric.P, N, H, G, Kv)
-    return {"h": om.h, "M": M, "N": N, "orbit": om, "riccati": ric, "sweeps": ric.sweeps,
-            "floquet": floquet_multipliers(om, ric.K), "Q": Q, "R": R, "H": H, "G": G, "Kv": Kv}
+    return {"Q": Q, "R": R, "riccati": ric, "H": H, "G": G, "Kv": Kv}
 
 
 def pack(tables: dict, orbit_table, tr_table, torque_max: float, tau: float, x0, max_iter: int,
-         delay: int, ts: float, pvec, model: str, axle_order: str) -> np.ndarray:
-    """The flat ``cp`` of the module docstring."""
+         delay: int, ts: float, pvec, model: str, axle_order: str,
+         replan: dict | None = None) -> np.ndarray:
+    """The flat ``cp`` of the module docstring (``replan``: :func:`replan_design`)."""
     M, N = tables["M"], tables["N"]
     n = 2 * N
     head = np.zeros(HEAD)
@@ -307,14 +369,26 @@ def pack(tables: dict, orbit_table, tr_table, torque_max: float, tau: float, x0,
     o += M * n * 8
     head[_O_KV] = o
     o += M * n * 8
+    parts = [tables["H"].ravel(), tables["G"].ravel(), tables["Kv"].ravel()]
+    ws = np.zeros(_ws_size(n))
+    if replan is not None:
+        for key, off in (("H", _O_HR), ("G", _O_GR), ("Kv", _O_KVR)):
+            head[off] = o
+            o += replan[key].size
+            parts.append(replan[key].ravel())
+        head[_REPLAN] = 1.0
+        head[_R_THR], head[_R_HZ], head[_R_UMAX] = replan["threshold"], replan["horizon"], replan["umax"]
+        head[_NPLAN] = replan["points"]
+        head[_O_PLAN] = o + ws.size
+        head[_O_PROWS] = o + ws.size + _P_V + 2 * n
+        ws = np.zeros(ws.size + _P_V + 2 * n + PLAN_ROW * replan["points"])
     head[_O_WS] = o
     head[_M], head[_N], head[_H], head[_TMAX] = M, N, tables["h"], torque_max
     head[_TAU], head[_MAXIT], head[_DELAY], head[_TS] = tau, max_iter, delay, ts
     head[_MODEL] = 0.0 if model == "coupled" else 1.0
     head[_AXLE] = AXLE_CODES[axle_order]
     head[_X0:_X0 + 8] = x0
-    cp = np.concatenate([head, pvec, orbit_table, tr_table, tables["H"].ravel(),
-                         tables["G"].ravel(), tables["Kv"].ravel(), np.zeros(_ws_size(n))])
+    cp = np.concatenate([head, pvec, orbit_table, tr_table, *parts, ws])
     return np.ascontiguousarray(cp, dtype=np.float64)
 
 
@@ -361,15 +435,163 @@ def _predict(cp, t, z, ts, d, inflight, xp, k1, k2, k3, k4, tmp, ws_rhs):
 
 
 @njit(cache=True)
-def _held_torque(t, span, orb, tr, tau, x0, xr, ur, tmp):
-    """ur = the mean of the reference torque over [t, t + span] (Simpson's rule; the reference
-    torque is piecewise linear in t), the torque that holds the plant on the orbit to first order
-    when it is held constant over the span [s]."""
-    reference_signal(t, orb, tr, tau, x0, xr, tmp[0:2])
+def _reference(t, cp, plan, orb, tr, tau, x0, xr, ur):
+    """xr (8), ur (2) = what the law follows at t: with ``plan`` True the planned recovery while
+    one is active and t lies on its built part (cubic Hermite positions and angles with their
+    rates, linear rates, the held torque), else the orbit with its transition
+    (:func:`reference_signal`)."""
+    if plan and cp[_REPLAN] > 0.0:
+        o = int(cp[_O_PLAN])
+        if cp[o + _P_ACTIVE] > 0.0:
+            h = cp[_H]
+            sj = (t - cp[o + _P_T0]) / h
+            if sj >= 0.0 and sj < cp[o + _P_BUILT] - 1.0:
+                j = int(sj)
+                f = sj - j
+                a = int(cp[_O_PROWS]) + PLAN_ROW * j
+                b = a + PLAN_ROW
+                h00 = (1.0 + 2.0 * f) * (1.0 - f) ** 2
+                h10 = f * (1.0 - f) ** 2
+                h01 = f * f * (3.0 - 2.0 * f)
+                h11 = f * f * (f - 1.0)
+                for c in range(0, 8, 2):
+                    xr[c] = (h00 * cp[a + c] + h10 * h * cp[a + c + 1] + h01 * cp[b + c]
+                             + h11 * h * cp[b + c + 1])
+                    xr[c + 1] = (1.0 - f) * cp[a + c + 1] + f * cp[b + c + 1]
+                ur[0] = cp[a + 8]
+                ur[1] = cp[a + 9]
+                return
+    reference_signal(t, orb, tr, tau, x0, xr, ur)
+
+
+@njit(cache=True)
+def _on_plan(t, cp):
+    """True while a planned recovery is active and t lies on its built part."""
+    if cp[_REPLAN] <= 0.0:
+        return False
+    o = int(cp[_O_PLAN])
+    sj = (t - cp[o + _P_T0]) / cp[_H]
+    return cp[o + _P_ACTIVE] > 0.0 and sj >= 0.0 and sj < cp[o + _P_BUILT] - 1.0
+
+
+@njit(cache=True)
+def _plan_start(cp, te, xs):
+    """Start a plan at te [s] from the state xs (module docstring)."""
+    o = int(cp[_O_PLAN])
+    n = 2 * int(cp[_N])
+    for a in range(2 * n):
+        cp[o + _P_V + a] = 0.0
+    r = int(cp[_O_PROWS])
+    for j in range(8):
+        cp[r + j] = xs[j]
+    cp[o + _P_T0] = te
+    cp[o + _P_N] = cp[_NPLAN]
+    cp[o + _P_BUILT] = 1.0
+    cp[o + _P_ACTIVE] = 1.0
+
+
+@njit(cache=True)
+def _plan_extend(cp, steps, orb, tr, tau, x0, xr, ur, lo, hi, g, vu, L, idx, b, cand, k1, k2, k3,
+                 k4, tmp, ws_rhs):
+    """Add up to ``steps`` points to the plan being built: at each built point x_j (time
+    t_j = t_0 + j h) the planning MPC's torque (the box QP of phase k(t_j) with the
+    ``replan_q_*`` tables around the orbit, bounds from the orbit's torque held over each step
+    and the plan's bound, warm-started), held over h while RK4 integrates the design model to
+    x_{j+1}. A plan whose state stops being finite ends there."""
+    o = int(cp[_O_PLAN])
+    if cp[o + _P_ACTIVE] <= 0.0:
+        return
+    M = int(cp[_M])
+    N = int(cp[_N])
+    n = 2 * N
+    h = cp[_H]
+    umax = cp[_R_UMAX]
+    p = cp[int(cp[_O_PP]):int(cp[_O_ORB])]
+    axle = int(cp[_AXLE])
+    v = cp[o + _P_V:o + _P_V + n]
+    act = cp[o + _P_V + n:o + _P_V + 2 * n]
+    rows = int(cp[_O_PROWS])
+    t0 = cp[o + _P_T0]
+    npts = int(cp[o + _P_N])
+    for _ in range(steps):
+        j = int(cp[o + _P_BUILT]) - 1  # the last built point: its torque, then the next point
+        if j >= npts - 1:
+            return
+        a = rows + PLAN_ROW * j
+        tj = t0 + j * h
+        for i in range(N - 1, -1, -1):
+            _held_torque(tj + i * h, h, cp, False, orb, tr, tau, x0, xr, ur, tmp)
+            lo[2 * i] = -umax - ur[0]
+            hi[2 * i] = umax - ur[0]
+            lo[2 * i + 1] = -umax - ur[1]
+            hi[2 * i + 1] = umax - ur[1]
+        reference_signal(tj, orb, tr, tau, x0, xr, tmp[0:2])
+        k = int(math.floor(tj / h + 0.5)) % M
+        oG = int(cp[_O_GR]) + k * n * 8
+        oK = int(cp[_O_KVR]) + k * n * 8
+        inside = True
+        for c in range(n):
+            sg = 0.0
+            sk = 0.0
+            for m in range(8):
+                dx = cp[a + m] - xr[m]
+                sg += cp[oG + 8 * c + m] * dx
+                sk += cp[oK + 8 * c + m] * dx
+            g[c] = sg
+            vu[c] = sk
+            if sk < lo[c] or sk > hi[c]:
+                inside = False
+        if inside:
+            for c in range(n):
+                v[c] = vu[c]
+                act[c] = 0.0
+        else:
+            for c in range(n - 2):  # warm start: the previous step's solution, shifted
+                v[c] = v[c + 2]
+                act[c] = act[c + 2]
+            for c in range(n - 2, n):
+                v[c] = 0.0
+                act[c] = 0.0
+            oH = int(cp[_O_HR]) + k * n * n
+            box_qp(cp[oH:oH + n * n].reshape((n, n)), g, lo, hi, v, act, int(cp[_MAXIT]), L,
+                   idx, b, cand)
+        for i in range(2):
+            cp[a + 8 + i] = min(umax, max(-umax, ur[i] + v[i]))
+        x = cp[a:a + 8]
+        u = cp[a + 8:a + 10]
+        nxt = cp[a + PLAN_ROW:a + PLAN_ROW + 8]
+        coupled_rhs_ws(x, u, p, axle, k1, ws_rhs)
+        for m in range(8):
+            tmp[m] = x[m] + 0.5 * h * k1[m]
+        coupled_rhs_ws(tmp, u, p, axle, k2, ws_rhs)
+        for m in range(8):
+            tmp[m] = x[m] + 0.5 * h * k2[m]
+        coupled_rhs_ws(tmp, u, p, axle, k3, ws_rhs)
+        for m in range(8):
+            tmp[m] = x[m] + h * k3[m]
+        coupled_rhs_ws(tmp, u, p, axle, k4, ws_rhs)
+        for m in range(8):
+            nxt[m] = x[m] + h / 6.0 * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])
+            if not math.isfinite(nxt[m]):
+                cp[o + _P_N] = j + 1  # the plan ends at its last finite point
+                return
+        # the torque held after the last point is the one before it (the orbit follows)
+        nxt_u = cp[a + PLAN_ROW + 8:a + PLAN_ROW + 10]
+        nxt_u[0] = u[0]
+        nxt_u[1] = u[1]
+        cp[o + _P_BUILT] = j + 2
+
+
+@njit(cache=True)
+def _held_torque(t, span, cp, plan, orb, tr, tau, x0, xr, ur, tmp):
+    """ur = the mean of the followed torque (:func:`_reference`; ``plan`` False: the orbit's)
+    over [t, t + span] (Simpson's rule; the orbit's torque is piecewise linear in t), the torque
+    that holds the plant on the orbit to first order when it is held constant over the span [s]."""
+    _reference(t, cp, plan, orb, tr, tau, x0, xr, tmp[0:2])
     a0, a1 = tmp[0], tmp[1]
-    reference_signal(t + 0.5 * span, orb, tr, tau, x0, xr, tmp[0:2])
+    _reference(t + 0.5 * span, cp, plan, orb, tr, tau, x0, xr, tmp[0:2])
     b0, b1 = tmp[0], tmp[1]
-    reference_signal(t + span, orb, tr, tau, x0, xr, tmp[0:2])
+    _reference(t + span, cp, plan, orb, tr, tau, x0, xr, tmp[0:2])
     ur[0] = (a0 + 4.0 * b0 + tmp[0]) / 6.0
     ur[1] = (a1 + 4.0 * b1 + tmp[1]) / 6.0
 
@@ -450,26 +672,43 @@ def command(t, z, cp, u, aux):
         for j in range(8):
             xp[j] = z[j]
 
+    if cp[_REPLAN] > 0.0:  # re-plan when the state has left what the law follows
+        _reference(te, cp, True, orb, tr, tau, x0, xr, ur)
+        hz = cp[_R_HZ]
+        e0 = xr[0] - xp[0] + hz * (xr[1] - xp[1])
+        e1 = xr[4] - xp[4] + hz * (xr[5] - xp[5])
+        steps = REPLAN_CHUNK
+        if math.sqrt(e0 * e0 + e1 * e1) > cp[_R_THR]:
+            _plan_start(cp, te, xp)
+            W[_W_REPLANS] += 1.0
+            W[_W_VALID] = 0.0  # the warm start was the old reference's
+            steps = N + 1 + REPLAN_CHUNK  # the MPC's horizon at once
+        _plan_extend(cp, steps, orb, tr, tau, x0, xr, ur, lo, hi, g, vu, L, idx, b, cand, k1, k2,
+                     k3, k4, tmp, ws_rhs)
+
     # bounds from the reference torque along the horizon: pointwise in continuous time; for a
     # sampled (held) command its mean over the hold, ts for the first move and h after
     for j in range(N - 1, -1, -1):
         if ts > 0.0:
             t_a = te if j == 0 else te + j * h
             span = ts if j == 0 else h
-            _held_torque(t_a, span, orb, tr, tau, x0, xr, ur, tmp)
+            _held_torque(t_a, span, cp, True, orb, tr, tau, x0, xr, ur, tmp)
         else:
-            reference_signal(te + j * h, orb, tr, tau, x0, xr, ur)
+            _reference(te + j * h, cp, True, orb, tr, tau, x0, xr, ur)
         for i in range(2):
             lo[2 * j + i] = -tmax - ur[i]
             hi[2 * j + i] = tmax - ur[i]
-    reference_signal(te, orb, tr, tau, x0, xr, tmp[0:2])
+    _reference(te, cp, True, orb, tr, tau, x0, xr, tmp[0:2])
     for j in range(8):
         xp[j] -= xr[j]  # dx_0; ur is the reference torque of the first move
     k = int(math.floor(te / h + 0.5)) % M
-    oH = int(cp[_O_HQ]) + k * n * n
+    oH, oG, oK = int(cp[_O_HQ]), int(cp[_O_G]), int(cp[_O_KV])
+    if _on_plan(te, cp):  # a planned recovery is tracked with the planning MPC's own weights
+        oH, oG, oK = int(cp[_O_HR]), int(cp[_O_GR]), int(cp[_O_KVR])
+    oH += k * n * n
     Hk = cp[oH:oH + n * n].reshape((n, n))
-    oG = int(cp[_O_G]) + k * n * 8
-    oK = int(cp[_O_KV]) + k * n * 8
+    oG += k * n * 8
+    oK += k * n * 8
     inside = True
     for a in range(n):
         sg = 0.0

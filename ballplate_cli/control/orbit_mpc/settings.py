@@ -82,6 +82,19 @@ class MpcSettings(Section):
         0.15: the feedback needs torque for the camera noise and for correcting the path the
         wrong model drifts to; on the 200 Hz noisy rig with 10 % mismatch, 0.05 and 0.1 lost one
         draw of 20, 0.15 none).
+    replan_q_position, replan_q_velocity : float
+        Position and velocity weights [1/m^2, s^2/m^2 per second] of the periodic LQR that
+        plans a recovery (``controller.recovery: replan``); the angle, rate and torque weights
+        are the ones above. Gentler than the tracking weights (defaults 1e4 and 1e2), so that
+        the planned way back does not ask for more torque than there is.
+    replan_horizon : float
+        Length of a planned recovery [s] (default 2): the plan is the design model driven from
+        the state the controller sees by that LQR, its torque clipped to
+        T_max (1 - ``replan_reserve``); the orbit takes over after it.
+    replan_reserve : float
+        Torque the planned recovery leaves for the MPC's corrections, as a fraction of T_max,
+        at most the orbit's own margin (default 0: the plan may use the whole torque; on the
+        200 Hz rig with exact readings 0.02 lost 0.5 m/s pokes at T_r = 3 s that 0 recovers).
     """
 
     margin: NonNegFloat = 0.01
@@ -103,6 +116,12 @@ class MpcSettings(Section):
     mismatch: dict[str, NonNegFloat] | None = None
     mismatch_draws: PosInt = 200
     mismatch_reserve: NonNegFloat = 0.15
+    omit_at_default = ("replan_q_position", "replan_q_velocity", "replan_horizon", "replan_reserve")
+
+    replan_q_position: PosFloat = 1e4
+    replan_q_velocity: PosFloat = 1e2
+    replan_horizon: PosFloat = 2.0
+    replan_reserve: NonNegFloat = 0.0
 
     @field_validator("mismatch")
     @classmethod

@@ -3,9 +3,10 @@
 # camera noise, one sample of computation delay, a parameter mismatch (the plate's centre-of-mass
 # height z_p drawn with a 10 % relative std, seed 0; a grid axis takes one scalar field) and a
 # 0.5 m/s poke along x at t = 7 s. Every run uses the steady-state Kalman filter (on exact
-# readings when the noise is 0) and the resmooth recovery law (the feed forward's; the two
-# orbit trackers follow their own planned reference). orbit_mpc uses its default tuning: the
-# noise-aware one whenever it sees a Kalman estimate.
+# readings when the noise is 0) and the resmooth recovery law (the feed forward's; orbit_mpc,
+# which follows its own plan, runs its re-planned recovery for it; optimal_tracking follows its
+# own planned reference without recovery). orbit_mpc uses its default tuning: the noise-aware
+# one whenever it sees a Kalman estimate.
 # Run with:  ballplate study studies/hardware_frontier.yaml --out results/hardware_frontier
 name: hardware_frontier
 title: "Hardware frontier: orbit MPC, optimal tracking and feed forward on the rig"

@@ -90,3 +90,33 @@ def test_many_settings_get_one_row_each_with_unstable_ones_marked_at_the_edge():
     assert len(ff.get_xdata()) == 24  # 8 of the 32 settings (finite differences at 2 mm) unstable
     edge = [line for line in ax.get_lines() if line.get_marker() == "x"]
     assert sorted(len(line.get_ydata()) for line in edge) == [8, 8]  # per controller
+
+
+def test_several_periods_get_a_row_per_period_and_setting_laid_out_without_collapse():
+    """The same layout with three periods swept (the poke study of the orbit MPC): a row per
+    period and setting, each with that period's LSED, and a panel with nothing unstable in it
+    (peak deviations) does not collapse the layout."""
+    import warnings
+
+    from ballplate_cli.study.grid_report import _period_rows
+
+    fields = {"sensors.position.noise": [0.0, 0.002], "estimator.kind": ["finite_difference", "kalman"],
+              "controller.delay": [0, 1], "plant.randomize.z_p": [0.0, 0.1]}
+    runs = pd.concat([_runs(fields).assign(**{"setpoint.period": p}) for p in (6.0, 3.0)],
+                     ignore_index=True)
+    runs.loc[runs["setpoint.period"] == 3.0, "lsed_normalized"] *= 10
+    runs["peak_deviation"] = 0.2
+    runs["recovery_time"] = 1.0
+    table = grid_summary(runs, list(fields))
+    fig = grid_study_figure(runs, table, list(fields), "t", 6.0,
+                            period_rows=_period_rows(runs, list(fields)))
+    lsed_ax, peak_ax = fig.get_axes()[:2]
+    labels = [t.get_text() for t in lsed_ax.get_yticklabels()]
+    assert len(labels) == 32 and labels[-1].startswith("T_r = 6 s, noise = 0, kind = finite_difference")
+    assert labels[0].startswith("T_r = 3 s, noise = 0.002, kind = kalman")
+    ff = next(line for line in lsed_ax.get_lines() if line.get_marker() != "x")
+    assert np.nanmax(ff.get_xdata()) > 5 * np.nanmin(ff.get_xdata())  # both periods' LSED
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # "constrained_layout not applied" is a warning
+        fig.canvas.draw()
+    assert peak_ax.get_position().x0 > lsed_ax.get_position().x1  # laid out side by side

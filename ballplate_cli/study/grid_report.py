@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from ballplate_cli.analysis import figures as F
@@ -48,6 +49,21 @@ def fill_default_grid_values(df: pd.DataFrame, grid: dict) -> pd.DataFrame:
     return df
 
 
+def _period_rows(runs: pd.DataFrame, fields: list[str]) -> pd.DataFrame | None:
+    """With several periods swept, the grid summary of each period on its own (its metrics at
+    that period), stacked with the period as a first setting column ``setpoint.period``: the
+    rows of the one-row-per-setting figure. None with one period."""
+    if not len(runs) or runs["setpoint.period"].nunique() < 2:
+        return None
+    parts = []
+    for period in sorted(runs["setpoint.period"].astype(float).unique(), reverse=True):
+        at = runs[np.isclose(runs["setpoint.period"].astype(float), period)]
+        part = grid_summary(at, fields)
+        part.insert(2, "setpoint.period", period)
+        parts.append(part)
+    return pd.concat(parts, ignore_index=True)
+
+
 def grid_outputs(study, df: pd.DataFrame, out: Path,
                  labels: dict) -> tuple[list[str], list[str]]:
     """Write ``grid_summary.csv`` and the grid figures; return (figure lines, section lines)."""
@@ -67,7 +83,9 @@ def grid_outputs(study, df: pd.DataFrame, out: Path,
         caption = f"{study.title}: {c.label} (n = {c.n}, d = {c.d})"
         if len(sub):
             F.save_figure(grid_study_figure(sub_runs, sub.reset_index(drop=True), fields,
-                                            f"{c.label}: " + ", ".join(fields), ref), out / name)
+                                            f"{c.label}: " + ", ".join(fields), ref,
+                                            period_rows=_period_rows(sub_runs, fields)),
+                          out / name)
             fig_lines += [f"#### {caption}\n", f"![{caption}]({name})\n"]
         else:
             fig_lines += [f"#### {caption}\n", "_No runs for this curve._\n"]

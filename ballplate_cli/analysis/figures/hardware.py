@@ -15,7 +15,8 @@
   per controller, rows LSED (median over the draws, 10-90 % band) and share of stable runs
   against the numeric field, one line per combination of the other fields;
 * the same with more than :data:`MAX_LINES` combinations of the other fields (five fields of
-  two values, say): one row per grid setting, one panel per metric, one marker per controller;
+  two values, say): one row per grid setting (per period and setting when several periods are
+  swept), one panel per metric, one marker per controller;
 * otherwise (categorical grid fields, e.g. ``controller.recovery``): grouped bars per
   controller, one bar per grid setting, "unstable" / "not recovered" written where a bar is
   missing.
@@ -71,13 +72,18 @@ def _panels(table: pd.DataFrame) -> list[str]:
 
 
 def grid_study_figure(runs: pd.DataFrame, table: pd.DataFrame, grid_fields: list[str],
-                      title: str, ref_period: float) -> Figure:
-    """Figure of a grid study (layouts: module docstring)."""
+                      title: str, ref_period: float,
+                      period_rows: pd.DataFrame | None = None) -> Figure:
+    """Figure of a grid study (layouts: module docstring). ``period_rows``: with several
+    periods swept, the grid summary of each period with the period as a first setting column
+    ``setpoint.period``; the one-row-per-setting layout then has a row per period and setting."""
     setting = [f for f in grid_fields if f != "seed"]
     x = numeric_axis(table, setting)
     if x is not None and len(setting) > 1:
         others = [f for f in setting if f != x]
         if len(table[others].drop_duplicates()) > MAX_LINES:
+            if period_rows is not None:
+                return _settings_figure(period_rows, ["setpoint.period", *setting], title, None)
             return _settings_figure(table, setting, title, ref_period)
         return _facets_figure(table, x, others, title, ref_period)
     if "seed" in grid_fields:
@@ -140,6 +146,8 @@ def _short(field: str, value) -> str:
     """``name = value`` of a grid setting (the name: the field's last part that is not an
     index, ``velocity`` for ``disturbances.0.velocity.0``); a field left at its schema default
     (an empty cell of the runs table, NaN here) reads ``name = default``."""
+    if field == "setpoint.period":
+        return f"T_r = {value:g} s"
     name = next((part for part in reversed(field.split(".")) if not part.isdigit()), field)
     if value is None or (isinstance(value, float) and np.isnan(value)):
         return f"{name} = default"
@@ -225,11 +233,13 @@ def _settings_figure(table, setting, title, ref) -> Figure:
                     vals.append(val)
             ax.plot(vals, ys, linestyle="none", marker=st["marker"], color=st["color"],
                     markersize=5, label=controller_label(kind))
-            ax.plot(np.full(len(miss), 0.985), miss, "x", color=st["color"], transform=edge,
-                    clip_on=False, markersize=5)
+            if miss:  # (an empty line in axes coordinates would stretch the layout to the origin)
+                ax.plot(np.full(len(miss), 0.985), miss, "x", color=st["color"], transform=edge,
+                        clip_on=False, markersize=5)
         if p == "lsed" and np.isfinite(pd.to_numeric(table[p], errors="coerce")).any():
             ax.set_xscale("log")
-        ax.set_xlabel(_PANELS[p][0].format(ref=ref))
+        ax.set_xlabel(_PANELS[p][0].format(ref=ref) if ref is not None
+                      else _PANELS[p][0].replace(" at T_r = {ref:g} s", " at the row's T_r"))
         ax.set_ylim(-0.6, n - 0.4)
         ax.set_yticks(range(n))
         ax.grid(True, axis="x", which="both", alpha=0.3)

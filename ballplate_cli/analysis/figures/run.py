@@ -59,6 +59,23 @@ def _reference(meta: dict) -> str:
     return "smoothed" if ref == "smoothed" else "desired"
 
 
+#: Layout of the time-series figure [in]: left edge of the panels, panel width, gap between the
+#: two columns (the left column's legends and the right one's labels), top band (title and
+#: column titles), bottom band (the time axis) and gap between rows. Fixed, where the
+#: constrained layout found them: computing that layout cost about half of drawing the figure.
+_TS_LEFT, _TS_WIDTH, _TS_GAP, _TS_TOP, _TS_BOTTOM, _TS_ROW_GAP = 0.86, 4.1, 2.89, 0.69, 0.49, 0.13
+
+
+def _time_series_grid(fig: Figure, rows: int) -> dict:
+    """``gridspec_kw`` placing the ``rows`` x 2 time-series panels (:data:`_TS_LEFT` ...) on
+    ``fig``."""
+    w, h = fig.get_size_inches()
+    panel = (h - _TS_TOP - _TS_BOTTOM - (rows - 1) * _TS_ROW_GAP) / rows
+    return {"left": _TS_LEFT / w, "right": (_TS_LEFT + 2 * _TS_WIDTH + _TS_GAP) / w,
+            "wspace": _TS_GAP / _TS_WIDTH, "top": 1.0 - _TS_TOP / h, "bottom": _TS_BOTTOM / h,
+            "hspace": _TS_ROW_GAP / panel}
+
+
 def time_series_figure(traj: Any, lsed: float | None = None) -> Figure:
     """Response panels in the style of Figs 3.5-3.7 / 3.26-3.29, x axis (left) and y axis (right).
 
@@ -87,8 +104,8 @@ def time_series_figure(traj: Any, lsed: float | None = None) -> Figure:
     ff_name, fb_name = torque_split_names(_controller_kind(meta))
 
     n_rows = 5 if show_split else 4
-    fig = _new_figure((14.0, 2.2 * n_rows + 0.6))
-    axes = fig.subplots(n_rows, 2, sharex=True, squeeze=False)
+    fig = _new_figure((14.0, 2.2 * n_rows + 0.6), constrained=False)
+    axes = fig.subplots(n_rows, 2, sharex=True, squeeze=False, gridspec_kw=_time_series_grid(fig, n_rows))
     window = steady_state_window(traj)
     axis_spec = [
         # (pos idx, angle idx, torque col, pos name, angle name, torque subscript)

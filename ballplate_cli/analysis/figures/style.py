@@ -188,8 +188,10 @@ def _close(fig: Figure) -> None:
     fig.clf()
 
 
-def _new_figure(figsize: tuple[float, float]) -> Figure:
-    fig = Figure(figsize=figsize, layout="constrained")
+def _new_figure(figsize: tuple[float, float], constrained: bool = True) -> Figure:
+    """A figure with an Agg canvas; laid out by matplotlib's constrained layout unless
+    ``constrained`` is False (the caller places its axes)."""
+    fig = Figure(figsize=figsize, layout="constrained" if constrained else None)
     # Attach an Agg canvas so the figure can be drawn and saved without pyplot.
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 

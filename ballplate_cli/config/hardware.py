@@ -99,7 +99,6 @@ def check_hardware(cfg) -> None:
     from ballplate_cli.model.plant import linear_matrices
 
     c = cfg.controller
-    params = cfg.plant_parameters()
     rate = c.sample_rate
     sens = _section(cfg.sensors, "sensors")
     est = _section(cfg.estimator, "estimator")
@@ -112,11 +111,12 @@ def check_hardware(cfg) -> None:
                     "controller.sample_rate [Hz]", "sensors" if not sensors.is_ideal(sens) else "estimator.kind")
     if c.delay and rate is None:
         raise _fail("a computation delay needs controller.sample_rate [Hz]", "controller.delay")
-    rng = np.random.default_rng(0)
+    # (the generator and the plant parameters only where a component needs them: this runs for
+    # every config of a sweep, most of which have no hardware at all)
     try:
         if rate is not None and (not sensors.is_ideal(sens) or kind != "none"):
-            sp = sensors.design_sensor(sens, rate, min(cfg.duration_value, 1.0), rng)
-            A, B = linear_matrices(params, cfg.plant.axle_order)
+            sp = sensors.design_sensor(sens, rate, min(cfg.duration_value, 1.0), np.random.default_rng(0))
+            A, B = linear_matrices(cfg.plant_parameters(), cfg.plant.axle_order)
             estimators.design_estimator(est, A, B, 1.0 / rate, sensors.measurement_std(sp),
                                         camera_rate=((sens or {}).get("position") or {}).get("rate"))
     except ValueError as exc:
@@ -128,17 +128,21 @@ def check_hardware(cfg) -> None:
                         "controller.sample_rate [Hz]", "actuator.dc_motor.drive")
     try:
         if cfg.actuator:
-            actuators.design_actuator(_section(cfg.actuator, "actuator"), params)
+            actuators.design_actuator(_section(cfg.actuator, "actuator"), cfg.plant_parameters())
     except ValueError as exc:
         raise _fail(str(exc), "actuator") from None
     try:
-        disturbances.design_disturbances(list(cfg.disturbances or []), cfg.duration_value, rng)
+        if cfg.disturbances:
+            disturbances.design_disturbances(list(cfg.disturbances), cfg.duration_value,
+                                             np.random.default_rng(0))
     except ValueError as exc:
         raise _fail(str(exc), "disturbances") from None
-    unknown = sorted(set(cfg.plant.randomize) - set(params.as_dict()))
-    if unknown:
-        raise _fail(f"unknown parameter {unknown[0]!r}; allowed: {', '.join(params.as_dict())}",
-                    "plant.randomize")
+    if cfg.plant.randomize:
+        names = cfg.plant_parameters().as_dict()
+        unknown = sorted(set(cfg.plant.randomize) - set(names))
+        if unknown:
+            raise _fail(f"unknown parameter {unknown[0]!r}; allowed: {', '.join(names)}",
+                        "plant.randomize")
     if any(not (isinstance(v, (int, float)) and v >= 0) for v in cfg.plant.randomize.values()):
         raise _fail("relative standard deviations must be numbers >= 0", "plant.randomize")
 

@@ -8,6 +8,7 @@ compared and passed unchanged through a sweep; use :meth:`PlantParameters.replac
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -100,7 +101,7 @@ class PlantParameters:
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ValueError(f"plant parameter {f.name} must be a number, got {v!r}")
-            if not np.isfinite(v) or v <= 0:
+            if not math.isfinite(v) or v <= 0:  # (math: np.isfinite on a float costs ~1 us)
                 raise ValueError(f"plant parameter {f.name} must be a positive finite number, got {v!r}")
             bad = param_range_error(f.name, v)
             if bad:
@@ -182,13 +183,13 @@ class FrictionParameters:
     def __post_init__(self) -> None:
         for name in ("viscous", "coulomb"):
             pair = tuple(float(v) for v in getattr(self, name))
-            if len(pair) != 2 or not all(np.isfinite(pair)) or min(pair) < 0:
+            if len(pair) != 2 or not all(map(math.isfinite, pair)) or min(pair) < 0:
                 raise ValueError(f"friction {name} must be two finite numbers >= 0 (beta, gamma axle), "
                                  f"got {getattr(self, name)!r}")
             object.__setattr__(self, name, pair)
         for name, strict in (("rolling", False), ("axle_smoothing", True), ("rolling_smoothing", True)):
             v = float(getattr(self, name))
-            if not np.isfinite(v) or v < 0 or (strict and v == 0):
+            if not math.isfinite(v) or v < 0 or (strict and v == 0):
                 raise ValueError(f"friction {name} must be a finite number {'>' if strict else '>='} 0, "
                                  f"got {getattr(self, name)!r}")
             object.__setattr__(self, name, v)

@@ -10,6 +10,7 @@ and kept in ``__pycache__``); the coupled model's code is generated from the sym
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -414,7 +415,13 @@ def linear_matrices(params: PlantParameters | None = None, axle_order: str = "be
     evaluated at ``params``.
     """
     _check_axle(axle_order)
-    params = params or PlantParameters()
+    A, B = _linear_matrices(params or PlantParameters(), axle_order)
+    return A.copy(), B.copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _linear_matrices(params: PlantParameters, axle_order: str):
+    # (a run builds them several times from the same parameters: gains, filters, estimator)
     A = np.zeros((8, 8))
     B = np.zeros((8, 2))
     fn = gen.linear_AB_beta_outer if axle_order == "beta_outer" else gen.linear_AB_gamma_outer

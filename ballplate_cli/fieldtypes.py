@@ -103,6 +103,8 @@ def _choice(lit: Any) -> Any:
 PosFloat = Annotated[float, Field(gt=0, strict=True, allow_inf_nan=False)]
 #: A non-negative finite number.
 NonNegFloat = Annotated[float, Field(ge=0, strict=True, allow_inf_nan=False)]
+#: A fraction in [0, 1) (a share of a limit that must leave something).
+Fraction = Annotated[float, Field(ge=0, lt=1, strict=True, allow_inf_nan=False)]
 #: A finite number.
 FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 #: A positive integer.

@@ -441,6 +441,32 @@ def test_the_plan_is_a_torque_feasible_trajectory_of_the_design_model():
     assert err[:, [0, 4]].max() < 1e-4 and err[:, [2, 6]].max() < 1e-3, err.max(axis=0)
 
 
+def test_a_linear_design_plans_on_the_linear_model():
+    """On the linear plant the controller is designed on (1.20), and so is its plan: integrated
+    again with dx/dt = A x + B u under its own torques it gives its own states."""
+    from scipy.integrate import solve_ivp
+
+    from ballplate_cli.loop.simulation import simulate
+    from ballplate_cli.model.plant import linear_matrices
+
+    scn = make_scenario(kind="orbit_mpc", model="linear", period=6.0, sample_rate=200,
+                        recovery="replan", duration=4.0, hardware=_hardware_poke(3.0))
+    traj = simulate(scn)
+    cp = scn.design.cp
+    assert scn.design.info["model"] == "linear" and mpc.workspace_stats(cp)["replans"] >= 1
+    assert traj.status == "stable"
+    t0, h, X, U = _plan(cp)
+    A, B = linear_matrices(PlantParameters(), "beta_outer")
+
+    def f(t, s):
+        return A @ s + B @ U[min(int(np.floor(t / h + 1e-9)), U.shape[0] - 1)]
+
+    n = X.shape[0] - 1
+    sol = solve_ivp(f, (0.0, n * h), X[0], t_eval=np.arange(n + 1) * h, rtol=1e-10, atol=1e-12,
+                    max_step=h / 4)
+    assert np.abs(sol.y.T - X)[:, [0, 4]].max() < 1e-4
+
+
 def _hardware_poke(time):
     from ballplate_cli.loop.scenario import HardwareSpec
 
@@ -461,6 +487,10 @@ def test_replan_only_where_the_controller_has_it(tmp_path):
     assert "controller.recovery" in out.stderr and "none, resmooth" in out.stderr
     assert "Traceback" not in out.stderr
     assert not (tmp_path / "o").exists()
+    for field in ("margin", "replan_reserve"):  # a share of T_max that must leave something
+        cfg.write_text(yaml.safe_dump({"controller": {"kind": "orbit_mpc", "mpc": {field: 1.0}}}))
+        out = run_cli("simulate", cfg, "--out", tmp_path / "o")
+        assert out.returncode == 2 and f"controller.mpc.{field}: must be < 1" in out.stderr
     scn = make_scenario(kind="orbit_mpc", period=6.0, sample_rate=200, recovery="resmooth",
                         duration=0.1)
     assert scn.recovery == "replan" and scn.meta["recovery"] == "replan"

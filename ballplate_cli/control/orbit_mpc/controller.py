@@ -31,7 +31,8 @@ Re-planned recovery (``controller.recovery: replan``, or ``resmooth``, which thi
 runs as ``replan``): whenever the error e = |e_p + h_e e_v| of the state it sees (position error
 extrapolated h_e = ``recovery_horizon`` ahead by the velocity error, both axes) against the
 reference it follows exceeds ``recovery_threshold``, the law plans a way back: the design
-model (1.1) driven from that state over ``mpc.replan_horizon`` (RK4, one step of h per phase)
+model (the coupled (1.1), or (1.20) for a linear design) driven from that state over
+``mpc.replan_horizon`` (RK4, one step of h per phase)
 by the same MPC around the orbit with the gentler ``mpc.replan_q_*`` weights (their own
 periodic Riccati solution and QP tables) and the box |T| <= T_max (1 - ``mpc.replan_reserve``).
 The plan is a trajectory of the design model, so it is dynamically consistent, and within the
@@ -73,6 +74,7 @@ from ballplate_cli.model.plant import (
     WS_SIZE,
     coupled_rhs_ws,
     inverse_torques,
+    linear_matrices,
     rhs,
 )
 
@@ -81,10 +83,11 @@ _M, _N, _H, _TMAX, _O_ORB, _O_TR, _N_TR, _TAU, _O_HQ, _O_G, _O_KV, _O_WS, _MAXIT
     _O_PP, _MODEL, _AXLE = range(18)
 _X0 = 18
 # re-planned recovery: the planning MPC's H, G, Kv; on/off; threshold [m]; h_e [s]; plan
-# points; plan region; torque bound of the plan [N m]; its rows
-_O_HR, _O_GR, _O_KVR, _REPLAN, _R_THR, _R_HZ, _NPLAN, _O_PLAN, _R_UMAX, _O_PROWS = range(26, 36)
+# points; plan region; torque bound of the plan [N m]; its rows; the linear design model's A, B
+_O_HR, _O_GR, _O_KVR, _REPLAN, _R_THR, _R_HZ, _NPLAN, _O_PLAN, _R_UMAX, _O_PROWS, _O_LIN = \
+    range(26, 37)
 #: Floats in the head of ``cp``.
-HEAD = 36
+HEAD = 37
 #: Plan steps a call of the law adds to a plan being built (after the first call's horizon).
 REPLAN_CHUNK = 4
 
@@ -141,8 +144,6 @@ def design(inputs: DesignInputs) -> Design:
     if spec.get("kind") != "rose":
         raise ValueError(f"controller.kind orbit_mpc needs a rose setpoint, got setpoint.kind "
                          f"{spec.get('kind')!r}")
-    if not s.margin < 1.0:
-        raise ValueError(f"controller.mpc.margin must be below 1, got {s.margin}")
     model = s.model or ("linear" if inputs.extra.get("plant_model") == "linear" else "coupled")
     period = float(spec["period"])
     td = TrackingDesign(n=int(spec["n"]), d=int(spec["d"]), r=float(spec["r"]), period=period,
@@ -183,14 +184,12 @@ def design(inputs: DesignInputs) -> Design:
     transition = "blend"
     if s.transition == "planned":
         tm = s.margin if s.transition_margin is None else s.transition_margin
-        if not tm < 1.0:
-            raise ValueError(f"controller.mpc.transition_margin must be below 1, got {tm}")
         tr = solve_transition(td.replace(margin=float(tm)), orbit, x0)
         if tr.ok:
             tr_table = reference_table(tr)
             transition = "planned"
     tables = build_tables(table, s, inputs.params, inputs.axle_order, model, inputs.sample_rate)
-    replan = replan_design(s, inputs.extra, tables, model, float(inputs.params.torque_max))
+    replan = replan_design(s, inputs.extra, tables, model, inputs.params, inputs.axle_order)
     delay = int(inputs.extra.get("delay", 0) or 0)
     if delay > MAX_DELAY:
         raise ValueError(f"orbit_mpc compensates at most {MAX_DELAY} samples of delay, got {delay}")
@@ -213,24 +212,26 @@ def design(inputs: DesignInputs) -> Design:
     return Design(cp=cp, source="periodic riccati", info=info)
 
 
-def replan_design(s: MpcSettings, extra: dict, tables: dict, model: str, torque_max: float):
+def replan_design(s: MpcSettings, extra: dict, tables: dict, model: str, params, axle_order: str):
     """What the re-planned recovery needs in ``cp`` (module docstring), or None when the run's
     recovery law is not ``replan``: the planning MPC's ``H``, ``G``, ``Kv`` (:func:`.qp.condense`
     of the ``replan_q_*`` weights' periodic Riccati solution on the orbit's linearisation), the
-    trigger's ``threshold`` [m] and ``horizon`` h_e [s], the plan's ``points`` and its torque
-    bound ``umax`` [N m]."""
+    trigger's ``threshold`` [m] and ``horizon`` h_e [s], the plan's ``points``, its torque
+    bound ``umax`` [N m] and, for the linear design model, its ``AB`` (A (8 x 8), B (8 x 2),
+    row-major) that the plan is integrated with."""
     if extra.get("recovery", "none") != "replan":
         return None
-    if model != "coupled":
-        raise ValueError("controller.recovery replan plans on the coupled design model; "
-                         "controller.mpc.model is linear")
-    if not s.replan_reserve < 1.0:
-        raise ValueError(f"controller.mpc.replan_reserve must be below 1, got {s.replan_reserve}")
     sr = s.model_copy(update={"q_position": s.replan_q_position,
                               "q_velocity": s.replan_q_velocity})
     qp = condensed_tables(tables["orbit"], sr, tables["N"])
     points = int(math.ceil(s.replan_horizon / tables["h"] - 1e-9)) + 1
-    return {"H": qp["H"], "G": qp["G"], "Kv": qp["Kv"], "threshold": float(extra["recovery_threshold"]),
+    AB = None
+    if model == "linear":
+        A, B = linear_matrices(params, axle_order)
+        AB = np.concatenate([A.ravel(), B.ravel()])
+    torque_max = float(params.torque_max)
+    return {"H": qp["H"], "G": qp["G"], "Kv": qp["Kv"], "AB": AB,
+            "threshold": float(extra["recovery_threshold"]),
             "horizon": float(extra["recovery_horizon"]), "points": points,
             "umax": torque_max * (1.0 - min(float(s.replan_reserve), float(s.margin)))}
 
@@ -372,10 +373,11 @@ def pack(tables: dict, orbit_table, tr_table, torque_max: float, tau: float, x0,
     parts = [tables["H"].ravel(), tables["G"].ravel(), tables["Kv"].ravel()]
     ws = np.zeros(_ws_size(n))
     if replan is not None:
-        for key, off in (("H", _O_HR), ("G", _O_GR), ("Kv", _O_KVR)):
-            head[off] = o
-            o += replan[key].size
-            parts.append(replan[key].ravel())
+        for key, off in (("H", _O_HR), ("G", _O_GR), ("Kv", _O_KVR), ("AB", _O_LIN)):
+            if replan[key] is not None:
+                head[off] = o
+                o += replan[key].size
+                parts.append(replan[key].ravel())
         head[_REPLAN] = 1.0
         head[_R_THR], head[_R_HZ], head[_R_UMAX] = replan["threshold"], replan["horizon"], replan["umax"]
         head[_NPLAN] = replan["points"]
@@ -491,6 +493,21 @@ def _plan_start(cp, te, xs):
 
 
 @njit(cache=True)
+def _design_rhs(cp, x, u, p, axle, out, ws):
+    """dx/dt of the design model at (x, u): the coupled model (1.1), or the linear (1.20) when
+    the controller is designed on it (its A, B at cp[_O_LIN])."""
+    if cp[_MODEL] == 0.0:
+        coupled_rhs_ws(x, u, p, axle, out, ws)
+        return
+    o = int(cp[_O_LIN])
+    for i in range(8):
+        acc = 0.0
+        for j in range(8):
+            acc += cp[o + 8 * i + j] * x[j]
+        out[i] = acc + cp[o + 64 + 2 * i] * u[0] + cp[o + 65 + 2 * i] * u[1]
+
+
+@njit(cache=True)
 def _plan_extend(cp, steps, orb, tr, tau, x0, xr, ur, lo, hi, g, vu, L, idx, b, cand, k1, k2, k3,
                  k4, tmp, ws_rhs):
     """Add up to ``steps`` points to the plan being built: at each built point x_j (time
@@ -560,16 +577,16 @@ def _plan_extend(cp, steps, orb, tr, tau, x0, xr, ur, lo, hi, g, vu, L, idx, b, 
         x = cp[a:a + 8]
         u = cp[a + 8:a + 10]
         nxt = cp[a + PLAN_ROW:a + PLAN_ROW + 8]
-        coupled_rhs_ws(x, u, p, axle, k1, ws_rhs)
+        _design_rhs(cp, x, u, p, axle, k1, ws_rhs)
         for m in range(8):
             tmp[m] = x[m] + 0.5 * h * k1[m]
-        coupled_rhs_ws(tmp, u, p, axle, k2, ws_rhs)
+        _design_rhs(cp, tmp, u, p, axle, k2, ws_rhs)
         for m in range(8):
             tmp[m] = x[m] + 0.5 * h * k2[m]
-        coupled_rhs_ws(tmp, u, p, axle, k3, ws_rhs)
+        _design_rhs(cp, tmp, u, p, axle, k3, ws_rhs)
         for m in range(8):
             tmp[m] = x[m] + h * k3[m]
-        coupled_rhs_ws(tmp, u, p, axle, k4, ws_rhs)
+        _design_rhs(cp, tmp, u, p, axle, k4, ws_rhs)
         for m in range(8):
             nxt[m] = x[m] + h / 6.0 * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])
             if not math.isfinite(nxt[m]):

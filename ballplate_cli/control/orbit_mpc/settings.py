@@ -7,7 +7,7 @@ from typing import Literal
 
 from pydantic import field_validator
 
-from ballplate_cli.fieldtypes import NonNegFloat, PosFloat, PosInt, Section, _choice
+from ballplate_cli.fieldtypes import Fraction, NonNegFloat, PosFloat, PosInt, Section, _choice
 
 Transition = _choice(Literal["planned", "blend"])
 DesignModel = _choice(Literal["coupled", "linear"])
@@ -97,7 +97,7 @@ class MpcSettings(Section):
         200 Hz rig with exact readings 0.02 lost 0.5 m/s pokes at T_r = 3 s that 0 recovers).
     """
 
-    margin: NonNegFloat = 0.01
+    margin: Fraction = 0.01
     model: DesignModel | None = None
     step: PosFloat | None = None
     horizon: PosInt = 15
@@ -109,19 +109,19 @@ class MpcSettings(Section):
     max_iter: PosInt = 60
     n_intervals: PosInt = 100
     transition: Transition = "planned"
-    transition_margin: NonNegFloat | None = None
+    transition_margin: Fraction | None = None
     tuning: Tuning = "auto"
     noise_sigmas: PosFloat = 3.0
     noise_budget: PosFloat = 0.05
     mismatch: dict[str, NonNegFloat] | None = None
     mismatch_draws: PosInt = 200
-    mismatch_reserve: NonNegFloat = 0.15
+    mismatch_reserve: Fraction = 0.15
     omit_at_default = ("replan_q_position", "replan_q_velocity", "replan_horizon", "replan_reserve")
 
     replan_q_position: PosFloat = 1e4
     replan_q_velocity: PosFloat = 1e2
     replan_horizon: PosFloat = 2.0
-    replan_reserve: NonNegFloat = 0.0
+    replan_reserve: Fraction = 0.0
 
     @field_validator("mismatch")
     @classmethod

@@ -87,7 +87,7 @@ def test_hardware_study_files_expand():
                       "hardware_poke_steady": 6, "hardware_poke_strength": 60,
                       "hardware_combined": 27, "hardware_frontier": 96,
                       "hardware_rate": 270, "hardware_mismatch_mpc": 160,
-                      "hardware_mismatch_mpc_nominal": 24, "hardware_poke_mpc": 48}
+                      "hardware_mismatch_mpc_nominal": 24, "hardware_poke_mpc": 96}
 
 
 # feed forward, quadrifolium T_r = 6 s, a 0.1 m/s poke in the second period: the ball is lost

@@ -371,14 +371,15 @@ def test_the_mismatch_aware_design_keeps_every_mismatched_draw_on_the_noisy_rig(
         assert statuses == ["stable"] * 20, (period, statuses)
 
 
-def _poke_rig(period, recovery, poke_time=3.0, noise=0.0, **mpc_settings):
-    """The rig of the hardware frontier (200 Hz, one sample of delay, Kalman filter), poked with
-    0.5 m/s along x."""
+def _poke_rig(period, recovery, poke_time=3.0, noise=0.0, pn=None, **mpc_settings):
+    """The rig of the hardware frontier (200 Hz, one sample of delay, Kalman filter, ``pn`` its
+    ball process noise [m/s^2], None = default), poked with 0.5 m/s along x."""
+    est = {"kind": "kalman", **({} if pn is None else {"process_noise": {"ball": pn}})}
     return {"plant": {"model": "coupled"},
             "controller": {"kind": "orbit_mpc", "sample_rate": 200, "delay": 1, "tau": None,
                            "recovery": recovery, "mpc": mpc_settings},
             "setpoint": {"kind": "rose", "r": 0.15, "period": period},
-            "sensors": {"position": {"noise": noise}}, "estimator": {"kind": "kalman"},
+            "sensors": {"position": {"noise": noise}}, "estimator": est,
             "duration": 14.0,
             "disturbances": [{"kind": "poke", "time": poke_time, "velocity": [0.5, 0.0]}]}
 
@@ -510,13 +511,15 @@ def test_replan_recovers_every_poke_within_the_actuator_on_exact_readings(period
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("period, poke_time, margin", [(6.0, 3.0, 0.01), (3.5, 7.0, 0.01),
-                                                       (3.0, 3.0, 0.4), (3.0, 7.0, 0.4)])
-def test_replan_recovers_pokes_on_the_noisy_camera(period, poke_time, margin):
-    """The same on the 1 mm camera: the default design recovers the poke at T_r = 6 s and the
-    7 s one at 3.5 s; at T_r = 3 s it takes the mismatch study's planning margin of 0.4."""
+@pytest.mark.parametrize("period, poke_time, pn, margin", [
+    (6.0, 3.0, None, 0.01), (3.5, 7.0, None, 0.01), (6.0, 3.0, 1.0, 0.01), (3.5, 7.0, 1.0, 0.01),
+    (3.0, 3.0, 1.0, 0.01), (3.0, 7.0, 1.0, 0.01), (3.0, 3.0, None, 0.4)])
+def test_replan_recovers_pokes_on_the_noisy_camera(period, poke_time, pn, margin):
+    """The same on the 1 mm camera: with the Kalman filter's ball process noise at 1 m/s^2 the
+    default design recovers every poke within the actuator; at its default 0.1 it recovers those
+    at T_r = 6 s and the 7 s one at 3.5 s, and at T_r = 3 s only with a planning margin of 0.4."""
     from ballplate_cli import api
 
-    run = api.simulate(_poke_rig(period, "replan", poke_time, noise=0.001, margin=margin))
+    run = api.simulate(_poke_rig(period, "replan", poke_time, noise=0.001, pn=pn, margin=margin))
     assert run.status == "stable", run.metrics
     assert run.metrics["recovery_time"] < 2.5

@@ -437,36 +437,6 @@ def _predict(cp, t, z, ts, d, inflight, xp, k1, k2, k3, k4, tmp, ws_rhs):
 
 
 @njit(cache=True)
-def _reference(t, cp, plan, orb, tr, tau, x0, xr, ur):
-    """xr (8), ur (2) = what the law follows at t: with ``plan`` True the planned recovery while
-    one is active and t lies on its built part (cubic Hermite positions and angles with their
-    rates, linear rates, the held torque), else the orbit with its transition
-    (:func:`reference_signal`)."""
-    if plan and cp[_REPLAN] > 0.0:
-        o = int(cp[_O_PLAN])
-        if cp[o + _P_ACTIVE] > 0.0:
-            h = cp[_H]
-            sj = (t - cp[o + _P_T0]) / h
-            if sj >= 0.0 and sj < cp[o + _P_BUILT] - 1.0:
-                j = int(sj)
-                f = sj - j
-                a = int(cp[_O_PROWS]) + PLAN_ROW * j
-                b = a + PLAN_ROW
-                h00 = (1.0 + 2.0 * f) * (1.0 - f) ** 2
-                h10 = f * (1.0 - f) ** 2
-                h01 = f * f * (3.0 - 2.0 * f)
-                h11 = f * f * (f - 1.0)
-                for c in range(0, 8, 2):
-                    xr[c] = (h00 * cp[a + c] + h10 * h * cp[a + c + 1] + h01 * cp[b + c]
-                             + h11 * h * cp[b + c + 1])
-                    xr[c + 1] = (1.0 - f) * cp[a + c + 1] + f * cp[b + c + 1]
-                ur[0] = cp[a + 8]
-                ur[1] = cp[a + 9]
-                return
-    reference_signal(t, orb, tr, tau, x0, xr, ur)
-
-
-@njit(cache=True)
 def _on_plan(t, cp):
     """True while a planned recovery is active and t lies on its built part."""
     if cp[_REPLAN] <= 0.0:
@@ -474,6 +444,33 @@ def _on_plan(t, cp):
     o = int(cp[_O_PLAN])
     sj = (t - cp[o + _P_T0]) / cp[_H]
     return cp[o + _P_ACTIVE] > 0.0 and sj >= 0.0 and sj < cp[o + _P_BUILT] - 1.0
+
+
+@njit(cache=True)
+def _reference(t, cp, plan, orb, tr, tau, x0, xr, ur):
+    """xr (8), ur (2) = what the law follows at t: with ``plan`` True the planned recovery while
+    one is active and t lies on its built part (cubic Hermite positions and angles with their
+    rates, linear rates, the held torque), else the orbit with its transition
+    (:func:`reference_signal`)."""
+    if plan and _on_plan(t, cp):
+        h = cp[_H]
+        sj = (t - cp[int(cp[_O_PLAN]) + _P_T0]) / h
+        j = int(sj)
+        f = sj - j
+        a = int(cp[_O_PROWS]) + PLAN_ROW * j
+        b = a + PLAN_ROW
+        h00 = (1.0 + 2.0 * f) * (1.0 - f) ** 2
+        h10 = f * (1.0 - f) ** 2
+        h01 = f * f * (3.0 - 2.0 * f)
+        h11 = f * f * (f - 1.0)
+        for c in range(0, 8, 2):
+            xr[c] = (h00 * cp[a + c] + h10 * h * cp[a + c + 1] + h01 * cp[b + c]
+                     + h11 * h * cp[b + c + 1])
+            xr[c + 1] = (1.0 - f) * cp[a + c + 1] + f * cp[b + c + 1]
+        ur[0] = cp[a + 8]
+        ur[1] = cp[a + 9]
+        return
+    reference_signal(t, orb, tr, tau, x0, xr, ur)
 
 
 @njit(cache=True)

@@ -172,3 +172,20 @@ def test_limits_in_process():
     with pytest.raises(ValueError, match="between"):
         PlantParameters(m_b=1e308)
     PlantParameters(m_b=1e3, half_width=100.0)  # the bounds themselves are allowed
+
+
+@pytest.mark.parametrize("setting, field, needle", [
+    ("controller.mpc.step=1e-5", "controller.mpc.step", "GiB of memory"),
+    ("controller.mpc.horizon=400", "controller.mpc.horizon", "<= 100"),
+    ("controller.mpc.n_intervals=100000", "controller.mpc.n_intervals", "<= 2000"),
+    ("controller.mpc.mismatch_draws=100000000", "controller.mpc.mismatch_draws", "<= 5000")])
+def test_orbit_mpc_designs_that_would_not_end_are_refused(tmp_path, setting, field, needle):
+    """The orbit MPC's design grows with its phases (T_r / step), its horizon (a (2N)^2 matrix a
+    phase), the planned orbit's intervals and the drawn plants: a size that would take hours or
+    tens of GiB is refused before anything runs (the step by the resource guard, which counts the
+    controller's tables; the others by their bounds), in a child with the memory cap."""
+    cfg = tmp_path / "mpc.yaml"
+    cfg.write_text("controller: {kind: orbit_mpc, recovery: replan}\n"
+                   "setpoint: {kind: rose, n: 2, d: 1, r: 0.15, period: 6}\n")
+    line = refused(tmp_path, "simulate", str(cfg), "--set", setting)
+    assert f": {field}: " in line and needle in line, line

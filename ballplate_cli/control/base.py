@@ -181,6 +181,10 @@ class ControllerType:
     report_settings : tuple of (str, str, str)
         Rows of a study report's configuration table when it is among the study's controllers:
         (setting, dotted config field, default text).
+    table_bytes : callable or None
+        ``table_bytes(resolved_config) -> (bytes, settings)``: the memory its design's tables take
+        for a run [bytes] and the ``field=value`` settings that size them, which the resource
+        guard adds to the run's estimate (:mod:`ballplate_cli.sweep_engine.guard`); None = small.
     recovery_laws : tuple of (str, str)
         (``controller.recovery`` asked for, the law it runs) for each value it accepts
         (:data:`ballplate_cli.control.recovery.RECOVERY_LAWS`); default: ``none`` and the loop's ``resmooth``. A controller
@@ -207,6 +211,7 @@ class ControllerType:
     warm_up: bool = True
     report_settings: tuple[tuple[str, str, str], ...] = ()
     recovery_laws: tuple[tuple[str, str], ...] = (("none", "none"), ("resmooth", "resmooth"))
+    table_bytes: Callable[[Any], tuple[float, tuple[str, ...]]] | None = None
 
     def recovery_law(self, requested: str) -> str:
         """The recovery law this controller runs for ``controller.recovery: requested``;

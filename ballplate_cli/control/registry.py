@@ -18,6 +18,7 @@ from collections.abc import Callable
 from ballplate_cli.control import feedforward, integral, sliding_mode
 from ballplate_cli.control.base import ControllerType, GainRows, Settings
 from ballplate_cli.control.frequency import closed_loop_response
+from ballplate_cli.control.orbit_mpc import settings as orbit_mpc_settings
 from ballplate_cli.control.orbit_mpc.settings import MpcSettings
 
 #: Entry-point group of controller plugins: each entry point loads a :class:`ControllerType`
@@ -238,4 +239,5 @@ register(ControllerType(
     settings=Settings("mpc", MpcSettings), uses_gains=False, model_note=_NONLINEAR,
     warm_up=False,
     # it tracks its own plan, so the setpoint's re-smoothing would do nothing: it re-plans instead
-    recovery_laws=(("none", "none"), ("resmooth", "replan"), ("replan", "replan"))))
+    recovery_laws=(("none", "none"), ("resmooth", "replan"), ("replan", "replan")),
+    table_bytes=orbit_mpc_settings.table_bytes))

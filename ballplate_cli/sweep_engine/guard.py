@@ -20,7 +20,9 @@ Estimates (``T`` = ``duration`` [s])
   :data:`ADAPTIVE_MAX_STEPS` steps, so a run whose lower bound is beyond that is rejected too:
   it could only fail;
 * metrics: ``metrics.sample_rate * T`` resampled points, about :data:`METRIC_BYTES_PER_SAMPLE`
-  bytes each.
+  bytes each;
+* the controller's design tables, from its registry entry's ``table_bytes`` (the orbit MPC's
+  per-phase QP matrices: ``T_r / controller.mpc.step`` phases of ``(2 horizon)^2`` values).
 
 Limits (defaults fit a 2-core, 24 GiB machine: two workers at the memory limit plus the parent
 stay below half of it)
@@ -160,7 +162,22 @@ def estimate_resources(resolved_config: Mapping) -> ResourceEstimate:
     if samples * METRIC_BYTES_PER_SAMPLE > 0.1 * _GIB:
         fields.append(f"metrics.sample_rate={_g(metric_rate)}")
     nbytes += samples * METRIC_BYTES_PER_SAMPLE
+    tables, table_fields = _controller_tables(resolved_config)
+    if tables > 0.1 * _GIB:
+        fields += table_fields
+    nbytes += tables
     return ResourceEstimate(steps=steps, gib=nbytes / _GIB, fields=tuple(fields))
+
+
+def _controller_tables(resolved_config: Mapping) -> tuple[float, tuple[str, ...]]:
+    """The controller's design tables [bytes] and the settings that size them (its registry
+    entry's ``table_bytes``; nothing for a controller without one)."""
+    from ballplate_cli.control import registry
+
+    entry = registry.find(str(_get(resolved_config, "controller.kind", "")))
+    if entry is None or entry.table_bytes is None:
+        return 0.0, ()
+    return entry.table_bytes(resolved_config)
 
 
 def check_resources(resolved_config: dict, *, source: str = "<config>",

@@ -67,7 +67,7 @@ from ballplate_cli.control.orbit_mpc.periodic import (
     periodic_riccati,
 )
 from ballplate_cli.control.orbit_mpc.qp import box_qp, condense
-from ballplate_cli.control.orbit_mpc.settings import DEFAULT_STEP, MAX_DELAY, MpcSettings
+from ballplate_cli.control.orbit_mpc.settings import MAX_DELAY, MpcSettings, mpc_phases, mpc_step
 from ballplate_cli.model.params import randomize_params
 from ballplate_cli.model.plant import (
     AXLE_CODES,
@@ -125,16 +125,6 @@ def weights(s: MpcSettings, h: float) -> tuple[np.ndarray, np.ndarray]:
     """Stage weights per step of h [s]: Q = h diag(q per axis, both axes), R = h r I."""
     q = [s.q_position, s.q_velocity, s.q_angle, s.q_rate]
     return np.diag(q * 2) * h, np.eye(2) * s.r * h
-
-
-def mpc_step(s: MpcSettings, sample_rate: float | None) -> float:
-    """The MPC step h before rounding to whole phases [s] (:class:`MpcSettings` ``step``)."""
-    if s.step is not None:
-        return float(s.step)
-    if sample_rate:
-        ts = 1.0 / float(sample_rate)
-        return ts * max(1, round(DEFAULT_STEP / ts))
-    return DEFAULT_STEP
 
 
 def design(inputs: DesignInputs) -> Design:
@@ -304,7 +294,7 @@ def noise_aware_scale(orbit_table: np.ndarray, s: MpcSettings, params, axle_orde
     (the smallest scale when none is), with the position and velocity weights times the scale,
     and that spread [N m]."""
     period = float(orbit_table[1])
-    M = max(8, int(round(period / mpc_step(s, sample_rate))))
+    M = mpc_phases(period, s, sample_rate)
     om = discretise_orbit(orbit_table, M, params, axle_order, model)
     budget = s.noise_budget * float(params.torque_max)
     for scale in WEIGHT_SCALES:
@@ -326,7 +316,7 @@ def build_tables(orbit_table: np.ndarray, s: MpcSettings, params, axle_order: st
     ``Q``, ``R`` and ``H``, ``G``, ``Kv`` (:func:`.qp.condense`).
     """
     period = float(orbit_table[1])
-    M = max(8, int(round(period / mpc_step(s, sample_rate))))
+    M = mpc_phases(period, s, sample_rate)
     N = int(s.horizon)
     om = discretise_orbit(orbit_table, M, params, axle_order, model)
     qp = condensed_tables(om, s, N)

@@ -3,9 +3,10 @@ controller registry reads it without loading the planner)."""
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Mapping
+from typing import Annotated, Literal
 
-from pydantic import field_validator
+from pydantic import Field, field_validator
 
 from ballplate_cli.fieldtypes import Fraction, NonNegFloat, PosFloat, PosInt, Section, _choice
 
@@ -18,6 +19,13 @@ Tuning = _choice(Literal["auto", "fixed", "noise_aware"])
 DEFAULT_STEP = 0.01
 #: Most samples of command delay the law can compensate (the loop allows 16).
 MAX_DELAY = 16
+#: Longest prediction horizon [steps]: a sample's QP costs about (2N)^3 and every phase of the
+#: period stores a (2N)^2 matrix (100 steps: 1 s at 10 ms, 0.3 MB a phase).
+MAX_HORIZON = 100
+#: Most collocation intervals of the planned orbit (the optimal-control problem grows with them).
+MAX_INTERVALS = 2000
+#: Most plants the mismatch-aware design draws (200 take 0.2-0.8 s).
+MAX_MISMATCH_DRAWS = 5000
 
 
 class MpcSettings(Section):
@@ -100,21 +108,21 @@ class MpcSettings(Section):
     margin: Fraction = 0.01
     model: DesignModel | None = None
     step: PosFloat | None = None
-    horizon: PosInt = 15
+    horizon: Annotated[int, Field(gt=0, le=MAX_HORIZON, strict=True)] = 15
     q_position: PosFloat = 1e8
     q_velocity: PosFloat = 1e6
     q_angle: PosFloat = 0.5836
     q_rate: PosFloat = 0.1111
     r: PosFloat = 93.8262
     max_iter: PosInt = 60
-    n_intervals: PosInt = 100
+    n_intervals: Annotated[int, Field(gt=0, le=MAX_INTERVALS, strict=True)] = 100
     transition: Transition = "planned"
     transition_margin: Fraction | None = None
     tuning: Tuning = "auto"
     noise_sigmas: PosFloat = 3.0
     noise_budget: PosFloat = 0.05
     mismatch: dict[str, NonNegFloat] | None = None
-    mismatch_draws: PosInt = 200
+    mismatch_draws: Annotated[int, Field(gt=0, le=MAX_MISMATCH_DRAWS, strict=True)] = 200
     mismatch_reserve: Fraction = 0.15
     omit_at_default = ("replan_q_position", "replan_q_velocity", "replan_horizon", "replan_reserve")
 
@@ -132,3 +140,37 @@ class MpcSettings(Section):
             if name not in RANDOMIZABLE:
                 raise ValueError(f"unknown parameter {name!r}; allowed: {', '.join(RANDOMIZABLE)}")
         return v
+
+
+def mpc_step(s: MpcSettings, sample_rate: float | None) -> float:
+    """The MPC step h before rounding to whole phases [s] (:class:`MpcSettings` ``step``)."""
+    if s.step is not None:
+        return float(s.step)
+    if sample_rate:
+        ts = 1.0 / float(sample_rate)
+        return ts * max(1, round(DEFAULT_STEP / ts))
+    return DEFAULT_STEP
+
+
+def mpc_phases(period: float, s: MpcSettings, sample_rate: float | None) -> int:
+    """M, the sample phases of one period T_r [s]: round(T_r / h), at least 8."""
+    return max(8, int(round(period / mpc_step(s, sample_rate))))
+
+
+def table_bytes(resolved: Mapping) -> tuple[float, tuple[str, ...]]:
+    """Memory of the design's per-phase tables for a resolved config [bytes], and the settings
+    it follows from (the resource guard's estimate; the registry entry's ``table_bytes``): M
+    phases of H ((2N)^2), G and Kv (2N x 8 each), twice with the re-planned recovery."""
+    c = resolved.get("controller") or {}
+    sp = resolved.get("setpoint") or {}
+    try:
+        s = MpcSettings.model_validate(c.get("mpc") or {})
+        period = float(sp.get("period"))
+    except (TypeError, ValueError):  # not a rose, or refused elsewhere with its own message
+        return 0.0, ()
+    M = mpc_phases(period, s, c.get("sample_rate"))
+    n = 2 * s.horizon
+    sets = 2 if c.get("recovery", "none") != "none" else 1
+    fields = (f"controller.mpc.horizon={s.horizon}",
+              f"controller.mpc.step={mpc_step(s, c.get('sample_rate')):.3g}")
+    return 8.0 * M * (n * n + 16 * n) * sets, fields

@@ -26,6 +26,8 @@ MAX_HORIZON = 100
 MAX_INTERVALS = 2000
 #: Most plants the mismatch-aware design draws (200 take 0.2-0.8 s).
 MAX_MISMATCH_DRAWS = 5000
+#: Longest planned recovery [s] (the plan is stored point by point, one every MPC step).
+MAX_REPLAN_HORIZON = 60.0
 
 
 class MpcSettings(Section):
@@ -44,7 +46,7 @@ class MpcSettings(Section):
         of samples to 0.01 s for a sampled one. The period is split into M = round(T_r / h)
         phases.
     horizon : int
-        Prediction horizon N [steps] (default 15: 0.15 s at h = 0.01 s).
+        Prediction horizon N [steps] (default 15: 0.15 s at h = 0.01 s; at most 100).
     q_position, q_velocity, q_angle, q_rate : float
         State weights per axis [1/m^2, s^2/m^2, 1/rad^2, s^2/rad^2 per second of cost]; the
         thesis's feed-forward LQR weights (3.53) without the integral state.
@@ -53,7 +55,7 @@ class MpcSettings(Section):
     max_iter : int
         Active-set iteration cap per sample.
     n_intervals : int
-        Collocation intervals of the planned orbit.
+        Collocation intervals of the planned orbit (at most 2000).
     transition : {'planned', 'blend'}
         The way onto the orbit from the initial state: the planned torque-feasible transition,
         or the orbit blended from the initial state like (3.3).
@@ -84,7 +86,7 @@ class MpcSettings(Section):
         needs along the planned orbit is its inverse dynamics at the orbit's states and
         accelerations. None (default): no such raise.
     mismatch_draws : int
-        Plants drawn for ``mismatch`` (default 200).
+        Plants drawn for ``mismatch`` (default 200, at most 5000).
     mismatch_reserve : float
         Torque every drawn plant must leave for the feedback, as a fraction of T_max (default
         0.15: the feedback needs torque for the camera noise and for correcting the path the
@@ -98,7 +100,7 @@ class MpcSettings(Section):
     replan_horizon : float
         Length of a planned recovery [s] (default 2): the plan is the design model driven from
         the state the controller sees by that LQR, its torque clipped to
-        T_max (1 - ``replan_reserve``); the orbit takes over after it.
+        T_max (1 - ``replan_reserve``); the orbit takes over after it. At most 60 s.
     replan_reserve : float
         Torque the planned recovery leaves for the MPC's corrections, as a fraction of T_max,
         at most the orbit's own margin (default 0: the plan may use the whole torque; on the
@@ -128,7 +130,8 @@ class MpcSettings(Section):
 
     replan_q_position: PosFloat = 1e4
     replan_q_velocity: PosFloat = 1e2
-    replan_horizon: PosFloat = 2.0
+    replan_horizon: Annotated[float, Field(gt=0, le=MAX_REPLAN_HORIZON, strict=True,
+                                           allow_inf_nan=False)] = 2.0
     replan_reserve: Fraction = 0.0
 
     @field_validator("mismatch")

@@ -67,7 +67,7 @@ from ballplate_cli.control.orbit_mpc.periodic import (
     periodic_riccati,
 )
 from ballplate_cli.control.orbit_mpc.qp import box_qp, condense
-from ballplate_cli.control.orbit_mpc.settings import MAX_DELAY, MpcSettings, mpc_phases, mpc_step
+from ballplate_cli.control.orbit_mpc.settings import MAX_DELAY, MpcSettings, mpc_phases
 from ballplate_cli.model.params import randomize_params
 from ballplate_cli.model.plant import (
     AXLE_CODES,

@@ -411,19 +411,65 @@ def _predict(cp, t, z, ts, d, inflight, xp, k1, k2, k3, k4, tmp, ws_rhs):
     for m in range(d):
         u = inflight[2 * m:2 * m + 2]
         for _ in range(2):
-            coupled_rhs_ws(xp, u, p, axle, k1, ws_rhs)
-            for j in range(8):
-                tmp[j] = xp[j] + 0.5 * hs * k1[j]
-            coupled_rhs_ws(tmp, u, p, axle, k2, ws_rhs)
-            for j in range(8):
-                tmp[j] = xp[j] + 0.5 * hs * k2[j]
-            coupled_rhs_ws(tmp, u, p, axle, k3, ws_rhs)
-            for j in range(8):
-                tmp[j] = xp[j] + hs * k3[j]
-            coupled_rhs_ws(tmp, u, p, axle, k4, ws_rhs)
-            for j in range(8):
-                xp[j] += hs / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            _rk4_step(cp, xp, u, hs, p, axle, xp, k1, k2, k3, k4, tmp, ws_rhs)
     return t + d * ts
+
+
+@njit(cache=True)
+def _rk4_step(cp, x, u, hs, p, axle, out, k1, k2, k3, k4, tmp, ws):
+    """out = the design model's state (:func:`_design_rhs`) hs [s] after x under the torques u
+    held over the step (classic RK4; ``out`` may be ``x``)."""
+    _design_rhs(cp, x, u, p, axle, k1, ws)
+    for j in range(8):
+        tmp[j] = x[j] + 0.5 * hs * k1[j]
+    _design_rhs(cp, tmp, u, p, axle, k2, ws)
+    for j in range(8):
+        tmp[j] = x[j] + 0.5 * hs * k2[j]
+    _design_rhs(cp, tmp, u, p, axle, k3, ws)
+    for j in range(8):
+        tmp[j] = x[j] + hs * k3[j]
+    _design_rhs(cp, tmp, u, p, axle, k4, ws)
+    for j in range(8):
+        out[j] = x[j] + hs / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+
+
+@njit(cache=True)
+def _phase_qp(cp, oH, oG, oK, dx, lo, hi, shift, g, vu, v, act, max_iter, L, idx, b, cand):
+    """v = the solution of one phase's box QP (:mod:`.qp`; its H, G and Kv at cp[oH], cp[oG],
+    cp[oK]) at the deviation dx: the unconstrained Kv dx when it lies in [lo, hi], else
+    :func:`.qp.box_qp` warm-started from v and act shifted by ``shift`` steps (N or more: from
+    zero). Returns (active-set iterations, negative at the cap; 0 when unconstrained, in the
+    box)."""
+    n = g.shape[0]
+    inside = True
+    for a in range(n):
+        sg = 0.0
+        sk = 0.0
+        for j in range(8):
+            sg += cp[oG + 8 * a + j] * dx[j]
+            sk += cp[oK + 8 * a + j] * dx[j]
+        g[a] = sg
+        vu[a] = sk
+        if sk < lo[a] or sk > hi[a]:
+            inside = False
+    if inside:
+        for a in range(n):
+            v[a] = vu[a]
+            act[a] = 0.0
+        return 0, True
+    if 2 * shift >= n:
+        for a in range(n):
+            v[a] = 0.0
+            act[a] = 0.0
+    elif shift > 0:
+        for a in range(n - 2 * shift):
+            v[a] = v[a + 2 * shift]
+            act[a] = act[a + 2 * shift]
+        for a in range(n - 2 * shift, n):
+            v[a] = 0.0
+            act[a] = 0.0
+    Hk = cp[oH:oH + n * n].reshape((n, n))
+    return box_qp(Hk, g, lo, hi, v, act, max_iter, L, idx, b, cand), False
 
 
 @njit(cache=True)
@@ -530,52 +576,20 @@ def _plan_extend(cp, steps, orb, tr, tau, x0, xr, ur, lo, hi, g, vu, L, idx, b, 
             lo[2 * i + 1] = -umax - ur[1]
             hi[2 * i + 1] = umax - ur[1]
         reference_signal(tj, orb, tr, tau, x0, xr, tmp[0:2])
+        for m in range(8):
+            tmp[m] = cp[a + m] - xr[m]
         k = int(math.floor(tj / h + 0.5)) % M
-        oG = int(cp[_O_GR]) + k * n * 8
-        oK = int(cp[_O_KVR]) + k * n * 8
-        inside = True
-        for c in range(n):
-            sg = 0.0
-            sk = 0.0
-            for m in range(8):
-                dx = cp[a + m] - xr[m]
-                sg += cp[oG + 8 * c + m] * dx
-                sk += cp[oK + 8 * c + m] * dx
-            g[c] = sg
-            vu[c] = sk
-            if sk < lo[c] or sk > hi[c]:
-                inside = False
-        if inside:
-            for c in range(n):
-                v[c] = vu[c]
-                act[c] = 0.0
-        else:
-            for c in range(n - 2):  # warm start: the previous step's solution, shifted
-                v[c] = v[c + 2]
-                act[c] = act[c + 2]
-            for c in range(n - 2, n):
-                v[c] = 0.0
-                act[c] = 0.0
-            oH = int(cp[_O_HR]) + k * n * n
-            box_qp(cp[oH:oH + n * n].reshape((n, n)), g, lo, hi, v, act, int(cp[_MAXIT]), L,
-                   idx, b, cand)
+        # warm start: the previous step's solution, shifted by one step
+        _phase_qp(cp, int(cp[_O_HR]) + k * n * n, int(cp[_O_GR]) + k * n * 8,
+                  int(cp[_O_KVR]) + k * n * 8, tmp, lo, hi, 1, g, vu, v, act, int(cp[_MAXIT]),
+                  L, idx, b, cand)
         for i in range(2):
             cp[a + 8 + i] = min(umax, max(-umax, ur[i] + v[i]))
         x = cp[a:a + 8]
         u = cp[a + 8:a + 10]
         nxt = cp[a + PLAN_ROW:a + PLAN_ROW + 8]
-        _design_rhs(cp, x, u, p, axle, k1, ws_rhs)
+        _rk4_step(cp, x, u, h, p, axle, nxt, k1, k2, k3, k4, tmp, ws_rhs)
         for m in range(8):
-            tmp[m] = x[m] + 0.5 * h * k1[m]
-        _design_rhs(cp, tmp, u, p, axle, k2, ws_rhs)
-        for m in range(8):
-            tmp[m] = x[m] + 0.5 * h * k2[m]
-        _design_rhs(cp, tmp, u, p, axle, k3, ws_rhs)
-        for m in range(8):
-            tmp[m] = x[m] + h * k3[m]
-        _design_rhs(cp, tmp, u, p, axle, k4, ws_rhs)
-        for m in range(8):
-            nxt[m] = x[m] + h / 6.0 * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])
             if not math.isfinite(nxt[m]):
                 cp[o + _P_N] = j + 1  # the plan ends at its last finite point
                 return
@@ -709,43 +723,11 @@ def command(t, z, cp, u, aux):
     oH, oG, oK = int(cp[_O_HQ]), int(cp[_O_G]), int(cp[_O_KV])
     if _on_plan(te, cp):  # a planned recovery is tracked with the planning MPC's own weights
         oH, oG, oK = int(cp[_O_HR]), int(cp[_O_GR]), int(cp[_O_KVR])
-    oH += k * n * n
-    Hk = cp[oH:oH + n * n].reshape((n, n))
-    oG += k * n * 8
-    oK += k * n * 8
-    inside = True
-    for a in range(n):
-        sg = 0.0
-        sk = 0.0
-        for j in range(8):
-            sg += cp[oG + 8 * a + j] * xp[j]
-            sk += cp[oK + 8 * a + j] * xp[j]
-        g[a] = sg
-        vu[a] = sk
-        if sk < lo[a] or sk > hi[a]:
-            inside = False
-    iters = 0
-    if inside:
-        for a in range(n):
-            v[a] = vu[a]
-            act[a] = 0.0
-    else:
-        if W[_W_VALID] > 0.0:
-            shift = (k - int(W[_W_KPREV])) % M
-        else:
-            shift = N
-        if shift >= N:
-            for a in range(n):
-                v[a] = 0.0
-                act[a] = 0.0
-        elif shift > 0:
-            for a in range(n - 2 * shift):
-                v[a] = v[a + 2 * shift]
-                act[a] = act[a + 2 * shift]
-            for a in range(n - 2 * shift, n):
-                v[a] = 0.0
-                act[a] = 0.0
-        iters = box_qp(Hk, g, lo, hi, v, act, int(cp[_MAXIT]), L, idx, b, cand)
+    # warm start: the last solution, shifted by the phases elapsed since it
+    shift = (k - int(W[_W_KPREV])) % M if W[_W_VALID] > 0.0 else N
+    iters, inside = _phase_qp(cp, oH + k * n * n, oG + k * n * 8, oK + k * n * 8, xp, lo, hi,
+                              shift, g, vu, v, act, int(cp[_MAXIT]), L, idx, b, cand)
+    if not inside:
         W[_W_CONSTR] += 1.0
         if iters < 0:
             W[_W_CAP] += 1.0

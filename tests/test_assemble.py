@@ -191,3 +191,58 @@ def test_ctrl_c_during_a_compilation_is_delivered_when_it_ends():
             reached_end = True
     assert reached_end
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
+
+
+@pytest.mark.parametrize("case", [
+    dict(kind="feedforward", period=6.0, duration=3.0),
+    dict(kind="sliding_mode", period=6.0, duration=3.0, method="rk4", dt=1e-3),
+    dict(kind="integral", period=6.0, duration=3.0, method="rk2", dt=5e-4),
+    dict(kind="feedforward", period=6.0, duration=2.0, sample_rate=200.0),
+    dict(kind="feedforward", period=6.0, duration=2.0, sample_rate=200.0, method="rk4", dt=1e-3),
+])
+def test_a_stateless_law_records_the_same_points_without_being_called_again(case):
+    """A law that declares itself stateless is recorded from the evaluation that reached each
+    point (the step's last stage, or a fixed step's first) instead of being called there again:
+    every recorded array, the status and the count of evaluations are the same bit for bit as
+    with the law called again. A poke and a torque pulse land inside steps, so the points right
+    after an event (whose outputs must be evaluated afresh) and the applied torque recorded
+    without the pulse's disturbance torque are among those compared."""
+    import dataclasses
+
+    import numpy as np
+
+    from ballplate_cli.loop import simulation
+    from ballplate_cli.loop.assemble import Loop, assemble
+    from ballplate_cli.loop.scenario import make_scenario
+
+    scn = make_scenario(**case)
+    events = ({"kind": "poke", "time": 0.7003, "velocity": [0.2, -0.1]},
+              {"kind": "torque_pulse", "time": 1.2001, "duration": 0.1502, "torque": [0.3, -0.2]})
+    scn = dataclasses.replace(scn, hardware=dataclasses.replace(scn.hardware, disturbances=events))
+    loop = assemble(simulation.loop_inputs(scn)[0])
+    assert loop.stateless
+    again = Loop(loop.slots)
+    again.stateless = False
+    runs = []
+    for lp in (loop, again):
+        orig = simulation.assemble
+        simulation.assemble = lambda slots, lp=lp: lp
+        try:
+            runs.append(simulation.simulate(scn))
+        finally:
+            simulation.assemble = orig
+    a, b = runs
+    assert a.status == b.status and a.meta["nfev"] == b.meta["nfev"]
+    for name in ("t", "state", "integral", "torque", "torque_cmd", "torque_ff", "torque_fb", "sliding"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_only_controllers_that_say_so_have_a_stateless_law():
+    from ballplate_cli.control import registry
+    from ballplate_cli.control.base import law_is_stateless
+
+    stateless = {e.kind for e in registry.entries() if law_is_stateless(e.module)}
+    # the orbit MPC warm-starts from its last solution and keeps its recovery plan in cp
+    assert "orbit_mpc" not in stateless
+    assert {"integral", "sliding_mode", "feedforward", "feedforward_off", "optimal_tracking"} <= stateless
+    assert not law_is_stateless("ballplate_cli.loop.components")  # says nothing: not stateless

@@ -13,6 +13,11 @@ A controller is one module (in this package or any other) holding
   feedback (2) and sliding variables (2) for the record; ``ws`` is scratch (>= 16 floats);
 * ``state_rate(t, z, ref, cp, dz)``: compiled; writes the controller states' derivatives
   ``dz[8:10]`` (forward-Euler increments per second for a sampled controller);
+* optionally ``STATELESS_LAW = True``: the law's outputs depend on its arguments only (it
+  keeps nothing in ``cp`` or ``ws`` that a later call reads). The loop then records each point
+  from the evaluation that reached it instead of calling the law there again
+  (:func:`law_is_stateless`); a law that keeps state (a warm-started solver, C code with its
+  own memory) leaves it out and is called again at every recorded point, as before;
 
 and one :class:`ControllerType` entry, registered in :mod:`.registry` (or from an installed
 package through the ``ballplate.controllers`` entry points). The loop's source names no controller:
@@ -231,6 +236,14 @@ class ControllerType:
     def has_style(self) -> bool:
         """Whether it has its own colour and marker (else it takes the shared palette's)."""
         return self.color is not None and self.marker is not None
+
+
+def law_is_stateless(module: str) -> bool:
+    """Whether controller module ``module`` declares its law stateless (``STATELESS_LAW``,
+    see the module docstring); False when it does not say."""
+    import importlib
+
+    return getattr(importlib.import_module(module), "STATELESS_LAW", False) is True
 
 
 @njit(cache=True, inline="always")

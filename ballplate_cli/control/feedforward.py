@@ -35,6 +35,10 @@ def design_off(inputs: DesignInputs) -> Design:
     return _design(inputs, False)
 
 
+#: The law keeps no state between calls (:func:`ballplate_cli.control.base.law_is_stateless`).
+STATELESS_LAW = True
+
+
 @njit(cache=True)
 def law(t, z, ref, cp, u, aux, ws):
     """(3.51): aux = [T_hat (2), -K e (2), 0, 0]."""

@@ -24,6 +24,10 @@ def design(inputs: DesignInputs) -> Design:
                   source=gains.source)
 
 
+#: The law keeps no state between calls (:func:`ballplate_cli.control.base.law_is_stateless`).
+STATELESS_LAW = True
+
+
 @njit(cache=True)
 def law(t, z, ref, cp, u, aux, ws):
     """(3.10) on both axes; aux = [0, 0, T_1, T_2, 0, 0] (no feed-forward, no sliding variable)."""

@@ -82,6 +82,10 @@ def design(inputs: DesignInputs) -> Design:
                         "measurement": s["measurement"]})
 
 
+#: The law keeps no state between calls (:func:`ballplate_cli.control.base.law_is_stateless`).
+STATELESS_LAW = True
+
+
 @njit(cache=True)
 def law(t, z, ref, cp, u, aux, ws):
     """(3.30) on both axes; aux = [T_hat (2), T_tilde (2), s (2)]. ``ws``: >= 5 scratch floats."""

@@ -34,6 +34,7 @@ from types import ModuleType
 
 from numba.core.errors import NumbaExperimentalFeatureWarning
 
+from ballplate_cli.control.base import law_is_stateless
 from ballplate_cli.loop.slots import SLOT_BY_NAME, SLOTS, LoopInputs, Slots
 from ballplate_cli.paths import cache_dir
 
@@ -321,6 +322,8 @@ class Loop:
         self.slots = slots
         self.functions = tuple(slot_function(name, mod, fn) for name, (mod, fn) in slots.components().items())
         self.kernel = kernel_module()
+        #: the controller's law is stateless, so a recorded point reuses the evaluation there
+        self.stateless = law_is_stateless(slots.controller)
 
     @property
     def control_law(self) -> SlotFunction:
@@ -345,11 +348,12 @@ class Loop:
                      max_steps: int, ts: float, n_delay: int):
         """Adaptive Dormand-Prince 5(4) from ``z0`` to ``t_end`` [s] (:func:`~ballplate_cli.loop.kernel.run_adaptive`)."""
         return self._call("run_adaptive", (z0, *inputs, float(t_end), float(rtol), float(atol), float(h_max),
-                                           int(max_steps), float(ts), int(n_delay)))
+                                           int(max_steps), float(ts), int(n_delay), self.stateless))
 
     def run_fixed(self, z0, inputs: LoopInputs, dt: float, nsteps: int, method: int, ts: float, n_delay: int):
         """Fixed steps of ``dt`` [s] (:func:`~ballplate_cli.loop.kernel.run_fixed`)."""
-        return self._call("run_fixed", (z0, *inputs, float(dt), int(nsteps), int(method), float(ts), int(n_delay)))
+        return self._call("run_fixed", (z0, *inputs, float(dt), int(nsteps), int(method), float(ts), int(n_delay),
+                                        self.stateless))
 
     def closed_loop_rhs(self, t: float, z, inputs: LoopInputs, dz):
         """The continuous-time closed loop's dz/dt at (t, z), into ``dz``."""

@@ -110,8 +110,10 @@ def _recover(t, x, sp, rec, ref, ws):
 
 
 @njit(cache=True, inline="always")
-def _stage(fns, t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws, rec):
-    """Closed-loop derivative dz/dt at (t, z).
+def _stage(fns, t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws, rec, ua):
+    """Closed-loop derivative dz/dt at (t, z); leaves the law's outputs at (t, z) in ``ucmd``
+    and ``aux`` (continuous time) and the actuator's torques, before any disturbance, in ``ua``
+    (what a recorded point stores, :func:`_record_outputs`).
 
     Inlined into the integrators: the loop compiles once per machine, so the longer compilation
     is paid once, and a run is ~25 % faster than with a call per stage (measured on this
@@ -127,6 +129,8 @@ def _stage(fns, t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws,
         control_law(t, z, ref, cp, ucmd, aux, ws)
         actuate(ucmd, z, ap, u)
         control_state_rate(t, z, ref, cp, dz)
+    ua[0] = u[0]
+    ua[1] = u[1]
     disturbance_torque(t, dp, u)
     plant_rhs(z, u, pp, dz)
 
@@ -198,13 +202,11 @@ def _grow2(a, cap):
     return b
 
 
-@njit(cache=True)
-def _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec):
-    """Record the torques and controller outputs at a stored point."""
-    (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-     apply_event, contact) = fns
+@njit(cache=True, inline="always")
+def _record_outputs(ts, hold, ucmd, aux, ua, U, CMD, FF, FB, S, n):
+    """Store row n of the torques: applied ``ua``, and the command with its parts (the held
+    sample's for a sampled controller, else the law's ``ucmd`` and ``aux``)."""
     if ts > 0.0:
-        actuate(hold, z, ap, u)
         CMD[n, 0] = hold[0]
         CMD[n, 1] = hold[1]
         for i in range(2):
@@ -212,27 +214,42 @@ def _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, C
             FB[n, i] = hold[4 + i]
             S[n, i] = hold[6 + i]
     else:
-        _setpoint(t, sp, rec, ref, ws)
-        control_law(t, z, ref, cp, ucmd, aux, ws)
-        actuate(ucmd, z, ap, u)
         CMD[n, 0] = ucmd[0]
         CMD[n, 1] = ucmd[1]
         for i in range(2):
             FF[n, i] = aux[i]
             FB[n, i] = aux[2 + i]
             S[n, i] = aux[4 + i]
-    U[n, 0] = u[0]
-    U[n, 1] = u[1]
+    U[n, 0] = ua[0]
+    U[n, 1] = ua[1]
+
+
+@njit(cache=True)
+def _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec):
+    """Evaluate the law and actuator at (t, z) and record them at row n (a stored point whose
+    stage outputs are not at hand, or a law that must not be trusted to give them again)."""
+    (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
+     apply_event, contact) = fns
+    if ts > 0.0:
+        actuate(hold, z, ap, u)
+    else:
+        _setpoint(t, sp, rec, ref, ws)
+        control_law(t, z, ref, cp, ucmd, aux, ws)
+        actuate(ucmd, z, ap, u)
+    _record_outputs(ts, hold, ucmd, aux, u, U, CMD, FF, FB, S, n)
 
 
 @njit(cache=True)
 def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
                  apply_event, contact, z0, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, rec0,
-                 t_end, rtol, atol, h_max, max_steps, ts, n_delay):
+                 t_end, rtol, atol, h_max, max_steps, ts, n_delay, stateless):
     """Integrate the closed loop with Dormand-Prince 5(4), error control on all 10 states.
 
-    Records every accepted step. Returns (T, Z, U, CMD, FF, FB, S, status, n_recorded,
-    n_evaluations); status 3 when the step size underflows or ``max_steps`` is exceeded.
+    Records every accepted step. With ``stateless`` true (the law's outputs depend only on its
+    arguments) a recorded point takes the law's and actuator's outputs from the evaluation that
+    ended the step there (the 7th stage, at the new point) instead of evaluating them again.
+    Returns (T, Z, U, CMD, FF, FB, S, status, n_recorded, n_evaluations); status 3 when the step
+    size underflows or ``max_steps`` is exceeded.
     """
     fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
            apply_event, contact)
@@ -248,6 +265,7 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
     ref = np.empty(12)
     ucmd = np.empty(2)
     u = np.empty(2)
+    ua = np.empty(2)
     aux = np.empty(6)
     k1 = np.empty(N_EXT)
     k2 = np.empty(N_EXT)
@@ -278,6 +296,7 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
     h = min(h_max, 1e-3)
     steps = 0
     need_k1 = True
+    fresh = False  # ucmd, aux and ua hold the outputs at (t, z)
     while True:
         # events due now (pokes): applied before the point is recorded
         while i_event < n_events and t >= evt[i_event] - 1e-12:
@@ -291,9 +310,10 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
             next_sample += ts
             need_k1 = True
         if need_k1:
-            _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec)
+            _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua)
             nfev += 1
             need_k1 = False
+            fresh = True
         if n >= cap:
             cap *= 2
             T = _grow1(T, cap)
@@ -303,13 +323,17 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
             FF = _grow2(FF, cap)
             FB = _grow2(FB, cap)
             S = _grow2(S, cap)
-        _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
+        if fresh and stateless:
+            _record_outputs(ts, hold, ucmd, aux, ua, U, CMD, FF, FB, S, n)
+        else:
+            _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
         T[n] = t
         for j in range(N_EXT):
             Z[n, j] = z[j]
         n += 1
         if status != 0 or t >= t_end * (1.0 - 1e-14):
             break
+        fresh = False
         while True:  # one accepted step
             hs = h
             if t + hs > t_end:
@@ -323,22 +347,22 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
                 truncated = True
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * _A21 * k1[j]
-            _stage(fns, t + _C2 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
+            _stage(fns, t + _C2 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A31 * k1[j] + _A32 * k2[j])
-            _stage(fns, t + _C3 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec)
+            _stage(fns, t + _C3 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec, ua)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A41 * k1[j] + _A42 * k2[j] + _A43 * k3[j])
-            _stage(fns, t + _C4 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec)
+            _stage(fns, t + _C4 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec, ua)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A51 * k1[j] + _A52 * k2[j] + _A53 * k3[j] + _A54 * k4[j])
-            _stage(fns, t + _C5 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k5, ws, rec)
+            _stage(fns, t + _C5 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k5, ws, rec, ua)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A61 * k1[j] + _A62 * k2[j] + _A63 * k3[j] + _A64 * k4[j] + _A65 * k5[j])
-            _stage(fns, t + hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k6, ws, rec)
+            _stage(fns, t + hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k6, ws, rec, ua)
             for j in range(N_EXT):
                 znew[j] = z[j] + hs * (_B1 * k1[j] + _B3 * k3[j] + _B4 * k4[j] + _B5 * k5[j] + _B6 * k6[j])
-            _stage(fns, t + hs, znew, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k7, ws, rec)
+            _stage(fns, t + hs, znew, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k7, ws, rec, ua)
             nfev += 6
             err = 0.0
             finite = True
@@ -356,6 +380,7 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
                 for j in range(N_EXT):
                     z[j] = znew[j]
                     k1[j] = k7[j]
+                fresh = True  # the 7th stage was evaluated at the new point
                 if not truncated:
                     h = min(h_max, hs * fac)
                 break
@@ -380,40 +405,47 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
 
 @njit(cache=True)
 def _fixed_step(fns, method, t, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, k2, k3, k4, zt, ws,
-                rec):
+                rec, ua, have_k1):
     """Advance z (in place) from t by one step of h [s] (method 0 Euler, 1 midpoint RK2, 2 classic
-    RK4); returns the number of right-hand-side evaluations."""
-    _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec)
+    RK4), with k1 = dz/dt at (t, z) already in ``k1`` when ``have_k1``; returns the number of
+    right-hand-side evaluations it made."""
+    first = 0
+    if not have_k1:
+        _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua)
+        first = 1
     if method == 0:
         for j in range(N_EXT):
             z[j] += h * k1[j]
-        return 1
+        return first
     if method == 1:
         for j in range(N_EXT):
             zt[j] = z[j] + 0.5 * h * k1[j]
-        _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
+        _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua)
         for j in range(N_EXT):
             z[j] += h * k2[j]
-        return 2
+        return first + 1
     for j in range(N_EXT):
         zt[j] = z[j] + 0.5 * h * k1[j]
-    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec)
+    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua)
     for j in range(N_EXT):
         zt[j] = z[j] + 0.5 * h * k2[j]
-    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec)
+    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec, ua)
     for j in range(N_EXT):
         zt[j] = z[j] + h * k3[j]
-    _stage(fns, t + h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec)
+    _stage(fns, t + h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec, ua)
     for j in range(N_EXT):
         z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-    return 4
+    return first + 3
 
 
 @njit(cache=True)
 def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
                  apply_event, contact, z0, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, rec0,
-                 dt, nsteps, method, ts, n_delay):
+                 dt, nsteps, method, ts, n_delay, stateless):
     """Integrate with a fixed step dt [s] (method 0 Euler, 1 midpoint RK2, 2 classic RK4).
+
+    With ``stateless`` true (the law's outputs depend only on its arguments) a grid point is
+    recorded from the step's first evaluation there instead of evaluating the law again.
 
     A sampled controller samples at the first step start at or after each sample instant.
     Disturbance stops ``evt`` [s] are landed on like the adaptive integrator does: a step with a
@@ -434,6 +466,7 @@ def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, esti
     ref = np.empty(12)
     ucmd = np.empty(2)
     u = np.empty(2)
+    ua = np.empty(2)
     aux = np.empty(6)
     k1 = np.empty(N_EXT)
     k2 = np.empty(N_EXT)
@@ -466,7 +499,13 @@ def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, esti
                     u, aux, dzc, ws, rec)
             k_sample += 1
             next_sample += ts
-        _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
+        have_k1 = stateless
+        if stateless:  # the step's first evaluation gives the point's outputs too
+            _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua)
+            nfev += 1
+            _record_outputs(ts, hold, ucmd, aux, ua, U, CMD, FF, FB, S, n)
+        else:
+            _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
         for j in range(N_EXT):
             Z[n, j] = z[j]
         # stops inside the step (pokes, pulse edges) split it: integrate to the stop, apply the
@@ -476,13 +515,14 @@ def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, esti
         while i_event < n_events and evt[i_event] < t_next - 1e-9 * dt:
             if evt[i_event] > tc:
                 nfev += _fixed_step(fns, method, tc, evt[i_event] - tc, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd,
-                                    u, aux, k1, k2, k3, k4, zt, ws, rec)
+                                    u, aux, k1, k2, k3, k4, zt, ws, rec, ua, have_k1)
                 tc = evt[i_event]
             apply_event(i_event, evd, z)
+            have_k1 = False
             i_event += 1
         h = dt if tc == t else t_next - tc
         nfev += _fixed_step(fns, method, tc, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, k2, k3,
-                            k4, zt, ws, rec)
+                            k4, zt, ws, rec, ua, have_k1)
         status = _check(z)
         if status == 0 and contact(z, lim) == 2:
             status = 2
@@ -508,7 +548,7 @@ def closed_loop_rhs(plant_rhs, control_law, control_state_rate, actuate, measure
     fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
            apply_event, contact)
     _stage(fns, t, z, sp, pp, cp, ap, dp, 0.0, np.zeros(HOLD_SIZE), np.empty(12), np.empty(2), np.empty(2),
-           np.empty(6), dz, np.empty(WS), np.zeros(REC_SIZE))
+           np.empty(6), dz, np.empty(WS), np.zeros(REC_SIZE), np.empty(2))
 
 
 @njit(cache=True)

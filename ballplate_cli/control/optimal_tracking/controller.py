@@ -88,6 +88,10 @@ def _reference(t, cp, ws):
     reference_signal(t, cp[o_orb:o_tr], cp[o_tr:o_tr + n_tr], cp[3], cp[14:22], ws[0:8], ws[8:10])
 
 
+#: The law keeps no state between calls (:func:`ballplate_cli.control.base.law_is_stateless`).
+STATELESS_LAW = True
+
+
 @njit(cache=True)
 def law(t, z, ref, cp, u, aux, ws):
     """u = u_ref(t) + K e (module docstring); aux = [u_ref (2), K e (2), 0, 0]."""

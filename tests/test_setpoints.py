@@ -140,3 +140,30 @@ def test_expsum_algebra():
     e = ExpSum.constant(2.0).times_exp(-1.0)
     assert e(1.0) == pytest.approx(2 * math.exp(-1))
     assert e.derivative()(1.0) == pytest.approx(-2 * math.exp(-1))
+
+
+def test_runs_that_differ_only_in_the_controller_share_one_built_setpoint():
+    """The scenario builds a rose, step or regulation setpoint once per process for the same
+    curve, filters, smoothing, tau and initial state; anything else that differs gets its own,
+    and the shared one is the one a fresh build gives."""
+    from ballplate_cli.loop.scenario import make_scenario
+
+    ff = make_scenario(kind="feedforward", period=5.0)
+    itg = make_scenario(kind="integral", period=5.0)  # the same default tau (1 s)
+    assert itg.setpoint is ff.setpoint
+    assert make_scenario(kind="sliding_mode", period=5.0).setpoint is not ff.setpoint  # tau 2 s
+    assert make_scenario(kind="feedforward", period=5.01).setpoint is not ff.setpoint
+    assert make_scenario(kind="feedforward", period=5.0, x0=[0.01] + [0.0] * 7).setpoint is not ff.setpoint
+    assert make_scenario(kind="feedforward", period=5.0, smoothing="consistent").setpoint is not ff.setpoint
+    step = make_scenario(kind="feedforward", setpoint="step", step_x=0.1, step_y=0.05)
+    assert make_scenario(kind="feedforward", setpoint="step", step_x=0.1, step_y=0.06).setpoint is not step.setpoint
+    fresh = build_setpoint(rose_curve(2, 1, 0.15, 5.0), _filters_of(ff), "componentwise", 1.0, ff.x0)
+    assert np.array_equal(fresh.packed, ff.setpoint.packed)
+    assert np.array_equal(fresh.packed_desired, ff.setpoint.packed_desired)
+
+
+def _filters_of(scn):
+    from ballplate_cli.model.plant import axis_matrices
+
+    A1, B1, A2, B2 = axis_matrices(scn.params, scn.axle_order)
+    return AxisFilters.from_axis(A1, B1), AxisFilters.from_axis(A2, B2)

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -206,25 +207,25 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
     tau = ctype.default_tau if tau is None else float(tau)
     recovery = ctype.recovery_law(recovery)
     x0 = np.asarray(x0, dtype=float)
+    A1, B1, A2, B2 = axis_matrices(dparams, axle_order)
+    filters = (AxisFilters.from_axis(A1, B1), AxisFilters.from_axis(A2, B2))
     if setpoint == "rose":
-        desired = rose_curve(n, d, r, period)
+        sp = _analytic_setpoint(setpoint, (n, d, r, period), filters, smoothing, tau, tuple(x0.tolist()))
         T = float(period)
     elif setpoint == "step":
-        desired = step_setpoint(step_x, step_y)
+        sp = _analytic_setpoint(setpoint, (step_x, step_y), filters, smoothing, tau, tuple(x0.tolist()))
         T = None
     elif setpoint == "regulation":
-        desired = regulation_setpoint()
+        sp = _analytic_setpoint(setpoint, (), filters, smoothing, tau, tuple(x0.tolist()))
         T = None
     elif setpoint == "path":
         from ballplate_cli.setpoints.path import path_setpoint_from_csv
 
         desired = path_setpoint_from_csv(path_file, period, half_width=(params or PlantParameters()).half_width).desired
+        sp = build_setpoint(desired, filters, smoothing, tau, x0)
         T = float(period)
     else:
         raise ValueError(f"unknown setpoint kind {setpoint!r}; allowed: rose, step, regulation, path")
-    A1, B1, A2, B2 = axis_matrices(dparams, axle_order)
-    filters = (AxisFilters.from_axis(A1, B1), AxisFilters.from_axis(A2, B2))
-    sp = build_setpoint(desired, filters, smoothing, tau, x0)
     if duration is None:
         duration = 4 * T if T is not None else 20.0
     smc = {"lam": float(lam), "k_bl": float(k_bl), "bl_size": float(bl_size), "measurement": measurement}
@@ -263,6 +264,19 @@ def make_scenario(*, kind: str = "feedforward", model: str = "coupled", setpoint
                     recovery_threshold=float(recovery_threshold),
                     recovery_window=float(recovery_window),
                     recovery_horizon=float(recovery_horizon), tau=float(tau), friction=friction)
+
+
+_ANALYTIC_CURVES = {"rose": rose_curve, "step": step_setpoint, "regulation": regulation_setpoint}
+
+
+@functools.lru_cache(maxsize=256)
+def _analytic_setpoint(kind: str, args: tuple, filters: tuple, smoothing: str, tau: float,
+                       x0: tuple) -> Setpoint:
+    """The setpoint of a rose, step or regulation: :func:`build_setpoint` of that desired curve,
+    built once per process for the same values. A sweep's runs share it wherever only the
+    controller differs (the setpoint, its packed form and its desired curve are read, never
+    written)."""
+    return build_setpoint(_ANALYTIC_CURVES[kind](*args), filters, smoothing, tau, np.array(x0))
 
 
 def _estimate_cov(hardware, dparams, axle_order, sample_rate):

@@ -74,13 +74,7 @@ def effort_metrics(traj: Trajectory, scn: Scenario) -> dict:
 
     hold = scn.sample_rate is not None
     limit = applied_torque_limit(scn.hardware, scn.params, traj.torque_cmd, traj.state)
-    return {
-        "peak_torque": M.peak_torque(traj.torque),
-        "saturated_fraction": M.saturated_fraction(traj.torque, limit, t=traj.t, hold=hold),
-        "torque_rms": M.torque_rms(traj.torque, traj.t, hold=hold),
-        "torque_tv_per_s": M.torque_tv_per_s(traj.torque, traj.t),
-        "torque_cmd_rms": M.torque_rms(traj.torque_cmd, traj.t, hold=hold),
-    }
+    return M.effort(traj.torque, traj.torque_cmd, traj.t, limit, hold=hold)
 
 
 def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.0,

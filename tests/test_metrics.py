@@ -283,3 +283,31 @@ def test_hermite_matches_basis_formula_on_solver_like_samples():
     tq = np.concatenate([np.linspace(t[0], t[-1], 997), t[::37], [t[-1]]])
     np.testing.assert_allclose(hermite_resample(t, y, ydot, tq), _hermite_by_formula(t, y, ydot, tq),
                                rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("hold", [False, True])
+def test_effort_gives_what_the_measures_give_one_by_one(hold):
+    """``effort`` checks the instants once and shares their intervals; every value is the one
+    the separate measures give, to the last bit, for a scalar limit, a per-sample limit and a
+    history of one instant."""
+    from ballplate_cli.analysis import metrics as M
+
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(1e-4, 2e-2, 400))
+    tq = np.clip(rng.normal(0.0, 1.0, (400, 2)), -1.33, 1.33)
+    cmd = rng.normal(0.0, 2.0, (400, 2))
+    limits = (1.33, np.where(rng.uniform(size=(400, 2)) < 0.1, np.inf, 1.2))
+    for lim in limits:
+        for n in (400, 1):
+            got = M.effort(tq[:n], cmd[:n], t[:n], lim if np.ndim(lim) == 0 else lim[:n], hold=hold)
+            want = {"peak_torque": M.peak_torque(tq[:n]),
+                    "saturated_fraction": M.saturated_fraction(tq[:n], lim if np.ndim(lim) == 0 else lim[:n],
+                                                               t=t[:n], hold=hold),
+                    "torque_rms": M.torque_rms(tq[:n], t[:n], hold=hold),
+                    "torque_tv_per_s": M.torque_tv_per_s(tq[:n], t[:n]),
+                    "torque_cmd_rms": M.torque_rms(cmd[:n], t[:n], hold=hold)}
+            assert got.keys() == want.keys()
+            for k in want:
+                assert got[k] == want[k] or (np.isnan(got[k]) and np.isnan(want[k])), (k, lim, n)
+    with pytest.raises(ValueError, match="torque_cmd"):
+        M.effort(tq, cmd[:10], t, 1.33)

@@ -189,7 +189,12 @@ def _time_weights(t: np.ndarray, hold: bool) -> np.ndarray:
     return w
 
 
-def saturated_fraction(torque, torque_max, rtol: float = 1e-9, t=None, hold: bool = False) -> float:
+#: Relative tolerance below the torque limit that still counts as saturated (absorbs the
+#: rounding of a clipped value) [-].
+SATURATION_RTOL = 1e-9
+
+
+def saturated_fraction(torque, torque_max, rtol: float = SATURATION_RTOL, t=None, hold: bool = False) -> float:
     """Fraction of the run during which at least one axis is at its torque limit.
 
     A sample counts as saturated when :math:`|T_j| \\ge T_{max,j} (1 - rtol)` for any axis ``j``;
@@ -243,7 +248,11 @@ def saturated_fraction(torque, torque_max, rtol: float = 1e-9, t=None, hold: boo
     at_limit = np.any(np.abs(arr) >= torque_max * (1.0 - rtol), axis=1).astype(float)
     if t is None:
         return float(np.mean(at_limit))
-    t = _sample_instants(t, arr.shape[0])
+    return _saturated_share(at_limit, _sample_instants(t, arr.shape[0]), hold)
+
+
+def _saturated_share(at_limit: np.ndarray, t: np.ndarray, hold: bool) -> float:
+    """:func:`saturated_fraction` of the 0/1 indicator ``at_limit`` over the checked ``t``."""
     span = t[-1] - t[0]
     if not span > 0:
         return float(np.mean(at_limit))
@@ -282,11 +291,17 @@ def torque_rms(torque, t, hold: bool = False) -> float:
         If the history is empty or ``t`` does not match it.
     """
     arr = _as_torque(torque)
-    t = _sample_instants(t, arr.shape[0])
+    return _rms(arr, _sample_instants(t, arr.shape[0]), hold)
+
+
+def _rms(arr: np.ndarray, t: np.ndarray, hold: bool, dt: np.ndarray | None = None) -> float:
+    """:func:`torque_rms` of the checked history ``arr`` over the checked ``t`` (``dt``: its
+    intervals as a column, when already at hand)."""
     span = t[-1] - t[0]
     if not span > 0:
         return float(np.sqrt(np.mean(arr**2)))
-    dt = np.diff(t)[:, None]
+    if dt is None:
+        dt = np.diff(t)[:, None]
     a, b = arr[:-1], arr[1:]
     per_interval = a**2 if hold else (a * a + a * b + b * b) / 3.0
     return float(np.sqrt(np.sum(per_interval * dt) / (arr.shape[1] * span)))
@@ -324,11 +339,41 @@ def torque_tv_per_s(torque, t) -> float:
         If the history is empty or ``t`` does not match it.
     """
     arr = _as_torque(torque)
-    t = _sample_instants(t, arr.shape[0])
+    return _total_variation_rate(arr, _sample_instants(t, arr.shape[0]))
+
+
+def _total_variation_rate(arr: np.ndarray, t: np.ndarray) -> float:
+    """:func:`torque_tv_per_s` of the checked history ``arr`` over the checked ``t``."""
     span = t[-1] - t[0]
     if not span > 0:
         return math.nan
     return float(np.sum(np.abs(np.diff(arr, axis=0))) / (arr.shape[1] * span))
+
+
+def effort(torque, torque_cmd, t, torque_max, hold: bool = False) -> dict:
+    """The five effort measures of one run at once, ``t`` checked once: ``peak_torque``
+    (:func:`peak_torque`), ``saturated_fraction`` (:func:`saturated_fraction` time-weighted,
+    against ``torque_max``), ``torque_rms`` and ``torque_tv_per_s`` of the applied ``torque``,
+    ``torque_cmd_rms`` (:func:`torque_rms` of ``torque_cmd``); the same values as those
+    functions give one by one.
+    """
+    arr = _as_torque(torque)
+    t = _sample_instants(t, arr.shape[0])
+    cmd = _as_torque(torque_cmd)
+    if cmd.shape[0] != arr.shape[0]:
+        raise ValueError(f"torque_cmd must have {arr.shape[0]} samples like torque, got {cmd.shape[0]}")
+    at_limit = None
+    if np.ndim(torque_max) == 0 and torque_max > 0:  # the thesis's saturation: no limit to check
+        at_limit = np.any(np.abs(arr) >= torque_max * (1.0 - SATURATION_RTOL), axis=1).astype(float)
+    dt = np.diff(t)[:, None] if t[-1] - t[0] > 0 else None
+    return {
+        "peak_torque": float(np.max(np.abs(arr))),
+        "saturated_fraction": (_saturated_share(at_limit, t, hold) if at_limit is not None
+                               else saturated_fraction(arr, torque_max, t=t, hold=hold)),
+        "torque_rms": _rms(arr, t, hold, dt),
+        "torque_tv_per_s": _total_variation_rate(arr, t),
+        "torque_cmd_rms": _rms(cmd, t, hold, dt),
+    }
 
 
 def steady_state_times(

@@ -285,18 +285,20 @@ def _spline(t, y, ydot, tq, derivative: bool):
     """
     if t.size == 1:
         return np.repeat(y, tq.size, axis=0), np.repeat(ydot, tq.size, axis=0) if derivative else None
-    dt = np.diff(t)[:, None]
-    slope = np.diff(y, axis=0) / dt
-    curv = (ydot[:-1] + ydot[1:] - 2 * slope) / dt
-    c3, c2 = curv / dt, (slope - ydot[:-1]) / dt - curv  # coefficients of s**3 and s**2
-    # the interval [t_i, t_i+1) holding each instant; the last instant belongs to the last one
+    # the interval [t_i, t_i+1) holding each instant; the last instant belongs to the last one.
+    # Only those intervals' coefficients are computed (the same operations on the same numbers).
     i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, t.size - 2)
-    s = (tq - t[i])[:, None]
+    t0, y0, y1, d0, d1 = t[i], y[i], y[i + 1], ydot[i], ydot[i + 1]
+    dt = (t[i + 1] - t0)[:, None]
+    slope = (y1 - y0) / dt
+    curv = (d0 + d1 - 2 * slope) / dt
+    c3, c2 = curv / dt, (slope - d0) / dt - curv  # coefficients of s**3 and s**2
+    s = (tq - t0)[:, None]
     s2 = s * s
-    value = y[:-1][i] + ydot[:-1][i] * s + c2[i] * s2 + c3[i] * (s2 * s)
+    value = y0 + d0 * s + c2 * s2 + c3 * (s2 * s)
     if not derivative:
         return value, None
-    return value, ydot[:-1][i] + c2[i] * s * 2 + c3[i] * s2 * 3
+    return value, d0 + c2 * s * 2 + c3 * s2 * 3
 
 
 def _hermite(t, y, ydot, tq):

@@ -256,12 +256,16 @@ class SlotFunction:
         return bool(self.dispatcher.signatures) or _is_cached(self.dispatcher)
 
     def compile(self) -> None:
-        """Compile (or load from the cache) once; parallel processes wait for the first."""
+        """Compile (or load from the cache) once; parallel processes wait for the first to
+        compile (what the on-disk cache holds already loads without the lock)."""
         if self._addr is not None:
             return
         if not self.dispatcher.signatures:
-            with _compile_lock(self.module_name):
+            if _is_cached(self.dispatcher):
                 self.dispatcher.compile(self._sig.args)
+            else:
+                with _compile_lock(self.module_name):
+                    self.dispatcher.compile(self._sig.args)
         from numba.experimental.function_type import _get_jit_address, _get_wrapper_address
 
         self._addr = _get_wrapper_address(self.dispatcher, self._sig)
@@ -406,14 +410,19 @@ def first_call_lock(module, name: str):
     function ``module.name`` (numba compiles it, or loads it from its cache, on that call).
 
     Parallel processes that need it (sweep workers, test processes) then compile it once: the
-    others wait, and on their own first call load what the first one cached. Later calls, and
-    processes that have it already, take no lock.
+    others wait, and on their own first call load what the first one cached. Later calls,
+    processes that have it already and a first call that the on-disk cache holds (it loads)
+    take no lock.
     """
-    if getattr(module, name).signatures:
+    fn = getattr(module, name)
+    if fn.signatures:
         yield
         return
     # calls through first-class functions are what the loop is built on; numba labels the
     # feature experimental whenever it compiles one
-    with _compile_lock(f"{module.__name__}.{name}"), warnings.catch_warnings():
+    with contextlib.ExitStack() as stack:
+        if not _is_cached(fn):
+            stack.enter_context(_compile_lock(f"{module.__name__}.{name}"))
+        stack.enter_context(warnings.catch_warnings())
         warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
         yield

@@ -104,9 +104,7 @@ def test_a_component_depends_on_the_sources_it_imports_and_on_no_others():
     assert {"control/feedforward.py", "control/base.py", "control/lqr.py", "model/params.py"} <= names
     assert not any(n.startswith(("hardware/", "study/", "loop/")) for n in names), names
     kernel = {str(p.relative_to(PACKAGE_DIR)) for p in source_closure("ballplate_cli.loop.kernel")}
-    # and the two default components it calls directly (its shortcuts)
-    assert kernel == {"loop/kernel.py", "loop/slots.py", "model/state.py", "setpoints/compiled.py",
-                      "loop/components.py", "control/error_integral.py"}
+    assert kernel == {"loop/kernel.py", "loop/slots.py", "model/state.py", "setpoints/compiled.py"}
 
 
 def test_import_scanning_finds_relative_parenthesized_and_function_level_imports(tmp_path):
@@ -202,13 +200,11 @@ def test_ctrl_c_during_a_compilation_is_delivered_when_it_ends():
     dict(kind="feedforward", period=6.0, duration=2.0, sample_rate=200.0),
     dict(kind="feedforward", period=6.0, duration=2.0, sample_rate=200.0, method="rk4", dt=1e-3),
 ])
-def test_the_loops_shortcuts_change_no_bit(case):
-    """The loop's shortcuts against none: a law that declares itself stateless is recorded from
-    the evaluation that reached each point (the step's last stage, or a fixed step's first)
-    instead of being called there again, and the default actuator, controller states and empty
-    disturbance are called directly instead of through their slots. Every recorded array, the
-    status and the count of evaluations are the same bit for bit as with the law called again
-    and every component called through its slot. A poke and a torque pulse land inside steps, so the points right
+def test_a_stateless_law_records_the_same_points_without_being_called_again(case):
+    """A law that declares itself stateless is recorded from the evaluation that reached each
+    point (the step's last stage, or a fixed step's first) instead of being called there again:
+    every recorded array, the status and the count of evaluations are the same bit for bit as
+    with the law called again. A poke and a torque pulse land inside steps, so the points right
     after an event (whose outputs must be evaluated afresh) and the applied torque recorded
     without the pulse's disturbance torque are among those compared."""
     import dataclasses
@@ -218,16 +214,15 @@ def test_the_loops_shortcuts_change_no_bit(case):
     from ballplate_cli.loop import simulation
     from ballplate_cli.loop.assemble import Loop, assemble
     from ballplate_cli.loop.scenario import make_scenario
-    from ballplate_cli.loop.slots import SHORTCUT_STATELESS_LAW
 
     scn = make_scenario(**case)
     events = ({"kind": "poke", "time": 0.7003, "velocity": [0.2, -0.1]},
               {"kind": "torque_pulse", "time": 1.2001, "duration": 0.1502, "torque": [0.3, -0.2]})
     scn = dataclasses.replace(scn, hardware=dataclasses.replace(scn.hardware, disturbances=events))
     loop = assemble(simulation.loop_inputs(scn)[0])
-    assert loop.shortcuts & SHORTCUT_STATELESS_LAW
-    again = Loop(loop.slots)  # the same components through their slots, the law called again
-    again.shortcuts = 0
+    assert loop.stateless
+    again = Loop(loop.slots)
+    again.stateless = False
     runs = []
     for lp in (loop, again):
         orig = simulation.assemble
@@ -251,20 +246,3 @@ def test_only_controllers_that_say_so_have_a_stateless_law():
     assert "orbit_mpc" not in stateless
     assert {"integral", "sliding_mode", "feedforward", "feedforward_off", "optimal_tracking"} <= stateless
     assert not law_is_stateless("ballplate_cli.loop.components")  # says nothing: not stateless
-
-
-def test_shortcuts_hold_only_for_the_components_they_name():
-    from ballplate_cli.loop import slots as S
-    from ballplate_cli.loop.assemble import shortcuts
-
-    every = (S.SHORTCUT_STATELESS_LAW | S.SHORTCUT_SATURATE | S.SHORTCUT_NO_DISTURBANCE
-             | S.SHORTCUT_ERROR_INTEGRAL)
-    assert shortcuts(S.Slots()) == every
-    assert shortcuts(S.Slots(controller="ballplate_cli.control.orbit_mpc.controller")) == (
-        S.SHORTCUT_SATURATE | S.SHORTCUT_NO_DISTURBANCE)  # its own states, a stateful law
-    assert shortcuts(S.Slots(actuator="ballplate_cli.hardware.actuators:actuate",
-                             disturbance="ballplate_cli.hardware.disturbances:disturbance_torque")) == (
-        S.SHORTCUT_STATELESS_LAW | S.SHORTCUT_ERROR_INTEGRAL)
-    # optimal_tracking integrates the error to its own reference, not to the setpoint
-    assert not shortcuts(S.Slots(controller="ballplate_cli.control.optimal_tracking.controller")) & (
-        S.SHORTCUT_ERROR_INTEGRAL)

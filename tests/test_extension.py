@@ -97,13 +97,9 @@ def registered():
 
 
 def test_the_loop_source_names_no_controller():
-    import re
-
     body = open(kernel.__file__).read().split('"""', 2)[2]
-    for kind in registry.kinds():  # as a name of its own (position_error_integral is no kind)
-        assert not re.search(rf"\b{kind}\b", body), kind
-    for text in ("kind ==", "ballplate_cli.control"):
-        assert text not in body, text
+    for kind in ("feedforward", "integral", "sliding", "kind ==", "ballplate_cli.control"):
+        assert kind not in body, kind
     loop = assemble(make_scenario(kind=KIND).slots())
     assert loop.control_law.component == f"{__name__}:law"
 

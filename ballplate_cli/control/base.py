@@ -32,8 +32,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import njit
 
-from ballplate_cli.control.error_integral import position_error_integral  # noqa: F401 (re-exported)
 from ballplate_cli.model.params import PlantParameters
 from ballplate_cli.model.state import N_EXT  # noqa: F401 (re-exported: the layout of ``z`` above)
 
@@ -244,3 +244,10 @@ def law_is_stateless(module: str) -> bool:
     import importlib
 
     return getattr(importlib.import_module(module), "STATELESS_LAW", False) is True
+
+
+@njit(cache=True, inline="always")
+def position_error_integral(t, z, ref, cp, dz):
+    """Controller states = integrals of the position errors, d/dt int e_p = p_s - p (3.4)."""
+    dz[8] = ref[0] - z[0]
+    dz[9] = ref[6] - z[4]

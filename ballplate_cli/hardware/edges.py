@@ -7,8 +7,6 @@
 * :func:`angle_stop` - the u-joint's mechanical angle limit: the angle is clamped to the limit and
   an outward angular rate is reversed and scaled by the stop's restitution (0 by default: the
   rate is zeroed, an inelastic stop).
-* :func:`edge_contact` - the loop's ``contact`` component doing both after every accepted step
-  (``plant.plate_edge: barrier`` or an angle limit).
 * :func:`resting_state` - where the ball really starts with the motors off: against the barrier,
   the plate resting on its angle stop, everything at rest (thesis Section 5.5).
 
@@ -108,19 +106,3 @@ def resting_state(params: PlantParameters, angle_limit: float,
     x0[0], x0[2] = sx * h, sx * angle_limit
     x0[4], x0[6] = sy * h, -sy * angle_limit
     return x0
-
-
-@njit(cache=True)
-def edge_contact(z, lim):
-    """Edge barrier and u-joint angle stops (lim = [half-width, mode, restitution, angle limit,
-    angle restitution]): mode 2 bounces the ball off the barrier, mode 1 stops the run; an angle
-    limit > 0 clamps the plate angles (the loop's ``contact`` slot)."""
-    changed = 0
-    if lim[3] > 0.0 and angle_stop(z, lim[3], lim[4]):
-        changed = 1
-    if lim[1] == 2.0:
-        if edge_bounce(z, lim[0], lim[2]):
-            changed = 1
-    elif lim[1] == 1.0 and (abs(z[0]) > lim[0] or abs(z[4]) > lim[0]):
-        return 2
-    return changed

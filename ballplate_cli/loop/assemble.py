@@ -35,19 +35,7 @@ from types import ModuleType
 from numba.core.errors import NumbaExperimentalFeatureWarning
 
 from ballplate_cli.control.base import law_is_stateless
-from ballplate_cli.control.error_integral import position_error_integral
-from ballplate_cli.loop.slots import (
-    NO_DISTURBANCE,
-    SATURATE,
-    SHORTCUT_ERROR_INTEGRAL,
-    SHORTCUT_NO_DISTURBANCE,
-    SHORTCUT_SATURATE,
-    SHORTCUT_STATELESS_LAW,
-    SLOT_BY_NAME,
-    SLOTS,
-    LoopInputs,
-    Slots,
-)
+from ballplate_cli.loop.slots import SLOT_BY_NAME, SLOTS, LoopInputs, Slots
 from ballplate_cli.paths import cache_dir
 
 __all__ = ["Loop", "LoopInputs", "Slots", "assemble", "cache_dir", "first_call_lock"]
@@ -328,22 +316,6 @@ def _install_jit_address_lookup() -> None:
 _install_jit_address_lookup()
 
 
-def shortcuts(slots: Slots) -> int:
-    """The ``SHORTCUT_*`` bits of :mod:`ballplate_cli.loop.slots` that hold for ``slots`` (the
-    loop's ``shortcuts`` argument)."""
-    bits = 0
-    if law_is_stateless(slots.controller):
-        bits |= SHORTCUT_STATELESS_LAW
-    if slots.actuator == SATURATE:
-        bits |= SHORTCUT_SATURATE
-    if slots.disturbance == NO_DISTURBANCE:
-        bits |= SHORTCUT_NO_DISTURBANCE
-    if getattr(importlib.import_module(slots.controller), "state_rate", None) is position_error_integral:
-        bits |= SHORTCUT_ERROR_INTEGRAL
-    return bits
-
-
-
 # --- the loop ----------------------------------------------------------------------------------
 
 class Loop:
@@ -354,8 +326,8 @@ class Loop:
         self.slots = slots
         self.functions = tuple(slot_function(name, mod, fn) for name, (mod, fn) in slots.components().items())
         self.kernel = kernel_module()
-        #: the loop's ``shortcuts`` bits for these components (:func:`~ballplate_cli.loop.slots.shortcuts`)
-        self.shortcuts = shortcuts(slots)
+        #: the controller's law is stateless, so a recorded point reuses the evaluation there
+        self.stateless = law_is_stateless(slots.controller)
 
     @property
     def control_law(self) -> SlotFunction:
@@ -380,12 +352,12 @@ class Loop:
                      max_steps: int, ts: float, n_delay: int):
         """Adaptive Dormand-Prince 5(4) from ``z0`` to ``t_end`` [s] (:func:`~ballplate_cli.loop.kernel.run_adaptive`)."""
         return self._call("run_adaptive", (z0, *inputs, float(t_end), float(rtol), float(atol), float(h_max),
-                                           int(max_steps), float(ts), int(n_delay), self.shortcuts))
+                                           int(max_steps), float(ts), int(n_delay), self.stateless))
 
     def run_fixed(self, z0, inputs: LoopInputs, dt: float, nsteps: int, method: int, ts: float, n_delay: int):
         """Fixed steps of ``dt`` [s] (:func:`~ballplate_cli.loop.kernel.run_fixed`)."""
         return self._call("run_fixed", (z0, *inputs, float(dt), int(nsteps), int(method), float(ts), int(n_delay),
-                                        self.shortcuts))
+                                        self.stateless))
 
     def closed_loop_rhs(self, t: float, z, inputs: LoopInputs, dz):
         """The continuous-time closed loop's dz/dt at (t, z), into ``dz``."""

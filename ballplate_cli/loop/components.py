@@ -3,17 +3,14 @@
 Each is compiled with the slot's calling convention (:mod:`ballplate_cli.loop.slots`)
 and costs next to nothing: the ideal sensor copies the state, the ``none`` estimator passes the
 measurement through, the actuator saturates at ``torque_max``, there is no disturbance.
-Hardware components (noisy sensors, estimators, the linkage, pokes, the edge barrier) fill the
-same slots. The loop calls :func:`saturate` and the thesis's controller states
-(:func:`position_error_integral`, re-exported here) directly where they fill their slots, so
-this file is among the sources of the loop's compiled code; it imports nothing else.
+Hardware components (noisy sensors, estimators, the linkage, pokes) fill the same slots.
 """
 
 from __future__ import annotations
 
 from numba import njit
 
-from ballplate_cli.control.error_integral import position_error_integral  # noqa: F401 (the loop's)
+from ballplate_cli.hardware.edges import angle_stop, edge_bounce
 
 
 @njit(cache=True, inline="always")
@@ -63,3 +60,18 @@ def edge_stop(z, lim):
         return 2
     return 0
 
+
+@njit(cache=True)
+def edge_contact(z, lim):
+    """Edge barrier and u-joint angle stops (lim = [half-width, mode, restitution, angle limit,
+    angle restitution]): mode 2 bounces the ball off the barrier, mode 1 stops the run; an angle
+    limit > 0 clamps the plate angles (:mod:`ballplate_cli.hardware.edges`)."""
+    changed = 0
+    if lim[3] > 0.0 and angle_stop(z, lim[3], lim[4]):
+        changed = 1
+    if lim[1] == 2.0:
+        if edge_bounce(z, lim[0], lim[2]):
+            changed = 1
+    elif lim[1] == 1.0 and (abs(z[0]) > lim[0] or abs(z[4]) > lim[0]):
+        return 2
+    return changed

@@ -163,7 +163,7 @@ def resolve(hw: HardwareSpec, *, params, design_A, design_B, sample_rate, durati
     lim = np.array([params.half_width, EDGE_MODES[hw.edge], hw.restitution,
                     0.0 if hw.angle_limit is None else float(hw.angle_limit), hw.angle_restitution])
     if hw.edge == "barrier" or hw.angle_limit is not None:
-        slots["contact"] = "ballplate_cli.hardware.edges:edge_contact"
+        slots["contact"] = f"{_C}:edge_contact"
     return Resolved(slots, snp, sns0, ep, xe0, ap, dp, evt, evd, lim)
 
 

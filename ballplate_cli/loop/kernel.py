@@ -26,7 +26,6 @@ import math
 import numpy as np
 from numba import njit
 
-from ballplate_cli.loop.components import position_error_integral, saturate
 from ballplate_cli.loop.slots import (
     REC_ACTIVE,
     REC_ARMED,
@@ -40,10 +39,6 @@ from ballplate_cli.loop.slots import (
     REC_TAU,
     REC_THRESHOLD,
     REC_WINDOW,
-    SHORTCUT_ERROR_INTEGRAL,
-    SHORTCUT_NO_DISTURBANCE,
-    SHORTCUT_SATURATE,
-    SHORTCUT_STATELESS_LAW,
 )
 from ballplate_cli.model.state import HOLD_SIZE, N_EXT, U_CMD_RATE
 from ballplate_cli.setpoints.compiled import SCRATCH, setpoint_eval
@@ -115,12 +110,10 @@ def _recover(t, x, sp, rec, ref, ws):
 
 
 @njit(cache=True, inline="always")
-def _stage(fns, t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws, rec, ua, shortcuts):
+def _stage(fns, t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws, rec, ua):
     """Closed-loop derivative dz/dt at (t, z); leaves the law's outputs at (t, z) in ``ucmd``
     and ``aux`` (continuous time) and the actuator's torques, before any disturbance, in ``ua``
-    (what a recorded point stores, :func:`_record_outputs`). The ``shortcuts`` bits
-    (:mod:`ballplate_cli.loop.slots`) call the default actuator and controller-state components
-    directly and skip the empty disturbance.
+    (what a recorded point stores, :func:`_record_outputs`).
 
     Inlined into the integrators: the loop compiles once per machine, so the longer compilation
     is paid once, and a run is ~25 % faster than with a call per stage (measured on this
@@ -129,26 +122,16 @@ def _stage(fns, t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws,
      apply_event, contact) = fns
     _setpoint(t, sp, rec, ref, ws)
     if ts > 0.0:
-        if shortcuts & SHORTCUT_SATURATE:
-            saturate(u_hold, z, ap, u)
-        else:
-            actuate(u_hold, z, ap, u)
+        actuate(u_hold, z, ap, u)
         dz[8] = 0.0
         dz[9] = 0.0
     else:
         control_law(t, z, ref, cp, ucmd, aux, ws)
-        if shortcuts & SHORTCUT_SATURATE:
-            saturate(ucmd, z, ap, u)
-        else:
-            actuate(ucmd, z, ap, u)
-        if shortcuts & SHORTCUT_ERROR_INTEGRAL:
-            position_error_integral(t, z, ref, cp, dz)
-        else:
-            control_state_rate(t, z, ref, cp, dz)
+        actuate(ucmd, z, ap, u)
+        control_state_rate(t, z, ref, cp, dz)
     ua[0] = u[0]
     ua[1] = u[1]
-    if not shortcuts & SHORTCUT_NO_DISTURBANCE:
-        disturbance_torque(t, dp, u)
+    disturbance_torque(t, dp, u)
     plant_rhs(z, u, pp, dz)
 
 
@@ -259,13 +242,12 @@ def _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, C
 @njit(cache=True)
 def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
                  apply_event, contact, z0, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, rec0,
-                 t_end, rtol, atol, h_max, max_steps, ts, n_delay, shortcuts):
+                 t_end, rtol, atol, h_max, max_steps, ts, n_delay, stateless):
     """Integrate the closed loop with Dormand-Prince 5(4), error control on all 10 states.
 
-    Records every accepted step. With ``shortcuts`` & ``SHORTCUT_STATELESS_LAW`` (the law's
-    outputs depend only on its arguments) a recorded point takes the law's and actuator's
-    outputs from the evaluation that ended the step there (the 7th stage, at the new point)
-    instead of evaluating them again.
+    Records every accepted step. With ``stateless`` true (the law's outputs depend only on its
+    arguments) a recorded point takes the law's and actuator's outputs from the evaluation that
+    ended the step there (the 7th stage, at the new point) instead of evaluating them again.
     Returns (T, Z, U, CMD, FF, FB, S, status, n_recorded, n_evaluations); status 3 when the step
     size underflows or ``max_steps`` is exceeded.
     """
@@ -315,7 +297,6 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
     steps = 0
     need_k1 = True
     fresh = False  # ucmd, aux and ua hold the outputs at (t, z)
-    stateless = (shortcuts & SHORTCUT_STATELESS_LAW) != 0
     while True:
         # events due now (pokes): applied before the point is recorded
         while i_event < n_events and t >= evt[i_event] - 1e-12:
@@ -329,7 +310,7 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
             next_sample += ts
             need_k1 = True
         if need_k1:
-            _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua, shortcuts)
+            _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua)
             nfev += 1
             need_k1 = False
             fresh = True
@@ -366,22 +347,22 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
                 truncated = True
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * _A21 * k1[j]
-            _stage(fns, t + _C2 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua, shortcuts)
+            _stage(fns, t + _C2 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A31 * k1[j] + _A32 * k2[j])
-            _stage(fns, t + _C3 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec, ua, shortcuts)
+            _stage(fns, t + _C3 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec, ua)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A41 * k1[j] + _A42 * k2[j] + _A43 * k3[j])
-            _stage(fns, t + _C4 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec, ua, shortcuts)
+            _stage(fns, t + _C4 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec, ua)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A51 * k1[j] + _A52 * k2[j] + _A53 * k3[j] + _A54 * k4[j])
-            _stage(fns, t + _C5 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k5, ws, rec, ua, shortcuts)
+            _stage(fns, t + _C5 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k5, ws, rec, ua)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A61 * k1[j] + _A62 * k2[j] + _A63 * k3[j] + _A64 * k4[j] + _A65 * k5[j])
-            _stage(fns, t + hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k6, ws, rec, ua, shortcuts)
+            _stage(fns, t + hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k6, ws, rec, ua)
             for j in range(N_EXT):
                 znew[j] = z[j] + hs * (_B1 * k1[j] + _B3 * k3[j] + _B4 * k4[j] + _B5 * k5[j] + _B6 * k6[j])
-            _stage(fns, t + hs, znew, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k7, ws, rec, ua, shortcuts)
+            _stage(fns, t + hs, znew, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k7, ws, rec, ua)
             nfev += 6
             err = 0.0
             finite = True
@@ -424,13 +405,13 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
 
 @njit(cache=True)
 def _fixed_step(fns, method, t, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, k2, k3, k4, zt, ws,
-                rec, ua, have_k1, shortcuts):
+                rec, ua, have_k1):
     """Advance z (in place) from t by one step of h [s] (method 0 Euler, 1 midpoint RK2, 2 classic
     RK4), with k1 = dz/dt at (t, z) already in ``k1`` when ``have_k1``; returns the number of
     right-hand-side evaluations it made."""
     first = 0
     if not have_k1:
-        _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua, shortcuts)
+        _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua)
         first = 1
     if method == 0:
         for j in range(N_EXT):
@@ -439,19 +420,19 @@ def _fixed_step(fns, method, t, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u
     if method == 1:
         for j in range(N_EXT):
             zt[j] = z[j] + 0.5 * h * k1[j]
-        _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua, shortcuts)
+        _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua)
         for j in range(N_EXT):
             z[j] += h * k2[j]
         return first + 1
     for j in range(N_EXT):
         zt[j] = z[j] + 0.5 * h * k1[j]
-    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua, shortcuts)
+    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua)
     for j in range(N_EXT):
         zt[j] = z[j] + 0.5 * h * k2[j]
-    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec, ua, shortcuts)
+    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec, ua)
     for j in range(N_EXT):
         zt[j] = z[j] + h * k3[j]
-    _stage(fns, t + h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec, ua, shortcuts)
+    _stage(fns, t + h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec, ua)
     for j in range(N_EXT):
         z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
     return first + 3
@@ -460,12 +441,11 @@ def _fixed_step(fns, method, t, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u
 @njit(cache=True)
 def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
                  apply_event, contact, z0, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, rec0,
-                 dt, nsteps, method, ts, n_delay, shortcuts):
+                 dt, nsteps, method, ts, n_delay, stateless):
     """Integrate with a fixed step dt [s] (method 0 Euler, 1 midpoint RK2, 2 classic RK4).
 
-    With ``shortcuts`` & ``SHORTCUT_STATELESS_LAW`` (the law's outputs depend only on its
-    arguments) a grid point is recorded from the step's first evaluation there instead of
-    evaluating the law again.
+    With ``stateless`` true (the law's outputs depend only on its arguments) a grid point is
+    recorded from the step's first evaluation there instead of evaluating the law again.
 
     A sampled controller samples at the first step start at or after each sample instant.
     Disturbance stops ``evt`` [s] are landed on like the adaptive integrator does: a step with a
@@ -502,7 +482,6 @@ def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, esti
     xe = xe0.copy()
     rec = rec0.copy()
     z = z0.copy()
-    stateless = (shortcuts & SHORTCUT_STATELESS_LAW) != 0
     next_sample = 0.0
     k_sample = 0
     i_event = 0
@@ -522,7 +501,7 @@ def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, esti
             next_sample += ts
         have_k1 = stateless
         if stateless:  # the step's first evaluation gives the point's outputs too
-            _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua, shortcuts)
+            _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua)
             nfev += 1
             _record_outputs(ts, hold, ucmd, aux, ua, U, CMD, FF, FB, S, n)
         else:
@@ -536,14 +515,14 @@ def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, esti
         while i_event < n_events and evt[i_event] < t_next - 1e-9 * dt:
             if evt[i_event] > tc:
                 nfev += _fixed_step(fns, method, tc, evt[i_event] - tc, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd,
-                                    u, aux, k1, k2, k3, k4, zt, ws, rec, ua, have_k1, shortcuts)
+                                    u, aux, k1, k2, k3, k4, zt, ws, rec, ua, have_k1)
                 tc = evt[i_event]
             apply_event(i_event, evd, z)
             have_k1 = False
             i_event += 1
         h = dt if tc == t else t_next - tc
         nfev += _fixed_step(fns, method, tc, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, k2, k3,
-                            k4, zt, ws, rec, ua, have_k1, shortcuts)
+                            k4, zt, ws, rec, ua, have_k1)
         status = _check(z)
         if status == 0 and contact(z, lim) == 2:
             status = 2
@@ -569,7 +548,7 @@ def closed_loop_rhs(plant_rhs, control_law, control_state_rate, actuate, measure
     fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
            apply_event, contact)
     _stage(fns, t, z, sp, pp, cp, ap, dp, 0.0, np.zeros(HOLD_SIZE), np.empty(12), np.empty(2), np.empty(2),
-           np.empty(6), dz, np.empty(WS), np.zeros(REC_SIZE), np.empty(2), 0)
+           np.empty(6), dz, np.empty(WS), np.zeros(REC_SIZE), np.empty(2))
 
 
 @njit(cache=True)

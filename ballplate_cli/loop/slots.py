@@ -72,21 +72,6 @@ SLOTS: tuple[SlotSpec, ...] = (
 SLOT_BY_NAME = {s.name: s for s in SLOTS}
 
 
-#: The default components of the slots the loop can also call directly.
-SATURATE = "ballplate_cli.loop.components:saturate"
-NO_DISTURBANCE = "ballplate_cli.loop.components:no_disturbance"
-
-# Bits of the loop's ``shortcuts`` argument (:func:`shortcuts`). A call through a slot's address
-# cannot be inlined, and the loop makes five of them per evaluation: where a slot holds one of
-# the small default components, the loop calls that component directly instead (the same
-# compiled arithmetic, inlined), and it records a stateless law's points from the evaluations
-# that reached them (:func:`ballplate_cli.control.base.law_is_stateless`).
-SHORTCUT_STATELESS_LAW = 1    #: the law keeps no state: record from the stage outputs
-SHORTCUT_SATURATE = 2         #: actuator = :data:`SATURATE`
-SHORTCUT_NO_DISTURBANCE = 4   #: disturbance = :data:`NO_DISTURBANCE` (nothing to add)
-SHORTCUT_ERROR_INTEGRAL = 8   #: controller state = the position-error integrals (3.4)
-
-
 @dataclass(frozen=True)
 class Slots:
     """The components of one closed loop, each ``"module:function"`` (controller: a module
@@ -96,8 +81,8 @@ class Slots:
     controller: str = "ballplate_cli.control.feedforward"
     sensor: str = "ballplate_cli.loop.components:measure_ideal"
     estimator: str = "ballplate_cli.loop.components:estimate_none"
-    actuator: str = SATURATE
-    disturbance: str = NO_DISTURBANCE
+    actuator: str = "ballplate_cli.loop.components:saturate"
+    disturbance: str = "ballplate_cli.loop.components:no_disturbance"
     event: str = "ballplate_cli.loop.components:apply_no_event"
     contact: str = "ballplate_cli.loop.components:edge_stop"
 

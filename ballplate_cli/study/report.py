@@ -381,7 +381,10 @@ def write_study_outputs(study: Study, df: pd.DataFrame, out_dir: str | os.PathLi
 
         report = out / "report.md"
         _atomic_write(report, "\n".join(L).rstrip() + "\n")
-    from ballplate_cli.study.report_html import write_report_html
+        from ballplate_cli.study.report_html import prepare_report_html
 
-    write_report_html(study, df, out)  # the same content, browsable: sortable tables, hover figures
+        # the same content, browsable (sortable tables, hover figures): prepared while the
+        # figures are drawn, written once they are (it embeds them)
+        finish_html = prepare_report_html(study, df, out)
+    finish_html()
     return report

@@ -23,6 +23,7 @@ import html
 import math
 import os
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +32,7 @@ from matplotlib.colors import to_hex
 
 from ballplate_cli.atomic import atomic_write_text
 
-__all__ = ["write_report_html", "lsed_svg", "run_links", "DISTANCE_MEASURES"]
+__all__ = ["write_report_html", "prepare_report_html", "lsed_svg", "run_links", "DISTANCE_MEASURES"]
 
 #: runs.csv columns offered in the interactive figures (distances in metres, log scale).
 DISTANCE_MEASURES = ("lsed_normalized", "dtw_normalized", "frechet", "max_error")
@@ -269,54 +270,69 @@ def write_report_html(study, df: pd.DataFrame, out_dir: str | os.PathLike) -> Pa
     FileNotFoundError
         If ``out_dir/report.md`` does not exist.
     """
+    return prepare_report_html(study, df, out_dir)()
+
+
+def prepare_report_html(study, df: pd.DataFrame, out_dir: str | os.PathLike) -> Callable[[], Path]:
+    """The part of :func:`write_report_html` that does not read the figures (the Markdown
+    rendered, the interactive figures, the table of runs), done now; returns the function that
+    embeds the figures and writes ``report.html`` (its path), to call once they are written. So
+    a report can prepare its page while its figures are still being drawn.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``out_dir/report.md`` does not exist.
+    """
     from markdown_it import MarkdownIt
 
     out = Path(out_dir)
     md_path = out / "report.md"
     if not md_path.is_file():
         raise FileNotFoundError(f"{md_path}: write the study outputs (report.md) first")
-    body = MarkdownIt("commonmark", {"html": False}).enable("table").render(md_path.read_text())
+    md = md_path.read_text()
+    rendered = MarkdownIt("commonmark", {"html": False}).enable("table").render(md)
     blocks = _curve_figures(study, df, out)
-    n_png = 0
-
-    def embed(m: re.Match) -> str:
-        nonlocal n_png
-        src, alt = html.unescape(m.group(1)), m.group(2)
-        p = out / src
-        if not p.is_file():
-            return m.group(0)
-        n_png += 1
-        img = f'<img src="{_data_uri(p)}" alt="{alt}">'
-        if src in blocks:
-            return (blocks[src] + f"<details><summary>static figure ({html.escape(src)})</summary>"
-                    f"{img}</details>")
-        return img
-
-    body = re.sub(r'<img src="([^"]+)" alt="([^"]*)" />', embed, body)
-    if "run_id" in df.columns:
-        for rid in df["run_id"].astype(str):
-            link = run_links(out, rid)
-            if link:
-                body = body.replace(f"<td>{html.escape(rid)}</td>",
-                                    f'<td><a href="{html.escape(link)}">{html.escape(rid)}</a></td>')
     files = [f for f in _FILES if (out / f).is_file()]
     extra = ["<h2>All runs</h2>", f"<p>{len(df)} runs; click a header to sort.</p>",
              _runs_table(df, out), "<h2>Files</h2><ul>"]
     extra += [f'<li><a href="{f}">{f}</a></li>' for f in files] + ["</ul>"]
-    page = "".join([body, *extra])
-    n_tables = page.count("<table>")
-    n_figures = len(re.findall(r"!\[[^\]]*\]\([^)]+\)", md_path.read_text()))
+    n_figures = len(re.findall(r"!\[[^\]]*\]\([^)]+\)", md))
     n_points = sum(int(((df["setpoint.n"].astype(int) == c.n) & (df["setpoint.d"].astype(int) == c.d))
                        .sum()) for c in study.curves) if len(df) else 0
-    n_interactive = sum(1 for v in blocks if v in re.findall(r'static figure \(([^)]+)\)', page))
     title = html.escape(getattr(study, "title", "") or "study report")
-    doc = (f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>{title}</title>'
-           f'<meta name="viewport" content="width=device-width, initial-scale=1">'
-           f"<style>{_CSS}</style></head><body data-figures=\"{n_figures}\" data-tables=\"{n_tables}\" "
-           f'data-points="{n_points}" '
-           f'data-interactive="{n_interactive}">{page}'
-           f'<pre id="selfcheck" data-status="pending">self-check pending</pre>'
-           f"<script>{_JS}</script></body></html>\n")
-    path = out / "report.html"
-    atomic_write_text(path, doc)
-    return path
+
+    def finish() -> Path:
+        def embed(m: re.Match) -> str:
+            src, alt = html.unescape(m.group(1)), m.group(2)
+            p = out / src
+            if not p.is_file():
+                return m.group(0)
+            img = f'<img src="{_data_uri(p)}" alt="{alt}">'
+            if src in blocks:
+                return (blocks[src] + f"<details><summary>static figure ({html.escape(src)})</summary>"
+                        f"{img}</details>")
+            return img
+
+        body = re.sub(r'<img src="([^"]+)" alt="([^"]*)" />', embed, rendered)
+        if "run_id" in df.columns:
+            for rid in df["run_id"].astype(str):
+                link = run_links(out, rid)
+                if link:
+                    body = body.replace(f"<td>{html.escape(rid)}</td>",
+                                        f'<td><a href="{html.escape(link)}">{html.escape(rid)}</a></td>')
+        page = "".join([body, *extra])
+        n_tables = page.count("<table>")
+        n_interactive = sum(1 for v in blocks if v in re.findall(r'static figure \(([^)]+)\)', page))
+        doc = (f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>{title}</title>'
+               f'<meta name="viewport" content="width=device-width, initial-scale=1">'
+               f"<style>{_CSS}</style></head><body data-figures=\"{n_figures}\" data-tables=\"{n_tables}\" "
+               f'data-points="{n_points}" '
+               f'data-interactive="{n_interactive}">{page}'
+               f'<pre id="selfcheck" data-status="pending">self-check pending</pre>'
+               f"<script>{_JS}</script></body></html>\n")
+        path = out / "report.html"
+        atomic_write_text(path, doc)
+        return path
+
+    return finish

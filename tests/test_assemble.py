@@ -10,6 +10,7 @@ import sys
 import types
 from pathlib import Path
 
+import numpy as np
 import pytest
 from filelock import FileLock, Timeout
 
@@ -59,6 +60,40 @@ def test_two_processes_compile_a_new_loop_once(tmp_path):
     stats = [json.loads(p.communicate(timeout=600)[0].strip().splitlines()[-1]) for p in procs]
     assert sorted(s["misses"] for s in stats) == [0, 1], stats
     assert sorted(s["hits"] for s in stats) == [0, 1], stats
+
+
+_LEAN_LOAD_SCRIPT = """
+import json, sys
+import numpy as np
+from ballplate_cli.loop.scenario import make_scenario
+from ballplate_cli.loop.simulation import simulate
+traj = simulate(make_scenario(kind="feedforward", period=2.0, duration=0.3))
+out = {"state": traj.state.tolist(), "torque": traj.torque.tolist(), "status": traj.status,
+       "registries_loaded": "numba.np.arraymath" in sys.modules}
+from numba import njit
+out["compiled_later"] = float(njit(lambda n: np.sum(np.arange(n) * 1.0))(5))
+out["registries_after_compile"] = "numba.np.arraymath" in sys.modules
+print(json.dumps(out))
+"""
+
+
+def test_cached_code_loads_without_numbas_compiler_and_runs_the_same():
+    """A process that finds everything in the on-disk cache loads it without importing numba's
+    implementations (the lean cache load), runs bit for bit as this process does, and can still
+    compile something new afterwards (the compiler then loads what it needs)."""
+    from ballplate_cli.loop.scenario import make_scenario
+    from ballplate_cli.loop.simulation import simulate
+
+    here = simulate(make_scenario(kind="feedforward", period=2.0, duration=0.3))  # cached now
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    res = subprocess.run([sys.executable, "-c", _LEAN_LOAD_SCRIPT], env=env, capture_output=True,
+                         text=True, timeout=600, check=True)
+    there = json.loads(res.stdout.strip().splitlines()[-1])
+    assert there["status"] == here.status == "stable"
+    assert np.array_equal(np.array(there["state"]), here.state)
+    assert np.array_equal(np.array(there["torque"]), here.torque)
+    assert not there["registries_loaded"]
+    assert there["compiled_later"] == 10.0 and there["registries_after_compile"]
 
 
 def test_warm_up_announces_only_a_real_compilation(monkeypatch):

@@ -316,6 +316,42 @@ def _install_jit_address_lookup() -> None:
 _install_jit_address_lookup()
 
 
+def _install_lean_cache_load() -> None:
+    """Load compiled code from numba's on-disk cache without first loading numba's compiler.
+
+    Before it loads a cached function, numba refreshes its compilation context: it imports
+    every implementation numba has (array maths, linear algebra, random numbers, typed
+    containers, ... and, through them, SciPy's linear algebra), about 0.17 s of every
+    process on this machine. Loaded machine code needs none of it: only numba's runtime (the
+    memory-management functions compiled code links against), which is initialised here. A
+    compilation still refreshes the whole context first (numba's compiler does that itself),
+    so a cache miss, or a new function compiled later in the same process, compiles as before.
+    If numba's cache or runtime ever changes shape, loading takes numba's own path.
+    """
+    try:
+        from numba.core.caching import Cache
+        from numba.core.runtime import rtsys
+    except ImportError:
+        return
+    original = getattr(Cache, "load_overload", None)
+    if (original is None or getattr(original, "_ballplate", False) or not hasattr(Cache, "_load_overload")
+            or not hasattr(Cache, "_guard_against_spurious_io_errors") or not hasattr(rtsys, "initialize")):
+        return
+
+    def load_overload(self, sig, target_context):
+        rtsys.initialize(target_context)  # what loaded code needs of the context
+        with self._guard_against_spurious_io_errors():
+            return self._load_overload(sig, target_context)
+        # None returned if the ``with`` block swallows an exception (as numba's own)
+
+    load_overload._ballplate = True
+    load_overload.__doc__ = original.__doc__
+    Cache.load_overload = load_overload
+
+
+_install_lean_cache_load()
+
+
 # --- the loop ----------------------------------------------------------------------------------
 
 class Loop:

@@ -108,8 +108,7 @@ def trajectory_metrics(traj: Trajectory, scn: Scenario, sample_rate: float = 30.
             ref = scn.setpoint.table(ts)[:, :, 0]
         else:
             raise ValueError(f"unknown metrics reference {reference!r}; allowed: desired, smoothed")
-        out.update(lsed_normalized=M.lsed_normalized(resp, ref), lsed=M.lsed(resp, ref),
-                   max_error=M.max_error(resp, ref), n_samples=int(ts.size))
+        out.update(M.tracking(resp, ref), n_samples=int(ts.size))
         extra = [m for m in measures if m not in ("lsed", "max_error")]
         if extra:
             from ballplate_cli.analysis import similarity

@@ -285,6 +285,30 @@ def test_hermite_matches_basis_formula_on_solver_like_samples():
                                rtol=0, atol=1e-9)
 
 
+def test_tracking_gives_what_the_measures_give_one_by_one():
+    """``tracking`` computes the pointwise errors once; its three values are those of
+    ``lsed_normalized``, ``lsed`` and ``max_error`` to the last bit (NaN samples included)."""
+    from ballplate_cli.analysis import metrics as M
+
+    rng = np.random.default_rng(5)
+    a = rng.normal(0.0, 0.1, (361, 2))
+    b = a + rng.normal(0.0, 1e-3, (361, 2))
+    c = b.copy()
+    c[17, 1] = np.nan
+    for ref in (b, c, b[:, 0]):
+        resp = a if ref.ndim == 2 else a[:, 0]
+        got = M.tracking(resp, ref)
+        want = {"lsed_normalized": M.lsed_normalized(resp, ref), "lsed": M.lsed(resp, ref),
+                "max_error": M.max_error(resp, ref)}
+        assert got.keys() == want.keys()
+        for k in want:
+            assert got[k] == want[k] or (np.isnan(got[k]) and np.isnan(want[k])), k
+    with pytest.raises(ValueError, match="empty"):
+        M.tracking(np.zeros((0, 2)), np.zeros((0, 2)))
+    with pytest.raises(ValueError, match="same shape"):
+        M.tracking(a, b[:10])
+
+
 @pytest.mark.parametrize("hold", [False, True])
 def test_effort_gives_what_the_measures_give_one_by_one(hold):
     """``effort`` checks the instants once and shares their intervals; every value is the one

@@ -30,6 +30,7 @@ __all__ = [
     "lsed",
     "lsed_normalized",
     "max_error",
+    "tracking",
     "peak_torque",
     "saturated_fraction",
     "torque_rms",
@@ -111,6 +112,23 @@ def lsed_normalized(a, b) -> float:
     return float(np.mean(e))
 
 
+def tracking(a, b) -> dict:
+    """The three tracking measures at once, the pointwise errors computed once:
+    ``lsed_normalized`` (:func:`lsed_normalized`), ``lsed`` (:func:`lsed`) and ``max_error``
+    (:func:`max_error`) [m]; the same values as those functions give one by one.
+
+    Raises
+    ------
+    ValueError
+        If the shapes differ or ``n = 0``.
+    """
+    e = _pointwise_errors(a, b)
+    if e.size == 0:
+        raise ValueError("the tracking measures of empty trajectories are undefined")
+    return {"lsed_normalized": float(np.mean(e)), "lsed": float(np.sqrt(np.sum(e**2))),
+            "max_error": float(np.max(e))}
+
+
 def max_error(a, b) -> float:
     """Largest pointwise Euclidean error, :math:`\\max_i \\lVert a_i - b_i \\rVert`.
 
@@ -168,18 +186,27 @@ def peak_torque(torque) -> float:
 
 
 def _sample_instants(t, n: int) -> np.ndarray:
+    return _instants_and_steps(t, n)[0]
+
+
+def _instants_and_steps(t, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The checked sample instants ``t`` (shape ``(n,)``, finite, non-decreasing) and their
+    differences ``np.diff(t)`` [s]."""
     t = np.asarray(t, dtype=float)
     if t.shape != (n,):
         raise ValueError(f"t must have shape ({n},) to match the torque history, got {t.shape}")
-    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
-        raise ValueError("t must be finite and non-decreasing")
-    return t
-
-
-def _time_weights(t: np.ndarray, hold: bool) -> np.ndarray:
-    """Weight [s] of each sample in a time integral over ``[t_0, t_end]``: the interval it holds
-    for (``hold``: left rectangles, the last sample weighs nothing) or the trapezoid rule."""
     dt = np.diff(t)
+    if not np.all(np.isfinite(t)) or np.any(dt < 0):
+        raise ValueError("t must be finite and non-decreasing")
+    return t, dt
+
+
+def _time_weights(t: np.ndarray, hold: bool, dt: np.ndarray | None = None) -> np.ndarray:
+    """Weight [s] of each sample in a time integral over ``[t_0, t_end]``: the interval it holds
+    for (``hold``: left rectangles, the last sample weighs nothing) or the trapezoid rule
+    (``dt``: ``np.diff(t)``, when already at hand)."""
+    if dt is None:
+        dt = np.diff(t)
     w = np.zeros(t.size)
     if hold:
         w[:-1] = dt
@@ -251,12 +278,14 @@ def saturated_fraction(torque, torque_max, rtol: float = SATURATION_RTOL, t=None
     return _saturated_share(at_limit, _sample_instants(t, arr.shape[0]), hold)
 
 
-def _saturated_share(at_limit: np.ndarray, t: np.ndarray, hold: bool) -> float:
-    """:func:`saturated_fraction` of the 0/1 indicator ``at_limit`` over the checked ``t``."""
+def _saturated_share(at_limit: np.ndarray, t: np.ndarray, hold: bool,
+                     dt: np.ndarray | None = None) -> float:
+    """:func:`saturated_fraction` of the 0/1 indicator ``at_limit`` over the checked ``t``
+    (``dt``: ``np.diff(t)``, when already at hand)."""
     span = t[-1] - t[0]
     if not span > 0:
         return float(np.mean(at_limit))
-    return float(np.dot(_time_weights(t, hold), at_limit) / span)
+    return float(np.dot(_time_weights(t, hold, dt), at_limit) / span)
 
 
 def torque_rms(torque, t, hold: bool = False) -> float:
@@ -351,24 +380,24 @@ def _total_variation_rate(arr: np.ndarray, t: np.ndarray) -> float:
 
 
 def effort(torque, torque_cmd, t, torque_max, hold: bool = False) -> dict:
-    """The five effort measures of one run at once, ``t`` checked once: ``peak_torque``
-    (:func:`peak_torque`), ``saturated_fraction`` (:func:`saturated_fraction` time-weighted,
-    against ``torque_max``), ``torque_rms`` and ``torque_tv_per_s`` of the applied ``torque``,
-    ``torque_cmd_rms`` (:func:`torque_rms` of ``torque_cmd``); the same values as those
-    functions give one by one.
+    """The five effort measures of one run at once, ``t`` checked and differenced once:
+    ``peak_torque`` (:func:`peak_torque`), ``saturated_fraction`` (:func:`saturated_fraction`
+    time-weighted, against ``torque_max``), ``torque_rms`` and ``torque_tv_per_s`` of the
+    applied ``torque``, ``torque_cmd_rms`` (:func:`torque_rms` of ``torque_cmd``); the same
+    values as those functions give one by one.
     """
     arr = _as_torque(torque)
-    t = _sample_instants(t, arr.shape[0])
+    t, steps = _instants_and_steps(t, arr.shape[0])
     cmd = _as_torque(torque_cmd)
     if cmd.shape[0] != arr.shape[0]:
         raise ValueError(f"torque_cmd must have {arr.shape[0]} samples like torque, got {cmd.shape[0]}")
     at_limit = None
     if np.ndim(torque_max) == 0 and torque_max > 0:  # the thesis's saturation: no limit to check
         at_limit = np.any(np.abs(arr) >= torque_max * (1.0 - SATURATION_RTOL), axis=1).astype(float)
-    dt = np.diff(t)[:, None] if t[-1] - t[0] > 0 else None
+    dt = steps[:, None] if t[-1] - t[0] > 0 else None
     return {
         "peak_torque": float(np.max(np.abs(arr))),
-        "saturated_fraction": (_saturated_share(at_limit, t, hold) if at_limit is not None
+        "saturated_fraction": (_saturated_share(at_limit, t, hold, steps) if at_limit is not None
                                else saturated_fraction(arr, torque_max, t=t, hold=hold)),
         "torque_rms": _rms(arr, t, hold, dt),
         "torque_tv_per_s": _total_variation_rate(arr, t),

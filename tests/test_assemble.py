@@ -70,22 +70,38 @@ from ballplate_cli.loop.simulation import simulate
 traj = simulate(make_scenario(kind="feedforward", period=2.0, duration=0.3))
 out = {"state": traj.state.tolist(), "torque": traj.torque.tolist(), "status": traj.status,
        "registries_loaded": "numba.np.arraymath" in sys.modules}
+import user_kernel  # a user's own cached numba function (not the package's): numba's own load
+out["user_loaded"] = float(user_kernel.twice(2.0))
+out["user_hits"] = sum(user_kernel.twice.stats.cache_hits.values())
+out["registries_after_user_load"] = "numba.np.arraymath" in sys.modules
 from numba import njit
 out["compiled_later"] = float(njit(lambda n: np.sum(np.arange(n) * 1.0))(5))
-out["registries_after_compile"] = "numba.np.arraymath" in sys.modules
 print(json.dumps(out))
 """
 
+_USER_KERNEL = """
+from numba import njit
 
-def test_cached_code_loads_without_numbas_compiler_and_runs_the_same():
-    """A process that finds everything in the on-disk cache loads it without importing numba's
-    implementations (the lean cache load), runs bit for bit as this process does, and can still
-    compile something new afterwards (the compiler then loads what it needs)."""
+
+@njit(cache=True)
+def twice(x):
+    return 2.0 * x
+"""
+
+
+def test_cached_code_loads_without_numbas_compiler_and_runs_the_same(tmp_path):
+    """A process that finds the package's code in the on-disk cache loads it without importing
+    numba's implementations (the lean cache load), runs bit for bit as this process does, and
+    can still compile something new afterwards (the compiler then loads what it needs). Numba
+    code that is not the package's (a user's own cached function) loads by numba's own path."""
     from ballplate_cli.loop.scenario import make_scenario
     from ballplate_cli.loop.simulation import simulate
 
     here = simulate(make_scenario(kind="feedforward", period=2.0, duration=0.3))  # cached now
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    (tmp_path / "user_kernel.py").write_text(_USER_KERNEL)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(tmp_path)]))
+    subprocess.run([sys.executable, "-c", "import user_kernel; user_kernel.twice(1.0)"], env=env,
+                   check=True, timeout=600)  # the user's function compiled and cached
     res = subprocess.run([sys.executable, "-c", _LEAN_LOAD_SCRIPT], env=env, capture_output=True,
                          text=True, timeout=600, check=True)
     there = json.loads(res.stdout.strip().splitlines()[-1])
@@ -93,7 +109,9 @@ def test_cached_code_loads_without_numbas_compiler_and_runs_the_same():
     assert np.array_equal(np.array(there["state"]), here.state)
     assert np.array_equal(np.array(there["torque"]), here.torque)
     assert not there["registries_loaded"]
-    assert there["compiled_later"] == 10.0 and there["registries_after_compile"]
+    assert there["user_loaded"] == 4.0 and there["user_hits"] == 1
+    assert there["registries_after_user_load"]
+    assert there["compiled_later"] == 10.0
 
 
 def test_warm_up_announces_only_a_real_compilation(monkeypatch):

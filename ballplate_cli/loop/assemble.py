@@ -43,6 +43,9 @@ __all__ = ["Loop", "LoopInputs", "Slots", "assemble", "cache_dir", "first_call_l
 PACKAGE = "ballplate_cli"
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 KERNEL_MODULE = "ballplate_cli.loop.kernel"
+#: Name prefixes of the generated modules: a component in a slot, the loop.
+SLOT_MODULE_PREFIX = "ballplate_slot_"
+LOOP_MODULE_PREFIX = "ballplate_loop_"
 
 
 
@@ -230,7 +233,7 @@ class SlotFunction:
         spec = SLOT_BY_NAME[slot]
         self.slot, self.component = slot, f"{module}:{function}"
         src = _COMPONENT_SOURCE.format(slot=slot, module=module, function=function, args=", ".join(spec.args))
-        name = f"ballplate_slot_{slot}_{_digest((module, 'ballplate_cli.loop.slots'), src)}"
+        name = f"{SLOT_MODULE_PREFIX}{slot}_{_digest((module, 'ballplate_cli.loop.slots'), src)}"
         self.module_name = name
         self.dispatcher = getattr(_import_generated(name, src), slot)
         self._sig = spec.signature
@@ -285,7 +288,7 @@ def slot_function(slot: str, module: str, function: str) -> SlotFunction:
 def kernel_module() -> ModuleType:
     """The compiled loop (a copy of :mod:`ballplate_cli.loop.kernel` named by its sources' hash)."""
     src = _module_file(KERNEL_MODULE).read_text()
-    return _import_generated(f"ballplate_loop_{_digest((KERNEL_MODULE,), src)}", src)
+    return _import_generated(f"{LOOP_MODULE_PREFIX}{_digest((KERNEL_MODULE,), src)}", src)
 
 
 def _install_jit_address_lookup() -> None:
@@ -316,6 +319,12 @@ def _install_jit_address_lookup() -> None:
 _install_jit_address_lookup()
 
 
+def _is_package_function(py_func) -> bool:
+    """True for a Python function of this package or of one of its generated modules."""
+    module = getattr(py_func, "__module__", None) or ""
+    return module == PACKAGE or module.startswith((PACKAGE + ".", SLOT_MODULE_PREFIX, LOOP_MODULE_PREFIX))
+
+
 def _install_lean_cache_load() -> None:
     """Load compiled code from numba's on-disk cache without first loading numba's compiler.
 
@@ -326,7 +335,9 @@ def _install_lean_cache_load() -> None:
     memory-management functions compiled code links against), which is initialised here. A
     compilation still refreshes the whole context first (numba's compiler does that itself),
     so a cache miss, or a new function compiled later in the same process, compiles as before.
-    If numba's cache or runtime ever changes shape, loading takes numba's own path.
+    Only this package's functions (its modules and the generated ones) load this way; any other
+    numba code in the process (a user's, with its own cache) takes numba's path, as does
+    everything if numba's cache or runtime ever changes shape.
     """
     try:
         from numba.core.caching import Cache
@@ -339,6 +350,8 @@ def _install_lean_cache_load() -> None:
         return
 
     def load_overload(self, sig, target_context):
+        if not _is_package_function(getattr(self, "_py_func", None)):
+            return original(self, sig, target_context)
         rtsys.initialize(target_context)  # what loaded code needs of the context
         with self._guard_against_spurious_io_errors():
             return self._load_overload(sig, target_context)

@@ -310,6 +310,43 @@ def test_fixed_title_place_draws_what_the_automatic_one_draws(make, monkeypatch)
     assert fixed == auto
 
 
+def test_lsed_figure_fixed_margins_draw_what_the_constrained_layout_draws(monkeypatch):
+    """At the PNG resolution the LSED figure's fixed margins are where the constrained layout
+    puts its axes (the same pixels, with a report's title and decade labels of one digit);
+    labels the margins were not measured for (decades of two digits, a mathtext or long
+    title, less than two decades) are laid out by the constrained layout."""
+    import io
+
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+
+    from ballplate_cli.analysis.figures import study, style
+
+    def png(fig):
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=style._DPI)
+        return buf.getvalue()
+
+    df = lsed_df()
+
+    def make(data=df, label="Quadrifolium rose curve, n = 2, d = 1", **kw):
+        return F.lsed_study_figure(data, label, figure_label="Figure 4.1", **kw)
+
+    fixed = make()
+    assert fixed.get_layout_engine() is None
+    monkeypatch.setattr(study, "_fixed_lsed_layout", lambda ax, title: False)
+    laid_out = make()
+    assert isinstance(laid_out.get_layout_engine(), ConstrainedLayoutEngine)
+    assert png(fixed) == png(laid_out)
+    monkeypatch.undo()
+    assert make(label="Quadrifolium", measure="max_error",
+                data=df.assign(max_error=df["lsed_normalized"])).get_layout_engine() is None
+    others = [make(data=df.assign(lsed_normalized=df["lsed_normalized"] * 1e-9)),  # 10^-12 ...
+              make(label="$x$ rose curve"), make(label="a rose curve with a long name " * 3),
+              make(data=df.assign(lsed_normalized=0.0307 + 0.0 * df["lsed_normalized"]))]  # 10^-1 only
+    for fig in others:
+        assert isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine)
+
+
 def _three_figures(tmp, parent_pid=None):
     """Three figure jobs; with ``parent_pid`` the one drawn away from that process fails."""
     import os

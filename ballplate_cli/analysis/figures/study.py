@@ -28,6 +28,31 @@ __all__ = ["lsed_study_figure", "setpoint_curve_figure", "rose_points", "MEASURE
 MEASURE_LABELS = {"lsed_normalized": "normalized LSED [m]", "dtw_normalized": "normalized DTW [m]",
                   "frechet": "discrete Fréchet distance [m]", "max_error": "max error [m]"}
 
+#: Size of the LSED study figure [in].
+_LSED_SIZE = (8.0, 5.5)
+
+#: Margins of the LSED study figure [in] around its axes: left (the decade labels and the
+#: measure's label), bottom (the period labels and label), right and top (the one-line title).
+#: Fixed, where matplotlib's constrained layout puts them at the PNG resolution for decade
+#: labels of one digit (``tests/test_figures.py`` checks that both draw the same pixels):
+#: computing that layout took a third of drawing the figure. Other labels (two-digit decades,
+#: a long or mathtext title) are laid out by the constrained layout as before.
+_LSED_LEFT, _LSED_BOTTOM, _LSED_RIGHT, _LSED_TOP = 0.6694803298611112, 0.47503588541666664, 0.04167, 0.24167
+
+
+def _fixed_lsed_layout(ax, title: str) -> bool:
+    """Whether the LSED figure's labels are those the fixed margins were measured for: on the
+    log axis at least two whole decades are shown, all with exponents of one digit and one of
+    them negative (so the widest label is a ``10^{-d}``), and the title and y label are one
+    line of plain text that fits above the axes."""
+    lo, hi = ax.get_ylim()
+    if not (0 < lo < hi and math.isfinite(hi)):
+        return False
+    first, last = math.ceil(math.log10(lo) - 1e-12), math.floor(math.log10(hi) + 1e-12)
+    plain = all("$" not in text and "\n" not in text for text in (title, ax.get_ylabel()))
+    return last - first >= 1 and -9 <= first < 0 and last <= 9 and plain and len(title) <= 80
+
+
 # study figures
 # --------------------------------------------------------------------------------------------
 
@@ -48,7 +73,7 @@ def lsed_study_figure(df: pd.DataFrame, curve_label: str, *, figure_label: str |
         df = df[df["setpoint.n"] == n]
     if d is not None and "setpoint.d" in df:
         df = df[df["setpoint.d"] == d]
-    fig = _new_figure((8.0, 5.5))
+    fig = _new_figure(_LSED_SIZE, constrained=False)
     ax = fig.add_subplot(1, 1, 1)
     ax.set_yscale("log")
     top = blended_transform_factory(ax.transData, ax.transAxes)
@@ -116,6 +141,12 @@ def lsed_study_figure(df: pd.DataFrame, curve_label: str, *, figure_label: str |
                   fontsize=8, framealpha=0.85)
     else:
         ax.text(0.5, 0.5, "no runs", transform=ax.transAxes, ha="center", va="center")
+    if _fixed_lsed_layout(ax, title):
+        w, h = _LSED_SIZE
+        ax.set_position([_LSED_LEFT / w, _LSED_BOTTOM / h, 1.0 - (_LSED_LEFT + _LSED_RIGHT) / w,
+                         1.0 - (_LSED_BOTTOM + _LSED_TOP) / h])
+    else:
+        fig.set_layout_engine("constrained")
     return fig
 
 

@@ -149,3 +149,24 @@ def test_the_sweep_function_started_by_name_is_the_one_the_sweep_runs():
 
     assert function_name(run_config) == commands.RUN_CONFIG
     assert _resolve(commands.RUN_CONFIG) is run_config
+
+
+def test_the_report_libraries_are_imported_meanwhile_and_ready_after_the_runs(tmp_path, monkeypatch):
+    """``_importing_meanwhile`` imports its modules in a thread of its own while the body runs
+    and has them imported when the body ends; a module that cannot be imported is left to
+    the place that uses it; an error in the body is not held up by the imports."""
+    import sys
+
+    from ballplate_cli.study import commands
+
+    (tmp_path / "meanwhile_mod.py").write_text(
+        "import threading\nTHREAD = threading.current_thread().name\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "meanwhile_mod", raising=False)
+    with commands._importing_meanwhile(["no_such_module_here", "meanwhile_mod"]):
+        body_thread = __import__("threading").current_thread().name
+    assert sys.modules["meanwhile_mod"].THREAD == "ballplate-report-imports" != body_thread
+    with pytest.raises(RuntimeError, match="the runs failed"):
+        with commands._importing_meanwhile(["json"]):  # imported already: nothing to do
+            raise RuntimeError("the runs failed")
+    assert all(m in commands.REPORT_LIBRARIES for m in ("pandas", "markdown_it"))

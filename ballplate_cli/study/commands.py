@@ -154,8 +154,9 @@ def sweep_command(config: Path, periods: str | None, grid: Sequence[str], set_: 
             _start_workers([(resolved, out_dir, fields)], jobs, retry_errors)
     warm_up(configs=resolved, load=backend == "serial")  # workers load their own loops
     try:
-        df = _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity,
-                  append, base_resolved, retry_errors)
+        with _importing_meanwhile(("pandas",) if backend != "serial" else ()):  # for the table
+            df = _run(resolved, out_dir, fields, jobs, backend, scheduler, run_timeout, identity,
+                      append, base_resolved, retry_errors)
     except KeyboardInterrupt as exc:  # also SIGTERM
         if not interrupt_reported():  # stopped before run_sweep could say what it kept
             raise
@@ -299,11 +300,49 @@ def study_command(study_file: Path | Sequence[Path], jobs: int | None, backend: 
     return code
 
 
+#: The libraries a study's tables and report use and its runs do not (about 0.8 s of imports):
+#: imported while the runs go on (:func:`_importing_meanwhile`).
+REPORT_LIBRARIES = ("pandas", "matplotlib.figure", "matplotlib.backends.backend_agg", "markdown_it")
+
+
+@contextlib.contextmanager
+def _importing_meanwhile(modules: Sequence[str]) -> Iterator[None]:
+    """Import ``modules`` in a background thread while the body runs.
+
+    The body is a sweep on workers (not ``serial``: this thread would take turns with the runs):
+    this process mostly waits for their results then, so the imports the tables and report
+    need next are done in that time instead of after it, when the workers would wait (and
+    before the first run, when they did). Only third-party libraries
+    that the body does not import: no two threads then import modules that import each other.
+    The thread is joined when the body ends normally, before anything forks (a report's drawing
+    copy must not inherit an import half done); after an error or an interruption it is left to
+    end with the process. A library that fails to import here is imported again, and reports
+    its error, where it is used."""
+    import importlib
+    import threading
+
+    missing = [m for m in modules if m not in sys.modules]
+    if not missing:
+        yield
+        return
+
+    def load() -> None:
+        for name in missing:
+            try:
+                importlib.import_module(name)
+            except Exception:  # noqa: BLE001 - imported again where used, which reports it
+                continue
+
+    thread = threading.Thread(target=load, name="ballplate-report-imports", daemon=True)
+    thread.start()
+    yield
+    thread.join()
+
+
 def _study(study_file: Path, st, timeout, resolved, out_dir: Path, fields, jobs, backend,
            scheduler, append: bool, retry_errors: bool) -> int:
     """One study of :func:`study_command`, its runs resolved and its folder checked."""
     from ballplate_cli.study.expansion import refinement_configs
-    from ballplate_cli.study.report import write_study_outputs
 
     identity = {"kind": "study", "base": st.base, "periods": st.periods,
                 "controllers": st.controllers, "curves": [[c.n, c.d] for c in st.curves],
@@ -312,8 +351,9 @@ def _study(study_file: Path, st, timeout, resolved, out_dir: Path, fields, jobs,
         identity["grid"] = st.grid
     prov = {"study_file": str(study_file), "base": st.base}
     try:
-        df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity, append,
-                  prov, retry_errors)
+        with _importing_meanwhile(REPORT_LIBRARIES if backend != "serial" else ()):
+            df = _run(resolved, out_dir, fields, jobs, backend, scheduler, timeout, identity,
+                      append, prov, retry_errors)
         extra = refinement_configs(st, df)
         if extra:
             _echo(f"refining stability edges: {len(extra)} more runs at {st.refine_edges:g} s "
@@ -326,6 +366,8 @@ def _study(study_file: Path, st, timeout, resolved, out_dir: Path, fields, jobs,
             raise
         return interrupt_status(exc)
     measured = _claim_measures(st, df, resolved, jobs, backend, scheduler, timeout)
+    from ballplate_cli.study.report import write_study_outputs
+
     try:
         report = write_study_outputs(st, df, out_dir, measured=measured)
     except OSError as exc:  # a full disk or a folder made read-only after the runs

@@ -81,9 +81,18 @@ def prepare_runs(configs: Iterable[dict]) -> None:
 
     A sweep worker calls it before it starts the clock of a batch's time limit
     (``run_config.prepare``), so loading the kernels in a fresh worker, which takes seconds
-    on a loaded machine, is not counted against the first run.
+    on a loaded machine, is not counted against the first run. A config whose
+    ``metrics.measures`` asks for smoothness has SciPy's splines imported too
+    (:func:`ballplate_cli.analysis.smoothness.load_splines`).
     """
+    from ballplate_cli.config.measures import SMOOTHNESS
+
+    configs = list(configs)
     kinds, methods = kinds_and_methods(configs)
+    if any(SMOOTHNESS in ((c.get("metrics") or {}).get("measures") or ()) for c in configs):
+        from ballplate_cli.analysis.smoothness import load_splines
+
+        load_splines()
     for kind in kinds:
         for method in methods:
             if _warms_up(kind) and (kind, method) not in _PREPARED:

@@ -627,3 +627,27 @@ def test_spearman_is_scipys_to_the_last_bit():
                 ref = float(stats.spearmanr(x, y).statistic)
         got = _spearman(x, y)
         assert got == ref or (math.isnan(got) and math.isnan(ref)), (x, y)
+
+
+def test_the_workers_get_ready_for_the_claims_measures(tmp_path, monkeypatch):
+    """A study with claims and the quadrifolium may need the smoothness of three runs after its
+    sweeps; one without either does not. A worker's preparation for configs that measure
+    smoothness imports SciPy's splines (and only then)."""
+    from dataclasses import replace
+
+    from ballplate_cli import warmup
+    from ballplate_cli.analysis import smoothness
+    from ballplate_cli.study.measures import measures_claims_may_need, with_measures
+
+    chapter4 = S.load_study(ROOT / "studies" / "chapter4.yaml")
+    appendix = S.load_study(ROOT / "studies" / "appendix_a.yaml")
+    assert measures_claims_may_need(chapter4) == ("smoothness",)
+    assert measures_claims_may_need(appendix) == ()  # no quadrifolium
+    assert measures_claims_may_need(replace(chapter4, claims=False)) == ()
+    loads = []
+    monkeypatch.setattr(smoothness, "load_splines", lambda: loads.append(1))
+    configs, _ = S.study_configs(chapter4)
+    warmup.prepare_runs(configs[:2])
+    assert loads == []
+    warmup.prepare_runs([with_measures(configs[0], ("smoothness",))])
+    assert loads == [1]

@@ -62,6 +62,13 @@ def _window_grid(t: np.ndarray, start: float, end: float, fs: float) -> np.ndarr
     return start + np.arange(n) * ((end - start) / n)  # end excluded: whole periods, no repeat
 
 
+def load_splines() -> None:
+    """Import SciPy's splines, which :func:`smoothness` fits (about 0.3 s of imports), ahead of
+    the runs that measure smoothness: a sweep worker does it while it waits for its first runs
+    (:func:`ballplate_cli.warmup.prepare_runs`)."""
+    import scipy.interpolate  # noqa: F401
+
+
 def _angle_splines(traj: Any) -> tuple[np.ndarray, Any]:
     """One cubic spline through the angles and angle rates (columns beta, beta_dot, gamma,
     gamma_dot; a single banded solve for all four, the same values as four separate splines)."""

@@ -216,12 +216,13 @@ def _workers_ahead(backend: str, jobs: int | None, start: bool) -> Iterator[None
 
 
 def _start_workers(plans: Sequence[tuple[list, Path, list]], jobs: int | None,
-                   retry_errors: bool) -> None:
+                   retry_errors: bool, ahead: Sequence[dict] = ()) -> None:
     """``loky``: the workers the first sweep will use, started now (or kept from
     :func:`_start_workers_early`), with the runs' kernels to load, so that their start-up
     overlaps this process's own before the sweep begins. As many as the sweep would start
     (``jobs``, default the cores), never more than the runs the folders do not hold yet; none
-    when every run is recorded."""
+    when every run is recorded. ``ahead``: configs of runs to come after the sweeps (a study's
+    claims), whose needs the workers get ready for too."""
     from ballplate_cli.sweep_engine.pool import prepare_workers, start_workers
     from ballplate_cli.sweep_engine.sweep import loky_workers, plan_sweep
     from ballplate_cli.warmup import representative_configs
@@ -231,7 +232,7 @@ def _start_workers(plans: Sequence[tuple[list, Path, list]], jobs: int | None,
         plan = plan_sweep(resolved, out_dir, fields, retry_errors)
         todo += plan.total - plan.done
     n = min(loky_workers(jobs), todo)
-    configs = representative_configs(c for resolved, _, _ in plans for c in resolved)
+    configs = representative_configs(c for resolved, _, _ in plans for c in resolved) + list(ahead)
     kept = prepare_workers(RUN_CONFIG, configs, n)
     if kept < n:
         start_workers(RUN_CONFIG, n, configs)
@@ -286,7 +287,12 @@ def study_command(study_file: Path | Sequence[Path], jobs: int | None, backend: 
         for *_, out_dir, _fields in plans:
             _check_out_dir(out_dir)
         if backend == "loky":
-            _start_workers([(r, o, fl) for _f, _st, _t, r, o, fl in plans], jobs, retry_errors)
+            from ballplate_cli.study.measures import measures_claims_may_need, with_measures
+
+            ahead = [with_measures(r[0], needs) for _f, st, _t, r, _o, _fl in plans
+                     if r and (needs := measures_claims_may_need(st))]
+            _start_workers([(r, o, fl) for _f, _st, _t, r, o, fl in plans], jobs, retry_errors,
+                           ahead)
     # imported once the study files are known to be good: a refused one does not load them
     from ballplate_cli.warmup import warm_up
 

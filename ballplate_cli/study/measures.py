@@ -20,10 +20,12 @@ import copy
 import math
 import sys
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING
 
-import pandas as pd
+if TYPE_CHECKING:
+    import pandas as pd
 
-__all__ = ["claim_measures", "serial_runs", "with_measures"]
+__all__ = ["claim_measures", "measures_claims_may_need", "serial_runs", "with_measures"]
 
 #: ``todo -> results``: runs ``[(index, run_id, config), ...]``, yields ``(index, run_id, result)``.
 RunMany = Callable[[Sequence[tuple[int, str, dict]]], Iterable[tuple[int, str, dict]]]
@@ -31,6 +33,18 @@ RunMany = Callable[[Sequence[tuple[int, str, dict]]], Iterable[tuple[int, str, d
 #: Largest relative difference of the normalized LSED between the recorded run and its re-run
 #: (rounding differences between machines are ~2e-10 relative).
 LSED_RTOL = 1e-6
+
+
+def measures_claims_may_need(study) -> tuple[str, ...]:
+    """The per-run measures ``study``'s claims may ask for once its runs are done, known before
+    them (a superset of :func:`ballplate_cli.study.claims.measures_needed`): smoothness when it
+    has claims and the quadrifolium, whose runs the smoothness claim compares. The sweep's
+    workers get ready for them meanwhile."""
+    from ballplate_cli.config.measures import SMOOTHNESS
+
+    if not study.claims or not any((c.n, c.d) == (2, 1) for c in study.curves):
+        return ()
+    return (SMOOTHNESS,)
 
 
 def with_measures(cfg: Mapping, names: Sequence[str]) -> dict:
@@ -59,6 +73,8 @@ def _same_run(row: pd.Series, result: Mapping) -> bool:
     if result.get("status") != row.get("status"):
         return False
     a, b = result.get("lsed_normalized"), row.get("lsed_normalized")
+    import pandas as pd
+
     a = math.nan if a is None else float(a)
     b = math.nan if b is None or pd.isna(b) else float(b)
     if math.isnan(a) or math.isnan(b):

@@ -58,6 +58,14 @@ def _pointwise_errors(a, b) -> np.ndarray:
     return np.sqrt(np.sum((a - b) ** 2, axis=1))
 
 
+def _errors_of_samples(a, b, empty: str) -> np.ndarray:
+    """:func:`_pointwise_errors` of ``n >= 1`` samples (``empty``: the error's message for none)."""
+    e = _pointwise_errors(a, b)
+    if e.size == 0:
+        raise ValueError(empty)
+    return e
+
+
 def lsed(a, b) -> float:
     """Lock-Step Euclidean Distance between two trajectories (thesis eq. 1.25).
 
@@ -106,9 +114,7 @@ def lsed_normalized(a, b) -> float:
     ValueError
         If the shapes differ or ``n = 0``.
     """
-    e = _pointwise_errors(a, b)
-    if e.size == 0:
-        raise ValueError("lsed_normalized of empty trajectories is undefined")
+    e = _errors_of_samples(a, b, "lsed_normalized of empty trajectories is undefined")
     return float(np.mean(e))
 
 
@@ -122,9 +128,7 @@ def tracking(a, b) -> dict:
     ValueError
         If the shapes differ or ``n = 0``.
     """
-    e = _pointwise_errors(a, b)
-    if e.size == 0:
-        raise ValueError("the tracking measures of empty trajectories are undefined")
+    e = _errors_of_samples(a, b, "the tracking measures of empty trajectories are undefined")
     return {"lsed_normalized": float(np.mean(e)), "lsed": float(np.sqrt(np.sum(e**2))),
             "max_error": float(np.max(e))}
 
@@ -147,9 +151,7 @@ def max_error(a, b) -> float:
     ValueError
         If the shapes differ or ``n = 0``.
     """
-    e = _pointwise_errors(a, b)
-    if e.size == 0:
-        raise ValueError("max_error of empty trajectories is undefined")
+    e = _errors_of_samples(a, b, "max_error of empty trajectories is undefined")
     return float(np.max(e))
 
 

@@ -101,7 +101,7 @@ def test_the_loop_source_names_no_controller():
     for kind in ("feedforward", "integral", "sliding", "kind ==", "ballplate_cli.control"):
         assert kind not in body, kind
     loop = assemble(make_scenario(kind=KIND).slots())
-    assert loop.control_law.component == f"{__name__}:law"
+    assert loop.controller.component == f"{__name__}:law,state_rate"
 
 
 def test_registered_controller_regulates_through_simulate():

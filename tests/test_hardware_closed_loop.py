@@ -44,7 +44,7 @@ def run_loop(scn, sensor=None, estimator=None, actuator=None, delay=0, events=No
     """Sampled closed loop; returns (t, state at the samples (n, 8), status)."""
     ts = 1.0 / FS
     n = int(round(scn.duration * FS))
-    law = assemble(make_scenario(kind=scn.kind).slots()).control_law
+    control = assemble(make_scenario(kind=scn.kind).slots()).controller
     pp, cp, ws, aux = scn.plant_vector(), scn.design.cp, np.empty(256), np.empty(6)
     tab = scn.setpoint.table(np.arange(n + 1) * ts)
     sp = design_sensor(sensor, FS, scn.duration, run_rng(seed, "loop", "sensors"))
@@ -79,7 +79,7 @@ def run_loop(scn, sensor=None, estimator=None, actuator=None, delay=0, events=No
             estimator_init(ep, y, xe)
         estimate(k, y, u_prev, ep, xe, xhat)
         z[:8] = xhat
-        law(k * ts, z, np.ascontiguousarray(tab[k].reshape(12)), cp, u_cmd, aux, ws)
+        control(k * ts, z, np.ascontiguousarray(tab[k].reshape(12)), cp, u_cmd, aux, ws, np.empty(10))
         z[8] += ts * (tab[k, 0, 0] - xhat[0])
         z[9] += ts * (tab[k, 1, 0] - xhat[4])
         delay_step(k, u_cmd, dl, u_del)

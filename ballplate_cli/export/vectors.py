@@ -100,7 +100,8 @@ def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | N
     traj = traj if traj is not None else simulate(scn)
     hw = scn.hardware_inputs()
     loop = assemble(scn.slots(hw))
-    f = {s: fn for s, fn in zip(("plant", "law", "rate", "actuate", "measure", "estimate"), loop.functions)}
+    measure, estimate, actuate, control = (loop.slot(name) for name in ("sensor", "estimator", "actuator",
+                                                                          "controller"))
     ts, nd = scn.sample_period, int(scn.delay)
     dt = scn.duration / max(1, int(round(scn.duration / scn.dt)))
     rows = sample_rows(traj.t, ts, scn.method, dt)
@@ -136,19 +137,18 @@ def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | N
         t = float(traj.t[row])
         z[:8] = traj.state[row]
         z[8:] = zi
-        f["measure"](k, t, z, snp, sns, y)
-        f["actuate"](hold, z, ap, u)
+        measure(k, t, z, snp, sns, y)
+        actuate(hold, z, ap, u)
         u_prev = hold[:2].copy() if motor else u  # dc_motor: the C code keeps the command
         est = xe if xe.size >= E.XE_SIZE else np.zeros(E.XE_SIZE)  # no estimator: no state
         for name, value in (("k", k), ("zi", zi), ("u_prev", u_prev), ("hold", hold[:2]), ("queue", queue[:, :2]),
                             ("x", est[E.XE_X:E.XE_X + 8]), ("prev", est[E.XE_PREV:E.XE_PREV + 8]),
                             ("age", est[E.XE_AGE]), *tail.items()):
             state[name][k] = value
-        f["estimate"](k, y, u, ep, xe, zc)
+        estimate(k, y, u, ep, xe, zc)
         zc[8:] = zi
         setpoint_eval(t, sp, ref, ws)
-        f["law"](t, zc, ref, cp, ucmd, aux, ws)
-        f["rate"](t, zc, ref, cp, dzc)
+        control(t, zc, ref, cp, ucmd, aux, ws, dzc)
         zi[0] += ts * dzc[8]
         zi[1] += ts * dzc[9]
         slot = k % (nd + 1)
@@ -157,7 +157,7 @@ def controller_vectors(scn: Scenario, n: int | None = None, traj: Trajectory | N
         if k >= nd:
             hold[:8] = queue[(k - nd) % (nd + 1)]
         hold[U_CMD_RATE:U_CMD_RATE + 2] = zc[3], zc[7]  # as the loop's sample sets them
-        f["actuate"](hold, z, ap, u)
+        actuate(hold, z, ap, u)
         T[k], Y[k], U[k] = t, y, u
         if motor:
             W[k] = zc[3], zc[7]

@@ -8,8 +8,9 @@ calls the components through their addresses; :mod:`ballplate_cli.loop.assemble`
 component once and hands the loop its functions.
 
 Per evaluation (continuous time) the loop computes, in this order:
-setpoint (exact exponential sum) -> controller law on the state -> actuator -> disturbance
-torque -> plant right-hand side, plus the controller states' derivatives. A sampled controller
+setpoint (exact exponential sum) -> controller law on the state and the controller states'
+derivatives (one call) -> actuator -> disturbance torque (unless the slot holds nothing to
+add: ``disturbed`` false) -> plant right-hand side. A sampled controller
 (``ts`` > 0) runs sensor -> estimator -> controller at each sample instant (which the adaptive
 integrator lands on exactly), holds its command (optionally ``n_delay`` samples late) and the
 plant sees ``actuate(held command, state)`` in between. After every accepted step ``contact``
@@ -110,7 +111,7 @@ def _recover(t, x, sp, rec, ref, ws):
 
 
 @njit(cache=True, inline="always")
-def _stage(fns, t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws, rec, ua):
+def _stage(fns, t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws, rec, ua, disturbed):
     """Closed-loop derivative dz/dt at (t, z); leaves the law's outputs at (t, z) in ``ucmd``
     and ``aux`` (continuous time) and the actuator's torques, before any disturbance, in ``ua``
     (what a recorded point stores, :func:`_record_outputs`).
@@ -118,20 +119,19 @@ def _stage(fns, t, z, sp, pp, cp, ap, dp, ts, u_hold, ref, ucmd, u, aux, dz, ws,
     Inlined into the integrators: the loop compiles once per machine, so the longer compilation
     is paid once, and a run is ~25 % faster than with a call per stage (measured on this
     machine, min of 100 runs: 9.1-9.7 ms against 11.2-11.8 ms for the Fig 3.28 run)."""
-    (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-     apply_event, contact) = fns
+    (plant_rhs, control, actuate, measure, estimate, disturbance_torque, apply_event, contact) = fns
     _setpoint(t, sp, rec, ref, ws)
     if ts > 0.0:
         actuate(u_hold, z, ap, u)
         dz[8] = 0.0
         dz[9] = 0.0
     else:
-        control_law(t, z, ref, cp, ucmd, aux, ws)
+        control(t, z, ref, cp, ucmd, aux, ws, dz)
         actuate(ucmd, z, ap, u)
-        control_state_rate(t, z, ref, cp, dz)
     ua[0] = u[0]
     ua[1] = u[1]
-    disturbance_torque(t, dp, u)
+    if disturbed:
+        disturbance_torque(t, dp, u)
     plant_rhs(z, u, pp, dz)
 
 
@@ -143,8 +143,7 @@ def _sample(fns, k, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold
     command through the delay line into ``hold`` (hold[0:2] command, hold[2:8] aux) and set
     hold[8:10] to the axle rates estimated now (a sampled motor drive sets its voltages from
     them, :func:`ballplate_cli.hardware.actuators.actuate`)."""
-    (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-     apply_event, contact) = fns
+    (plant_rhs, control, actuate, measure, estimate, disturbance_torque, apply_event, contact) = fns
     measure(k, t, z, snp, sns, y)
     actuate(hold, z, ap, u)
     estimate(k, y, u, ep, xe, zc)
@@ -152,8 +151,7 @@ def _sample(fns, k, t, z, sp, cp, ap, snp, sns, ep, xe, ts, n_delay, queue, hold
     zc[9] = z[9]
     _recover(t, zc, sp, rec, ref, ws)
     _setpoint(t, sp, rec, ref, ws)
-    control_law(t, zc, ref, cp, ucmd, aux, ws)
-    control_state_rate(t, zc, ref, cp, dzc)
+    control(t, zc, ref, cp, ucmd, aux, ws, dzc)
     z[8] += ts * dzc[8]
     z[9] += ts * dzc[9]
     slot = k % (n_delay + 1)
@@ -225,34 +223,34 @@ def _record_outputs(ts, hold, ucmd, aux, ua, U, CMD, FF, FB, S, n):
 
 
 @njit(cache=True)
-def _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec):
+def _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec, dzs):
     """Evaluate the law and actuator at (t, z) and record them at row n (a stored point whose
-    stage outputs are not at hand, or a law that must not be trusted to give them again)."""
-    (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-     apply_event, contact) = fns
+    stage outputs are not at hand, or a law that must not be trusted to give them again);
+    ``dzs`` takes the controller states' rates, which nothing reads."""
+    (plant_rhs, control, actuate, measure, estimate, disturbance_torque, apply_event, contact) = fns
     if ts > 0.0:
         actuate(hold, z, ap, u)
     else:
         _setpoint(t, sp, rec, ref, ws)
-        control_law(t, z, ref, cp, ucmd, aux, ws)
+        control(t, z, ref, cp, ucmd, aux, ws, dzs)
         actuate(ucmd, z, ap, u)
     _record_outputs(ts, hold, ucmd, aux, u, U, CMD, FF, FB, S, n)
 
 
 @njit(cache=True)
-def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-                 apply_event, contact, z0, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, rec0,
-                 t_end, rtol, atol, h_max, max_steps, ts, n_delay, stateless):
+def run_adaptive(plant_rhs, control, actuate, measure, estimate, disturbance_torque, apply_event, contact,
+                 z0, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, rec0,
+                 t_end, rtol, atol, h_max, max_steps, ts, n_delay, stateless, disturbed):
     """Integrate the closed loop with Dormand-Prince 5(4), error control on all 10 states.
 
     Records every accepted step. With ``stateless`` true (the law's outputs depend only on its
     arguments) a recorded point takes the law's and actuator's outputs from the evaluation that
     ended the step there (the 7th stage, at the new point) instead of evaluating them again.
+    With ``disturbed`` false the disturbance slot holds nothing to add and is not called.
     Returns (T, Z, U, CMD, FF, FB, S, status, n_recorded, n_evaluations); status 3 when the step
     size underflows or ``max_steps`` is exceeded.
     """
-    fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-           apply_event, contact)
+    fns = (plant_rhs, control, actuate, measure, estimate, disturbance_torque, apply_event, contact)
     cap = 1024
     T = np.empty(cap)
     Z = np.empty((cap, N_EXT))
@@ -279,6 +277,7 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
     zc = np.empty(N_EXT)
     y = np.empty(8)
     dzc = np.empty(N_EXT)
+    dzs = np.empty(N_EXT)
     hold = np.zeros(HOLD_SIZE)
     queue = np.zeros((MAX_DELAY + 1, 8))
     sns = sns0.copy()
@@ -310,7 +309,7 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
             next_sample += ts
             need_k1 = True
         if need_k1:
-            _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua)
+            _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua, disturbed)
             nfev += 1
             need_k1 = False
             fresh = True
@@ -326,7 +325,7 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
         if fresh and stateless:
             _record_outputs(ts, hold, ucmd, aux, ua, U, CMD, FF, FB, S, n)
         else:
-            _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
+            _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec, dzs)
         T[n] = t
         for j in range(N_EXT):
             Z[n, j] = z[j]
@@ -347,22 +346,22 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
                 truncated = True
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * _A21 * k1[j]
-            _stage(fns, t + _C2 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua)
+            _stage(fns, t + _C2 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua, disturbed)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A31 * k1[j] + _A32 * k2[j])
-            _stage(fns, t + _C3 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec, ua)
+            _stage(fns, t + _C3 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec, ua, disturbed)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A41 * k1[j] + _A42 * k2[j] + _A43 * k3[j])
-            _stage(fns, t + _C4 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec, ua)
+            _stage(fns, t + _C4 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec, ua, disturbed)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A51 * k1[j] + _A52 * k2[j] + _A53 * k3[j] + _A54 * k4[j])
-            _stage(fns, t + _C5 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k5, ws, rec, ua)
+            _stage(fns, t + _C5 * hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k5, ws, rec, ua, disturbed)
             for j in range(N_EXT):
                 zt[j] = z[j] + hs * (_A61 * k1[j] + _A62 * k2[j] + _A63 * k3[j] + _A64 * k4[j] + _A65 * k5[j])
-            _stage(fns, t + hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k6, ws, rec, ua)
+            _stage(fns, t + hs, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k6, ws, rec, ua, disturbed)
             for j in range(N_EXT):
                 znew[j] = z[j] + hs * (_B1 * k1[j] + _B3 * k3[j] + _B4 * k4[j] + _B5 * k5[j] + _B6 * k6[j])
-            _stage(fns, t + hs, znew, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k7, ws, rec, ua)
+            _stage(fns, t + hs, znew, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k7, ws, rec, ua, disturbed)
             nfev += 6
             err = 0.0
             finite = True
@@ -405,13 +404,13 @@ def run_adaptive(plant_rhs, control_law, control_state_rate, actuate, measure, e
 
 @njit(cache=True)
 def _fixed_step(fns, method, t, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, k2, k3, k4, zt, ws,
-                rec, ua, have_k1):
+                rec, ua, have_k1, disturbed):
     """Advance z (in place) from t by one step of h [s] (method 0 Euler, 1 midpoint RK2, 2 classic
     RK4), with k1 = dz/dt at (t, z) already in ``k1`` when ``have_k1``; returns the number of
     right-hand-side evaluations it made."""
     first = 0
     if not have_k1:
-        _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua)
+        _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua, disturbed)
         first = 1
     if method == 0:
         for j in range(N_EXT):
@@ -420,28 +419,28 @@ def _fixed_step(fns, method, t, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u
     if method == 1:
         for j in range(N_EXT):
             zt[j] = z[j] + 0.5 * h * k1[j]
-        _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua)
+        _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua, disturbed)
         for j in range(N_EXT):
             z[j] += h * k2[j]
         return first + 1
     for j in range(N_EXT):
         zt[j] = z[j] + 0.5 * h * k1[j]
-    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua)
+    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k2, ws, rec, ua, disturbed)
     for j in range(N_EXT):
         zt[j] = z[j] + 0.5 * h * k2[j]
-    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec, ua)
+    _stage(fns, t + 0.5 * h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k3, ws, rec, ua, disturbed)
     for j in range(N_EXT):
         zt[j] = z[j] + h * k3[j]
-    _stage(fns, t + h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec, ua)
+    _stage(fns, t + h, zt, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k4, ws, rec, ua, disturbed)
     for j in range(N_EXT):
         z[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
     return first + 3
 
 
 @njit(cache=True)
-def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-                 apply_event, contact, z0, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, rec0,
-                 dt, nsteps, method, ts, n_delay, stateless):
+def run_fixed(plant_rhs, control, actuate, measure, estimate, disturbance_torque, apply_event, contact,
+              z0, sp, pp, cp, ap, dp, snp, sns0, ep, xe0, evt, evd, lim, rec0,
+                 dt, nsteps, method, ts, n_delay, stateless, disturbed):
     """Integrate with a fixed step dt [s] (method 0 Euler, 1 midpoint RK2, 2 classic RK4).
 
     With ``stateless`` true (the law's outputs depend only on its arguments) a grid point is
@@ -454,8 +453,7 @@ def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, esti
     at that point, before it is recorded.
     Returns (T, Z, U, CMD, FF, FB, S, status, n_recorded, n_evaluations).
     """
-    fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-           apply_event, contact)
+    fns = (plant_rhs, control, actuate, measure, estimate, disturbance_torque, apply_event, contact)
     Z = np.empty((nsteps + 1, N_EXT))
     U = np.empty((nsteps + 1, 2))
     CMD = np.empty((nsteps + 1, 2))
@@ -476,6 +474,7 @@ def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, esti
     zc = np.empty(N_EXT)
     y = np.empty(8)
     dzc = np.empty(N_EXT)
+    dzs = np.empty(N_EXT)
     hold = np.zeros(HOLD_SIZE)
     queue = np.zeros((MAX_DELAY + 1, 8))
     sns = sns0.copy()
@@ -501,11 +500,11 @@ def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, esti
             next_sample += ts
         have_k1 = stateless
         if stateless:  # the step's first evaluation gives the point's outputs too
-            _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua)
+            _stage(fns, t, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, ws, rec, ua, disturbed)
             nfev += 1
             _record_outputs(ts, hold, ucmd, aux, ua, U, CMD, FF, FB, S, n)
         else:
-            _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
+            _record_control(fns, t, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec, dzs)
         for j in range(N_EXT):
             Z[n, j] = z[j]
         # stops inside the step (pokes, pulse edges) split it: integrate to the stop, apply the
@@ -515,14 +514,14 @@ def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, esti
         while i_event < n_events and evt[i_event] < t_next - 1e-9 * dt:
             if evt[i_event] > tc:
                 nfev += _fixed_step(fns, method, tc, evt[i_event] - tc, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd,
-                                    u, aux, k1, k2, k3, k4, zt, ws, rec, ua, have_k1)
+                                    u, aux, k1, k2, k3, k4, zt, ws, rec, ua, have_k1, disturbed)
                 tc = evt[i_event]
             apply_event(i_event, evd, z)
             have_k1 = False
             i_event += 1
         h = dt if tc == t else t_next - tc
         nfev += _fixed_step(fns, method, tc, h, z, sp, pp, cp, ap, dp, ts, hold, ref, ucmd, u, aux, k1, k2, k3,
-                            k4, zt, ws, rec, ua, have_k1)
+                            k4, zt, ws, rec, ua, have_k1, disturbed)
         status = _check(z)
         if status == 0 and contact(z, lim) == 2:
             status = 2
@@ -535,27 +534,25 @@ def run_fixed(plant_rhs, control_law, control_state_rate, actuate, measure, esti
         n = nsteps
     for j in range(N_EXT):
         Z[n, j] = z[j]
-    _record_control(fns, n * dt, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec)
+    _record_control(fns, n * dt, z, sp, cp, ap, ts, hold, ref, ucmd, u, aux, ws, U, CMD, FF, FB, S, n, rec, dzs)
     m = n + 1
     T = np.arange(m) * dt
     return T, Z[:m], U[:m], CMD[:m], FF[:m], FB[:m], S[:m], status, m, nfev
 
 
 @njit(cache=True)
-def closed_loop_rhs(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-                 apply_event, contact, t, z, sp, pp, cp, ap, dp, dz):
+def closed_loop_rhs(plant_rhs, control, actuate, measure, estimate, disturbance_torque, apply_event, contact,
+                    t, z, sp, pp, cp, ap, dp, dz, disturbed):
     """Continuous-time closed-loop dz/dt (allocating; for the scipy reference integration)."""
-    fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-           apply_event, contact)
+    fns = (plant_rhs, control, actuate, measure, estimate, disturbance_torque, apply_event, contact)
     _stage(fns, t, z, sp, pp, cp, ap, dp, 0.0, np.zeros(HOLD_SIZE), np.empty(12), np.empty(2), np.empty(2),
-           np.empty(6), dz, np.empty(WS), np.zeros(REC_SIZE), np.empty(2))
+           np.empty(6), dz, np.empty(WS), np.zeros(REC_SIZE), np.empty(2), disturbed)
 
 
 @njit(cache=True)
-def control_record(plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-                 apply_event, contact, t, z, sp, cp, ap, U, CMD, FF, FB, S, n):
+def control_record(plant_rhs, control, actuate, measure, estimate, disturbance_torque, apply_event, contact,
+                   t, z, sp, cp, ap, U, CMD, FF, FB, S, n):
     """Torques and controller outputs of the continuous-time law at (t, z), into row n."""
-    fns = (plant_rhs, control_law, control_state_rate, actuate, measure, estimate, disturbance_torque,
-           apply_event, contact)
+    fns = (plant_rhs, control, actuate, measure, estimate, disturbance_torque, apply_event, contact)
     _record_control(fns, t, z, sp, cp, ap, 0.0, np.zeros(HOLD_SIZE), np.empty(12), np.empty(2), np.empty(2),
-                    np.empty(6), np.empty(WS), U, CMD, FF, FB, S, n, np.zeros(REC_SIZE))
+                    np.empty(6), np.empty(WS), U, CMD, FF, FB, S, n, np.zeros(REC_SIZE), np.empty(N_EXT))

@@ -13,11 +13,12 @@ slot                      call                                          does
 ``plant``                 ``plant(x, u, pp, dx)``                       dx[0:8] = ds/dt of the plant
                                                                         state x[0:8] under axle
                                                                         torques u
-``controller_law``        ``law(t, z, ref, cp, u, aux, ws)``            commanded torques u[0:2],
-                                                                        record aux[0:6]
-                                                                        (:mod:`ballplate_cli.control.base`)
-``controller_state``      ``state_rate(t, z, ref, cp, dz)``             controller states' rates
-                                                                        dz[8:10]
+``controller``            ``control(t, z, ref, cp, u, aux, ws, dz)``    commanded torques u[0:2],
+                                                                        record aux[0:6], then the
+                                                                        controller states' rates
+                                                                        dz[8:10] (the module's
+                                                                        ``law`` and ``state_rate``,
+                                                                        :mod:`ballplate_cli.control.base`)
 ``actuator``              ``actuate(u_cmd, x, ap, u)``                  applied torques u from the
                                                                         command u_cmd[0:2] (a
                                                                         sampled loop's u_cmd[8:10]:
@@ -28,6 +29,8 @@ slot                      call                                          does
 ``estimator``             ``estimate(k, y, u_prev, ep, xe, xhat)``      estimate xhat[0:8] after
                                                                         sample k (k = 0 initializes)
 ``disturbance``           ``disturbance_torque(t, dp, u)``              adds disturbance torques to u
+                                                                        (not called while the slot
+                                                                        holds :data:`NO_DISTURBANCE`)
 ``event``                 ``apply_event(i, evd, z)``                    applies event i to the state
 ``contact``               ``contact(z, lim) -> int``                    0 nothing, 1 state changed
                                                                         (bounce, angle stop), 2 off
@@ -60,8 +63,8 @@ class SlotSpec:
 #: The slots in the order the loop receives them.
 SLOTS: tuple[SlotSpec, ...] = (
     SlotSpec("plant", ("x", "u", "pp", "dx"), types.void(_A, _A, _A, _A)),
-    SlotSpec("controller_law", ("t", "z", "ref", "cp", "u", "aux", "ws"), types.void(_F, _A, _A, _A, _A, _A, _A)),
-    SlotSpec("controller_state", ("t", "z", "ref", "cp", "dz"), types.void(_F, _A, _A, _A, _A)),
+    SlotSpec("controller", ("t", "z", "ref", "cp", "u", "aux", "ws", "dz"),
+             types.void(_F, _A, _A, _A, _A, _A, _A, _A)),
     SlotSpec("actuator", ("u_cmd", "x", "ap", "u"), types.void(_A, _A, _A, _A)),
     SlotSpec("sensor", ("k", "t", "x", "snp", "sns", "y"), types.void(_I, _F, _A, _A, _A, _A)),
     SlotSpec("estimator", ("k", "y", "u_prev", "ep", "xe", "xhat"), types.void(_I, _A, _A, _A, _A, _A)),
@@ -70,6 +73,10 @@ SLOTS: tuple[SlotSpec, ...] = (
     SlotSpec("contact", ("z", "lim"), _I(_A, _A)),
 )
 SLOT_BY_NAME = {s.name: s for s in SLOTS}
+#: The controller module's two compiled functions, which its slot calls in turn.
+CONTROLLER_FUNCTIONS = ("law", "state_rate")
+#: The disturbance slot's default: nothing to add (the loop then skips the slot's call).
+NO_DISTURBANCE = "ballplate_cli.loop.components:no_disturbance"
 
 
 @dataclass(frozen=True)
@@ -82,18 +89,18 @@ class Slots:
     sensor: str = "ballplate_cli.loop.components:measure_ideal"
     estimator: str = "ballplate_cli.loop.components:estimate_none"
     actuator: str = "ballplate_cli.loop.components:saturate"
-    disturbance: str = "ballplate_cli.loop.components:no_disturbance"
+    disturbance: str = NO_DISTURBANCE
     event: str = "ballplate_cli.loop.components:apply_no_event"
     contact: str = "ballplate_cli.loop.components:edge_stop"
 
     def components(self) -> dict[str, tuple[str, str]]:
-        """Slot name -> (module, function), in the order of :data:`SLOTS`."""
+        """Slot name -> (module, function), in the order of :data:`SLOTS`; the controller's
+        function is ``"law,state_rate"`` (:data:`CONTROLLER_FUNCTIONS`)."""
         chosen = {}
         for f in fields(self):
             spec = getattr(self, f.name)
             if f.name == "controller":
-                chosen["controller_law"] = (spec, "law")
-                chosen["controller_state"] = (spec, "state_rate")
+                chosen["controller"] = (spec, ",".join(CONTROLLER_FUNCTIONS))
                 continue
             mod, sep, fn = spec.partition(":")
             if not sep or not fn:

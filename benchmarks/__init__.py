@@ -42,12 +42,19 @@ root, keeping the previous file's headline numbers in its ``history`` list
 
 from benchmarks.baseline import LSED_AGREEMENT, SympyBaseline, build_baseline
 from benchmarks.common import DEFAULT_OUT, PACKAGE_DIR, REPO_ROOT
-from benchmarks.driver import format_table, history_entry, main, merged_history, run_benchmarks
+from benchmarks.driver import (
+    floor_vs_recent,
+    format_table,
+    history_entry,
+    main,
+    merged_history,
+    run_benchmarks,
+)
 from benchmarks.rhs import random_states
 from benchmarks.run import floor_arguments, floor_loop, floor_trajectory
 from benchmarks.studies import numba_cache_files
 
 __all__ = ["LSED_AGREEMENT", "SympyBaseline", "build_baseline", "DEFAULT_OUT", "PACKAGE_DIR",
-           "REPO_ROOT", "format_table", "history_entry", "main", "merged_history",
+           "REPO_ROOT", "floor_vs_recent", "format_table", "history_entry", "main", "merged_history",
            "run_benchmarks", "random_states", "floor_arguments", "floor_loop", "floor_trajectory",
            "numba_cache_files"]

@@ -5,6 +5,11 @@ numbers (``run_s``, ``run_s_min``, ``floor_run_s``, ``overhead_vs_floor``, ``stu
 are appended with its ``created`` date and ``git_commit`` (a file from before the history
 existed is labelled ``before engine rework``). ``run_speedup_vs_first`` is the first history
 entry's ``run_s`` divided by today's.
+
+The floor (a bare loop whose code does not change between benches) measures the machine as
+much as anything: ``floor_vs_recent`` is its time against the median of the recent benches of
+the same run (:func:`floor_vs_recent`), and a floor well above them is reported as a busy
+machine, whose other figures are then not to be compared with earlier benches'.
 """
 
 from __future__ import annotations
@@ -62,6 +67,10 @@ HISTORY_KEYS = ("run_s", "run_s_min", "run_method", "run_steps", "run_lsed_norma
                 "studies_warm_s", "studies_cold_s", "sweep_runs_per_s_jobs1", "run_vs_reference",
                 "studies_warm_vs_reference", "sweep_vs_reference", "quick")
 LEGACY_LABEL = "before engine rework"
+#: Recent history entries the floor is compared with, the fewest that make a median, and the
+#: ratio above which the machine is reported busy (the floor's spread on a quiet machine over
+#: a day of benches: 4.84-5.32 ms, 1.10x).
+RECENT_BENCHES, RECENT_MIN, BUSY_RATIO = 8, 3, 1.15
 
 
 def history_entry(previous: dict) -> dict:
@@ -71,6 +80,22 @@ def history_entry(previous: dict) -> dict:
            "created": previous.get("created"), "git_commit": previous.get("git_commit")}
     row.update({k: previous[k] for k in HISTORY_KEYS if k in previous})
     return row
+
+
+def floor_vs_recent(res: dict, history: list[dict]) -> dict | None:
+    """The floor's time against the median floor of the last :data:`RECENT_BENCHES` history
+    entries of the same run (method and accepted steps, so the floor made as many
+    evaluations): ``{"ratio", "median_s", "benches", "busy"}``; None with fewer than
+    :data:`RECENT_MIN` such entries."""
+    floor = res.get("floor_run_s")
+    same = [h["floor_run_s"] for h in history[-RECENT_BENCHES:]
+            if h.get("floor_run_s") and h.get("run_steps") == res.get("run_steps")
+            and h.get("run_method") == res.get("run_method")]
+    if not floor or len(same) < RECENT_MIN:
+        return None
+    median = statistics.median(same)
+    ratio = floor / median
+    return {"ratio": ratio, "median_s": median, "benches": len(same), "busy": ratio > BUSY_RATIO}
 
 
 def merged_history(out: str | os.PathLike | None) -> list[dict]:
@@ -186,6 +211,7 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
     res["bench_wall_s"] = time.perf_counter() - t_start
     res["targets"] = verdicts(res)
     res["history"] = merged_history(out)
+    res["floor_vs_recent"] = floor_vs_recent(res, res["history"])
     first = next((h.get("run_s") for h in res["history"] if h.get("run_s")), None)
     res["run_speedup_vs_first"] = first / res["run_s"] if first else None
     res = _clean(res)
@@ -248,6 +274,10 @@ def format_table(res: dict) -> str:
         f"{res['run_rhs_evaluations_source']})")
     row("   floor LSED_norm", res["floor_lsed_normalized"] * 1e3, ".6f", "mm")
     row("   overhead: our run / floor", res["overhead_vs_floor"], ".2f", "x")
+    recent = res.get("floor_vs_recent")
+    if recent:
+        row(f"   floor / its median in the last {recent['benches']} benches ({recent['median_s'] * 1e3:.2f} ms)",
+            recent["ratio"], ".2f", "x")
     row("   same run, fixed-step rk4 at dt = 1 ms", res["run_s_rk4_1ms"], ".4f", "s", f"{r['run']}")
     if "run_vs_reference" in res:
         row(f"   hand-written loop: RK4, dt = {res['reference_run_dt'] * 1e3:.3f} ms, "
@@ -349,6 +379,12 @@ def format_table(res: dict) -> str:
             margin = f"({-v['margin']:.1f} s over)"
         add(f"   {v['verdict']:<5} {v['what']:<58} {margin}")
     add("")
+    recent = res.get("floor_vs_recent")
+    if recent and recent["busy"]:
+        add(f"note: the floor took {recent['ratio']:.2f}x its median in the last {recent['benches']} benches: "
+            "the machine was busy (other work on its cores); compare this bench's ratios, measured "
+            "in turn, not its times with earlier benches'")
+        add("")
     for h in res.get("history", []):
         add(f"history: {h.get('label')} ({h.get('created') or 'date unknown'}, commit "
             f"{h.get('git_commit') or '?'}): run_s {_fmt(h.get('run_s'), '.4f')} s")

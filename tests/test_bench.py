@@ -161,6 +161,19 @@ def test_history_keeps_the_previous_bench(tmp_path):
     assert hist2[1]["label"] == "previous bench"
 
 
+def test_a_slow_floor_against_recent_benches_reads_as_a_busy_machine():
+    run = {"run_steps": 3083, "run_method": "dopri5"}
+    recent = [{**run, "floor_run_s": f} for f in (0.0049, 0.0050, 0.0052, 0.0048)]
+    other = [{"run_steps": 4000, "run_method": "dopri5", "floor_run_s": 0.02}] * 5  # another run
+    quiet = bench.floor_vs_recent({**run, "floor_run_s": 0.0050}, other + recent)
+    assert quiet["benches"] == 4 and quiet["median_s"] == pytest.approx(0.00495)
+    assert quiet["ratio"] == pytest.approx(0.0050 / 0.00495) and not quiet["busy"]
+    busy = bench.floor_vs_recent({**run, "floor_run_s": 0.0059}, other + recent)
+    assert busy["busy"] and busy["ratio"] == pytest.approx(0.0059 / 0.00495)
+    assert bench.floor_vs_recent({**run, "floor_run_s": 0.005}, recent[:2]) is None  # too few
+    assert bench.floor_vs_recent({**run, "floor_run_s": 0.005}, other) is None  # none comparable
+
+
 def test_quick_bench_writes_complete_json(tmp_path, baseline):
     out = tmp_path / "bench.json"
     res = bench.run_benchmarks(quick=True, skip_studies=True, out=out, verbose=False)
@@ -208,6 +221,10 @@ def test_quick_bench_writes_complete_json(tmp_path, baseline):
     assert data["targets"]["studies_warm_vs_reference"]["verdict"] == "n/a"
     text = bench.format_table(data)
     assert "PASS" in text or "MISS" in text
+    # no history to compare the floor with; a floor far above recent benches' is reported
+    assert data["floor_vs_recent"] is None and "the machine was busy" not in text
+    busy = {"ratio": 1.3, "median_s": 0.005, "benches": 4, "busy": True}
+    assert "the machine was busy" in bench.format_table({**data, "floor_vs_recent": busy})
 
 
 def test_numba_cache_files_are_package_files():

@@ -217,9 +217,11 @@ def smoothness_claim(values: dict[str, dict], factor: float = 2.0, in_sync: floa
 
 #: The controllers the smoothness claim compares.
 CLAIM_KINDS = ("sliding_mode", "feedforward", "integral")
+#: The rose curve (n, d) whose runs the smoothness claim compares: the quadrifolium.
+CLAIM_CURVE = (2, 1)
 
 
-def smoothness_claim_runs(df, period: float = 6.0, n: int = 2, d: int = 1,
+def smoothness_claim_runs(df, period: float = 6.0, n: int = CLAIM_CURVE[0], d: int = CLAIM_CURVE[1],
                           tol: float = 1e-6) -> dict:
     """The run of a runs table that :func:`smoothness_claim_from_runs` uses per controller.
 

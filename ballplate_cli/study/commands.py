@@ -320,9 +320,9 @@ def _importing_meanwhile(modules: Sequence[str]) -> Iterator[None]:
     need next are done in that time instead of after it, when the workers would wait (and
     before the first run, when they did). Only third-party libraries, which import nothing of
     the package: the two threads may both import one of them (one waits for the other), but
-    never wait on each other's half-done imports in a circle. The thread is joined when the body ends normally, before anything forks (a report's drawing
-    copy must not inherit an import half done); after an error or an interruption it is left to
-    end with the process. A library that fails to import here is imported again, and reports
+    never wait on each other's half-done imports in a circle. The thread is joined when the
+    body ends normally, before anything forks (a report's drawing copy must not inherit an
+    import half done); after an error or an interruption it is left to end with the process. A library that fails to import here is imported again, and reports
     its error, where it is used."""
     import importlib
     import threading

@@ -40,9 +40,10 @@ def measures_claims_may_need(study) -> tuple[str, ...]:
     them (a superset of :func:`ballplate_cli.study.claims.measures_needed`): smoothness when it
     has claims and the quadrifolium, whose runs the smoothness claim compares. The sweep's
     workers get ready for them meanwhile."""
+    from ballplate_cli.analysis.smoothness import CLAIM_CURVE
     from ballplate_cli.config.measures import SMOOTHNESS
 
-    if not study.claims or not any((c.n, c.d) == (2, 1) for c in study.curves):
+    if not study.claims or not any((c.n, c.d) == CLAIM_CURVE for c in study.curves):
         return ()
     return (SMOOTHNESS,)
 

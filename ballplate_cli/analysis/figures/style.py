@@ -183,9 +183,13 @@ def _reaped(pid: int) -> bool:
 
 
 def _close(fig: Figure) -> None:
-    # Figures here are created with Figure() directly (not pyplot), so there is no global
-    # registry to clean; dropping the canvas reference is enough. Kept as a hook.
-    fig.clf()
+    """Let go of a saved figure.
+
+    Figures here are created with ``Figure()`` directly, not through pyplot, so no registry
+    holds them: the garbage collector frees a figure once its caller drops it. ``fig.clf()``
+    is not called: clearing rebuilds every axis's ticks before throwing them away, a fifth of
+    the time of saving the ten-panel time-series figure.
+    """
 
 
 def _new_figure(figsize: tuple[float, float], constrained: bool = True) -> Figure:

@@ -231,3 +231,39 @@ def test_numba_cache_files_are_package_files():
     for p in bench.numba_cache_files():
         assert p.suffix in (".nbi", ".nbc")
         assert bench.PACKAGE_DIR in p.parents
+
+
+def test_readme_performance_table_is_the_committed_bench():
+    """The README's table is what the committed bench.json renders, one row per target, each
+    with its goal, the measured value, what it is measured against and its verdict."""
+    from benchmarks import summary
+
+    res = json.loads((summary.REPO_ROOT / "bench.json").read_text())
+    table = summary.readme_table(res)
+    assert summary.readme_section(summary.README.read_text()) == table, \
+        "README.md's performance table differs from bench.json: run `make bench`"
+    rows = [line for line in table.splitlines() if line.startswith("| ") and "---" not in line][1:]
+    from benchmarks.driver import TARGETS
+
+    assert len(rows) == len(TARGETS) == len(summary.ROWS)
+    for (key, v), row in zip(res["targets"].items(), rows):
+        assert row.endswith(f"| {v['verdict'].lower()} |") and v["what"] in row, (key, row)
+    assert res["git_commit"] in table and "load average" in table
+
+
+def test_readme_table_is_rewritten_between_its_markers(tmp_path):
+    from benchmarks import summary
+
+    res = json.loads((summary.REPO_ROOT / "bench.json").read_text())
+    readme = tmp_path / "README.md"
+    readme.write_text("# title\n\nno table here\n")
+    assert not summary.update_readme(res, readme) and readme.read_text() == "# title\n\nno table here\n"
+    readme.write_text(f"# title\n{summary.START}\nold\n{summary.END}\n## next\n")
+    res = {**res, "targets": {**res["targets"],
+                              "studies_warm_s": {**res["targets"]["studies_warm_s"], "verdict": "MISS"}}}
+    assert summary.update_readme(res, readme)
+    text = readme.read_text()
+    assert text.startswith("# title\n") and text.endswith(f"{summary.END}\n## next\n") and "old" not in text
+    assert summary.readme_section(text) == summary.readme_table(res)
+    studies = next(line for line in text.splitlines() if line.startswith("| Chapter 4 + Appendix A"))
+    assert studies.endswith("| miss |") and f"| ≤ 10 s | {res['studies_warm_s']:.1f} s |" in studies

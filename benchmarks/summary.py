@@ -1,0 +1,167 @@
+"""The README's performance table: every target of :data:`benchmarks.driver.TARGETS` with what it
+is measured against, rendered from a ``bench.json``.
+
+``make bench`` rewrites the table between :data:`START` and :data:`END` in ``README.md`` after a
+full bench written to the default ``bench.json``, and a test checks that the README's table is
+the one the committed ``bench.json`` gives, so the two cannot drift apart.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from benchmarks.common import REPO_ROOT
+
+README = REPO_ROOT / "README.md"
+START = "<!-- bench table: written by `make bench` from bench.json -->"
+END = "<!-- end of bench table -->"
+
+
+def _ms(seconds: float) -> str:
+    return f"{seconds * 1e3:.1f} ms"
+
+
+def _speedup(r: dict) -> tuple[str, str]:
+    b = r["baseline"]
+    return (f"{r['speedup_vs_baseline']:.0f}x",
+            f"scipy `solve_ivp` RK45 over the lambdified sympy model at rtol {b['rtol']:g}, the "
+            f"loosest that agrees within 0.5 %: {r['baseline_run_s']:.2f} s a run against ours "
+            f"{_ms(r['run_s'])} ({r['speedup_same_tolerance']:.0f}x with ours at the same tolerances)")
+
+
+def _studies(r: dict) -> tuple[str, str]:
+    return (f"{r['studies_warm_s']:.1f} s",
+            f"absolute: `ballplate study studies/chapter4.yaml studies/appendix_a.yaml`, "
+            f"{r['reference_studies_runs']} runs with the edge refinement, figures and reports")
+
+
+def _studies_ref(r: dict) -> tuple[str, str]:
+    return (f"{r['studies_warm_vs_reference']:.2f}x",
+            f"a hand-written fixed-step RK4 loop over the same {r['reference_studies_runs']} runs "
+            f"on two threads: {r['reference_studies_s']:.2f} s against {r['studies_warm_s']:.1f} s")
+
+
+def _floor(r: dict) -> tuple[str, str]:
+    return (f"{r['overhead_vs_floor']:.2f}x",
+            f"a bare RK4 loop (feed-forward law inline, no recording) making as many right-hand-side "
+            f"evaluations ({r['floor_rhs_evaluations']:,}; ours {r['run_rhs_evaluations']:,}): "
+            f"{_ms(r['floor_run_s'])} against {_ms(r['run_s'])}")
+
+
+def _run_ref(r: dict) -> tuple[str, str]:
+    return (f"{r['run_vs_reference']:.2f}x",
+            f"a hand-written RK4 loop at equal accuracy, {r['reference_run_steps']:,} steps (ours "
+            f"{r['run_accepted_steps']:,} dopri5 steps): {_ms(r['reference_run_s'])} against "
+            f"{_ms(r['run_s_paired'])}, timed in turn")
+
+
+def _scaling(suffix: str, what: str) -> Callable[[dict], tuple[str, str]]:
+    def row(r: dict) -> tuple[str, str]:
+        return (f"{r['scaling_2_workers' + suffix]:.2f}x",
+                f"the same {what} serially: {r['sweep_runs_per_s_jobs1' + suffix]:.0f} runs/s "
+                f"(two workers: {r['sweep_runs_per_s_jobs2' + suffix]:.0f})")
+    return row
+
+
+def _short_scaling(r: dict) -> tuple[str, str]:
+    return (f"{r['scaling_2_workers_short']:.2f}x",
+            f"the same {r['sweep_short_runs']:,} one-period runs serially: "
+            f"{r['sweep_short_runs_per_s_jobs1']:.0f} runs/s (two workers: "
+            f"{r['sweep_short_runs_per_s_jobs2']:.0f})")
+
+
+def _short_ref(r: dict) -> tuple[str, str]:
+    return (f"{r['sweep_vs_reference']:.2f}x",
+            f"the hand-written loop over the same runs on two threads: "
+            f"{r['reference_sweep_runs_per_s']:.0f} runs/s (ours on two workers: "
+            f"{r['sweep_short_runs_per_s_jobs2']:.0f})")
+
+
+def _absolute(key: str, unit: str, spec: str, what: str) -> Callable[[dict], tuple[str, str]]:
+    def row(r: dict) -> tuple[str, str]:
+        return f"{format(r[key], spec)} {unit}", what
+    return row
+
+
+def _mpc(key: str, median: str, what: str) -> Callable[[dict], tuple[str, str]]:
+    def row(r: dict) -> tuple[str, str]:
+        return f"{r[key]:.0f} us", f"absolute; {what}, median {r[median]:.0f} us"
+    return row
+
+
+#: Per target: (measured, what it is measured against) from a bench.json.
+ROWS: dict[str, Callable[[dict], tuple[str, str]]] = {
+    "speedup_vs_baseline": _speedup,
+    "studies_warm_s": _studies,
+    "studies_warm_vs_reference": _studies_ref,
+    "overhead_vs_floor": _floor,
+    "run_vs_reference": _run_ref,
+    "scaling_2_workers": _scaling("", "66-run sweep"),
+    "scaling_2_workers_blas1": _scaling("_blas1", "66-run sweep with BLAS on one thread on both sides,"),
+    "scaling_2_workers_short": _short_scaling,
+    "sweep_vs_reference": _short_ref,
+    "compile_fresh_s": _absolute("compile_fresh_s", "s", ".1f",
+                                 "absolute: fresh processes, empty caches (the loop and the "
+                                 "components of the thesis's studies)"),
+    "compile_new_combination_s": _absolute("compile_new_combination_s", "s", ".2f",
+                                           "absolute: components compiled before, never used together"),
+    "compile_new_component_s": _absolute("compile_new_component_s", "s", ".2f",
+                                         "absolute: the DC motor actuator, the rest compiled"),
+    "startup_simulate_s": _absolute("startup_simulate_s", "s", ".2f",
+                                    "absolute: `ballplate simulate` of the Fig 3.28 config, "
+                                    "warm, the whole command"),
+    "startup_simulate_figures_s": _absolute("startup_simulate_figures_s", "s", ".2f",
+                                            "absolute: the same, writing its two figures"),
+    "mpc_sample_max_us": _mpc("mpc_sample_max_us", "mpc_sample_median_us",
+                              "2,000 warm-started samples on perturbed states"),
+    "mpc_replan_sample_max_us": _mpc("mpc_replan_sample_max_us", "mpc_replan_sample_median_us",
+                                     "the same samples with the re-planned recovery"),
+}
+
+
+def readme_table(res: dict) -> str:
+    """The README's performance section body (between the markers) for the bench ``res``."""
+    from benchmarks.driver import TARGETS
+
+    m = res["machine"]
+    load = f"{m['loadavg_start'][0]:.2f} at the start, {m['loadavg_end'][0]:.2f} at the end"
+    recent = res.get("floor_vs_recent")
+    if recent:
+        state = "busy" if recent["busy"] else "quiet"
+        load += (f"; the floor loop at {recent['ratio']:.2f}x its median over the last "
+                 f"{recent['benches']} benches: a {state} machine")
+    lines = [
+        f"`make bench` of {res['created'][:16].replace('T', ' ')} UTC, commit {res['git_commit']}, "
+        f"{m['cpu_count']} cores, load average {load}. Medians; each ratio is against a "
+        "reference measured in the same bench. Where the time goes for each missed target: "
+        "[Accuracy and performance](docs/performance.md).",
+        "",
+        "| target | goal | measured | measured against | |",
+        "|---|---|---|---|---|",
+    ]
+    for key, (op, threshold, what) in TARGETS.items():
+        value, against = ROWS[key](res)
+        verdict = res["targets"][key]["verdict"].lower()
+        unit = " s" if key.endswith("_s") else " us" if key.endswith("_us") else "x"
+        goal = f"{op.replace('>=', '≥').replace('<=', '≤')} {threshold:g}{unit}"
+        lines.append(f"| {what} | {goal} | {value} | {against} | {verdict} |")
+    return "\n".join(lines)
+
+
+def readme_section(text: str) -> str | None:
+    """The table between the markers of a README's text (None when the markers are missing)."""
+    if START not in text or END not in text:
+        return None
+    return text.split(START, 1)[1].split(END, 1)[0].strip("\n")
+
+
+def update_readme(res: dict, path: Path = README) -> bool:
+    """Write :func:`readme_table` between the markers of ``path``; False when they are missing."""
+    text = path.read_text()
+    if readme_section(text) is None:
+        return False
+    head, rest = text.split(START, 1)
+    tail = rest.split(END, 1)[1]
+    path.write_text(f"{head}{START}\n{readme_table(res)}\n{END}{tail}")
+    return True

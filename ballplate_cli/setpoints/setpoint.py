@@ -186,8 +186,24 @@ class AxisFilters:
 
 
 def _smooth(raw: ExpSum, initial: float, tau: float) -> ExpSum:
-    """(3.3): raw(t) (1 - e^{-t/tau}) + initial e^{-t/tau}."""
-    return raw + raw.scale(-1.0).times_exp(-1.0 / tau) + ExpSum.constant(initial).times_exp(-1.0 / tau)
+    """(3.3): raw(t) (1 - e^{-t/tau}) + initial e^{-t/tau}.
+
+    The terms of ``raw``, then those of ``-raw`` at ``s - 1/tau``, then ``initial`` at
+    ``-1/tau``: ``raw + raw.scale(-1.0).times_exp(-1/tau) + ExpSum.constant(initial)
+    .times_exp(-1/tau)``, the same operations on the same numbers written into two arrays
+    (a setpoint smooths twelve components; this is most of building it).
+    """
+    sigma = -1.0 / tau
+    n = raw.c.size
+    c = np.empty(2 * n + 1, dtype=complex)
+    c[:n] = raw.c
+    np.multiply(raw.c, -1.0, out=c[n:2 * n])
+    c[2 * n] = initial
+    s = np.empty(2 * n + 1, dtype=complex)
+    s[:n] = raw.s
+    np.add(raw.s, sigma, out=s[n:2 * n])
+    s[2 * n] = sigma
+    return ExpSum(c, s)
 
 
 def axis_setpoint(pos_raw: ExpSum, filters: AxisFilters, mode: str, tau: float,
@@ -274,12 +290,11 @@ class Setpoint:
         s_all = np.concatenate([c.s for c in comps]).astype(complex)
         _, first, inverse = np.unique(np.round(s_all, 12), return_index=True, return_inverse=True)
         s_unique = s_all[first]
-        coef = np.zeros((s_unique.size, len(comps)), dtype=complex)
-        k = 0
-        for col, c in enumerate(comps):
-            np.add.at(coef[:, col], inverse[k:k + c.s.size], c.c)
-            k += c.s.size
-        return s_unique, coef
+        # every term added into its (frequency, component) cell in the order of the terms
+        column = np.repeat(np.arange(len(comps)), [c.s.size for c in comps])
+        coef = np.zeros(s_unique.size * len(comps), dtype=complex)
+        np.add.at(coef, inverse.ravel() * len(comps) + column, np.concatenate([c.c for c in comps]))
+        return s_unique, coef.reshape(s_unique.size, len(comps))
 
     def desired_xy(self, t: np.ndarray) -> np.ndarray:
         """The un-smoothed desired (x, y) [m] at ``t``: array (len(t), 2)."""

@@ -43,11 +43,13 @@ root, keeping the previous file's headline numbers in its ``history`` list
 from benchmarks.baseline import LSED_AGREEMENT, SympyBaseline, build_baseline
 from benchmarks.common import DEFAULT_OUT, PACKAGE_DIR, REPO_ROOT
 from benchmarks.driver import (
+    busy_probes,
     floor_vs_recent,
     format_table,
     history_entry,
     main,
     merged_history,
+    rhs_vs_recent,
     run_benchmarks,
 )
 from benchmarks.rhs import random_states
@@ -55,6 +57,6 @@ from benchmarks.run import floor_arguments, floor_loop, floor_trajectory
 from benchmarks.studies import numba_cache_files
 
 __all__ = ["LSED_AGREEMENT", "SympyBaseline", "build_baseline", "DEFAULT_OUT", "PACKAGE_DIR",
-           "REPO_ROOT", "floor_vs_recent", "format_table", "history_entry", "main", "merged_history",
-           "run_benchmarks", "random_states", "floor_arguments", "floor_loop", "floor_trajectory",
-           "numba_cache_files"]
+           "REPO_ROOT", "busy_probes", "floor_vs_recent", "format_table", "history_entry", "main",
+           "merged_history", "rhs_vs_recent", "run_benchmarks", "random_states", "floor_arguments",
+           "floor_loop", "floor_trajectory", "numba_cache_files"]

@@ -6,10 +6,13 @@ are appended with its ``created`` date and ``git_commit`` (a file from before th
 existed is labelled ``before engine rework``). ``run_speedup_vs_first`` is the first history
 entry's ``run_s`` divided by today's.
 
-The floor (a bare loop whose code does not change between benches) measures the machine as
-much as anything: ``floor_vs_recent`` is its time against the median of the recent benches of
-the same run (:func:`floor_vs_recent`), and a floor well above them is reported as a busy
-machine, whose other figures are then not to be compared with earlier benches'.
+Two probes whose code does not change between benches measure the machine as much as
+anything: the floor (a bare loop) and the compiled coupled right-hand side (item 1).
+``floor_vs_recent`` and ``rhs_vs_recent`` are their times against their medians over the recent
+benches (:func:`floor_vs_recent`, :func:`rhs_vs_recent`); a probe well above its median reports
+a busy machine, whose other figures are then not to be compared with earlier benches'. The
+two can disagree: a neighbour's work on the other half of a core slows some code far more than
+other code (a bench that read the floor at 1.11x read the right-hand side at 1.7x).
 """
 
 from __future__ import annotations
@@ -80,7 +83,21 @@ def history_entry(previous: dict) -> dict:
                                                else "previous bench"),
            "created": previous.get("created"), "git_commit": previous.get("git_commit")}
     row.update({k: previous[k] for k in HISTORY_KEYS if k in previous})
+    rhs = previous.get("rhs_us")
+    if isinstance(rhs, dict) and rhs.get("coupled"):
+        row["rhs_us_coupled"] = rhs["coupled"]
     return row
+
+
+def _vs_recent(value, recent: list[float], unit: str) -> dict | None:
+    """``value`` against the median of ``recent`` (the comparable values of the last
+    :data:`RECENT_BENCHES` history entries): ``{"ratio", "median_<unit>", "benches", "busy"}``;
+    None with fewer than :data:`RECENT_MIN` of them."""
+    if not value or len(recent) < RECENT_MIN:
+        return None
+    median = statistics.median(recent)
+    ratio = value / median
+    return {"ratio": ratio, f"median_{unit}": median, "benches": len(recent), "busy": ratio > BUSY_RATIO}
 
 
 def floor_vs_recent(res: dict, history: list[dict]) -> dict | None:
@@ -88,15 +105,25 @@ def floor_vs_recent(res: dict, history: list[dict]) -> dict | None:
     entries of the same run (method and accepted steps, so the floor made as many
     evaluations): ``{"ratio", "median_s", "benches", "busy"}``; None with fewer than
     :data:`RECENT_MIN` such entries."""
-    floor = res.get("floor_run_s")
     same = [h["floor_run_s"] for h in history[-RECENT_BENCHES:]
             if h.get("floor_run_s") and h.get("run_steps") == res.get("run_steps")
             and h.get("run_method") == res.get("run_method")]
-    if not floor or len(same) < RECENT_MIN:
-        return None
-    median = statistics.median(same)
-    ratio = floor / median
-    return {"ratio": ratio, "median_s": median, "benches": len(same), "busy": ratio > BUSY_RATIO}
+    return _vs_recent(res.get("floor_run_s"), same, "s")
+
+
+def rhs_vs_recent(res: dict, history: list[dict]) -> dict | None:
+    """The compiled coupled right-hand side's time per call (item 1) against its median over
+    the last :data:`RECENT_BENCHES` history entries that have it: ``{"ratio", "median_us",
+    "benches", "busy"}``; None with fewer than :data:`RECENT_MIN` of them."""
+    same = [h["rhs_us_coupled"] for h in history[-RECENT_BENCHES:] if h.get("rhs_us_coupled")]
+    return _vs_recent((res.get("rhs_us") or {}).get("coupled"), same, "us")
+
+
+def busy_probes(res: dict) -> list[tuple[str, dict]]:
+    """The probes of ``res`` that read the machine as busy: ``(what, check)`` pairs."""
+    probes = (("the floor", res.get("floor_vs_recent")),
+              ("the coupled right-hand side", res.get("rhs_vs_recent")))
+    return [(what, check) for what, check in probes if check and check["busy"]]
 
 
 def merged_history(out: str | os.PathLike | None) -> list[dict]:
@@ -213,6 +240,7 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
     res["targets"] = verdicts(res)
     res["history"] = merged_history(out)
     res["floor_vs_recent"] = floor_vs_recent(res, res["history"])
+    res["rhs_vs_recent"] = rhs_vs_recent(res, res["history"])
     first = next((h.get("run_s") for h in res["history"] if h.get("run_s")), None)
     res["run_speedup_vs_first"] = first / res["run_s"] if first else None
     res = _clean(res)
@@ -263,6 +291,10 @@ def format_table(res: dict) -> str:
         row("   RHS coupled, scratch-array form (coupled_rhs_ws)", res["rhs_us_ws"]["coupled"],
             ".4f", "us/call", f"{r['rhs']} x {nc} calls")
     row("   loop overhead (no call)", res["rhs_loop_overhead_us"], ".4f", "us/iter", f"{r['rhs']}")
+    recent = res.get("rhs_vs_recent")
+    if recent:
+        row(f"   RHS coupled / its median in the last {recent['benches']} benches "
+            f"({recent['median_us']:.4f} us)", recent["ratio"], ".2f", "x")
     for model in ("coupled", "decoupled", "linear"):
         row(f"   RHS {model}, one call from Python", res["rhs_python_call_us"][model], ".3f",
             "us/call", f"{r['rhs']} x {res['rhs_python_calls_per_rep']} calls")
@@ -380,11 +412,12 @@ def format_table(res: dict) -> str:
             margin = f"({-v['margin']:.1f} s over)"
         add(f"   {v['verdict']:<5} {v['what']:<58} {margin}")
     add("")
-    recent = res.get("floor_vs_recent")
-    if recent and recent["busy"]:
-        add(f"note: the floor took {recent['ratio']:.2f}x its median in the last {recent['benches']} benches: "
-            "the machine was busy (other work on its cores); compare this bench's ratios, measured "
-            "in turn, not its times with earlier benches'")
+    busy = busy_probes(res)
+    if busy:
+        took = " and ".join(f"{what} took {check['ratio']:.2f}x its median in the last "
+                            f"{check['benches']} benches" for what, check in busy)
+        add(f"note: {took}: the machine was busy (other work on its cores); compare this bench's "
+            "ratios, measured in turn, not its times with earlier benches'")
         add("")
     for h in res.get("history", []):
         add(f"history: {h.get('label')} ({h.get('created') or 'date unknown'}, commit "

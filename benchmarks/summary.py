@@ -126,11 +126,15 @@ def readme_table(res: dict) -> str:
 
     m = res["machine"]
     load = f"{m['loadavg_start'][0]:.2f} at the start, {m['loadavg_end'][0]:.2f} at the end"
-    recent = res.get("floor_vs_recent")
-    if recent:
-        state = "busy" if recent["busy"] else "quiet"
-        load += (f"; the floor loop at {recent['ratio']:.2f}x its median over the last "
-                 f"{recent['benches']} benches: a {state} machine")
+    from benchmarks.driver import busy_probes
+
+    probes = [(what, res.get(key)) for what, key in (("the floor loop", "floor_vs_recent"),
+                                                     ("the compiled right-hand side", "rhs_vs_recent"))]
+    probes = [f"{what} at {check['ratio']:.2f}x" for what, check in probes if check]
+    if probes:
+        state = "busy" if busy_probes(res) else "quiet"
+        their = "their medians" if len(probes) > 1 else "its median"
+        load += f"; {' and '.join(probes)} {their} over the recent benches: a {state} machine"
     lines = [
         f"`make bench` of {res['created'][:16].replace('T', ' ')} UTC, commit {res['git_commit']}, "
         f"{m['cpu_count']} cores, load average {load}. Medians; each ratio is against a "

@@ -174,6 +174,23 @@ def test_a_slow_floor_against_recent_benches_reads_as_a_busy_machine():
     assert bench.floor_vs_recent({**run, "floor_run_s": 0.005}, other) is None  # none comparable
 
 
+def test_a_slow_right_hand_side_reads_as_a_busy_machine_even_with_a_normal_floor():
+    """The second probe: a bench whose floor looked normal (1.11x) while the compiled
+    right-hand side took 1.7x its recent median is reported busy, naming that probe."""
+    history = [{"rhs_us_coupled": v, "floor_run_s": 0.005, "run_steps": 3083, "run_method": "dopri5"}
+               for v in (0.22, 0.23, 0.225, 0.221)]
+    res = {"rhs_us": {"coupled": 0.38}, "floor_run_s": 0.0055, "run_steps": 3083, "run_method": "dopri5"}
+    rhs = bench.rhs_vs_recent(res, history)
+    assert rhs["busy"] and rhs["benches"] == 4 and rhs["ratio"] == pytest.approx(0.38 / 0.223)
+    floor = bench.floor_vs_recent(res, history)
+    assert not floor["busy"]
+    res.update(rhs_vs_recent=rhs, floor_vs_recent=floor)
+    assert [what for what, _ in bench.busy_probes(res)] == ["the coupled right-hand side"]
+    assert bench.rhs_vs_recent(res, history[:2]) is None  # too few
+    entry = bench.history_entry({"created": "2026-12-18T08:36:37+00:00", "rhs_us": {"coupled": 0.22}})
+    assert entry["rhs_us_coupled"] == 0.22
+
+
 def test_quick_bench_writes_complete_json(tmp_path, baseline):
     out = tmp_path / "bench.json"
     res = bench.run_benchmarks(quick=True, skip_studies=True, out=out, verbose=False)
@@ -223,8 +240,12 @@ def test_quick_bench_writes_complete_json(tmp_path, baseline):
     assert "PASS" in text or "MISS" in text
     # no history to compare the floor with; a floor far above recent benches' is reported
     assert data["floor_vs_recent"] is None and "the machine was busy" not in text
+    assert data["rhs_vs_recent"] is None
     busy = {"ratio": 1.3, "median_s": 0.005, "benches": 4, "busy": True}
     assert "the machine was busy" in bench.format_table({**data, "floor_vs_recent": busy})
+    busy_rhs = {"ratio": 1.7, "median_us": 0.22, "benches": 4, "busy": True}
+    note = bench.format_table({**data, "rhs_vs_recent": busy_rhs})
+    assert "the coupled right-hand side took 1.70x" in note and "the machine was busy" in note
 
 
 def test_numba_cache_files_are_package_files():

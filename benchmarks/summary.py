@@ -16,6 +16,13 @@ from benchmarks.common import REPO_ROOT
 README = REPO_ROOT / "README.md"
 START = "<!-- bench table: written by `make bench` from bench.json -->"
 END = "<!-- end of bench table -->"
+#: The heading of docs/performance.md that profiles every missed target; the table links to it.
+MISSED_SECTION = "Missed targets: where the time goes"
+
+
+def _anchor(heading: str) -> str:
+    """The anchor a Markdown renderer (GitHub, mkdocs) gives a heading."""
+    return "-".join("".join(ch for ch in heading.lower() if ch.isalnum() or ch in " -").split())
 
 
 def _ms(seconds: float) -> str:
@@ -139,7 +146,7 @@ def readme_table(res: dict) -> str:
         f"`make bench` of {res['created'][:16].replace('T', ' ')} UTC, commit {res['git_commit']}, "
         f"{m['cpu_count']} cores, load average {load}. Medians; each ratio is against a "
         "reference measured in the same bench. Where the time goes for each missed target: "
-        "[Accuracy and performance](docs/performance.md).",
+        f"[{MISSED_SECTION.split(':')[0]}](docs/performance.md#{_anchor(MISSED_SECTION)}).",
         "",
         "| target | goal | measured | measured against | |",
         "|---|---|---|---|---|",

@@ -270,6 +270,10 @@ def test_readme_performance_table_is_the_committed_bench():
     for (key, v), row in zip(res["targets"].items(), rows):
         assert row.endswith(f"| {v['verdict'].lower()} |") and v["what"] in row, (key, row)
     assert res["git_commit"] in table and "load average" in table
+    # it links to the docs' profile of every missed target, a heading that exists
+    perf = (summary.REPO_ROOT / "docs" / "performance.md").read_text()
+    assert f"\n## {summary.MISSED_SECTION}\n" in perf
+    assert "(docs/performance.md#missed-targets-where-the-time-goes)" in table
 
 
 def test_readme_table_is_rewritten_between_its_markers(tmp_path):

@@ -146,6 +146,18 @@ def _git_commit() -> str | None:
     return r.stdout.strip() or None if r.returncode == 0 else None
 
 
+def _cpu_model() -> str | None:
+    """The processor's name (Linux: ``model name`` in /proc/cpuinfo), None where unknown."""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip() or None
+    except OSError:
+        pass
+    return platform.processor() or None
+
+
 def verdicts(res: dict) -> dict:
     out = {}
     for key, (op, thr, desc) in TARGETS.items():
@@ -178,7 +190,8 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
         "git_commit": _git_commit(),
         "quick": quick,
         "repetitions": reps,
-        "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(),
+        "machine": {"cpu_count": os.cpu_count(), "cpu_model": _cpu_model(),
+                    "python": platform.python_version(),
                     "loadavg_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None},
     }
     _log(verbose, "1/8 right-hand sides")

@@ -144,7 +144,8 @@ def readme_table(res: dict) -> str:
         load += f"; {' and '.join(probes)} {their} over the recent benches: a {state} machine"
     lines = [
         f"`make bench` of {res['created'][:16].replace('T', ' ')} UTC, commit {res['git_commit']}, "
-        f"{m['cpu_count']} cores, load average {load}. Medians; each ratio is against a "
+        f"{m['cpu_count']} cores{' (' + m['cpu_model'] + ')' if m.get('cpu_model') else ''}, "
+        f"load average {load}. Medians; each ratio is against a "
         "reference measured in the same bench. Where the time goes for each missed target: "
         f"[{MISSED_SECTION.split(':')[0]}](docs/performance.md#{_anchor(MISSED_SECTION)}).",
         "",

@@ -119,11 +119,18 @@ def rhs_vs_recent(res: dict, history: list[dict]) -> dict | None:
     return _vs_recent((res.get("rhs_us") or {}).get("coupled"), same, "us")
 
 
+#: The probes of the machine: (what, the key of its check in a bench's results).
+PROBES = (("the floor", "floor_vs_recent"), ("the coupled right-hand side", "rhs_vs_recent"))
+
+
+def probe_checks(res: dict) -> list[tuple[str, dict]]:
+    """The machine probes ``res`` could check against recent benches: ``(what, check)``."""
+    return [(what, res[key]) for what, key in PROBES if res.get(key)]
+
+
 def busy_probes(res: dict) -> list[tuple[str, dict]]:
     """The probes of ``res`` that read the machine as busy: ``(what, check)`` pairs."""
-    probes = (("the floor", res.get("floor_vs_recent")),
-              ("the coupled right-hand side", res.get("rhs_vs_recent")))
-    return [(what, check) for what, check in probes if check and check["busy"]]
+    return [(what, check) for what, check in probe_checks(res) if check["busy"]]
 
 
 def merged_history(out: str | os.PathLike | None) -> list[dict]:

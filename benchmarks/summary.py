@@ -129,15 +129,12 @@ ROWS: dict[str, Callable[[dict], tuple[str, str]]] = {
 
 def readme_table(res: dict) -> str:
     """The README's performance section body (between the markers) for the bench ``res``."""
-    from benchmarks.driver import TARGETS
+    # imported here: the driver imports this module
+    from benchmarks.driver import TARGETS, busy_probes, probe_checks
 
     m = res["machine"]
     load = f"{m['loadavg_start'][0]:.2f} at the start, {m['loadavg_end'][0]:.2f} at the end"
-    from benchmarks.driver import busy_probes
-
-    probes = [(what, res.get(key)) for what, key in (("the floor loop", "floor_vs_recent"),
-                                                     ("the compiled right-hand side", "rhs_vs_recent"))]
-    probes = [f"{what} at {check['ratio']:.2f}x" for what, check in probes if check]
+    probes = [f"{what} at {check['ratio']:.2f}x" for what, check in probe_checks(res)]
     if probes:
         state = "busy" if busy_probes(res) else "quiet"
         their = "their medians" if len(probes) > 1 else "its median"
@@ -153,7 +150,10 @@ def readme_table(res: dict) -> str:
         "|---|---|---|---|---|",
     ]
     for key, (op, threshold, what) in TARGETS.items():
-        value, against = ROWS[key](res)
+        try:
+            value, against = ROWS[key](res)
+        except (KeyError, TypeError, ValueError):  # not measured by this bench (--quick)
+            value, against = "n/a", "not measured in this bench"
         verdict = res["targets"][key]["verdict"].lower()
         unit = " s" if key.endswith("_s") else " us" if key.endswith("_us") else "x"
         goal = f"{op.replace('>=', '≥').replace('<=', '≤')} {threshold:g}{unit}"

@@ -246,6 +246,11 @@ def test_quick_bench_writes_complete_json(tmp_path, baseline):
     busy_rhs = {"ratio": 1.7, "median_us": 0.22, "benches": 4, "busy": True}
     note = bench.format_table({**data, "rhs_vs_recent": busy_rhs})
     assert "the coupled right-hand side took 1.70x" in note and "the machine was busy" in note
+    # a quick bench renders too, its unmeasured targets as n/a
+    from benchmarks import summary
+
+    quick_table = summary.readme_table(data)
+    assert "| Chapter 4 + Appendix A studies, warm cache, at most 10 s | ≤ 10 s | n/a |" in quick_table
 
 
 def test_numba_cache_files_are_package_files():

@@ -7,12 +7,14 @@ existed is labelled ``before engine rework``). ``run_speedup_vs_first`` is the f
 entry's ``run_s`` divided by today's.
 
 Two probes whose code does not change between benches measure the machine as much as
-anything: the floor (a bare loop) and the compiled coupled right-hand side (item 1).
-``floor_vs_recent`` and ``rhs_vs_recent`` are their times against their medians over the recent
-benches (:func:`floor_vs_recent`, :func:`rhs_vs_recent`); a probe well above its median reports
-a busy machine, whose other figures are then not to be compared with earlier benches'. The
-two can disagree: a neighbour's work on the other half of a core slows some code far more than
-other code (a bench that read the floor at 1.11x read the right-hand side at 1.7x).
+anything: the floor (a bare loop) and the compiled coupled right-hand side (item 1, timed
+again at the bench's end, ``rhs_us_end``). ``floor_vs_recent``, ``rhs_vs_recent`` and
+``rhs_end_vs_recent`` are their times against their medians over the recent benches
+(:func:`floor_vs_recent`, :func:`rhs_vs_recent`); a probe well above its median reports a busy
+machine, whose other figures are then not to be compared with earlier benches'. The probes can
+disagree: a neighbour's work on the other half of a core slows some code far more than other
+code (a bench that read the floor at 1.11x read the right-hand side at 1.7x), and a machine
+quiet at the start of a bench can be busy four minutes later.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ from benchmarks.common import (
     _timed,
 )
 from benchmarks.compile import bench_compile
-from benchmarks.rhs import bench_rhs
+from benchmarks.rhs import bench_rhs, coupled_us_per_call
 from benchmarks.run import bench_run
 from benchmarks.startup import bench_startup
 from benchmarks.studies import bench_studies
@@ -111,16 +113,18 @@ def floor_vs_recent(res: dict, history: list[dict]) -> dict | None:
     return _vs_recent(res.get("floor_run_s"), same, "s")
 
 
-def rhs_vs_recent(res: dict, history: list[dict]) -> dict | None:
-    """The compiled coupled right-hand side's time per call (item 1) against its median over
-    the last :data:`RECENT_BENCHES` history entries that have it: ``{"ratio", "median_us",
-    "benches", "busy"}``; None with fewer than :data:`RECENT_MIN` of them."""
+def rhs_vs_recent(res: dict, history: list[dict], value: float | None = None) -> dict | None:
+    """The compiled coupled right-hand side's time per call (item 1; or ``value``, the same
+    timed at the bench's end) against its median over the last :data:`RECENT_BENCHES`
+    history entries that have it: ``{"ratio", "median_us", "benches", "busy"}``; None with
+    fewer than :data:`RECENT_MIN` of them."""
     same = [h["rhs_us_coupled"] for h in history[-RECENT_BENCHES:] if h.get("rhs_us_coupled")]
-    return _vs_recent((res.get("rhs_us") or {}).get("coupled"), same, "us")
+    return _vs_recent(value if value is not None else (res.get("rhs_us") or {}).get("coupled"), same, "us")
 
 
 #: The probes of the machine: (what, the key of its check in a bench's results).
-PROBES = (("the floor", "floor_vs_recent"), ("the coupled right-hand side", "rhs_vs_recent"))
+PROBES = (("the floor", "floor_vs_recent"), ("the coupled right-hand side", "rhs_vs_recent"),
+          ("the coupled right-hand side timed again at the end", "rhs_end_vs_recent"))
 
 
 def probe_checks(res: dict) -> list[tuple[str, dict]]:
@@ -255,12 +259,14 @@ def run_benchmarks(quick: bool = False, skip_studies: bool = False, out: str | o
     from benchmarks.mpc_realtime import bench_mpc_realtime
 
     res.update(bench_mpc_realtime(calls=400 if quick else 2000))
+    res["rhs_us_end"] = coupled_us_per_call(n_calls, reps["rhs"])  # the machine probe again
     res["machine"]["loadavg_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
     res["bench_wall_s"] = time.perf_counter() - t_start
     res["targets"] = verdicts(res)
     res["history"] = merged_history(out)
     res["floor_vs_recent"] = floor_vs_recent(res, res["history"])
     res["rhs_vs_recent"] = rhs_vs_recent(res, res["history"])
+    res["rhs_end_vs_recent"] = rhs_vs_recent(res, res["history"], res["rhs_us_end"])
     first = next((h.get("run_s") for h in res["history"] if h.get("run_s")), None)
     res["run_speedup_vs_first"] = first / res["run_s"] if first else None
     res = _clean(res)
@@ -311,10 +317,11 @@ def format_table(res: dict) -> str:
         row("   RHS coupled, scratch-array form (coupled_rhs_ws)", res["rhs_us_ws"]["coupled"],
             ".4f", "us/call", f"{r['rhs']} x {nc} calls")
     row("   loop overhead (no call)", res["rhs_loop_overhead_us"], ".4f", "us/iter", f"{r['rhs']}")
-    recent = res.get("rhs_vs_recent")
-    if recent:
-        row(f"   RHS coupled / its median in the last {recent['benches']} benches "
-            f"({recent['median_us']:.4f} us)", recent["ratio"], ".2f", "x")
+    for key, when in (("rhs_vs_recent", ""), ("rhs_end_vs_recent", ", at the bench's end")):
+        recent = res.get(key)
+        if recent:
+            row(f"   RHS coupled{when} / its median in the last {recent['benches']} benches",
+                recent["ratio"], ".2f", "x")
     for model in ("coupled", "decoupled", "linear"):
         row(f"   RHS {model}, one call from Python", res["rhs_python_call_us"][model], ".3f",
             "us/call", f"{r['rhs']} x {res['rhs_python_calls_per_rep']} calls")

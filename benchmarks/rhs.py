@@ -97,6 +97,18 @@ def random_states(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return rng.uniform(-lim, lim, size=(n, 8)), rng.uniform(-1.33, 1.33, size=(n, 2))
 
 
+def coupled_us_per_call(n_calls: int, reps: int) -> float:
+    """Median µs per call of the coupled RHS in the compiled loop, timed alone (the first
+    figure of :func:`bench_rhs`): the bench times it again at its end, to see whether the
+    machine got busy while it ran."""
+    p = PlantParameters().vector()
+    states, inputs = random_states(1024)
+    out = np.empty(8)
+    _loop_coupled(states, inputs, p, 10, out)
+    med, _, _ = _timed(lambda: _loop_coupled(states, inputs, p, n_calls, out), reps)
+    return med / n_calls * 1e6
+
+
 def bench_rhs(n_calls: int, reps: int) -> dict:
     """µs per RHS call of each model inside a compiled loop, and per call from Python."""
     params = PlantParameters()

@@ -186,6 +186,13 @@ def test_a_slow_right_hand_side_reads_as_a_busy_machine_even_with_a_normal_floor
     assert not floor["busy"]
     res.update(rhs_vs_recent=rhs, floor_vs_recent=floor)
     assert [what for what, _ in bench.busy_probes(res)] == ["the coupled right-hand side"]
+    # quiet at the start, busy by the end: the probe timed again at the end says so
+    end = bench.rhs_vs_recent(res, history, 0.30)
+    assert end["busy"] and end["ratio"] == pytest.approx(0.30 / 0.223)
+    res.update(rhs_vs_recent=bench.rhs_vs_recent({"rhs_us": {"coupled": 0.22}}, history),
+               rhs_end_vs_recent=end)
+    assert [what for what, _ in bench.busy_probes(res)] == \
+        ["the coupled right-hand side timed again at the end"]
     assert bench.rhs_vs_recent(res, history[:2]) is None  # too few
     entry = bench.history_entry({"created": "2026-12-18T08:36:37+00:00", "rhs_us": {"coupled": 0.22}})
     assert entry["rhs_us_coupled"] == 0.22
@@ -240,7 +247,8 @@ def test_quick_bench_writes_complete_json(tmp_path, baseline):
     assert "PASS" in text or "MISS" in text
     # no history to compare the floor with; a floor far above recent benches' is reported
     assert data["floor_vs_recent"] is None and "the machine was busy" not in text
-    assert data["rhs_vs_recent"] is None
+    assert data["rhs_vs_recent"] is None and data["rhs_end_vs_recent"] is None
+    assert _positive_finite(data["rhs_us_end"])
     busy = {"ratio": 1.3, "median_s": 0.005, "benches": 4, "busy": True}
     assert "the machine was busy" in bench.format_table({**data, "floor_vs_recent": busy})
     busy_rhs = {"ratio": 1.7, "median_us": 0.22, "benches": 4, "busy": True}

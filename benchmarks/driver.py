@@ -44,7 +44,7 @@ from benchmarks.rhs import bench_rhs, coupled_us_per_call
 from benchmarks.run import bench_run
 from benchmarks.startup import bench_startup
 from benchmarks.studies import bench_studies
-from benchmarks.summary import README, update_readme
+from benchmarks.summary import update_tables
 from benchmarks.sweep import SHORT_PERIODS, bench_sweep, bench_sweep_blas1, bench_sweep_short
 
 #: Targets: (key, comparison, threshold, description).
@@ -474,6 +474,7 @@ def main(argv: list[str] | None = None) -> int:
     print(format_table(res))
     print(f"\nwrote {args.out}")
     full = not (args.quick or args.skip_studies)
-    if full and Path(args.out).resolve() == Path(DEFAULT_OUT).resolve() and update_readme(res):
-        print(f"updated the performance table in {README}")
+    if full and Path(args.out).resolve() == Path(DEFAULT_OUT).resolve():
+        for path in update_tables(res):
+            print(f"updated the performance table in {path}")
     return 0

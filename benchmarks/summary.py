@@ -14,6 +14,10 @@ from pathlib import Path
 from benchmarks.common import REPO_ROOT
 
 README = REPO_ROOT / "README.md"
+#: The docs page that carries the same table, above its profiles of the missed targets.
+PERFORMANCE_PAGE = REPO_ROOT / "docs" / "performance.md"
+#: Each file the table is written into, and where its link to the profiles points from there.
+TABLE_FILES = ((README, "docs/performance.md"), (PERFORMANCE_PAGE, ""))
 START = "<!-- bench table: written by `make bench` from bench.json -->"
 END = "<!-- end of bench table -->"
 #: The heading of docs/performance.md that profiles every missed target; the table links to it.
@@ -127,8 +131,10 @@ ROWS: dict[str, Callable[[dict], tuple[str, str]]] = {
 }
 
 
-def readme_table(res: dict) -> str:
-    """The README's performance section body (between the markers) for the bench ``res``."""
+def readme_table(res: dict, page: str = "docs/performance.md") -> str:
+    """The README's performance section body (between the markers) for the bench ``res``;
+    ``page``: the performance page as the file holding the table links to it ("" from the
+    page itself)."""
     # imported here: the driver imports this module
     from benchmarks.driver import TARGETS, busy_probes, probe_checks
 
@@ -144,7 +150,7 @@ def readme_table(res: dict) -> str:
         f"{m['cpu_count']} cores{' (' + m['cpu_model'] + ')' if m.get('cpu_model') else ''}, "
         f"load average {load}. Medians; each ratio is against a "
         "reference measured in the same bench. Where the time goes for each missed target: "
-        f"[{MISSED_SECTION.split(':')[0]}](docs/performance.md#{_anchor(MISSED_SECTION)}).",
+        f"[{MISSED_SECTION.split(':')[0]}]({page}#{_anchor(MISSED_SECTION)}).",
         "",
         "| target | goal | measured | measured against | |",
         "|---|---|---|---|---|",
@@ -168,12 +174,18 @@ def readme_section(text: str) -> str | None:
     return text.split(START, 1)[1].split(END, 1)[0].strip("\n")
 
 
-def update_readme(res: dict, path: Path = README) -> bool:
-    """Write :func:`readme_table` between the markers of ``path``; False when they are missing."""
+def update_readme(res: dict, path: Path = README, page: str = "docs/performance.md") -> bool:
+    """Write :func:`readme_table` (linking to ``page``) between the markers of ``path``;
+    False when they are missing."""
     text = path.read_text()
     if readme_section(text) is None:
         return False
     head, rest = text.split(START, 1)
     tail = rest.split(END, 1)[1]
-    path.write_text(f"{head}{START}\n{readme_table(res)}\n{END}{tail}")
+    path.write_text(f"{head}{START}\n{readme_table(res, page)}\n{END}{tail}")
     return True
+
+
+def update_tables(res: dict) -> list[Path]:
+    """Write the table into every file of :data:`TABLE_FILES`; the files written."""
+    return [path for path, page in TABLE_FILES if update_readme(res, path, page)]

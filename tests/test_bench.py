@@ -273,9 +273,10 @@ def test_readme_performance_table_is_the_committed_bench():
     from benchmarks import summary
 
     res = json.loads((summary.REPO_ROOT / "bench.json").read_text())
+    for path, page in summary.TABLE_FILES:  # the README and the performance page
+        assert summary.readme_section(path.read_text()) == summary.readme_table(res, page), \
+            f"{path.name}'s performance table differs from bench.json: run `make bench`"
     table = summary.readme_table(res)
-    assert summary.readme_section(summary.README.read_text()) == table, \
-        "README.md's performance table differs from bench.json: run `make bench`"
     rows = [line for line in table.splitlines() if line.startswith("| ") and "---" not in line][1:]
     from benchmarks.driver import TARGETS
 
@@ -287,6 +288,7 @@ def test_readme_performance_table_is_the_committed_bench():
     perf = (summary.REPO_ROOT / "docs" / "performance.md").read_text()
     assert f"\n## {summary.MISSED_SECTION}\n" in perf
     assert "(docs/performance.md#missed-targets-where-the-time-goes)" in table
+    assert "(#missed-targets-where-the-time-goes)" in summary.readme_table(res, "")
 
 
 def test_readme_table_is_rewritten_between_its_markers(tmp_path):

@@ -67,19 +67,14 @@ def _run_ref(r: dict) -> tuple[str, str]:
             f"{_ms(r['run_s_paired'])}, timed in turn")
 
 
-def _scaling(suffix: str, what: str) -> Callable[[dict], tuple[str, str]]:
+def _scaling(ratio: str, serial: str, parallel: str,
+             what: Callable[[dict], str]) -> Callable[[dict], tuple[str, str]]:
+    """A two-workers-against-serial row: the ratio ``ratio``, the rates ``serial`` and
+    ``parallel`` [runs/s] of the sweep ``what(res)`` names."""
     def row(r: dict) -> tuple[str, str]:
-        return (f"{r['scaling_2_workers' + suffix]:.2f}x",
-                f"the same {what} serially: {r['sweep_runs_per_s_jobs1' + suffix]:.0f} runs/s "
-                f"(two workers: {r['sweep_runs_per_s_jobs2' + suffix]:.0f})")
+        return (f"{r[ratio]:.2f}x",
+                f"the same {what(r)} serially: {r[serial]:.0f} runs/s (two workers: {r[parallel]:.0f})")
     return row
-
-
-def _short_scaling(r: dict) -> tuple[str, str]:
-    return (f"{r['scaling_2_workers_short']:.2f}x",
-            f"the same {r['sweep_short_runs']:,} one-period runs serially: "
-            f"{r['sweep_short_runs_per_s_jobs1']:.0f} runs/s (two workers: "
-            f"{r['sweep_short_runs_per_s_jobs2']:.0f})")
 
 
 def _short_ref(r: dict) -> tuple[str, str]:
@@ -108,9 +103,14 @@ ROWS: dict[str, Callable[[dict], tuple[str, str]]] = {
     "studies_warm_vs_reference": _studies_ref,
     "overhead_vs_floor": _floor,
     "run_vs_reference": _run_ref,
-    "scaling_2_workers": _scaling("", "66-run sweep"),
-    "scaling_2_workers_blas1": _scaling("_blas1", "66-run sweep with BLAS on one thread on both sides,"),
-    "scaling_2_workers_short": _short_scaling,
+    "scaling_2_workers": _scaling("scaling_2_workers", "sweep_runs_per_s_jobs1", "sweep_runs_per_s_jobs2",
+                                  lambda r: f"{r['sweep_runs']}-run sweep"),
+    "scaling_2_workers_blas1": _scaling(
+        "scaling_2_workers_blas1", "sweep_runs_per_s_jobs1_blas1", "sweep_runs_per_s_jobs2_blas1",
+        lambda r: f"{r['sweep_runs']}-run sweep with BLAS on one thread on both sides,"),
+    "scaling_2_workers_short": _scaling(
+        "scaling_2_workers_short", "sweep_short_runs_per_s_jobs1", "sweep_short_runs_per_s_jobs2",
+        lambda r: f"{r['sweep_short_runs']:,} one-period runs"),
     "sweep_vs_reference": _short_ref,
     "compile_fresh_s": _absolute("compile_fresh_s", "s", ".1f",
                                  "absolute: fresh processes, empty caches (the loop and the "

@@ -20,8 +20,8 @@ PERFORMANCE_PAGE = REPO_ROOT / "docs" / "performance.md"
 TABLE_FILES = ((README, "docs/performance.md"), (PERFORMANCE_PAGE, ""))
 START = "<!-- bench table: written by `make bench` from bench.json -->"
 END = "<!-- end of bench table -->"
-#: The heading of docs/performance.md that profiles every missed target; the table links to it.
-MISSED_SECTION = "Missed targets: where the time goes"
+#: The heading of docs/performance.md that profiles every goal not met; the table links to it.
+MISSED_SECTION = "Goals not met: where the time goes"
 
 
 def _anchor(heading: str) -> str:
@@ -149,10 +149,10 @@ def readme_table(res: dict, page: str = "docs/performance.md") -> str:
         f"`make bench` of {res['created'][:16].replace('T', ' ')} UTC, commit {res['git_commit']}, "
         f"{m['cpu_count']} cores{' (' + m['cpu_model'] + ')' if m.get('cpu_model') else ''}, "
         f"load average {load}. Medians; each ratio is against a "
-        "reference measured in the same bench. Where the time goes for each missed target: "
-        f"[{MISSED_SECTION.split(':')[0]}]({page}#{_anchor(MISSED_SECTION)}).",
+        "reference measured in the same bench. Where the time goes for each goal not met: "
+        f"[{MISSED_SECTION.split(':')[0].lower()}]({page}#{_anchor(MISSED_SECTION)}).",
         "",
-        "| target | goal | measured | measured against | |",
+        "| measure | goal | measured | measured against | |",
         "|---|---|---|---|---|",
     ]
     for key, (op, threshold, what) in TARGETS.items():

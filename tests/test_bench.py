@@ -287,8 +287,8 @@ def test_readme_performance_table_is_the_committed_bench():
     # it links to the docs' profile of every missed target, a heading that exists
     perf = (summary.REPO_ROOT / "docs" / "performance.md").read_text()
     assert f"\n## {summary.MISSED_SECTION}\n" in perf
-    assert "(docs/performance.md#missed-targets-where-the-time-goes)" in table
-    assert "(#missed-targets-where-the-time-goes)" in summary.readme_table(res, "")
+    assert "(docs/performance.md#goals-not-met-where-the-time-goes)" in table
+    assert "(#goals-not-met-where-the-time-goes)" in summary.readme_table(res, "")
 
 
 def test_readme_table_is_rewritten_between_its_markers(tmp_path):

@@ -2,7 +2,7 @@
 
 Every ``*_figure`` function takes data and returns a :class:`matplotlib.figure.Figure` built on
 the Agg backend; :func:`save_figure` writes it as a PNG at 120 dpi, atomically (temporary file in
-the target directory, then :func:`os.replace`), and closes it.
+the target directory, then :func:`os.replace`).
 
 Modules: :mod:`.style` (controller styles, titles, saving), :mod:`.run` (time series, ball path,
 sliding variables of one run), :mod:`.study` (LSED study figures, rose setpoint panels).

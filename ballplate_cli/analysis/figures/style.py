@@ -1,7 +1,7 @@
 """Shared look of every figure: controller styles, titles, failure marks, PNG saving.
 
 Figures are :class:`matplotlib.figure.Figure` objects on the Agg backend (no display is ever
-needed); :func:`save_figure` writes one as a PNG at 120 dpi atomically and closes it.
+needed); :func:`save_figure` writes one as a PNG at 120 dpi atomically.
 """
 
 from __future__ import annotations
@@ -95,12 +95,14 @@ def set_title(ax: Any, text: str, **kwargs: Any) -> Any:
 
 
 def save_figure(fig: Figure, path: str | os.PathLike) -> Path:
-    """Write ``fig`` as a PNG (dpi 120) to ``path`` atomically and close it; return the path."""
-    try:
-        path = atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=_DPI))
-    finally:
-        _close(fig)
-    return path
+    """Write ``fig`` as a PNG (dpi 120) to ``path`` atomically; return the path.
+
+    The figure needs no closing: figures here are made with ``Figure()``, not pyplot, so no
+    registry holds them and the garbage collector frees one once its caller drops it.
+    ``fig.clf()`` is not called either: clearing rebuilds every axis's ticks before throwing
+    them away, a fifth of the time of saving the ten-panel time-series figure.
+    """
+    return atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=_DPI))
 
 
 def save_figures(jobs: Sequence[tuple[Callable[[], Figure], str | os.PathLike]]) -> list[Path]:
@@ -180,16 +182,6 @@ def _reaped(pid: int) -> bool:
     except ChildProcessError:  # reaped elsewhere: its figures are drawn again here
         return False
     return os.waitstatus_to_exitcode(status) == 0
-
-
-def _close(fig: Figure) -> None:
-    """Let go of a saved figure.
-
-    Figures here are created with ``Figure()`` directly, not through pyplot, so no registry
-    holds them: the garbage collector frees a figure once its caller drops it. ``fig.clf()``
-    is not called: clearing rebuilds every axis's ticks before throwing them away, a fifth of
-    the time of saving the ten-panel time-series figure.
-    """
 
 
 def _new_figure(figsize: tuple[float, float], constrained: bool = True) -> Figure:
